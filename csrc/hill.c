@@ -1,0 +1,368 @@
+/**
+ * hill.c: the generalised Hill equations of a local ring patch.
+ *
+ * In the frame of the guiding centre (x radial outward, y along the orbit,
+ * z normal to the ring plane), with the central body entering only through its
+ * circular, epicyclic and vertical frequencies Omega, kappa, nu at the ring:
+ *
+ *     x'' - 2 Omega y' + (kappa^2 - 4 Omega^2) x = Fx/m
+ *     y'' + 2 Omega x'                          = Fy/m
+ *     z'' + nu^2 z                              = Fz/m
+ *
+ * kappa = nu = Omega are the classical Hill equations.  Three ways to evolve them:
+ *
+ *   "ghill"      a REBOUND integrator: drift-kick-drift, the drift being the
+ *                exact flow of the unforced equations (DESIGN.md), one force
+ *                evaluation per step (gravity from REBOUND plus every
+ *                additional force, REBOUNDx effects and ringplug contacts).
+ *                A free particle is followed exactly at any step size.
+ *   "ghill_rk4"  a REBOUND integrator: classical fourth-order Runge-Kutta on the
+ *                full equations, four force evaluations per step (the scheme of
+ *                the paper; the accuracy baseline).
+ *   rp_hill_force  the Hill terms as a velocity-dependent REBOUNDx force, for any
+ *                of REBOUND's own integrators (ias15, leapfrog, ...).
+ *
+ * Integrator state fields (settable from Python as sim.integrator.<name>):
+ *   Omega (double, rad/s, required, > 0)
+ *   kappa (double, rad/s, required, > 0)
+ *   nu2   (double, rad^2/s^2, required, any sign: nu^2 < 0 is a vertically
+ *          unstable plane, evolved with cosh/sinh)
+ * The shear-periodic boundary is REBOUND's: ringplug.attach sets
+ * sim.OMEGA = -2 Psi/3 so that REBOUND's Keplerian rate 1.5*OMEGA equals the
+ * generalised shear rate -Psi.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "ringplug.h"
+
+int rp_hill_invalid(const struct rp_hill* h){
+    if (!(isfinite(h->Omega) && isfinite(h->kappa) && isfinite(h->nu2))) return 1;
+    if (!(h->Omega > 0.) || !(h->kappa > 0.)) return 1;
+    return 0;
+}
+
+/* Coefficients of the exact unforced flow over a time h. */
+struct rp_flow {
+    double two_Omega;   /* 2 Omega */
+    double x0_per_C;    /* x0 = (2 Omega / kappa^2) C, C = y' + 2 Omega x */
+    double c, s_k;      /* cos(kappa h), sin(kappa h)/kappa */
+    double k_s;         /* kappa sin(kappa h) */
+    double omc_k2;      /* (1 - cos(kappa h))/kappa^2, written as 2 sin^2(kappa h/2)/kappa^2 */
+    double Psi_h;       /* Psi h: drift of the guiding centre per unit x0 */
+    double za, zb, zd;  /* z(h) = za z + zb z',  z'(h) = zd z + za z' */
+};
+
+static struct rp_flow rp_flow_make(const struct rp_hill* hl, double h){
+    struct rp_flow f;
+    const double O = hl->Omega, k = hl->kappa, k2 = k*k;
+    const double sh = sin(0.5*k*h);
+    f.two_Omega = 2.*O;
+    f.x0_per_C = 2.*O/k2;
+    f.c = cos(k*h);
+    f.s_k = sin(k*h)/k;
+    f.k_s = k*sin(k*h);
+    f.omc_k2 = 2.*sh*sh/k2;
+    f.Psi_h = rp_hill_Psi(hl)*h;
+    if (hl->nu2 > 0.){
+        const double nu = sqrt(hl->nu2);
+        f.za = cos(nu*h);
+        f.zb = sin(nu*h)/nu;
+        f.zd = -nu*sin(nu*h);
+    }else if (hl->nu2 < 0.){
+        const double mu = sqrt(-hl->nu2);
+        f.za = cosh(mu*h);
+        f.zb = sinh(mu*h)/mu;
+        f.zd = mu*sinh(mu*h);
+    }else{
+        f.za = 1.;
+        f.zb = h;
+        f.zd = 0.;
+    }
+    return f;
+}
+
+static inline void rp_flow_apply(const struct rp_flow* f, struct reb_particle* p){
+    const double C = p->vy + f->two_Omega*p->x;     /* conserved */
+    const double x0 = f->x0_per_C*C;                /* epicycle centre */
+    const double X = p->x - x0;
+    const double vx = p->vx;
+    const double x = x0 + X*f->c + vx*f->s_k;
+    p->y += f->Psi_h*x0 - f->two_Omega*(X*f->s_k + vx*f->omc_k2);
+    p->x = x;
+    p->vx = vx*f->c - X*f->k_s;
+    p->vy = C - f->two_Omega*x;
+    const double z = p->z, vz = p->vz;
+    p->z = f->za*z + f->zb*vz;
+    p->vz = f->zd*z + f->za*vz;
+}
+
+/* Refuse to step (REBOUND error + status) instead of producing NaNs. */
+static int rp_hill_step_refused(struct reb_simulation* r, const struct rp_hill* h){
+    if (rp_hill_invalid(h)){
+        reb_simulation_error(r, "ringplug: the Hill integrator needs finite Omega > 0, kappa > 0 "
+                                "and nu2 (set them with ringplug.attach).");
+        r->status = REB_STATUS_GENERIC_ERROR;
+        return 1;
+    }
+    if (r->N_var){
+        reb_simulation_error(r, "ringplug: variational particles are not supported by the Hill integrators.");
+        r->status = REB_STATUS_GENERIC_ERROR;
+        return 1;
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------- ghill --- */
+
+struct rp_ghill_state {
+    struct rp_hill hill;
+};
+
+static void* rp_ghill_create(void){
+    return calloc(1, sizeof(struct rp_ghill_state));
+}
+
+static void rp_ghill_free(void* p){
+    free(p);
+}
+
+static void rp_ghill_step(struct reb_simulation* r, void* state){
+    struct rp_ghill_state* g = state;
+    if (rp_hill_step_refused(r, &g->hill)) return;
+    r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
+    const size_t N = r->N;
+    struct reb_particle* const ps = r->particles;
+    const double dt = r->dt;
+    const struct rp_flow f = rp_flow_make(&g->hill, 0.5*dt);
+    for (size_t i = 0; i < N; i++){
+        rp_flow_apply(&f, &ps[i]);
+    }
+    /* Forces see the mid-step time: ghost-box slips are computed from r->t. */
+    r->t += 0.5*dt;
+    reb_simulation_update_acceleration(r);
+    for (size_t i = 0; i < N; i++){
+        ps[i].vx += ps[i].ax*dt;
+        ps[i].vy += ps[i].ay*dt;
+        ps[i].vz += ps[i].az*dt;
+        rp_flow_apply(&f, &ps[i]);
+    }
+    r->t += 0.5*dt;
+    r->dt_last_done = dt;
+}
+
+static const struct reb_binarydata_field_descriptor rp_ghill_fields[] = {
+    {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
+        offsetof(struct rp_ghill_state, hill.Omega), 0, 0, 0},
+    {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
+        offsetof(struct rp_ghill_state, hill.kappa), 0, 0, 0},
+    {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
+        offsetof(struct rp_ghill_state, hill.nu2), 0, 0, 0},
+    {0},
+};
+
+static const struct reb_integrator rp_integrator_ghill = {
+    .documentation =
+        "Generalised Hill integrator of ringplug: drift-kick-drift with the exact "
+        "flow of the Hill equations with independent Omega, kappa, nu as the drift, "
+        "one force evaluation per step.",
+    .step = rp_ghill_step,
+    .create = rp_ghill_create,
+    .free = rp_ghill_free,
+    .field_descriptor_list = rp_ghill_fields,
+};
+
+/* ------------------------------------------------------------ ghill_rk4 --- */
+
+struct rp_rk4_state {
+    struct rp_hill hill;
+    size_t N_allocated;
+    double* y0;     /* 6 per particle: state at the start of the step */
+    double* ksum;   /* 6 per particle: k1 + 2 k2 + 2 k3 + k4 */
+};
+
+static void* rp_rk4_create(void){
+    return calloc(1, sizeof(struct rp_rk4_state));
+}
+
+static void rp_rk4_free(void* p){
+    struct rp_rk4_state* s = p;
+    if (s){
+        free(s->y0);
+        free(s->ksum);
+    }
+    free(s);
+}
+
+static void rp_rk4_step(struct reb_simulation* r, void* state){
+    struct rp_rk4_state* s = state;
+    if (rp_hill_step_refused(r, &s->hill)) return;
+    r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
+    const size_t N = r->N;
+    struct reb_particle* const ps = r->particles;
+    const double dt = r->dt;
+    if (s->N_allocated < N){
+        double* y0 = realloc(s->y0, 6*N*sizeof(double));
+        double* ks = realloc(s->ksum, 6*N*sizeof(double));
+        if (y0) s->y0 = y0;
+        if (ks) s->ksum = ks;
+        if (!y0 || !ks){
+            reb_simulation_error(r, "ringplug: out of memory in ghill_rk4.");
+            r->status = REB_STATUS_GENERIC_ERROR;
+            return;
+        }
+        s->N_allocated = N;
+    }
+    double* const y0 = s->y0;
+    double* const ks = s->ksum;
+    for (size_t i = 0; i < N; i++){
+        double* y = y0 + 6*i;
+        y[0] = ps[i].x;  y[1] = ps[i].y;  y[2] = ps[i].z;
+        y[3] = ps[i].vx; y[4] = ps[i].vy; y[5] = ps[i].vz;
+        memset(ks + 6*i, 0, 6*sizeof(double));
+    }
+    const double t0 = r->t;
+    /* Stage k is evaluated at t0 + c[k] dt from y0 + c[k] dt k_{k-1}. */
+    static const double weight[4] = {1., 2., 2., 1.};
+    static const double c_next[4] = {0.5, 0.5, 1., 0.};
+    for (int stage = 0; stage < 4; stage++){
+        r->t = stage == 0 ? t0 : (stage < 3 ? t0 + 0.5*dt : (t0 + 0.5*dt) + 0.5*dt);
+        reb_simulation_update_acceleration(r);
+        const double w = weight[stage];
+        const double h = c_next[stage]*dt;
+        for (size_t i = 0; i < N; i++){
+            struct reb_particle* p = &ps[i];
+            double hx, hy, hz;
+            rp_hill_accel(&s->hill, p, &hx, &hy, &hz);
+            const double k[6] = {p->vx, p->vy, p->vz, p->ax + hx, p->ay + hy, p->az + hz};
+            double* y = y0 + 6*i;
+            double* kk = ks + 6*i;
+            for (int j = 0; j < 6; j++) kk[j] += w*k[j];
+            if (stage < 3){
+                p->x  = y[0] + h*k[0]; p->y  = y[1] + h*k[1]; p->z  = y[2] + h*k[2];
+                p->vx = y[3] + h*k[3]; p->vy = y[4] + h*k[4]; p->vz = y[5] + h*k[5];
+            }else{
+                const double d6 = dt/6.;
+                p->x  = y[0] + d6*kk[0]; p->y  = y[1] + d6*kk[1]; p->z  = y[2] + d6*kk[2];
+                p->vx = y[3] + d6*kk[3]; p->vy = y[4] + d6*kk[4]; p->vz = y[5] + d6*kk[5];
+            }
+        }
+    }
+    r->t = (t0 + 0.5*dt) + 0.5*dt;   /* the same rounding as REBOUND's two half steps */
+    r->dt_last_done = dt;
+}
+
+static const struct reb_binarydata_field_descriptor rp_rk4_fields[] = {
+    {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
+        offsetof(struct rp_rk4_state, hill.Omega), 0, 0, 0},
+    {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
+        offsetof(struct rp_rk4_state, hill.kappa), 0, 0, 0},
+    {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
+        offsetof(struct rp_rk4_state, hill.nu2), 0, 0, 0},
+    {0},
+};
+
+static const struct reb_integrator rp_integrator_ghill_rk4 = {
+    .documentation =
+        "Classical RK4 on the generalised Hill equations (ringplug), four force "
+        "evaluations per step: the scheme of the reference study, kept as the "
+        "accuracy baseline.",
+    .step = rp_rk4_step,
+    .create = rp_rk4_create,
+    .free = rp_rk4_free,
+    .field_descriptor_list = rp_rk4_fields,
+};
+
+/* ---------------------------------------------------- Hill force (rebx) --- */
+
+struct rp_hill_force {
+    struct rp_force_head head;
+    struct rp_hill hill;
+};
+
+static void rp_hill_force_update(struct reb_simulation* const r, struct rebx_force* const force,
+                                 struct reb_particle* const ps, const int N){
+    struct rp_hill_force* s = rp_force_state(r, force);
+    if (s == NULL || rp_hill_invalid(&s->hill)){
+        reb_simulation_error(r, "ringplug: Hill force without valid frequencies.");
+        r->status = REB_STATUS_GENERIC_ERROR;
+        return;
+    }
+    for (int i = 0; i < N; i++){
+        double ax, ay, az;
+        rp_hill_accel(&s->hill, &ps[i], &ax, &ay, &az);
+        ps[i].ax += ax;
+        ps[i].ay += ay;
+        ps[i].az += az;
+    }
+}
+
+/* Turn a REBOUNDx force into the Hill force.  Returns its frequencies, which
+ * Python may change later, or NULL on failure. */
+struct rp_hill* rp_hill_force_setup(struct rebx_extras* rebx, struct rebx_force* force,
+                                    double Omega, double kappa, double nu2){
+    struct rp_hill_force* s = calloc(1, sizeof(*s));
+    if (s == NULL) return NULL;
+    s->hill = (struct rp_hill){.Omega = Omega, .kappa = kappa, .nu2 = nu2};
+    if (rp_force_setup(rebx, force, &s->head, rp_hill_force_update, 1) != 0){
+        free(s);
+        return NULL;
+    }
+    return &s->hill;
+}
+
+/* ------------------------------------------------------- registration --- */
+
+/* REBOUND's list of custom integrators (rebound_internal.h). */
+extern struct reb_integrator_configuration* reb_integrator_configurations_custom;
+
+static int rp_integrator_is_registered(const char* name){
+    const struct reb_integrator_configuration* c = reb_integrator_configurations_custom;
+    for (size_t i = 0; c && c[i].name; i++){
+        if (strcmp(c[i].name, name) == 0) return 1;
+    }
+    return 0;
+}
+
+static int rp_register_one(const struct reb_integrator integrator, const char* name){
+    if (rp_integrator_is_registered(name)) return 0;
+    if (reb_integrator_configurations_custom == NULL){
+        reb_integrator_register(integrator, name);
+        return rp_integrator_is_registered(name) ? 0 : -1;
+    }
+    /* REBOUND 5.2.2's reb_integrator_register reads one entry past its list
+     * once any custom integrator exists (and hangs or crashes), so a second
+     * integrator is appended the way that function would append it. */
+    size_t n = 0;
+    while (reb_integrator_configurations_custom[n].name) n++;
+    struct reb_integrator_configuration* c =
+        realloc(reb_integrator_configurations_custom, (n + 2)*sizeof(*c));
+    if (c == NULL) return -1;
+    c[n].callbacks = integrator;
+    c[n].name = strdup(name);
+    c[n].state = NULL;
+    c[n + 1] = (struct reb_integrator_configuration){0};
+    reb_integrator_configurations_custom = c;
+    return c[n].name ? 0 : -1;
+}
+
+/* Register "ghill" and "ghill_rk4" with REBOUND; safe to call any number of
+ * times.  Returns 0 on success. */
+int rp_register_integrators(void){
+    int err = rp_register_one(rp_integrator_ghill, "ghill");
+    err |= rp_register_one(rp_integrator_ghill_rk4, "ghill_rk4");
+    return err;
+}
+
+/* What this library was compiled against, checked by ringplug/_lib.py. */
+size_t rp_built_simulation_struct_size(void){
+    return sizeof(struct reb_simulation);
+}
+
+const char* rp_built_rebound_version(void){
+    return RP_REBOUND_VERSION;
+}
+
+const char* rp_built_reboundx_version(void){
+    return RP_REBOUNDX_VERSION;
+}

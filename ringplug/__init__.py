@@ -1,0 +1,12 @@
+"""ringplug: local planetary-ring patches around non-spherical bodies, on REBOUND.
+
+SI units throughout (m, kg, s; G = scipy.constants.G).
+"""
+
+from ._lib import ReboundVersionError
+from .body import Frequencies
+from .hill import HillTerms, attach
+
+__version__ = "0.1.0"
+
+__all__ = ["Frequencies", "HillTerms", "ReboundVersionError", "attach", "__version__"]
