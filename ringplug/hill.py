@@ -155,7 +155,8 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
         raise ValueError(f"integrator {integrator!r} is not known; use 'ghill', 'rk4' or one of "
                          f"{', '.join(n for n in known if not n.startswith('ghill'))}")
     rebx = getattr(sim, "_extras_ref", None)
-    if (rebx is not None and _hill_force(rebx) is not None) or str(sim.integrator).startswith("ghill"):
+    has_force = rebx is not None and _hill_force(rebx) is not None
+    if has_force or str(sim.integrator).startswith("ghill"):
         raise ValueError("the Hill equations are already attached to this simulation")
 
     if name in _OWN_INTEGRATORS.values():
