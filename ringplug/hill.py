@@ -154,10 +154,12 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     if name not in known:
         raise ValueError(f"integrator {integrator!r} is not known; use 'ghill', 'rk4' or one of "
                          f"{', '.join(n for n in known if not n.startswith('ghill'))}")
+    # Selecting ringplug's integrator again (e.g. on a simulation reloaded from a
+    # file) only resets its state; a second Hill force would count the terms twice.
     rebx = getattr(sim, "_extras_ref", None)
-    has_force = rebx is not None and _hill_force(rebx) is not None
-    if has_force or str(sim.integrator).startswith("ghill"):
-        raise ValueError("the Hill equations are already attached to this simulation")
+    if rebx is not None and _hill_force(rebx) is not None:
+        raise ValueError("the Hill equations are already attached to this simulation "
+                         "(as a REBOUNDx force)")
 
     if name in _OWN_INTEGRATORS.values():
         sim.integrator = name
