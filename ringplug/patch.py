@@ -1,0 +1,559 @@
+"""A ring patch: configuration, T1/T2 initial conditions, and the run driver.
+
+`Patch` holds a real ``rebound.Simulation`` (``patch.sim``) evolving under the
+generalised Hill equations with spring-dashpot contacts and optional
+self-gravity, and runs it with a progress bar, a time series of the paper's
+Appendix C diagnostics, snapshots, checkpoints and one HDF5 file per run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rebound
+import reboundx
+import scipy.constants
+from scipy.spatial import cKDTree
+
+from . import io
+from .body import Frequencies
+from .hill import attach
+
+__all__ = ["Patch", "PatchConfig", "load_config"]
+
+G = scipy.constants.G
+
+SATURN_MASS = 5.68e26  # kg, reference study Table 1
+SATURN_DENSITY = 687.0  # kg/m^3
+
+
+@dataclass
+class PatchConfig:
+    """Everything that defines a ring-patch run (SI units; defaults: the paper's Tables 1–2).
+
+    Central body (one of three ways):
+        ``mass``, ``density``, ``theta`` — a homogeneous spheroid of fixed volume whose
+        axis ratio θ = a_z/a_r varies (the paper's Saturn family); or
+        ``frequencies`` = [Ω, κ, ν] in rad/s given directly; or
+        ``scaled_frequencies`` = [κ*, Ω*, ν*] relative to the spherical body of the
+        same mass at ``r_gc`` (paper eq. 13).
+    Attributes
+    ----------
+    mass, density : float
+        Body mass (kg) and density (kg/m³).
+    theta : float
+        Axis ratio a_z/a_r (> 0; < 1 oblate, > 1 prolate).
+    r_gc : float
+        Distance of the patch's guiding centre from the body's centre (m).
+    frequencies, scaled_frequencies : list of 3 floats or None
+        See above.
+    radius, particle_density : float
+        Particle radius (m) and internal density (kg/m³).
+    N, tau0 : int or None, float
+        Number of particles, or the initial optical depth of the filled region
+        (used when ``N`` is None): N = τ0 · area / (π r²).
+    box : {"T1", "T2"}
+        T1: a 300 × 300 r box filled with particles; T2: a 3000 × 300 r box whose
+        particles start in the central 300 r strip.
+    box_x, box_y, strip : float or None
+        Overrides of the box size and the T2 strip width (m).
+    z0 : float or None
+        Half-thickness of the initial layer (m); default 5 r.
+    v_disp0 : float or None
+        Initial velocity dispersion per component (m/s); default 2 Ω r.
+    gravity : {"none", "tree", "basic"}
+        Self-gravity: none, REBOUND's tree with shear ghost boxes, or direct sums.
+    gravity_every : int
+        Steps between self-gravity refreshes (paper: 50).
+    opening_angle, ghost_boxes : float, int
+        Tree opening angle (rad) and ghost boxes per side.
+    eps_n, t_contact : float, float or None
+        Normal restitution coefficient and contact duration (s; None: the contact
+        module's default).
+    integrator : str
+        "ghill" (default), "rk4", or a REBOUND integrator name.
+    dt : float
+        Time step (s).
+    t_end : float or None
+        Run length (s); default ``orbits`` orbital periods.
+    orbits : float
+        Run length in orbital periods when ``t_end`` is None.
+    output_every, snapshot_every, checkpoint_every : float or None
+        Cadences (s) of the time series, snapshots and checkpoints; defaults: 1/4 orbit,
+        5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval.
+    seed : int
+        Seed of the initial conditions.
+    """
+
+    mass: float = SATURN_MASS
+    density: float = SATURN_DENSITY
+    theta: float = 1.0
+    r_gc: float = 1.0e8
+    frequencies: list[float] | None = None
+    scaled_frequencies: list[float] | None = None
+    radius: float = 1.0
+    particle_density: float = 900.0
+    N: int | None = None
+    tau0: float = 0.05
+    box: str = "T1"
+    box_x: float | None = None
+    box_y: float | None = None
+    strip: float | None = None
+    z0: float | None = None
+    v_disp0: float | None = None
+    gravity: str = "none"
+    gravity_every: int = 50
+    opening_angle: float = 0.5
+    ghost_boxes: int = 2
+    eps_n: float = 0.1
+    t_contact: float | None = None
+    integrator: str = "ghill"
+    dt: float = 2.5
+    t_end: float | None = None
+    orbits: float = 20.0
+    output_every: float | None = None
+    snapshot_every: float | None = None
+    checkpoint_every: float | None = None
+    seed: int = 0
+    extra: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the parameter, its value and the allowed range."""
+        def positive(name: str) -> None:
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, (int, float)) or not math.isfinite(v)
+                                  or v <= 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+
+        for name in ("mass", "density", "theta", "r_gc", "radius", "particle_density", "tau0",
+                     "dt", "box_x", "box_y", "strip", "z0", "t_end", "orbits", "output_every",
+                     "snapshot_every", "checkpoint_every", "opening_angle"):
+            positive(name)
+        if self.v_disp0 is not None and not (math.isfinite(self.v_disp0) and self.v_disp0 >= 0):
+            raise ValueError(f"v_disp0 must be finite and >= 0 m/s, got {self.v_disp0!r}")
+        if self.t_contact is not None:
+            positive("t_contact")
+        if self.N is not None and (not isinstance(self.N, int) or self.N < 1):
+            raise ValueError(f"N must be an integer >= 1, got {self.N!r}")
+        if self.box not in ("T1", "T2"):
+            raise ValueError(f"box must be 'T1' or 'T2', got {self.box!r}")
+        if self.gravity not in ("none", "tree", "basic"):
+            raise ValueError(f"gravity must be 'none', 'tree' or 'basic', got {self.gravity!r}")
+        if not isinstance(self.gravity_every, int) or self.gravity_every < 1:
+            raise ValueError(f"gravity_every must be an integer >= 1, got {self.gravity_every!r}")
+        if not isinstance(self.ghost_boxes, int) or self.ghost_boxes < 0:
+            raise ValueError(f"ghost_boxes must be an integer >= 0, got {self.ghost_boxes!r}")
+        if not (isinstance(self.eps_n, (int, float)) and 0 < self.eps_n <= 1):
+            raise ValueError(f"eps_n must be in (0, 1], got {self.eps_n!r}")
+        for name in ("frequencies", "scaled_frequencies"):
+            v = getattr(self, name)
+            if v is not None and (len(v) != 3 or not all(math.isfinite(float(x)) for x in v)):
+                raise ValueError(f"{name} must be three finite numbers, got {v!r}")
+        if self.frequencies is not None and self.scaled_frequencies is not None:
+            raise ValueError("give frequencies or scaled_frequencies, not both")
+        if not isinstance(self.seed, int):
+            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        if self.extra:
+            raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as a plain dict (None for unset optional keys)."""
+        d = dataclasses.asdict(self)
+        d.pop("extra")
+        return d
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (unset optional keys are omitted)."""
+        lines = []
+        for k, v in self.to_dict().items():
+            if v is None:
+                continue
+            if isinstance(v, str):
+                lines.append(f'{k} = "{v}"')
+            elif isinstance(v, bool):
+                lines.append(f"{k} = {'true' if v else 'false'}")
+            elif isinstance(v, list):
+                lines.append(f"{k} = [{', '.join(repr(float(x)) for x in v)}]")
+            else:
+                lines.append(f"{k} = {v!r}")
+        return "\n".join(lines) + "\n"
+
+
+_FIELDS = {f.name for f in dataclasses.fields(PatchConfig)} - {"extra"}
+
+
+def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
+    """Build a `PatchConfig` from a (possibly sectioned) mapping.
+
+    Tables such as ``[body]``, ``[particles]``, ``[run]`` only group keys: their
+    contents are merged into one flat set of keys.  Unknown keys are an error.
+    """
+    flat: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            for k2, v2 in v.items():
+                if k2 in flat:
+                    raise ValueError(f"configuration key {k2!r} given twice")
+                flat[k2] = v2
+        else:
+            if k in flat:
+                raise ValueError(f"configuration key {k!r} given twice")
+            flat[k] = v
+    known = {k: v for k, v in flat.items() if k in _FIELDS}
+    extra = {k: v for k, v in flat.items() if k not in _FIELDS}
+    return PatchConfig(**known, extra=extra)
+
+
+def load_config(path: str | os.PathLike) -> PatchConfig:
+    """Read a TOML configuration file into a `PatchConfig`."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    with open(path, "rb") as fh:
+        return config_from_mapping(tomllib.load(fh))
+
+
+def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float, z0: float,
+                     rng: np.random.Generator, max_rounds: int = 200) -> np.ndarray:
+    """Random non-overlapping sphere centres, periodic in x and y (m).
+
+    Random sequential addition in batches: candidates that overlap an accepted
+    sphere (across the periodic faces) or each other are redrawn.
+
+    Parameters
+    ----------
+    n : int
+        Number of spheres.
+    radius : float
+        Sphere radius (m).
+    lx, ly : float
+        Periodic box lengths (m).
+    x_range : float
+        Width of the central strip in x to fill (m), ≤ lx.
+    z0 : float
+        Half-thickness of the layer (m).
+    rng : numpy.random.Generator
+        Random generator (the run's seed).
+    """
+    d = 2.0 * radius
+    accepted = np.empty((0, 3))
+    big = 4.0 * (z0 + d) + 1.0  # z is not periodic: a box far larger than the layer
+    for _ in range(max_rounds):
+        need = n - len(accepted)
+        if need == 0:
+            return accepted
+        c = np.column_stack([rng.uniform(-x_range / 2, x_range / 2, need),
+                             rng.uniform(-ly / 2, ly / 2, need),
+                             rng.uniform(-z0, z0, need)])
+        wrapped = np.column_stack([c[:, 0] % lx, c[:, 1] % ly, c[:, 2] + big / 2])
+        ok = np.ones(need, dtype=bool)
+        if len(accepted):
+            acc_w = np.column_stack([accepted[:, 0] % lx, accepted[:, 1] % ly,
+                                     accepted[:, 2] + big / 2])
+            tree = cKDTree(acc_w, boxsize=(lx, ly, big))
+            dist, _ = tree.query(wrapped, k=1, distance_upper_bound=d)
+            ok &= ~np.isfinite(dist)
+        pairs = cKDTree(wrapped, boxsize=(lx, ly, big)).query_pairs(d, output_type="ndarray")
+        if len(pairs):
+            ok[pairs.max(axis=1)] = False
+        accepted = np.vstack([accepted, c[ok]])
+    raise ValueError(f"could not place {n} non-overlapping particles of radius {radius} m in "
+                     f"a {x_range} x {ly} x {2 * z0} m layer: lower tau0/N or raise z0")
+
+
+class Patch:
+    """A local ring patch around a (possibly non-spherical) body.
+
+    Parameters
+    ----------
+    config : PatchConfig, optional
+        The configuration; keyword arguments override its fields (or build one).
+    **overrides
+        Any `PatchConfig` field.
+
+    Attributes
+    ----------
+    config : PatchConfig
+    frequencies : Frequencies
+        Ω, κ, ν at the guiding centre.
+    sim : rebound.Simulation
+        The REBOUND simulation (SI units).
+    hill, contacts, gravity
+        Handles on the Hill terms, the contact force and the self-gravity (or None).
+    """
+
+    def __init__(self, config: PatchConfig | None = None, *, _sim: rebound.Simulation | None = None,
+                 **overrides: Any) -> None:
+        if config is None:
+            config = config_from_mapping(overrides)
+        elif overrides:
+            config = config_from_mapping({**config.to_dict(), **overrides})
+        self.config = config
+        self.frequencies = self._frequencies()
+        self.mass_particle = 4.0 / 3.0 * math.pi * config.radius**3 * config.particle_density
+        self.lx, self.ly = self._box_size()
+        self.n_particles = self._n_particles()
+        self.sim = _sim if _sim is not None else self._initial_simulation()
+        self._attach_physics()
+        self.history = io.RunRecord()
+
+    # -- set-up -----------------------------------------------------------
+    def _frequencies(self) -> Frequencies:
+        c = self.config
+        if c.frequencies is not None:
+            return Frequencies(*map(float, c.frequencies))
+        from .body import Spheroid
+
+        body = Spheroid(mass=c.mass, density=c.density, theta=c.theta)
+        if c.scaled_frequencies is not None:
+            ref = Frequencies.keplerian(math.sqrt(G * c.mass / c.r_gc**3))
+            ks, os_, ns = map(float, c.scaled_frequencies)
+            return Frequencies(os_ * ref.Omega, ks * ref.kappa, ns * ref.nu)
+        return body.frequencies(c.r_gc)
+
+    def _box_size(self) -> tuple[float, float]:
+        c = self.config
+        lx = c.box_x if c.box_x is not None else (3000.0 if c.box == "T2" else 300.0) * c.radius
+        ly = c.box_y if c.box_y is not None else 300.0 * c.radius
+        if lx < ly or abs(lx / ly - round(lx / ly)) > 1e-9:
+            raise ValueError(f"box_x ({lx} m) must be a whole multiple of box_y ({ly} m): "
+                             "REBOUND's box is N_root_x square root boxes")
+        return lx, ly
+
+    @property
+    def strip(self) -> float:
+        """Width in x of the initially filled region (m)."""
+        c = self.config
+        if c.box == "T1":
+            return self.lx
+        return c.strip if c.strip is not None else 300.0 * c.radius
+
+    def _n_particles(self) -> int:
+        c = self.config
+        if c.N is not None:
+            return c.N
+        return max(1, round(c.tau0 * self.strip * self.ly / (math.pi * c.radius**2)))
+
+    @property
+    def period(self) -> float:
+        """Orbital period 2π/Ω (s)."""
+        return self.frequencies.period
+
+    def _initial_simulation(self) -> rebound.Simulation:
+        c = self.config
+        f = self.frequencies
+        rng = np.random.default_rng(c.seed)
+        z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
+        pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng)
+        sigma = c.v_disp0 if c.v_disp0 is not None else 2.0 * f.Omega * c.radius
+        vel = rng.normal(0.0, sigma, pos.shape)
+        pos -= pos.mean(axis=0)  # centre of mass at the guiding centre
+        vel[:, 0] -= vel[:, 0].mean()  # u = 0
+        vel[:, 1] -= vel[:, 1].mean()  # w = mean(vy - Psi x) = 0 once the shear is added
+        vel[:, 1] += f.Psi * pos[:, 0]
+        sim = rebound.Simulation()
+        sim.G = G
+        sim.root_size = self.ly
+        sim.N_root_x = round(self.lx / self.ly)
+        sim.N_root_y = 1
+        sim.N_root_z = 1
+        sim.boundary = "shear"
+        sim.gravity = "none"
+        sim.dt = c.dt
+        for p, v in zip(pos, vel, strict=True):
+            sim.add(m=self.mass_particle, r=c.radius, x=p[0], y=p[1], z=p[2],
+                    vx=v[0], vy=v[1], vz=v[2])
+        return sim
+
+    def _attach_physics(self) -> None:
+        c = self.config
+        sim = self.sim
+        sim.exact_finish_time = 0
+        self.hill = attach(sim, self.frequencies, c.integrator)
+        from .contact import add_contacts
+
+        self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact)
+        self.gravity = None
+        if c.gravity != "none":
+            from .gravity import add_self_gravity
+
+            g = c.ghost_boxes
+            self.gravity = add_self_gravity(sim, c.gravity, every=c.gravity_every,
+                                            opening_angle=c.opening_angle, ghost_boxes=(g, g))
+
+    # -- cadences ---------------------------------------------------------
+    def _steps(self, seconds: float | None, default_orbits: float) -> int:
+        """A cadence in steps, a whole multiple of the gravity refresh interval."""
+        c = self.config
+        s = seconds if seconds is not None else default_orbits * self.period
+        k = c.gravity_every if c.gravity != "none" else 1
+        return max(k, k * round(s / c.dt / k))
+
+    @property
+    def t_end(self) -> float:
+        """Run length (s)."""
+        c = self.config
+        return c.t_end if c.t_end is not None else c.orbits * self.period
+
+    # -- run --------------------------------------------------------------
+    def run(self, output: str | os.PathLike | None = None, *, progress: bool = True,
+            overwrite: bool = False) -> dict[str, Any]:
+        """Run to ``t_end``, measuring, snapshotting and checkpointing on the way.
+
+        Parameters
+        ----------
+        output : str or PathLike, optional
+            HDF5 file of the run (see `ringplug.io`).  Without it nothing is written.
+        progress : bool
+            Show a tqdm progress bar (orbits done, rate, ETA, T_g, impacts).
+        overwrite : bool
+            Replace an existing ``output`` (otherwise an existing file is refused;
+            use `Patch.resume` to continue it).
+
+        Returns
+        -------
+        dict
+            The steady-state summary (means and errors of every time-series quantity).
+        """
+        from tqdm.auto import tqdm
+
+        from .diagnostics import block_average, steady_state
+        from .measure import measure, units
+
+        if output is not None and os.path.exists(output) and not overwrite \
+                and not self.history.timeseries:
+            raise FileExistsError(f"{os.fspath(output)!r} exists; pass overwrite=True "
+                                  "(--overwrite) or resume it (--resume)")
+        c = self.config
+        sim = self.sim
+        n_out = self._steps(c.output_every, 0.25)
+        n_snap = self._steps(c.snapshot_every, 5.0)
+        n_ckpt = self._steps(c.checkpoint_every, 5.0)
+        n_total = max(n_out, round(self.t_end / c.dt))
+        n_total = n_out * math.ceil(n_total / n_out)
+        ts = self.history.timeseries
+        if not ts:
+            self._record(measure(self, reset=True), units())
+            self._snapshot()
+        bar = tqdm(total=round(n_total * c.dt / self.period, 3), unit="orbit", disable=not progress,
+                   dynamic_ncols=True)
+        bar.update(round(sim.steps_done * c.dt / self.period, 3))
+        try:
+            while sim.steps_done < n_total:
+                n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
+                sim.steps(n)
+                if sim.status > 0:
+                    raise RuntimeError(f"REBOUND stopped with status {sim.status}")
+                m = measure(self)
+                self._record(m, units())
+                if sim.steps_done % n_snap == 0:
+                    self._snapshot()
+                bar.update(n * c.dt / self.period)
+                bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(self.contacts.impacts))
+                if output is not None and sim.steps_done % n_ckpt == 0:
+                    self.save(output)
+        except KeyboardInterrupt:
+            # Between two steps calls the state is consistent: save it, then stop.
+            if output is not None and sim.steps_done % self._gravity_k() == 0:
+                self.save(output)
+            raise
+        finally:
+            bar.close()
+        summary = self._summary(steady_state, block_average)
+        if output is not None:
+            self.save(output, complete=True)
+        return summary
+
+    def _gravity_k(self) -> int:
+        return self.config.gravity_every if self.config.gravity != "none" else 1
+
+    def _record(self, m: dict[str, float], units: dict[str, str]) -> None:
+        ts = self.history.timeseries
+        for k, v in m.items():
+            ts[k] = np.append(ts.get(k, np.empty(0)), v)
+        self.history.units.update(units)
+
+    def _snapshot(self) -> None:
+        from .diagnostics import particle_state
+
+        st = particle_state(self.sim)
+        snaps = self.history.snapshots
+        snaps["t"] = np.append(snaps.get("t", np.empty(0)), self.sim.t)
+        for q in ("x", "y", "z", "vx", "vy", "vz"):
+            row = np.asarray(getattr(st, q))[None, :]
+            snaps[q] = row if q not in snaps else np.vstack([snaps[q], row])
+
+    def _summary(self, steady_state, block_average) -> dict[str, Any]:
+        ts = self.history.timeseries
+        t = ts["t"]
+        ss = steady_state(t, ts["T_g"])
+        t0 = ss.t_start if ss.steady else math.nan
+        summary: dict[str, Any] = {"t_steady": t0, "steady": bool(ss.steady),
+                                   "steady_reason": ss.reason}
+        sel = t >= t0 if ss.steady else slice(len(t) // 2, None)
+        for k, v in ts.items():
+            if k == "t":
+                continue
+            mean, err, _ = block_average(np.asarray(v)[sel])
+            summary[f"{k}_mean"] = mean
+            summary[f"{k}_err"] = err
+        self.history.summary = summary
+        return summary
+
+    # -- files ------------------------------------------------------------
+    def save(self, path: str | os.PathLike, complete: bool = False) -> None:
+        """Write the run file (time series, snapshots, summary, checkpoint) atomically."""
+        rec = self.history
+        rec.attrs.update(self._provenance())
+        rec.attrs["complete"] = int(complete)
+        rec.config = self.config.to_dict()
+        with tempfile.TemporaryDirectory() as d:
+            p = os.path.join(d, "sim.bin")
+            self.sim.save_to_file(p)
+            with open(p, "rb") as fh:
+                rec.checkpoint["simulation"] = np.frombuffer(fh.read(), dtype=np.uint8)
+        rec.checkpoint.update({f"contacts_{k}": v for k, v in self.contacts.get_state().items()})
+        io.write_run(path, rec)
+
+    def _provenance(self) -> dict[str, Any]:
+        from . import __version__
+
+        return {"ringplug_version": __version__, "rebound_version": rebound.__version__,
+                "reboundx_version": reboundx.__version__, "seed": self.config.seed,
+                "config_toml": self.config.to_toml()}
+
+    @classmethod
+    def resume(cls, path: str | os.PathLike) -> Patch:
+        """Rebuild a patch from its run file's last checkpoint.
+
+        Continuing it with ``run(path)`` gives the same result, bit for bit on the
+        same machine, as a run that was never stopped.
+        """
+        rec = io.read_run(path)
+        config = config_from_mapping({k: v for k, v in rec.config.items() if v is not None})
+        with tempfile.TemporaryDirectory() as d:
+            p = os.path.join(d, "sim.bin")
+            with open(p, "wb") as fh:
+                fh.write(rec.checkpoint["simulation"].tobytes())
+            sim = rebound.Simulation(p)
+        patch = cls(config, _sim=sim)
+        patch.contacts.set_state({k[len("contacts_"):]: v for k, v in rec.checkpoint.items()
+                                  if k.startswith("contacts_")})
+        n = int(np.searchsorted(rec.timeseries["t"], sim.t, side="right"))
+        rec.timeseries = {k: v[:n] for k, v in rec.timeseries.items()}
+        if "t" in rec.snapshots:
+            ns = int(np.searchsorted(rec.snapshots["t"], sim.t, side="right"))
+            rec.snapshots = {k: v[:ns] for k, v in rec.snapshots.items()}
+        patch.history = rec
+        return patch
