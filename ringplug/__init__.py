@@ -4,9 +4,23 @@ SI units throughout (m, kg, s; G = scipy.constants.G).
 """
 
 from ._lib import ReboundVersionError
-from .body import Frequencies
+from .body import (
+    Frequencies,
+    FrequencySquares,
+    LaplaceWarning,
+    ScaledFrequencies,
+    Spheroid,
+    frequency_squares_over_beta,
+)
 from .hill import HillTerms, attach
 
 __version__ = "0.1.0"
 
 __all__ = ["Frequencies", "HillTerms", "ReboundVersionError", "attach", "__version__"]
+__all__ += [
+    "FrequencySquares",
+    "LaplaceWarning",
+    "ScaledFrequencies",
+    "Spheroid",
+    "frequency_squares_over_beta",
+]
