@@ -437,15 +437,21 @@ def _shape_functions(
 
 
 def _quad(fun, lo: float, scale: float) -> float:
-    """∫_lo^∞ fun(t) dt by QUADPACK: qags on [lo, lo + scale], qagi beyond.
+    """∫_lo^∞ fun(t) dt by QUADPACK, in τ = (t − lo)/scale: qags on τ ∈ [0, 1], qagi beyond.
 
-    The split puts the integrand's fastest variation (width ~θ² for a thin oblate
-    body close in) inside a finite interval, where qags resolves it adaptively.
+    `scale` is the length over which the integrand decays.  In τ the tail starts at
+    1 whatever `lo` is (qagi's map x = 1/(1+τ) then sees the decay at x ~ 1/2, not
+    squeezed against x = 0), and the head holds the fastest variation (width ~θ² for
+    a thin oblate body close in), which qags resolves adaptively.
     """
     opts = {"epsabs": 0.0, "epsrel": 1e-13, "limit": 400}
-    head, _ = integrate.quad(fun, lo, lo + scale, **opts)
-    tail, _ = integrate.quad(fun, lo + scale, math.inf, **opts)
-    return head + tail
+
+    def g(tau: float) -> float:
+        return fun(lo + scale * tau)
+
+    head, _ = integrate.quad(g, 0.0, 1.0, **opts)
+    tail, _ = integrate.quad(g, 1.0, math.inf, **opts)
+    return scale * (head + tail)
 
 
 def _squares_over_beta(
@@ -566,7 +572,12 @@ class Spheroid:
     small oblateness, J2 = (a_r² − a_z²)/(5a_r²) and Ω² ≈ GM/r³(1 + 1.5 J2 (a_r/r)²),
     κ² ≈ GM/r³(1 − 1.5 J2 (a_r/r)²), ν² ≈ GM/r³(1 + 4.5 J2 (a_r/r)²).
 
-    Parameters (keyword-only; give the shape and size one way, and ρ or M)
+    The frequencies agree with the paper's printed Sec. 6.1.1 forms (its b(t, θ)
+    integrals and its κ² boundary term 2/(ζ√(ζ + θ^{4/3} − θ^{−2/3}))).
+
+    All parameters are keyword-only: give the shape and size one way, and ρ or M.
+
+    Parameters
     ----------
     mass : float, optional
         M (kg), finite, > 0.
@@ -861,7 +872,7 @@ class Spheroid:
                     fun = lambda w, rr2=rr2, zz2=zz2: (  # noqa: E731
                         2.0 * (1.0 - rr2 / (w * w + e2) - zz2 / (w * w)) / (w * w + e2)
                     )
-                bracket[i] = _quad(fun, w0, w0 + 1.0)
+                bracket[i] = _quad(fun, w0, w0 + 1.0)  # decays on w ~ w0 + 1
         phi = -0.5 * self.beta * self._a_r**2 * self._theta * bracket
         return float(phi) if phi.ndim == 0 else phi
 
