@@ -436,22 +436,26 @@ def _shape_functions(
     return A, B, C, q, s2
 
 
-def _quad(fun, lo: float, scale: float) -> float:
-    """∫_lo^∞ fun(t) dt by QUADPACK, in τ = (t − lo)/scale: qags on τ ∈ [0, 1], qagi beyond.
+def _quad(fun, lo: float, scales: tuple[float, ...]) -> float:
+    """∫_lo^∞ fun(t) dt by QUADPACK, given the lengths over which the integrand varies.
 
-    `scale` is the length over which the integrand decays.  In τ the tail starts at
-    1 whatever `lo` is (qagi's map x = 1/(1+τ) then sees the decay at x ~ 1/2, not
-    squeezed against x = 0), and the head holds the fastest variation (width ~θ² for
-    a thin oblate body close in), which qags resolves adaptively.
+    With s₁ ≤ … the `scales` (> 0), qags integrates [lo, lo + s₁] and then one
+    decade at a time up to lo + s_max, and qagi the rest in τ = (t − lo)/s_max.  Each
+    piece then holds a smooth, O(1)-varying integrand: a thin oblate body close in has
+    its peak of width θ² + λ at t = lo, a very prolate one decays on 1 + λ first and
+    on θ² + λ only much later, and far rings (large λ) put the decay at large t,
+    which an unscaled qagi map would squeeze against its end point.
     """
     opts = {"epsabs": 0.0, "epsrel": 1e-13, "limit": 400}
-
-    def g(tau: float) -> float:
-        return fun(lo + scale * tau)
-
-    head, _ = integrate.quad(g, 0.0, 1.0, **opts)
-    tail, _ = integrate.quad(g, 1.0, math.inf, **opts)
-    return scale * (head + tail)
+    s_lo, s_hi = min(scales), max(scales)
+    n = max(1, math.ceil(math.log10(s_hi / s_lo)))
+    edges = [0.0, *np.geomspace(s_lo, s_hi, n + 1)] if s_hi > s_lo else [0.0, s_hi]
+    total = 0.0
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b > a:
+            total += integrate.quad(fun, lo + a, lo + b, **opts)[0]
+    tail, _ = integrate.quad(lambda tau: fun(lo + s_hi * tau), 1.0, math.inf, **opts)
+    return total + s_hi * tail
 
 
 def _squares_over_beta(
@@ -476,11 +480,11 @@ def _squares_over_beta(
         for i in np.ndindex(theta.shape):
             th, la = float(theta[i]), float(lam[i])
             th2 = th * th
-            scale = th2 + la + 1.0
+            scales = (1.0 + la, th2 + la)  # the factors 1 + t and θ² + t at t = λ
             O2[i] = th * _quad(lambda t, th2=th2: 1.0 / ((1.0 + t) ** 2 * math.sqrt(th2 + t)),
-                               la, scale)
+                               la, scales)
             n2[i] = th * _quad(lambda t, th2=th2: 1.0 / ((1.0 + t) * (th2 + t) ** 1.5),
-                               la, scale)
+                               la, scales)
     k2 = 4.0 * O2 - boundary
     return O2, k2, n2
 
@@ -872,7 +876,7 @@ class Spheroid:
                     fun = lambda w, rr2=rr2, zz2=zz2: (  # noqa: E731
                         2.0 * (1.0 - rr2 / (w * w + e2) - zz2 / (w * w)) / (w * w + e2)
                     )
-                bracket[i] = _quad(fun, w0, w0 + 1.0)  # decays on w ~ w0 + 1
+                bracket[i] = _quad(fun, w0, (w0, math.sqrt(1.0 + la)))  # w at t = λ, √(1+λ)
         phi = -0.5 * self.beta * self._a_r**2 * self._theta * bracket
         return float(phi) if phi.ndim == 0 else phi
 
