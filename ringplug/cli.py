@@ -311,11 +311,146 @@ def plot_frequency_figures(
     fig.savefig(path, dpi=110)
 
 
+
+# ---------------------------------------------------------------------------
+# ringplug run / show / plot
+# ---------------------------------------------------------------------------
+
+# The built-in default scene: a small non-gravitating Saturn T1 patch (N = 1432,
+# tau0 = 0.05, eps_n = 0.1, dt = 2.5 s at 100,000 km), short enough for a minute.
+DEFAULT_SCENE = {"box": "T1", "tau0": 0.05, "gravity": "none", "orbits": 10.0}
+DEFAULT_OUTPUT = "ringplug-run.h5"
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run a ring patch (built-in default scene without CONFIG)",
+        description=(
+            "Run a ring patch described by a TOML file (keys of ringplug.PatchConfig, "
+            "optionally grouped in tables) and write one HDF5 file: time series of the "
+            "Appendix C diagnostics, snapshots, steady-state summary and a checkpoint.  "
+            "Without CONFIG, runs the built-in default scene (a small non-gravitating "
+            "Saturn T1 patch, about a minute)."
+        ),
+    )
+    p.add_argument("config", nargs="?", help="TOML configuration file")
+    p.add_argument("-o", "--output", default=None,
+                   help=f"HDF5 output (default: CONFIG with .h5, or {DEFAULT_OUTPUT})")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in OUTPUT from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_run)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    import os
+
+    from .patch import Patch, config_from_mapping, load_config
+
+    out = args.output
+    if out is None:
+        out = (os.path.splitext(args.config)[0] + ".h5") if args.config else DEFAULT_OUTPUT
+    if args.resume:
+        if not os.path.exists(out):
+            raise ValueError(f"--resume: {out!r} does not exist")
+        patch = Patch.resume(out)
+    else:
+        if os.path.exists(out) and not args.overwrite:
+            raise ValueError(f"{out!r} exists: pass --overwrite to replace it or --resume "
+                             "to continue it")
+        config = load_config(args.config) if args.config else config_from_mapping(DEFAULT_SCENE)
+        patch = Patch(config)
+    f = patch.frequencies
+    print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
+          f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}, nu2 = {f.nu2:.6g}, "
+          f"{patch.t_end / patch.period:g} orbits -> {out}")
+    try:
+        patch.run(out, progress=not args.no_progress, overwrite=True)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the last checkpoint in {out!r} is usable "
+              "(ringplug run --resume)", file=sys.stderr)
+        return 130
+    print(_summary_table(out))
+    return 0
+
+
+def _summary_table(path: str) -> str:
+    from . import io
+
+    rec = io.read_run(path)
+    s = rec.summary
+    lines = [f"{path}: ringplug {rec.attrs.get('ringplug_version')}, rebound "
+             f"{rec.attrs.get('rebound_version')}, reboundx {rec.attrs.get('reboundx_version')}, "
+             f"seed {rec.attrs.get('seed')}, complete = {bool(rec.attrs.get('complete'))}"]
+    t0 = s.get("t_steady")
+    steady = s.get("steady")
+    since = f"from t = {t0:.6g} s" if steady else "not reached"
+    lines.append(f"steady state: {since}"
+                 f" ({s.get('steady_reason', '')})")
+    lines.append(f"{'quantity':<14} {'mean':>14} {'error':>12}  units")
+    for k in rec.timeseries:
+        if k == "t" or f"{k}_mean" not in s:
+            continue
+        lines.append(f"{k:<14} {s[k + '_mean']:>14.6g} {s[k + '_err']:>12.3g}  "
+                     f"{rec.units.get(k, '')}")
+    return "\n".join(lines)
+
+
+def _add_show(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("show", help="print the steady-state summary of a run file")
+    p.add_argument("output", help="HDF5 run file")
+    p.set_defaults(func=lambda a: print(_summary_table(a.output)) or 0)
+
+
+def _add_plot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot", help="snapshot view and time-series plots of a run file")
+    p.add_argument("output", help="HDF5 run file")
+    p.add_argument("--prefix", default=None, help="image file prefix (default: OUTPUT stem)")
+
+    def run(a: argparse.Namespace) -> int:
+        from .plots import plot_run
+
+        for path in plot_run(a.output, a.prefix):
+            print(path)
+        return 0
+
+    p.set_defaults(func=run)
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a grid of patches on Dask (LocalCluster or --scheduler)",
+        description=(
+            "Run every combination of a sweep file's [grid] over its [base] configuration "
+            "as Dask tasks, one HDF5 file per run, and gather summary.csv.  Completed "
+            "runs are skipped, interrupted ones resumed, failed ones retried."
+        ),
+    )
+    p.add_argument("sweep", help="sweep TOML file")
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    p.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    p.add_argument("--no-progress", action="store_true")
+
+    def run(a: argparse.Namespace) -> int:
+        from .sweep import load_sweep, run_sweep
+
+        if a.workers is not None and a.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {a.workers}")
+        print(run_sweep(load_sweep(a.sweep), scheduler=a.scheduler, n_workers=a.workers,
+                        progress=not a.no_progress))
+        return 0
+
+    p.set_defaults(func=run)
+
 # ---------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------
 
-_SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_frequencies]
+_SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_frequencies, _add_run, _add_show, _add_plot, _add_sweep]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -317,9 +317,9 @@ class Patch:
 
         body = Spheroid(mass=c.mass, density=c.density, theta=c.theta)
         if c.scaled_frequencies is not None:
-            ref = Frequencies.keplerian(math.sqrt(G * c.mass / c.r_gc**3))
+            ref = body.equivalent_sphere().frequencies(c.r_gc)
             ks, os_, ns = map(float, c.scaled_frequencies)
-            return Frequencies(os_ * ref.Omega, ks * ref.kappa, ns * ref.nu)
+            return Frequencies.from_scaled(ks, os_, ns, ref)
         return body.frequencies(c.r_gc)
 
     def _box_size(self) -> tuple[float, float]:

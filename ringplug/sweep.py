@@ -1,0 +1,211 @@
+"""Sweeps of ring-patch runs over a grid of configuration keys, on Dask.
+
+A sweep is a base configuration plus a grid: every combination of the grid's
+values is one run, written to its own HDF5 file (``ringplug.io``), and the
+steady-state summaries are gathered into one CSV table.  Runs are Dask tasks
+(``dask.distributed``): a `LocalCluster` on this machine by default, or any
+existing scheduler (``scheduler="tcp://host:8786"``), e.g. one started by
+``dask-jobqueue`` on Slurm/PBS::
+
+    from dask_jobqueue import SLURMCluster
+    cluster = SLURMCluster(cores=1, memory="2GB", walltime="04:00:00")
+    cluster.scale(jobs=20)
+    ringplug.sweep.run_sweep(spec, scheduler=cluster.scheduler_address)
+
+Resumable and idempotent: a run whose file is complete is not run again, a run
+whose file holds a checkpoint continues from it, every file is written to a
+temporary name and renamed, so a killed worker loses at most the run it was
+doing (Dask reschedules it) and never a finished result.  A failing run is
+retried ``retries`` times, then reported in the table with its error.
+
+Sweep file (TOML)::
+
+    output_dir = "sweep-theta"     # relative to the sweep file
+    retries = 2
+    [base]                         # any PatchConfig keys
+    orbits = 5
+    [grid]                         # key = list of values; all combinations
+    theta = [0.5, 1.0, 2.0]
+    gravity = ["none", "tree"]
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import os
+import sys
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["SweepSpec", "load_sweep", "run_one", "run_sweep"]
+
+
+@dataclass
+class SweepSpec:
+    """A grid of runs.
+
+    Attributes
+    ----------
+    base : dict
+        Configuration keys shared by every run (`ringplug.PatchConfig`).
+    grid : dict[str, list]
+        Key → values; the sweep is their Cartesian product.
+    output_dir : str
+        Directory of the run files and of ``summary.csv``.
+    retries : int
+        How often a failed run is retried before it is reported as failed (≥ 0).
+    """
+
+    base: dict[str, Any] = field(default_factory=dict)
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    output_dir: str = "sweep"
+    retries: int = 2
+
+    def __post_init__(self) -> None:
+        from .patch import config_from_mapping
+
+        if not isinstance(self.retries, int) or self.retries < 0:
+            raise ValueError(f"retries must be an integer >= 0, got {self.retries!r}")
+        for k, v in self.grid.items():
+            if not isinstance(v, list) or not v:
+                raise ValueError(f"grid.{k} must be a non-empty list, got {v!r}")
+        for run in self.runs():  # every combination must be a valid configuration
+            config_from_mapping(run)
+
+    def runs(self) -> list[dict[str, Any]]:
+        """The configuration of every run (base updated by one grid point)."""
+        keys = list(self.grid)
+        return [{**self.base, **dict(zip(keys, values, strict=True))}
+                for values in itertools.product(*(self.grid[k] for k in keys))]
+
+    def run_name(self, config: dict[str, Any]) -> str:
+        """A file-name-safe name: the grid values plus a hash of the whole configuration."""
+        parts = [f"{k}={config[k]}" for k in self.grid]
+        digest = hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()
+                              ).hexdigest()[:8]
+        safe = "".join(ch if ch.isalnum() or ch in "=.-_" else "_" for ch in "_".join(parts))
+        return f"{safe}_{digest}" if safe else digest
+
+
+def load_sweep(path: str | os.PathLike) -> SweepSpec:
+    """Read a sweep TOML file; ``output_dir`` is taken relative to the file."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    unknown = set(data) - {"base", "grid", "output_dir", "retries"}
+    if unknown:
+        raise ValueError(f"unknown sweep keys: {', '.join(sorted(unknown))} "
+                         "(allowed: base, grid, output_dir, retries)")
+    out = data.get("output_dir", os.path.splitext(os.path.basename(path))[0])
+    out = os.path.join(os.path.dirname(os.path.abspath(path)), out)
+    return SweepSpec(base=data.get("base", {}), grid=data.get("grid", {}), output_dir=out,
+                     retries=data.get("retries", 2))
+
+
+def run_one(config: dict[str, Any], path: str) -> dict[str, Any]:
+    """Run (or finish, or just read) one configuration into ``path``; return its summary.
+
+    Executed on a Dask worker.  A complete file is read, not rerun; a file with a
+    checkpoint is resumed.
+    """
+    from . import io
+    from .patch import Patch, config_from_mapping
+
+    if os.path.exists(path):
+        rec = io.read_run(path)
+        if rec.attrs.get("complete"):
+            return dict(rec.summary)
+        patch = Patch.resume(path)
+    else:
+        patch = Patch(config_from_mapping(config))
+    return patch.run(path, progress=False, overwrite=True)
+
+
+def _write_table(path: str, rows: list[dict[str, Any]]) -> None:
+    keys: list[str] = []
+    for row in rows:
+        keys += [k for k in row if k not in keys]
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, restval="")
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: (json.dumps(v) if isinstance(v, (list, dict)) else v)
+                        for k, v in row.items()})
+    os.replace(tmp, path)
+
+
+def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int | None = None,
+              progress: bool = True) -> str:
+    """Run every configuration of ``spec`` on Dask and gather ``summary.csv``.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    scheduler : str, optional
+        Address of an existing Dask scheduler; without it a `LocalCluster` with one
+        single-threaded worker process per core (or ``n_workers``) is started.
+    n_workers : int, optional
+        Workers of the local cluster (default: the number of cores).
+    progress : bool
+        Show a tqdm bar of finished runs.
+
+    Returns
+    -------
+    str
+        Path of the gathered table (CSV: the grid keys, ``status``, ``error``,
+        ``file``, and every summary mean/error).
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm.auto import tqdm
+
+    os.makedirs(spec.output_dir, exist_ok=True)
+    runs = spec.runs()
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    rows: dict[int, dict[str, Any]] = {}
+    try:
+        futures = {}
+        for i, config in enumerate(runs):
+            path = os.path.join(spec.output_dir, spec.run_name(config) + ".h5")
+            fut = client.submit(run_one, config, path, key=f"ringplug-{spec.run_name(config)}",
+                                retries=spec.retries, pure=False)
+            futures[fut] = (i, config, path)
+        for fut in tqdm(as_completed(futures), total=len(futures), disable=not progress,
+                        unit="run"):
+            i, config, path = futures[fut]
+            row = {k: config.get(k) for k in spec.grid}
+            row["file"] = os.path.basename(path)
+            try:
+                summary = fut.result()
+                row.update(status="ok", error="")
+                row.update({k: v for k, v in summary.items()
+                            if isinstance(v, (int, float, str, bool)) or v is None})
+            except Exception as exc:  # reported in the table, the sweep goes on
+                row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+                traceback.print_exception(exc, file=sys.stderr)
+            rows[i] = row
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    table = os.path.join(spec.output_dir, "summary.csv")
+    _write_table(table, [rows[i] for i in sorted(rows)])
+    failed = sum(r["status"] != "ok" for r in rows.values())
+    if failed:
+        print(f"ringplug sweep: {failed} of {len(rows)} runs failed (see {table})",
+              file=sys.stderr)
+    return table
