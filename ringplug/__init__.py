@@ -24,3 +24,6 @@ __all__ += [
     "Spheroid",
     "frequency_squares_over_beta",
 ]
+from .contact import Contacts, add_contacts  # noqa: E402
+
+__all__ += ["Contacts", "add_contacts"]

@@ -95,3 +95,12 @@ if lib.rp_register_integrators() != 0:
 lib.rp_hill_force_setup.restype = ctypes.c_void_p
 lib.rp_hill_force_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p,
                                     ctypes.c_double, ctypes.c_double, ctypes.c_double]
+
+# Contacts (csrc/contact.c, ringplug/contact.py).
+lib.rp_contacts_setup.restype = ctypes.c_void_p
+lib.rp_contacts_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+lib.rp_contacts_memory.restype = ctypes.c_size_t
+lib.rp_contacts_memory.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+lib.rp_contacts_set_memory.restype = ctypes.c_int
+lib.rp_contacts_set_memory.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                                       ctypes.c_size_t]

@@ -1,0 +1,541 @@
+/**
+ * contact.c: linear spring-dashpot contacts between ring particles (REBOUNDx
+ * force "ringplug_contacts").
+ *
+ * Law (normal, smooth, non-spinning spheres; Cundall & Strack).  For particles
+ * i, j with radii Ri, Rj, masses mi, mj, j' the nearest image of j (shifted in
+ * y by the slip and in vy by Psi Lx across an x face of a sheared box),
+ * n = (ri - rj')/|ri - rj'|, overlap delta = Ri + Rj - |ri - rj'| > 0 and
+ * normal relative velocity vn = (vi - vj')·n:
+ *
+ *     F on i = max(0, k delta - c vn) n,     F on j = -F on i,
+ *
+ * computed once per pair.  The clip at zero removes the attraction a linear
+ * dashpot would exert at the end of a contact; the contact ends when the
+ * force reaches zero.  With the calibrated law (omega0 > 0), k = m* omega0^2
+ * and c = 2 zeta m* omega0 for the pair's reduced mass m*, so that every pair
+ * has the same restitution and duration: zeta and omega0 come from
+ * ringplug/contact.py, which solves the clipped law once for the damping
+ * ratio that gives the requested restitution.  With the fixed law
+ * (omega0 == 0) k and c are the same for every pair.
+ *
+ * Parameters (struct rp_contact_params, contact.h): omega0 (rad/s), zeta, k
+ * (N/m), c (kg/s), t_contact (s), min_impact_speed (m/s), skin (m), check_dt.
+ *
+ * Neighbours: a Verlet list of the pairs closer than Ri + Rj + skin, found by
+ * the cell grid of grid.c, rebuilt when the particles may have moved far
+ * enough for a pair outside it to touch.  The test bounds the change of any
+ * pair separation by 2 u_max + |Psi| (range + 2 u_max) |t - t_build|, with
+ * u_max the largest displacement relative to the shear flow Psi x (so the
+ * mean shear, large near the x faces, does not force rebuilds) and range the
+ * cell size; skin = 0 rebuilds at every evaluation.  The list is kept sorted
+ * by (i, j) and non-overlapping pairs add nothing, so the accelerations do
+ * not depend on when the list was built (a resumed run is bit-identical).
+ *
+ * Sampling.  Counters and sums are taken once per step, at the first force
+ * evaluation of each step (r->steps_done differs from the last sample): the
+ * only evaluation of ghill, leapfrog, sei, ...; the first, unperturbed stage
+ * of rk4 and ias15.  Overlap checks run at every evaluation.
+ *
+ * Impact rule: a pair is a new impact at a sample if it overlaps then and did
+ * not at the previous sample, and it approaches at -vn >= min_impact_speed at
+ * that sample.  Pairs already overlapping at the first sample, or when the
+ * particle count has changed (REBOUND removed or added particles), are taken
+ * as ongoing contacts, not impacts.  A pair that starts too slowly to count is
+ * still remembered as overlapping, so it is not counted later in the same
+ * contact.
+ *
+ * Sums (struct rp_contact_sums), over samples since the last read:
+ *   Fz_cross  sum over overlapping pairs whose centres (i and j') lie on
+ *             opposite sides of z = 0 of the z-force on the upper one (N);
+ *             the collisional pressure on z = 0 is its mean over samples
+ *             divided by the plane's area (paper eq. C.6);
+ *   Fx_cross  the same for x = 0, the x-force on the particle at x > 0 (N);
+ *             pairs straddling an x face of the box are not across x = 0;
+ *   virial    sum over pairs of (ri - rj')_a (F on i)_b (N m): minus the box
+ *             volume times the collisional stress tensor.
+ *
+ * Errors (reb_simulation_error and REB_STATUS_GENERIC_ERROR, never an abort):
+ * a non-finite position or velocity, a particle with radius or mass <= 0, an
+ * overlap larger than the smaller radius (the particles are passing through
+ * each other), a periodic box too small for the grid, no memory.
+ */
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "contact.h"
+#include "grid.h"
+
+struct rp_contacts {
+    struct rp_contacts_public pub;   /* first: mapped from Python */
+    struct rp_grid grid;
+    /* Wrapped copies of the particles and the contact accelerations. */
+    size_t cap_N;
+    struct rp_body* body;
+    double* acc;                     /* 3 per particle */
+    /* Verlet list, CSR by i with j ascending, and the contact flag of each
+     * pair at the previous sample; *_b is the buffer the next build fills. */
+    size_t N_list;                   /* particles the list was built for, 0: none */
+    uint32_t* row;                   /* N_list + 1 */
+    uint32_t* col;
+    uint8_t* flag;
+    size_t cap_row, cap_list;
+    uint32_t* row_b;
+    uint32_t* col_b;
+    uint8_t* flag_b;
+    size_t cap_row_b, cap_list_b;
+    uint32_t* cursor;                /* N: fill position per row while building */
+    struct rp_pair* pairs;           /* grid output */
+    size_t cap_pairs;
+    /* The build the skin test compares with. */
+    double* ref;                     /* 4 per particle: wrapped x, y, z and radius */
+    double t_build;
+    double range_build;
+    double skin_build;
+    struct rp_box box_build;
+    int need_build;
+};
+
+static void rp_contacts_free(void* p){
+    struct rp_contacts* s = p;
+    if (s == NULL) return;
+    rp_grid_free(&s->grid);
+    free(s->body);
+    free(s->acc);
+    free(s->row);
+    free(s->col);
+    free(s->flag);
+    free(s->row_b);
+    free(s->col_b);
+    free(s->flag_b);
+    free(s->cursor);
+    free(s->pairs);
+    free(s->ref);
+    free(s);
+}
+
+static void rp_fail(struct reb_simulation* r, const char* msg){
+    reb_simulation_error(r, msg);
+    r->status = REB_STATUS_GENERIC_ERROR;
+}
+
+/* Grow *p to hold n elements of `size` bytes; 0 on success. */
+static int rp_grow(void** p, size_t* cap, size_t n, size_t size){
+    if (*cap >= n) return 0;
+    size_t c = *cap ? *cap : 64;
+    while (c < n) c *= 2;
+    void* q = realloc(*p, c*size);
+    if (q == NULL) return -1;
+    *p = q;
+    *cap = c;
+    return 0;
+}
+
+static int rp_reserve_particles(struct rp_contacts* s, size_t N){
+    if (s->cap_N >= N) return 0;
+    struct rp_body* b = realloc(s->body, N*sizeof(*b));
+    if (b) s->body = b;
+    double* a = realloc(s->acc, 3*N*sizeof(*a));
+    if (a) s->acc = a;
+    double* ref = realloc(s->ref, 4*N*sizeof(*ref));
+    if (ref) s->ref = ref;
+    uint32_t* cur = realloc(s->cursor, N*sizeof(*cur));
+    if (cur) s->cursor = cur;
+    if (!b || !a || !ref || !cur) return -1;
+    s->cap_N = N;
+    return 0;
+}
+
+static int rp_box_same(const struct rp_box* a, const struct rp_box* b){
+    return a->boundary == b->boundary && a->Lx == b->Lx && a->Ly == b->Ly && a->Lz == b->Lz
+        && a->Psi == b->Psi;
+}
+
+/* Rebuild the Verlet list from the wrapped bodies; carry the contact flags
+ * over from the old list if it was built for the same particles.  Returns 0,
+ * or -1 after reporting an error. */
+static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
+                             const struct rp_box* box, size_t N, double rmax){
+    const double skin = s->pub.params.skin;
+    const double range = 2.*rmax + skin;
+    size_t np = 0;
+    const int err = rp_grid_pairs(&s->grid, box, s->body, N, range, skin,
+                                  &s->pairs, &s->cap_pairs, &np);
+    if (err){
+        char msg[512];
+        if (err == RP_GRID_BOX_TOO_SMALL){
+            snprintf(msg, sizeof msg,
+                     "ringplug contacts: the periodic box (%g x %g x %g m) is too small for "
+                     "contacts of range %g m (2 x largest radius + skin): each side must be "
+                     "at least %g m (%g m along y in a shear box).",
+                     box->Lx, box->Ly, box->Lz, range, rp_grid_min_side(range, 0),
+                     rp_grid_min_side(range, 1));
+        }else if (err == RP_GRID_TOO_FAR){
+            snprintf(msg, sizeof msg,
+                     "ringplug contacts: a particle is more than 1e18 contact cells (%g m) "
+                     "from the origin.", range);
+        }else{
+            snprintf(msg, sizeof msg, "ringplug contacts: out of memory building the neighbour grid.");
+        }
+        rp_fail(r, msg);
+        return -1;
+    }
+    if (rp_grow((void**)&s->row_b, &s->cap_row_b, N + 1, sizeof(uint32_t))
+        || rp_grow((void**)&s->col_b, &s->cap_list_b, np ? np : 1, sizeof(uint32_t))){
+        rp_fail(r, "ringplug contacts: out of memory building the neighbour list.");
+        return -1;
+    }
+    if (s->cap_list_b > 0){
+        uint8_t* f = realloc(s->flag_b, s->cap_list_b);
+        if (f == NULL){
+            rp_fail(r, "ringplug contacts: out of memory building the neighbour list.");
+            return -1;
+        }
+        s->flag_b = f;
+    }
+    /* CSR by i (counting sort), then j ascending within each row. */
+    uint32_t* row = s->row_b;
+    uint32_t* col = s->col_b;
+    memset(row, 0, (N + 1)*sizeof(*row));
+    for (size_t p = 0; p < np; p++) row[s->pairs[p].i + 1]++;
+    for (size_t i = 0; i < N; i++) row[i + 1] += row[i];
+    for (size_t i = 0; i < N; i++) s->cursor[i] = row[i];
+    for (size_t p = 0; p < np; p++) col[s->cursor[s->pairs[p].i]++] = s->pairs[p].j;
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t a = row[i] + 1; a < row[i + 1]; a++){
+            const uint32_t v = col[a];
+            uint32_t b = a;
+            while (b > row[i] && col[b - 1] > v){
+                col[b] = col[b - 1];
+                b--;
+            }
+            col[b] = v;
+        }
+    }
+    /* Carry the flags over: both rows are sorted by j. */
+    uint8_t* flag = s->flag_b;
+    memset(flag, 0, np);
+    if (s->N_list == N && s->N_list > 0){
+        for (size_t i = 0; i < N; i++){
+            uint32_t a = s->row[i];
+            const uint32_t a_end = s->row[i + 1];
+            for (uint32_t b = row[i]; b < row[i + 1] && a < a_end; b++){
+                while (a < a_end && s->col[a] < col[b]) a++;
+                if (a < a_end && s->col[a] == col[b]) flag[b] = s->flag[a];
+            }
+        }
+    }else{
+        s->pub.counters.memory_valid = 0;
+    }
+    /* Swap buffers. */
+    uint32_t* t32; uint8_t* t8; size_t tc;
+    t32 = s->row; s->row = s->row_b; s->row_b = t32;
+    tc = s->cap_row; s->cap_row = s->cap_row_b; s->cap_row_b = tc;
+    t32 = s->col; s->col = s->col_b; s->col_b = t32;
+    t8 = s->flag; s->flag = s->flag_b; s->flag_b = t8;
+    tc = s->cap_list; s->cap_list = s->cap_list_b; s->cap_list_b = tc;
+    s->N_list = N;
+    for (size_t i = 0; i < N; i++){
+        double* q = s->ref + 4*i;
+        q[0] = s->body[i].x; q[1] = s->body[i].y; q[2] = s->body[i].z; q[3] = s->body[i].r;
+    }
+    s->t_build = r->t;
+    s->range_build = range;
+    s->skin_build = skin;
+    s->box_build = *box;
+    s->need_build = 0;
+    s->pub.counters.builds++;
+    return 0;
+}
+
+/* 1 if some pair outside the list may now touch (see the head comment). */
+static int rp_contacts_list_stale(const struct reb_simulation* r, const struct rp_contacts* s,
+                                  const struct rp_box* box, size_t N){
+    const double Psi_dt = box->Psi*(r->t - s->t_build);
+    double u2max = 0.;
+    int radius_changed = 0;
+    for (size_t i = 0; i < N; i++){
+        const double* q = s->ref + 4*i;
+        const struct rp_body ref = {.x = q[0], .y = q[1], .z = q[2]};
+        double dx, dy, dz, dvy;
+        rp_box_separation(box, &ref, &s->body[i], &dx, &dy, &dz, &dvy);
+        dy -= Psi_dt*q[0];
+        const double u2 = dx*dx + dy*dy + dz*dz;
+        u2max = u2 > u2max ? u2 : u2max;
+        radius_changed |= (s->body[i].r != q[3]);
+    }
+    if (radius_changed) return 1;
+    const double umax = sqrt(u2max);
+    return 2.*umax + fabs(Psi_dt)*(s->range_build + 2.*umax) >= s->skin_build;
+}
+
+/* Report the first invalid particle. */
+static void rp_report_particle(struct reb_simulation* r, const struct reb_particle* ps, size_t N){
+    char msg[512];
+    for (size_t i = 0; i < N; i++){
+        const struct reb_particle* p = &ps[i];
+        if (!(isfinite(p->x) && isfinite(p->y) && isfinite(p->z)
+              && isfinite(p->vx) && isfinite(p->vy) && isfinite(p->vz))){
+            snprintf(msg, sizeof msg,
+                     "ringplug contacts: particle %zu has a non-finite position or velocity "
+                     "(x = %g, y = %g, z = %g m; v = %g, %g, %g m/s) at t = %.9g s.",
+                     i, p->x, p->y, p->z, p->vx, p->vy, p->vz, r->t);
+            rp_fail(r, msg);
+            return;
+        }
+        if (!(p->r > 0. && isfinite(p->r) && p->m > 0. && isfinite(p->m))){
+            snprintf(msg, sizeof msg,
+                     "ringplug contacts: particle %zu has radius %g m and mass %g kg; contacts "
+                     "need both finite and > 0.", i, p->r, p->m);
+            rp_fail(r, msg);
+            return;
+        }
+        if (!(fabs(p->x) < 1e15 && fabs(p->y) < 1e15 && fabs(p->z) < 1e15)){
+            snprintf(msg, sizeof msg,
+                     "ringplug contacts: particle %zu is more than 1e15 m from the origin "
+                     "(x = %g, y = %g, z = %g m) at t = %.9g s.", i, p->x, p->y, p->z, r->t);
+            rp_fail(r, msg);
+            return;
+        }
+    }
+    rp_fail(r, "ringplug contacts: a particle has a radius or mass of 1e300 or more.");
+}
+
+static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force* const force,
+                               struct reb_particle* const ps, const int N_in){
+    struct rp_contacts* s = rp_force_state(r, force);
+    if (s == NULL){
+        rp_fail(r, "ringplug contacts: the force has lost its state.");
+        return;
+    }
+    struct rp_contact_params* const prm = &s->pub.params;
+    struct rp_contact_counters* const cnt = &s->pub.counters;
+    cnt->evaluations++;
+    const size_t N = N_in > 0 ? (size_t)N_in : 0;
+    if (N >= UINT32_MAX){
+        rp_fail(r, "ringplug contacts: more than 2^32 - 2 particles.");
+        return;
+    }
+    struct rp_box box;
+    if (rp_box_of_simulation(r, &box)){
+        rp_fail(r, "ringplug contacts: unsupported boundary or a box with a non-finite or "
+                   "non-positive size (root_size, N_root_x/y/z) or shear rate (OMEGA).");
+        return;
+    }
+    if (!(isfinite(prm->skin) && prm->skin >= 0.)){
+        rp_fail(r, "ringplug contacts: the skin must be finite and >= 0 m.");
+        return;
+    }
+    if (rp_reserve_particles(s, N ? N : 1)){
+        rp_fail(r, "ringplug contacts: out of memory.");
+        return;
+    }
+    const int sample = !cnt->have_sampled || r->steps_done != cnt->last_step;
+
+    /* Wrapped copies; all checks folded into one flag so the loop stays lean. */
+    double rmax = 0.;
+    int ok = 1;
+    for (size_t i = 0; i < N; i++){
+        const struct reb_particle* p = &ps[i];
+        struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
+        ok &= (fabs(b.x) < 1e15) & (fabs(b.y) < 1e15) & (fabs(b.z) < 1e15)   /* false for NaN */
+            & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
+            & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
+        rp_box_wrap(&box, &b);
+        rmax = b.r > rmax ? b.r : rmax;
+        s->body[i] = b;
+    }
+    if (!ok){
+        rp_report_particle(r, ps, N);
+        return;
+    }
+
+    int build = s->need_build || N != s->N_list || prm->skin == 0. || prm->skin != s->skin_build
+                || !rp_box_same(&box, &s->box_build);
+    if (!build) build = rp_contacts_list_stale(r, s, &box, N);
+    if (build && rp_contacts_build(r, s, &box, N, rmax)) return;
+
+    if (sample && prm->check_dt && !prm->dt_warned && prm->t_contact > 0.
+        && 10.*fabs(r->dt) > prm->t_contact){
+        char msg[512];
+        snprintf(msg, sizeof msg,
+                 "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
+                 "in only %.3g steps (fewer than 10): restitution and overlaps will be off.",
+                 fabs(r->dt), prm->t_contact, prm->t_contact/fabs(r->dt));
+        reb_simulation_warning(r, msg);
+        prm->dt_warned = 1;
+    }
+
+    /* The pair loop. */
+    double* const acc = s->acc;
+    memset(acc, 0, 3*N*sizeof(*acc));
+    const struct rp_body* const body = s->body;
+    const uint32_t* const row = s->row;
+    const uint32_t* const col = s->col;
+    uint8_t* const flag = s->flag;
+    const int calibrated = prm->omega0 > 0.;
+    const double w2 = prm->omega0*prm->omega0, zw2 = 2.*prm->zeta*prm->omega0;
+    const double kf = prm->k, cf = prm->c;
+    const double vmin = prm->min_impact_speed;
+    const int count_impacts = cnt->memory_valid;
+    uint64_t overlapping = 0, impacts = 0;
+    double max_rel = cnt->max_overlap;
+    double Fz = 0., Fx = 0., W[9] = {0.};
+    for (size_t i = 0; i < N; i++){
+        const struct rp_body bi = body[i];
+        double aix = 0., aiy = 0., aiz = 0.;
+        for (uint32_t p = row[i]; p < row[i + 1]; p++){
+            const uint32_t j = col[p];
+            const struct rp_body* bj = &body[j];
+            double dx, dy, dz, dvy;
+            rp_box_separation(&box, &bi, bj, &dx, &dy, &dz, &dvy);
+            const double d2 = dx*dx + dy*dy + dz*dz;
+            const double R = bi.r + bj->r;
+            if (d2 >= R*R){
+                if (sample) flag[p] = 0;
+                continue;
+            }
+            const double d = sqrt(d2);
+            const double delta = R - d;
+            const double rmin = bi.r < bj->r ? bi.r : bj->r;
+            const double rel = delta/rmin;
+            max_rel = rel > max_rel ? rel : max_rel;
+            if (!(delta <= rmin)){
+                char msg[512];
+                snprintf(msg, sizeof msg,
+                         "ringplug contacts: particles %zu and %u overlap by %g m, more than the "
+                         "smaller radius %g m, at t = %.9g s: they are passing through each other. "
+                         "The contact is too soft for these impact speeds (shorten t_contact or "
+                         "raise k) or the step is too long.", i, j, delta, rmin, r->t);
+                cnt->max_overlap = max_rel;
+                rp_fail(r, msg);
+                return;
+            }
+            /* n points from j' to i. */
+            const double inv_d = 1./d;
+            const double nx = -dx*inv_d, ny = -dy*inv_d, nz = -dz*inv_d;
+            const double vn = (bi.vx - bj->vx)*nx + (bi.vy - bj->vy - dvy)*ny + (bi.vz - bj->vz)*nz;
+            const double mstar = bi.m*bj->m/(bi.m + bj->m);
+            double F = calibrated ? mstar*(w2*delta - zw2*vn) : kf*delta - cf*vn;
+            F = F > 0. ? F : 0.;
+            const double fx = F*nx, fy = F*ny, fz = F*nz;
+            const double ri = 1./bi.m, rj = 1./bj->m;
+            aix += fx*ri; aiy += fy*ri; aiz += fz*ri;
+            acc[3*j] -= fx*rj; acc[3*j + 1] -= fy*rj; acc[3*j + 2] -= fz*rj;
+            if (sample){
+                overlapping++;
+                if (!flag[p] && count_impacts && -vn >= vmin) impacts++;
+                flag[p] = 1;
+                const double zj = bi.z + dz, xj = bi.x + dx;
+                if (bi.z*zj < 0.) Fz += bi.z > 0. ? fz : -fz;
+                if (bi.x*xj < 0.) Fx += bi.x > 0. ? fx : -fx;
+                /* ri - rj' = d n */
+                const double dn[3] = {d*nx, d*ny, d*nz};
+                const double f[3] = {fx, fy, fz};
+                for (int a = 0; a < 3; a++){
+                    for (int c = 0; c < 3; c++) W[3*a + c] += dn[a]*f[c];
+                }
+            }
+        }
+        acc[3*i] += aix; acc[3*i + 1] += aiy; acc[3*i + 2] += aiz;
+    }
+    cnt->max_overlap = max_rel;
+    for (size_t i = 0; i < N; i++){
+        ps[i].ax += acc[3*i];
+        ps[i].ay += acc[3*i + 1];
+        ps[i].az += acc[3*i + 2];
+    }
+    if (sample){
+        cnt->impacts += impacts;
+        cnt->overlapping = overlapping;
+        cnt->samples++;
+        cnt->last_step = r->steps_done;
+        cnt->have_sampled = 1;
+        cnt->memory_valid = 1;
+        struct rp_contact_sums* sums = &s->pub.sums;
+        sums->samples++;
+        sums->Fz_cross += Fz;
+        sums->Fx_cross += Fx;
+        for (int a = 0; a < 9; a++) sums->virial[a] += W[a];
+    }
+}
+
+struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct rebx_force* force,
+                                             const struct rp_contact_params* params){
+    if (params == NULL) return NULL;
+    const struct rp_contact_params* q = params;
+    if (!(isfinite(q->omega0) && q->omega0 >= 0. && isfinite(q->zeta) && q->zeta >= 0.
+          && isfinite(q->k) && q->k >= 0. && isfinite(q->c) && q->c >= 0.
+          && isfinite(q->skin) && q->skin >= 0. && isfinite(q->min_impact_speed)
+          && q->min_impact_speed >= 0. && (q->omega0 > 0. || q->k > 0.))){
+        return NULL;
+    }
+    struct rp_contacts* s = calloc(1, sizeof(*s));
+    if (s == NULL) return NULL;
+    s->pub.params = *params;
+    s->pub.params.dt_warned = 0;
+    s->pub.head.free_state = rp_contacts_free;
+    s->need_build = 1;
+    if (rp_force_setup(rebx, force, &s->pub.head, rp_contacts_update, 1) != 0){
+        free(s);
+        return NULL;
+    }
+    return &s->pub;
+}
+
+size_t rp_contacts_memory(const struct rp_contacts_public* pub, uint32_t* out, size_t cap){
+    const struct rp_contacts* s = (const struct rp_contacts*)pub;
+    if (!pub->counters.memory_valid) return 0;
+    size_t n = 0;
+    for (size_t i = 0; i < s->N_list; i++){
+        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++){
+            if (!s->flag[p]) continue;
+            if (out && n < cap){
+                out[2*n] = (uint32_t)i;
+                out[2*n + 1] = s->col[p];
+            }
+            n++;
+        }
+    }
+    return n;
+}
+
+int rp_contacts_set_memory(struct rp_contacts_public* pub, const uint32_t* pairs, size_t n, size_t N){
+    struct rp_contacts* s = (struct rp_contacts*)pub;
+    if (N >= UINT32_MAX) return -1;
+    for (size_t p = 0; p < n; p++){
+        if (!(pairs[2*p] < pairs[2*p + 1] && pairs[2*p + 1] < N)) return -1;
+    }
+    if (rp_grow((void**)&s->row, &s->cap_row, N + 1, sizeof(uint32_t))
+        || rp_grow((void**)&s->col, &s->cap_list, n ? n : 1, sizeof(uint32_t))){
+        return -1;
+    }
+    uint8_t* f = realloc(s->flag, s->cap_list);
+    if (f == NULL) return -1;
+    s->flag = f;
+    if (rp_reserve_particles(s, N ? N : 1)) return -1;
+    uint32_t* row = s->row;
+    memset(row, 0, (N + 1)*sizeof(*row));
+    for (size_t p = 0; p < n; p++) row[pairs[2*p] + 1]++;
+    for (size_t i = 0; i < N; i++) row[i + 1] += row[i];
+    for (size_t i = 0; i < N; i++) s->cursor[i] = row[i];
+    for (size_t p = 0; p < n; p++) s->col[s->cursor[pairs[2*p]]++] = pairs[2*p + 1];
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t a = row[i] + 1; a < row[i + 1]; a++){
+            const uint32_t v = s->col[a];
+            uint32_t b = a;
+            while (b > row[i] && s->col[b - 1] > v){
+                s->col[b] = s->col[b - 1];
+                b--;
+            }
+            s->col[b] = v;
+        }
+    }
+    memset(s->flag, 1, n);
+    s->N_list = N;
+    s->need_build = 1;
+    pub->counters.memory_valid = 1;
+    return 0;
+}

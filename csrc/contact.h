@@ -1,0 +1,74 @@
+/**
+ * contact.h: the spring-dashpot contact force (contact.c), as Python sees it.
+ *
+ * The state of a "ringplug_contacts" REBOUNDx force starts with the four
+ * structs below, in this order; ringplug/contact.py maps them with ctypes
+ * (keep the two in step).  Everything after them is private to contact.c.
+ * SI units throughout.
+ */
+#ifndef RP_CONTACT_H
+#define RP_CONTACT_H
+
+#include <stdint.h>
+#include "ringplug.h"
+
+/* The contact law and the neighbour-list settings (set from Python). */
+struct rp_contact_params {
+    /* Calibrated law (omega0 > 0): every pair, whatever its masses, has the same
+     * restitution and contact duration: k = m* omega0^2, c = 2 zeta m* omega0
+     * with the reduced mass m* = mi mj/(mi + mj). */
+    double omega0;            /* natural angular frequency of the contact (rad/s) */
+    double zeta;              /* damping ratio (dimensionless) */
+    /* Fixed law (omega0 == 0): the same spring and dashpot for every pair. */
+    double k;                 /* spring constant (N/m) */
+    double c;                 /* dashpot constant (kg/s) */
+    double t_contact;         /* duration of a head-on contact (s); for the step check */
+    double min_impact_speed;  /* impacts slower than this (m/s) are not counted */
+    double skin;              /* Verlet skin (m); 0: neighbour grid rebuilt every evaluation */
+    int32_t check_dt;         /* warn (once) if a step exceeds t_contact/10 */
+    int32_t dt_warned;
+};
+
+/* Counters, updated at every sampled evaluation (see contact.c). */
+struct rp_contact_counters {
+    uint64_t impacts;         /* new contacts so far (the impact rule in contact.c) */
+    uint64_t overlapping;     /* overlapping pairs at the last sampled evaluation */
+    double max_overlap;       /* largest overlap / min(Ri, Rj) seen at any evaluation */
+    uint64_t evaluations;     /* force evaluations so far */
+    uint64_t samples;         /* sampled evaluations so far */
+    uint64_t builds;          /* neighbour-list builds so far */
+    uint64_t last_step;       /* r->steps_done at the last sampled evaluation */
+    int32_t have_sampled;     /* a sampled evaluation has happened */
+    int32_t memory_valid;     /* the previous sample's contacts are known */
+};
+
+/* Sums over sampled evaluations since the last read (reset by Python). */
+struct rp_contact_sums {
+    uint64_t samples;         /* sampled evaluations summed */
+    double Fz_cross;          /* z-force (N) on the particle above z = 0 from its partner below */
+    double Fx_cross;          /* x-force (N) on the particle at x > 0 from its partner at x < 0 */
+    double virial[9];         /* sum over pairs of (ri - rj)_a F_b on i (N m), row-major a, b */
+};
+
+struct rp_contacts_public {
+    struct rp_force_head head;
+    struct rp_contact_params params;
+    struct rp_contact_counters counters;
+    struct rp_contact_sums sums;
+};
+
+/* Make a REBOUNDx force (created by rebx_create_force) the contact force.
+ * Returns the state (whose first part is struct rp_contacts_public), or NULL. */
+struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct rebx_force* force,
+                                             const struct rp_contact_params* params);
+
+/* The pairs in contact at the last sampled evaluation, as 2*n particle indices
+ * (i < j), written to `out` if it holds 2*cap entries.  Returns n. */
+size_t rp_contacts_memory(const struct rp_contacts_public* s, uint32_t* out, size_t cap);
+
+/* Replace that memory (a checkpoint) for a simulation of N particles; the next
+ * evaluation rebuilds the neighbour list.  Returns 0, or -1 (bad index or no
+ * memory). */
+int rp_contacts_set_memory(struct rp_contacts_public* s, const uint32_t* pairs, size_t n, size_t N);
+
+#endif

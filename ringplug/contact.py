@@ -1,0 +1,673 @@
+r"""Spring-dashpot contacts between ring particles (the C side is ``csrc/contact.c``).
+
+Two particles i, j of radii :math:`R_i, R_j` touch when their centres are closer
+than :math:`R_i + R_j`.  With the overlap :math:`\delta = R_i + R_j - |r_i - r_j|`,
+the unit normal :math:`n = (r_i - r_j)/|r_i - r_j|` and the normal relative
+velocity :math:`v_n = (v_i - v_j)\cdot n` (negative while approaching), particle i
+feels
+
+.. math::
+    F_i = \max(0,\; k\,\delta - c\,v_n)\, n, \qquad F_j = -F_i ,
+
+a linear spring and dashpot (Cundall & Strack 1979) whose attractive tail at the
+end of a contact is clipped: a contact ends when its force reaches zero.  Across
+an x face of a shear-periodic box the partner is its image, shifted in y by the
+accumulated slip and in :math:`v_y` by :math:`\Psi L_x`.
+
+Calibration.  For a pair of reduced mass :math:`m^* = m_i m_j/(m_i + m_j)` write
+:math:`k = m^*\omega_0^2`, :math:`c = 2\zeta m^*\omega_0`.  The head-on impact of
+the clipped law then has a restitution :math:`\varepsilon(\zeta)` and a duration
+:math:`\tau(\zeta)/\omega_0` that depend on the damping ratio ζ alone and not on
+the impact speed (the law is linear).  `add_contacts` solves
+:math:`\varepsilon(\zeta) = \varepsilon_n` once for ζ and sets
+:math:`\omega_0 = \tau(\zeta)/t_\mathrm{contact}`, so every pair, of any masses,
+has restitution ε_n and contact duration t_contact.  Clipping matters: without
+it ε = exp(−πζ/√(1−ζ²)); with it ε cannot fall below e⁻² ≈ 0.135 while
+underdamped, and the paper's ε = 0.1 needs an overdamped dashpot, ζ ≈ 1.243.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import warnings
+from dataclasses import dataclass
+from numbers import Real
+from typing import NamedTuple
+
+import numpy as np
+import rebound
+from scipy.optimize import brentq
+
+from ._lib import lib, reboundx_lib
+from .hill import extras_for
+
+__all__ = [
+    "Contacts",
+    "ContactSums",
+    "PairLaw",
+    "add_contacts",
+    "clipped_dashpot_impact",
+    "damping_ratio_for_restitution",
+]
+
+_FORCE_NAME = "ringplug_contacts"
+_HILL_FORCE_NAME = "ringplug_hill"
+#: default contact duration as a fraction of the orbital period 2π/Ω
+T_CONTACT_PER_ORBIT = 1.0e-3
+#: a contact should span at least this many steps (warning below)
+MIN_STEPS_PER_CONTACT = 10.0
+#: below this many steps per contact the explicit dashpot is near instability (refused)
+HARD_MIN_STEPS_PER_CONTACT = 3.0
+#: default Verlet skin, as a fraction of the largest particle radius
+SKIN_PER_RADIUS = 0.5
+_ADAPTIVE_INTEGRATORS = ("ias15", "bs")
+
+
+# --------------------------------------------------------------- the C state ---
+class _CParams(ctypes.Structure):
+    _fields_ = [("omega0", ctypes.c_double), ("zeta", ctypes.c_double),
+                ("k", ctypes.c_double), ("c", ctypes.c_double),
+                ("t_contact", ctypes.c_double), ("min_impact_speed", ctypes.c_double),
+                ("skin", ctypes.c_double), ("check_dt", ctypes.c_int32),
+                ("dt_warned", ctypes.c_int32)]
+
+
+class _CCounters(ctypes.Structure):
+    _fields_ = [("impacts", ctypes.c_uint64), ("overlapping", ctypes.c_uint64),
+                ("max_overlap", ctypes.c_double), ("evaluations", ctypes.c_uint64),
+                ("samples", ctypes.c_uint64), ("builds", ctypes.c_uint64),
+                ("last_step", ctypes.c_uint64), ("have_sampled", ctypes.c_int32),
+                ("memory_valid", ctypes.c_int32)]
+
+
+class _CSums(ctypes.Structure):
+    _fields_ = [("samples", ctypes.c_uint64), ("Fz_cross", ctypes.c_double),
+                ("Fx_cross", ctypes.c_double), ("virial", ctypes.c_double * 9)]
+
+
+class _CPublic(ctypes.Structure):
+    """``struct rp_contacts_public`` of csrc/contact.h."""
+
+    _fields_ = [("free_state", ctypes.c_void_p), ("params", _CParams),
+                ("counters", _CCounters), ("sums", _CSums)]
+
+
+class _CHill(ctypes.Structure):
+    _fields_ = [("Omega", ctypes.c_double), ("kappa", ctypes.c_double), ("nu2", ctypes.c_double)]
+
+
+# ------------------------------------------------------------ the impact law ---
+def clipped_dashpot_impact(zeta: float) -> tuple[float, float]:
+    r"""Restitution and duration of a head-on impact under the clipped linear law.
+
+    Solves :math:`\ddot\delta + 2\zeta\omega_0\dot\delta + \omega_0^2\delta = 0` from
+    :math:`\delta = 0` until the contact force :math:`\propto \delta + 2\zeta\dot\delta/\omega_0`
+    reaches zero (after maximum compression), in closed form.
+
+    Parameters
+    ----------
+    zeta : float
+        Damping ratio ζ = c/(2√(k m*)) (dimensionless), finite and ≥ 0.
+
+    Returns
+    -------
+    eps : float
+        Restitution: outgoing over incoming normal speed.
+    tau : float
+        Contact duration times ω₀ = √(k/m*) (dimensionless; π for ζ = 0).
+    """
+    z = float(zeta)
+    if not (math.isfinite(z) and z >= 0.0):
+        raise ValueError(f"zeta must be finite and >= 0, got {zeta!r}")
+    if z == 0.0:
+        return 1.0, math.pi
+    if z < 1.0:
+        wd = math.sqrt(1.0 - z * z)
+
+        def delta(t: float) -> float:
+            return math.exp(-z * t) * math.sin(wd * t) / wd
+
+        def ddelta(t: float) -> float:
+            return math.exp(-z * t) * (math.cos(wd * t) - z * math.sin(wd * t) / wd)
+
+        t_max = math.atan2(wd, z) / wd          # maximum compression
+        t_hi = math.pi / wd                     # delta back to 0: the force is < 0 there
+    elif z == 1.0:
+        def delta(t: float) -> float:
+            return t * math.exp(-t)
+
+        def ddelta(t: float) -> float:
+            return (1.0 - t) * math.exp(-t)
+
+        t_max, t_hi = 1.0, None
+    else:
+        b = math.sqrt(z * z - 1.0)
+        l1, l2 = 1.0 / (z + b), z + b            # l1 = z - b without cancellation
+
+        def delta(t: float) -> float:
+            return (math.exp(-l1 * t) - math.exp(-l2 * t)) / (2.0 * b)
+
+        def ddelta(t: float) -> float:
+            return ((1.0 - z / b) * math.exp(-l1 * t) + (1.0 + z / b) * math.exp(-l2 * t)) / 2.0
+
+        t_max, t_hi = math.log(l2 / l1) / (2.0 * b), None
+
+    def force(t: float) -> float:
+        return delta(t) + 2.0 * z * ddelta(t)
+
+    if t_hi is None:
+        # Overdamped: the slow mode e^{-l1 t} makes the force negative for any
+        # finite zeta (2 zeta l1 > 1), so doubling finds a bracket.
+        t_hi = 2.0 * t_max
+        while force(t_hi) > 0.0:
+            t_hi *= 2.0
+    t_end = brentq(force, t_max, t_hi, xtol=1e-15, rtol=1e-15, maxiter=500)
+    return -ddelta(t_end), t_end
+
+
+def damping_ratio_for_restitution(eps_n: float) -> float:
+    """The damping ratio ζ whose clipped head-on impact has restitution ``eps_n``.
+
+    Parameters
+    ----------
+    eps_n : float
+        Normal restitution in (0, 1].
+
+    Returns
+    -------
+    float
+        ζ ≥ 0 (0 for ε = 1; ≈ 0.2553 for 0.5; ≈ 1.2432 for 0.1).
+    """
+    e = float(eps_n)
+    if not (0.0 < e <= 1.0):
+        raise ValueError(f"eps_n must be in (0, 1], got {eps_n!r}")
+    if e == 1.0:
+        return 0.0
+    hi = 1.0
+    while clipped_dashpot_impact(hi)[0] > e:
+        hi *= 2.0
+        if hi > 1e12:
+            raise ValueError(f"eps_n = {e!r} is too small to calibrate (damping ratio > 1e12)")
+    return brentq(lambda z: clipped_dashpot_impact(z)[0] - e, 0.0, hi, xtol=1e-15,
+                  rtol=1e-15, maxiter=500)
+
+
+class PairLaw(NamedTuple):
+    """The contact law of one pair of particles.
+
+    Attributes
+    ----------
+    k : float
+        Spring constant (N/m).
+    c : float
+        Dashpot constant (kg/s).
+    eps_n : float
+        Restitution of a head-on impact.
+    t_contact : float
+        Duration of a head-on contact (s), from touch to the end of the force.
+    """
+
+    k: float
+    c: float
+    eps_n: float
+    t_contact: float
+
+
+@dataclass(frozen=True)
+class ContactSums:
+    """Contact-force sums over the sampled force evaluations since the last read.
+
+    One evaluation per step is sampled (the first of each step; see `Contacts`).
+    Divide by ``samples`` for time averages.
+
+    Attributes
+    ----------
+    samples : int
+        Number of sampled evaluations summed.
+    Fz_cross : float
+        Sum over overlapping pairs whose centres lie on opposite sides of the
+        z = 0 plane of the z-component of the contact force on the upper particle
+        (N).  ``Fz_cross / samples / A_z`` is the collisional pressure on z = 0 of
+        the paper's eq. (C.6) (A_z the plane's area, m²).
+    Fx_cross : float
+        The same for the x = 0 plane: x-force on the particle at x > 0 from its
+        partner at x < 0 (N).  Pairs touching across an x face of the periodic box
+        are not across x = 0.
+    virial : numpy.ndarray
+        3×3 sum over overlapping pairs of (r_i − r_j)_a (F on i)_b (N m), with r_j
+        the partner's nearest image.  The collisional stress tensor is
+        ``-virial / samples / V`` (Pa for a volume V in m³); its xy component gives
+        the collisional (local) viscosity.
+    """
+
+    samples: int
+    Fz_cross: float
+    Fx_cross: float
+    virial: np.ndarray
+
+
+# ------------------------------------------------------------------ checks ---
+def _real(name: str, value: object, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
+    return float(value)
+
+
+def _positive_finite(name: str, value: object, unit: str) -> float:
+    v = _real(name, value, unit)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be finite and > 0 {unit}, got {v!r}")
+    return v
+
+
+def _particle_masses_radii(sim: rebound.Simulation) -> tuple[np.ndarray, np.ndarray]:
+    N = sim.N
+    m = np.empty(N)
+    r = np.empty(N)
+    if N:
+        sim.serialize_particle_data(m=m, r=r)
+    return m, r
+
+
+def _orbital_frequency(sim: rebound.Simulation) -> float | None:
+    """Ω of the Hill terms attached by ringplug.attach (rad/s), or None."""
+    name = str(sim.integrator)
+    if name.startswith("ghill"):
+        # rp_hill is the first member of both ghill integrator states (hill.py)
+        return _CHill.from_address(sim.integrator.state).Omega
+    rebx = getattr(sim, "_extras_ref", None)
+    if rebx is None:
+        return None
+    try:
+        force = rebx.get_force(_HILL_FORCE_NAME)
+    except AttributeError:
+        return None
+    reboundx_lib.rebx_get_param.restype = ctypes.c_void_p
+    reboundx_lib.rebx_get_param.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p]
+    state = reboundx_lib.rebx_get_param(ctypes.addressof(rebx),
+                                        ctypes.cast(force.ap, ctypes.c_void_p).value,
+                                        b"ringplug_state")
+    if not state:
+        return None
+    # struct rp_hill_force (hill.c): a struct rp_force_head (one pointer), then rp_hill
+    return _CHill.from_address(state + ctypes.sizeof(ctypes.c_void_p)).Omega
+
+
+# ---------------------------------------------------------------- Contacts ---
+class Contacts:
+    """Handle on the spring-dashpot contact force of a simulation.
+
+    Created by `add_contacts`.  Counters and sums are taken at one *sampled*
+    force evaluation per step: the first evaluation of each step (the only one of
+    ``ghill``, leapfrog, sei, ...; the first, unperturbed stage of ``rk4`` and
+    ias15).  Overlaps are checked at every evaluation.
+
+    Impact rule: a pair is counted as an impact at a sample if it overlaps then,
+    did not overlap at the previous sample, and approaches with a normal speed of
+    at least ``min_impact_speed`` (m/s) then.  Contacts already present at the
+    first sample, or when REBOUND has added or removed particles since the last
+    sample, are ongoing contacts, not impacts.  A soft contact that breaks and
+    re-forms between samples ("chatter") counts again; ``min_impact_speed``
+    excludes such slow re-contacts.
+
+    Attributes
+    ----------
+    sim : rebound.Simulation
+        The simulation.
+    eps_n : float
+        Restitution of head-on impacts (for the fixed k, c law: that of the
+        lightest pair at set-up).
+    t_contact : float
+        Contact duration (s) (fixed law: that of the lightest pair at set-up).
+    damping_ratio : float
+        ζ of the calibrated law (fixed law: of the lightest pair).
+    omega0 : float
+        ω₀ of the calibrated law (rad/s); 0 for the fixed law.
+    calibrated : bool
+        True for the calibrated law (same ε and t_contact for every pair), False
+        for a fixed k and c.
+    """
+
+    def __init__(self, sim: rebound.Simulation, rebx: object, force: object, address: int,
+                 eps_n: float, t_contact: float, zeta: float, calibrated: bool,
+                 mean_mass: float) -> None:
+        self.sim = sim
+        self._rebx = rebx
+        self._force = force
+        self._c = _CPublic.from_address(address)
+        self._address = address
+        self.eps_n = eps_n
+        self.t_contact = t_contact
+        self.damping_ratio = zeta
+        self.calibrated = calibrated
+        self._mean_mass = mean_mass
+
+    # -- the law -------------------------------------------------------------
+    @property
+    def omega0(self) -> float:
+        """ω₀ = τ(ζ)/t_contact of the calibrated law (rad/s); 0 for the fixed law."""
+        return self._c.params.omega0
+
+    def pair_law(self, m_i: float, m_j: float) -> PairLaw:
+        """k, c, restitution and duration for a pair of masses ``m_i``, ``m_j`` (kg)."""
+        mi = _positive_finite("m_i", m_i, "kg")
+        mj = _positive_finite("m_j", m_j, "kg")
+        ms = mi * mj / (mi + mj)
+        p = self._c.params
+        if self.calibrated:
+            k = ms * p.omega0**2
+            c = 2.0 * p.zeta * ms * p.omega0
+        else:
+            k, c = p.k, p.c
+        w0 = math.sqrt(k / ms)
+        eps, tau = clipped_dashpot_impact(c / (2.0 * math.sqrt(k * ms)))
+        return PairLaw(k, c, eps, tau / w0)
+
+    @property
+    def k(self) -> float:
+        """Spring constant (N/m): the fixed law's, or the calibrated law's for two
+        particles of the mean particle mass at set-up."""
+        return self.pair_law(self._mean_mass, self._mean_mass).k
+
+    @property
+    def c(self) -> float:
+        """Dashpot constant (kg/s), as for `k`."""
+        return self.pair_law(self._mean_mass, self._mean_mass).c
+
+    @property
+    def min_impact_speed(self) -> float:
+        """Impacts approaching slower than this are not counted (m/s)."""
+        return self._c.params.min_impact_speed
+
+    @min_impact_speed.setter
+    def min_impact_speed(self, value: float) -> None:
+        v = _real("min_impact_speed", value, "m/s")
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"min_impact_speed must be finite and >= 0 m/s, got {v!r}")
+        self._c.params.min_impact_speed = v
+
+    @property
+    def skin(self) -> float:
+        """Verlet skin of the neighbour list (m); 0 rebuilds the grid every evaluation.
+
+        Results do not depend on it (only on round-off-free pair geometry); speed does.
+        """
+        return self._c.params.skin
+
+    @skin.setter
+    def skin(self, value: float) -> None:
+        v = _real("skin", value, "m")
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"skin must be finite and >= 0 m, got {v!r}")
+        self._c.params.skin = v
+
+    # -- counters ------------------------------------------------------------
+    @property
+    def impacts(self) -> int:
+        """Total impacts counted so far (see the impact rule above)."""
+        return int(self._c.counters.impacts)
+
+    @property
+    def overlapping(self) -> int:
+        """Overlapping pairs at the last sampled evaluation."""
+        return int(self._c.counters.overlapping)
+
+    @property
+    def max_overlap(self) -> float:
+        """Largest overlap δ/min(R_i, R_j) seen at any force evaluation (dimensionless)."""
+        return float(self._c.counters.max_overlap)
+
+    @property
+    def evaluations(self) -> int:
+        """Force evaluations so far."""
+        return int(self._c.counters.evaluations)
+
+    @property
+    def samples(self) -> int:
+        """Sampled force evaluations so far (one per step)."""
+        return int(self._c.counters.samples)
+
+    @property
+    def builds(self) -> int:
+        """Neighbour-list builds so far."""
+        return int(self._c.counters.builds)
+
+    def read_accumulators(self) -> ContactSums:
+        """Return the sums since the last read and reset them to zero."""
+        s = self._c.sums
+        out = ContactSums(int(s.samples), float(s.Fz_cross), float(s.Fx_cross),
+                          np.array(s.virial[:], dtype=float).reshape(3, 3))
+        ctypes.memset(ctypes.addressof(s), 0, ctypes.sizeof(s))
+        return out
+
+    # -- checkpoints ----------------------------------------------------------
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Contact memory, counters and unread sums as arrays (for a checkpoint)."""
+        n = lib.rp_contacts_memory(self._address, None, 0)
+        pairs = np.zeros((n, 2), dtype=np.uint32)
+        if n:
+            lib.rp_contacts_memory(self._address, pairs.ctypes.data, n)
+        c, s = self._c.counters, self._c.sums
+        return {
+            "pairs": pairs,
+            "counters_u64": np.array([c.impacts, c.overlapping, c.evaluations, c.samples,
+                                      c.builds, c.last_step, c.have_sampled, c.memory_valid,
+                                      s.samples], dtype=np.uint64),
+            "counters_f64": np.array([c.max_overlap, s.Fz_cross, s.Fx_cross, *s.virial[:]],
+                                     dtype=float),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore what `get_state` returned (after reloading the simulation)."""
+        try:
+            pairs = np.ascontiguousarray(state["pairs"], dtype=np.uint32).reshape(-1, 2)
+            u = np.asarray(state["counters_u64"], dtype=np.uint64)
+            f = np.asarray(state["counters_f64"], dtype=float)
+        except KeyError as e:
+            raise ValueError(f"contact state lacks {e.args[0]!r}") from None
+        if u.shape != (9,) or f.shape != (12,):
+            raise ValueError("contact state arrays have the wrong shape")
+        c, s = self._c.counters, self._c.sums
+        (c.impacts, c.overlapping, c.evaluations, c.samples, c.builds, c.last_step,
+         c.have_sampled, c.memory_valid, s.samples) = (int(x) for x in u)
+        c.max_overlap, s.Fz_cross, s.Fx_cross = float(f[0]), float(f[1]), float(f[2])
+        s.virial[:] = [float(x) for x in f[3:]]
+        if c.memory_valid:
+            if lib.rp_contacts_set_memory(self._address, pairs.ctypes.data, len(pairs),
+                                          self.sim.N) != 0:
+                raise ValueError(f"contact state has pairs outside 0..{self.sim.N - 1}")
+
+    def __repr__(self) -> str:
+        return (f"<ringplug.Contacts eps_n={self.eps_n:.4g} t_contact={self.t_contact:.4g} s "
+                f"zeta={self.damping_ratio:.4g} impacts={self.impacts} "
+                f"overlapping={self.overlapping} max_overlap={self.max_overlap:.3g}>")
+
+
+def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float | None = None,
+                 k: float | None = None, c: float | None = None,
+                 min_impact_speed: float = 0.0) -> Contacts:
+    """Add linear spring-dashpot contacts between all particles of ``sim``.
+
+    The force is a velocity-dependent REBOUNDx force in C: it works with
+    ringplug's ``ghill`` and ``rk4`` integrators and with REBOUND's own, with
+    boundary ``"none"``, ``"open"``, ``"periodic"`` and ``"shear"`` (any shear rate
+    Ψ, read from ``sim.OMEGA`` as ringplug.attach sets it), with or without
+    REBOUND self-gravity, and composes with other REBOUNDx effects.  It replaces
+    REBOUND's collision search, which must be off.
+
+    Parameters
+    ----------
+    sim : rebound.Simulation
+        The simulation, SI units (m, kg, s).  Every particle needs a radius > 0 (m)
+        and a mass > 0 (kg); ``sim.collision`` must be ``"none"``.
+    eps_n : float or None
+        Normal coefficient of restitution of a head-on impact, in (0, 1].  The
+        damping is calibrated so that the *measured* restitution of the clipped law
+        equals it for every pair, whatever the masses.  None only with ``k`` and ``c``.
+    t_contact : float, optional
+        Duration of a head-on contact (s), from touch to the end of the force; the
+        same for every pair.  Default: 1/1000 of the orbital period 2π/Ω of the Hill
+        terms attached by `ringplug.attach` (32.3 s for Saturn at 100,000 km, 12.9
+        steps of the paper's 2.5 s).  The paper takes its spring constant "following
+        Salo (1995)", with "puffy" particles whose contacts last much longer than
+        real ones, and gives no number; Salo's soft-sphere runs fix the impact
+        duration as a small fraction of the orbital period instead of using the
+        stiffness of ice.  A thousandth of an orbit keeps contacts short compared
+        with the orbital and the collisional time scales (the ring sees near-
+        instantaneous impacts), keeps overlaps at typical impact speeds (mm/s to
+        cm/s) at millimetres to centimetres on metre-sized particles, and spans
+        ≳ 10 steps at the paper's step.  Without Hill terms give it explicitly.
+    k, c : float, optional
+        A fixed spring constant (N/m, > 0) and dashpot constant (kg/s, ≥ 0) for
+        every pair, instead of ``t_contact`` and the calibration; give both, with
+        ``eps_n=None``.  Restitution and duration then depend on each pair's
+        reduced mass (see `Contacts.pair_law`).
+    min_impact_speed : float
+        Impacts with a smaller normal approach speed (m/s) are not counted (they
+        still exert forces); 0 counts every new contact.
+
+    Returns
+    -------
+    Contacts
+        Counters, the law, and the pressure/stress sums.
+
+    Raises
+    ------
+    TypeError
+        Arguments of the wrong type.
+    ValueError
+        ``eps_n`` outside (0, 1]; ``t_contact`` negative, zero or not finite;
+        ``k``/``c`` given with ``t_contact`` or ``eps_n``, or one without the other;
+        particles with radius or mass ≤ 0 or not finite; ``sim.collision`` not
+        ``"none"``; contacts already added; no default ``t_contact`` (no Hill
+        terms); a step longer than t_contact/3; a periodic box smaller than three
+        contact ranges (four along y in a shear box).
+
+    Warns
+    -----
+    RuntimeWarning
+        If a step resolves a contact in fewer than 10 steps (also warned by the C
+        side, once, if ``sim.dt`` is later raised so).
+    """
+    if not isinstance(sim, rebound.Simulation):
+        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    if sim.collision != "none":
+        raise ValueError(
+            f"sim.collision is {sim.collision!r}; ringplug's contacts replace REBOUND's "
+            "collision search: set sim.collision = 'none'"
+        )
+    fixed = k is not None or c is not None
+    if fixed:
+        if k is None or c is None:
+            raise ValueError(f"give k (N/m) and c (kg/s) together, got k={k!r}, c={c!r}")
+        if t_contact is not None:
+            raise ValueError(
+                f"give either t_contact (with the calibration) or k and c, not both: "
+                f"t_contact={t_contact!r}, k={k!r}, c={c!r}"
+            )
+        if eps_n is not None:
+            raise ValueError(
+                f"with fixed k and c the restitution follows from them: pass eps_n=None, "
+                f"got eps_n={eps_n!r}"
+            )
+        k_v = _positive_finite("k", k, "N/m")
+        c_v = _real("c", c, "kg/s")
+        if not (math.isfinite(c_v) and c_v >= 0.0):
+            raise ValueError(f"c must be finite and >= 0 kg/s, got {c_v!r}")
+    else:
+        if eps_n is None:
+            raise ValueError("eps_n is required (in (0, 1]) unless k and c are given")
+        e = _real("eps_n", eps_n, "dimensionless")
+        if not (0.0 < e <= 1.0):
+            raise ValueError(f"eps_n must be in (0, 1], got {e!r}")
+        if t_contact is not None:
+            tc = _real("t_contact", t_contact, "s")
+            if not (math.isfinite(tc) and tc > 0.0):
+                raise ValueError(f"t_contact must be finite and > 0 s, got {tc!r}")
+    vmin = _real("min_impact_speed", min_impact_speed, "m/s")
+    if not (math.isfinite(vmin) and vmin >= 0.0):
+        raise ValueError(f"min_impact_speed must be finite and >= 0 m/s, got {vmin!r}")
+
+    m, r = _particle_masses_radii(sim)
+    for name, arr, unit in (("radius", r, "m"), ("mass", m, "kg")):
+        bad = np.flatnonzero(~(np.isfinite(arr) & (arr > 0.0)))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"particle {i} has {name} {arr[i]!r} {unit}; contacts need every "
+                             f"particle's {name} finite and > 0")
+    rebx = getattr(sim, "_extras_ref", None)
+    if rebx is not None:
+        try:
+            rebx.get_force(_FORCE_NAME)
+        except AttributeError:
+            pass
+        else:
+            raise ValueError("contacts are already attached to this simulation")
+
+    # The law.
+    mean_mass = float(m.mean()) if m.size else 1.0
+    if fixed:
+        # ε and duration of the lightest pair: the shortest contact for the dt check
+        light = np.sort(m)[:2] if m.size >= 2 else np.array([mean_mass, mean_mass])
+        ms = light[0] * light[1] / (light[0] + light[1])
+        zeta = c_v / (2.0 * math.sqrt(k_v * ms))
+        eps_v, tau = clipped_dashpot_impact(zeta)
+        tc = tau / math.sqrt(k_v / ms)
+        params = _CParams(omega0=0.0, zeta=zeta, k=k_v, c=c_v, t_contact=tc)
+    else:
+        eps_v = e
+        if t_contact is None:
+            Omega = _orbital_frequency(sim)
+            if Omega is None or not (Omega > 0.0):
+                raise ValueError(
+                    "t_contact has no default without Hill terms (ringplug.attach): give "
+                    "t_contact (s) or k and c"
+                )
+            tc = T_CONTACT_PER_ORBIT * 2.0 * math.pi / Omega
+        zeta = damping_ratio_for_restitution(eps_v)
+        tau = clipped_dashpot_impact(zeta)[1]
+        params = _CParams(omega0=tau / tc, zeta=zeta, k=0.0, c=0.0, t_contact=tc)
+    params.min_impact_speed = vmin
+    rmax = float(r.max()) if r.size else 0.0
+    params.skin = SKIN_PER_RADIUS * rmax
+
+    # The step.
+    adaptive = str(sim.integrator) in _ADAPTIVE_INTEGRATORS
+    params.check_dt = 0 if adaptive else 1
+    dt = abs(sim.dt)
+    if not adaptive and dt > 0.0:
+        steps = tc / dt
+        if steps < HARD_MIN_STEPS_PER_CONTACT:
+            raise ValueError(
+                f"sim.dt = {dt:g} s resolves a contact of t_contact = {tc:g} s in {steps:.3g} "
+                f"steps; at least {HARD_MIN_STEPS_PER_CONTACT:g} are needed (10 or more "
+                "recommended): shorten the step or lengthen t_contact"
+            )
+        if steps < MIN_STEPS_PER_CONTACT:
+            warnings.warn(
+                f"sim.dt = {dt:g} s resolves a contact of t_contact = {tc:g} s in only "
+                f"{steps:.3g} steps (fewer than {MIN_STEPS_PER_CONTACT:g}): restitution and "
+                "overlaps will be off", RuntimeWarning, stacklevel=2)
+            params.dt_warned = 1
+
+    # The box.
+    if sim.boundary in ("periodic", "shear") and rmax > 0.0:
+        L = sim.root_size * np.array([sim.N_root_x, sim.N_root_y, sim.N_root_z], dtype=float)
+        reach = 2.0 * rmax + params.skin
+        need = np.array([3.0, 4.0 if sim.boundary == "shear" else 3.0, 3.0]) * reach
+        if np.any(L < need):
+            raise ValueError(
+                f"the periodic box ({L[0]:g} x {L[1]:g} x {L[2]:g} m) is too small for "
+                f"contacts of range {reach:g} m (2 x largest radius + skin): sides of at "
+                f"least {need[0]:g} x {need[1]:g} x {need[2]:g} m are needed"
+            )
+
+    rebx = extras_for(sim)
+    force = rebx.create_force(_FORCE_NAME)
+    address = lib.rp_contacts_setup(ctypes.addressof(rebx), ctypes.addressof(force),
+                                    ctypes.byref(params))
+    if not address:
+        raise MemoryError("ringplug could not set up the contact force")
+    rebx.add_force(force)
+    return Contacts(sim, rebx, force, address, eps_v, tc, zeta, not fixed, mean_mass)
