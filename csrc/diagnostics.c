@@ -1,0 +1,271 @@
+/**
+ * diagnostics.c: the per-particle loops of ringplug's ring diagnostics.
+ *
+ * The definitions, units and the paper's equation numbers are documented with
+ * the Python functions that call these kernels (ringplug/diagnostics.py); this
+ * file only finds neighbours and sums.  SI units: m, m/s, kg, N.
+ *
+ * Both kernels visit, for every particle k, every particle j closer than a
+ * radius R to k, taking j from the shear-periodic copy of the box nearest to k.
+ * The copy of the box displaced by sx*Lx in x (sx = -1, 0, +1) is displaced by
+ * sx*slip in y, slip = Psi Lx t wrapped into [-Ly/2, Ly/2) (REBOUND's shear
+ * boundary, boundary.c offsetp1), and is periodic in y with period Ly.  z is
+ * not periodic here: a ring particle never comes within R of REBOUND's z faces.
+ * Requiring Lx >= 2R and Ly >= 2R makes that nearest copy unique.
+ *
+ * Neighbours are found with a cell grid over (x, y), cells at least R wide,
+ * built per call (no state outlives a call, nothing global).  Particles a
+ * little outside the box (REBOUND wraps them only after a step) are put into
+ * the edge cells, which stays exact because distances are always recomputed.
+ *
+ * Functions return 0, RP_DIAG_EBADARG for arguments out of range or
+ * RP_DIAG_ENOMEM when memory runs out; outputs are then unspecified.
+ */
+#include <math.h>
+#include <stdlib.h>
+
+#define RP_DIAG_EBADARG (-2)
+#define RP_DIAG_ENOMEM (-1)
+
+int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double* z,
+                           const double* v1, const double* v2, const double* v3,
+                           double Lx, double Ly, double slip, double radius,
+                           double* c, int* count);
+int rp_diag_gravity_stress(int n, const double* x, const double* y, const double* z,
+                           const double* m, double Lx, double Ly, double slip,
+                           double cutoff, double G, double* virial,
+                           double* Fz_across_z0, double* Fx_across_x0);
+
+/* Particles sorted by (x, y) cell: the members of cell i are
+ * order[start[i]] ... order[start[i+1]-1]. */
+struct rp_dgrid {
+    int nx, ny;
+    double Lx, Ly, invLy, hx, hy;
+    int* start;   /* nx*ny + 1 */
+    int* order;   /* n */
+};
+
+static int rp_dgrid_cell_x(const struct rp_dgrid* g, double x){
+    const double f = floor((x + 0.5*g->Lx)/g->hx);
+    if (!(f >= 0.)) return 0;                 /* also NaN: distances then never match */
+    if (f >= (double)g->nx) return g->nx - 1;
+    return (int)f;
+}
+
+static int rp_dgrid_cell_y(const struct rp_dgrid* g, double y){
+    double u = y + 0.5*g->Ly;
+    u -= g->Ly*floor(u*g->invLy);             /* periodic: into [0, Ly) */
+    const double f = floor(u/g->hy);
+    if (!(f >= 0.)) return 0;
+    if (f >= (double)g->ny) return g->ny - 1;
+    return (int)f;
+}
+
+static void rp_dgrid_free(struct rp_dgrid* g){
+    free(g->start);
+    free(g->order);
+}
+
+static int rp_dgrid_build(struct rp_dgrid* g, int n, const double* x, const double* y,
+                          double Lx, double Ly, double radius){
+    double nx = floor(Lx/radius), ny = floor(Ly/radius);
+    /* A radius much smaller than the box would make far more cells than
+     * particles: coarser cells are still exact, only slower to scan. */
+    const double most = 2.*(double)n + 64.;
+    if (nx*ny > most){
+        const double s = sqrt(nx*ny/most);
+        nx = floor(nx/s);
+        ny = floor(ny/s);
+    }
+    g->nx = nx < 1. ? 1 : (int)nx;
+    g->ny = ny < 1. ? 1 : (int)ny;
+    g->Lx = Lx;
+    g->Ly = Ly;
+    g->invLy = 1./Ly;
+    g->hx = Lx/g->nx;
+    g->hy = Ly/g->ny;
+    const int ncell = g->nx*g->ny;
+    g->start = calloc((size_t)ncell + 1, sizeof(int));
+    g->order = malloc((size_t)(n > 0 ? n : 1)*sizeof(int));
+    int* cell = malloc((size_t)(n > 0 ? n : 1)*sizeof(int));
+    if (!g->start || !g->order || !cell){
+        free(cell);
+        rp_dgrid_free(g);
+        return RP_DIAG_ENOMEM;
+    }
+    for (int i = 0; i < n; i++){   /* counting sort by cell */
+        cell[i] = rp_dgrid_cell_x(g, x[i])*g->ny + rp_dgrid_cell_y(g, y[i]);
+        g->start[cell[i] + 1]++;
+    }
+    for (int c = 0; c < ncell; c++) g->start[c + 1] += g->start[c];
+    int* fill = malloc((size_t)ncell*sizeof(int));
+    if (!fill){
+        free(cell);
+        rp_dgrid_free(g);
+        return RP_DIAG_ENOMEM;
+    }
+    for (int c = 0; c < ncell; c++) fill[c] = g->start[c];
+    for (int i = 0; i < n; i++) g->order[fill[cell[i]]++] = i;
+    free(fill);
+    free(cell);
+    return 0;
+}
+
+/* The distinct cells that can hold a particle within R (<= cell size) of the
+ * point (qx, qy); returns how many (at most 9). */
+static int rp_dgrid_cells_near(const struct rp_dgrid* g, double qx, double qy, int* cells){
+    const int cx = rp_dgrid_cell_x(g, qx), cy = rp_dgrid_cell_y(g, qy);
+    int ys[3], nys = 0;
+    if (g->ny >= 3){
+        ys[0] = (cy + g->ny - 1) % g->ny;
+        ys[1] = cy;
+        ys[2] = (cy + 1) % g->ny;
+        nys = 3;
+    }else{
+        for (int j = 0; j < g->ny; j++) ys[nys++] = j;   /* fewer than 3 rows: each once */
+    }
+    int nc = 0;
+    for (int ix = cx - 1; ix <= cx + 1; ix++){
+        if (ix < 0 || ix >= g->nx) continue;   /* x is not periodic: images are explicit */
+        for (int j = 0; j < nys; j++) cells[nc++] = ix*g->ny + ys[j];
+    }
+    return nc;
+}
+
+static int rp_diag_bad_box(int n, double Lx, double Ly, double slip, double radius){
+    if (n < 0) return 1;
+    if (!(isfinite(Lx) && isfinite(Ly) && isfinite(slip) && isfinite(radius))) return 1;
+    if (!(radius > 0.) || Lx < 2.*radius || Ly < 2.*radius) return 1;
+    return 0;
+}
+
+/* The image shifts sx for which copies of the box can hold neighbours of a
+ * particle at x: 0 always, -1/+1 near the faces. */
+static int rp_diag_shifts(double x, double Lx, double radius, int* sx){
+    int ns = 0;
+    sx[ns++] = 0;
+    if (x > 0.5*Lx - radius) sx[ns++] = 1;    /* neighbours in the +x copy */
+    if (x < -0.5*Lx + radius) sx[ns++] = -1;
+    return ns;
+}
+
+/**
+ * Local velocity dispersion in a sphere of radius `radius` around each particle
+ * (the representative volume element of the paper's eq. C.1).
+ *
+ * v1, v2, v3 are the effective velocities (x', y' - Psi x, z'), identical for a
+ * particle and all its images, so only positions need the images.  For each
+ * particle k, over the n_k particles i of its sphere (k itself included):
+ *     c[3k + a] = sqrt( <(v_a(i) - <v_a>_k)^2>_k ),  count[k] = n_k,
+ * with <.>_k the plain mean over the sphere (divided by n_k, as the paper).
+ * Sums are taken relative to v(k) so that the difference of squares does not
+ * cancel.
+ */
+int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double* z,
+                           const double* v1, const double* v2, const double* v3,
+                           double Lx, double Ly, double slip, double radius,
+                           double* c, int* count){
+    if (rp_diag_bad_box(n, Lx, Ly, slip, radius)) return RP_DIAG_EBADARG;
+    struct rp_dgrid g;
+    const int err = rp_dgrid_build(&g, n, x, y, Lx, Ly, radius);
+    if (err) return err;
+    const double R2 = radius*radius;
+    for (int k = 0; k < n; k++){
+        double s1[3] = {0., 0., 0.}, s2[3] = {0., 0., 0.};
+        int nk = 1;                              /* k itself: difference 0 */
+        int sx[3];
+        const int ns = rp_diag_shifts(x[k], Lx, radius, sx);
+        for (int s = 0; s < ns; s++){
+            const double qx = x[k] - sx[s]*Lx, qy = y[k] - sx[s]*slip;
+            int cells[9];
+            const int nc = rp_dgrid_cells_near(&g, qx, qy, cells);
+            for (int ic = 0; ic < nc; ic++){
+                for (int p = g.start[cells[ic]]; p < g.start[cells[ic] + 1]; p++){
+                    const int j = g.order[p];
+                    if (j == k && sx[s] == 0) continue;
+                    const double dx = qx - x[j];
+                    double dy = qy - y[j];
+                    dy -= Ly*floor(dy*g.invLy + 0.5);
+                    const double dz = z[k] - z[j];
+                    if (dx*dx + dy*dy + dz*dz >= R2) continue;
+                    const double d[3] = {v1[j] - v1[k], v2[j] - v2[k], v3[j] - v3[k]};
+                    for (int a = 0; a < 3; a++){
+                        s1[a] += d[a];
+                        s2[a] += d[a]*d[a];
+                    }
+                    nk++;
+                }
+            }
+        }
+        for (int a = 0; a < 3; a++){
+            const double mean = s1[a]/nk;
+            const double var = s2[a]/nk - mean*mean;
+            c[3*k + a] = var > 0. ? sqrt(var) : 0.;
+        }
+        count[k] = nk;
+    }
+    rp_dgrid_free(&g);
+    return 0;
+}
+
+/**
+ * Pairwise Newtonian gravity between point masses closer than `cutoff`, summed
+ * over pairs (each pair once, through its nearest image):
+ *     virial[3a + b] = sum_pairs (r_i - r_j)_a F_ij,b       (N m)
+ *     Fz_across_z0   = sum over pairs with z_i >= 0 > z_j of F_ij,z   (N)
+ *     Fx_across_x0   = sum over pairs with x_i >= 0 > x_j, not through an
+ *                      x face, of F_ij,x                              (N)
+ * F_ij = -G m_i m_j (r_i - r_j)/|r_i - r_j|^3 is the force on i by j.  Each
+ * pair is visited once: inside the box from its lower index, and through the
+ * x faces only from the particle near the +x face (shift +1; the same pair seen
+ * from the -x face through shift -1 is skipped).  Coincident particles (zero
+ * separation) are skipped.
+ */
+int rp_diag_gravity_stress(int n, const double* x, const double* y, const double* z,
+                           const double* m, double Lx, double Ly, double slip,
+                           double cutoff, double G, double* virial,
+                           double* Fz_across_z0, double* Fx_across_x0){
+    if (rp_diag_bad_box(n, Lx, Ly, slip, cutoff) || !isfinite(G)) return RP_DIAG_EBADARG;
+    struct rp_dgrid g;
+    const int err = rp_dgrid_build(&g, n, x, y, Lx, Ly, cutoff);
+    if (err) return err;
+    const double R2 = cutoff*cutoff;
+    double W[9] = {0., 0., 0., 0., 0., 0., 0., 0., 0.};
+    double fz = 0., fx = 0.;
+    for (int k = 0; k < n; k++){
+        int sx[3];
+        const int ns = rp_diag_shifts(x[k], Lx, cutoff, sx);
+        for (int s = 0; s < ns; s++){
+            if (sx[s] < 0) continue;   /* that pair is visited from its +x partner */
+            const double qx = x[k] - sx[s]*Lx, qy = y[k] - sx[s]*slip;
+            int cells[9];
+            const int nc = rp_dgrid_cells_near(&g, qx, qy, cells);
+            for (int ic = 0; ic < nc; ic++){
+                for (int p = g.start[cells[ic]]; p < g.start[cells[ic] + 1]; p++){
+                    const int j = g.order[p];
+                    if (sx[s] == 0 && j <= k) continue;
+                    double d[3] = {qx - x[j], qy - y[j], z[k] - z[j]};
+                    d[1] -= Ly*floor(d[1]*g.invLy + 0.5);
+                    const double r2 = d[0]*d[0] + d[1]*d[1] + d[2]*d[2];
+                    if (r2 >= R2 || !(r2 > 0.)) continue;
+                    const double f = -G*m[k]*m[j]/(r2*sqrt(r2));   /* force on k: f d */
+                    for (int a = 0; a < 3; a++){
+                        for (int b = 0; b < 3; b++) W[3*a + b] += d[a]*f*d[b];
+                    }
+                    /* on the upper (outer) member by the lower (inner) one */
+                    if (z[k] >= 0. && z[j] < 0.) fz += f*d[2];
+                    else if (z[j] >= 0. && z[k] < 0.) fz -= f*d[2];
+                    if (sx[s] == 0){
+                        if (x[k] >= 0. && x[j] < 0.) fx += f*d[0];
+                        else if (x[j] >= 0. && x[k] < 0.) fx -= f*d[0];
+                    }
+                }
+            }
+        }
+    }
+    for (int a = 0; a < 9; a++) virial[a] = W[a];
+    *Fz_across_z0 = fz;
+    *Fx_across_x0 = fx;
+    rp_dgrid_free(&g);
+    return 0;
+}

@@ -1,0 +1,1042 @@
+r"""Diagnostics of a ring patch: the quantities of the paper's Appendix C, and more.
+
+Everything here reads a `ParticleState` (positions, velocities, masses, radii
+and the time, copied out of a ``rebound.Simulation`` by `particle_state`), the
+`Box` and the central body's `Frequencies`, and returns plain floats in SI
+units.  Loops over particles and pairs run in C (``csrc/diagnostics.c``).
+
+What is computed, and where it is defined
+-----------------------------------------
+`snapshot`
+    c_x, c_y, c_z (eq. C.1, local, per-particle RVE), T_g (C.2), tau (C.3),
+    t_v (C.4), w_r (C.5), n_s, the streaming pressures p_z,str and p_x,str
+    (C.6), Toomre Q (C.8), the centre-of-mass invariants u and w (Sec. 2.3.2)
+    and the translational viscosity; with accumulators from the contact force
+    also the collisional parts (`collisional`), with ``self_gravity=True`` the
+    gravitational stress (`gravitational_stress`).
+`collisional`
+    p_z,coll and p_x,coll (C.6) and the collisional viscosity, from the sums
+    the contact force accumulates (`ContactAccumulators`).
+`impact_frequency`
+    omega_c (item 6 of Appendix C).
+`spreading_rate`
+    s_wr (item 5 of Appendix C) and d(w_r^2)/dt of a T2 ring.
+`block_average`, `steady_state`
+    time averages with honest error bars, and where a time series becomes
+    stationary.
+
+Conventions
+-----------
+* Frame of the guiding centre: x radial outward, y along the orbit, z normal.
+  The shear flow is y' = Psi x, Psi = (kappa^2 - 4 Omega^2)/(2 Omega) (`Frequencies.Psi`).
+* Shear-periodic images (paper Sec. 2.3.1, REBOUND's shear boundary): the copy of
+  the box displaced by +Lx in x is displaced by the slip Psi Lx t (mod Ly) in y
+  and moves faster by Psi Lx in y.  y' - Psi x is the same for a particle and all
+  its images, so velocities in y are always taken as y' - Psi x.
+* Pressures (Pa) are the force per unit area that the lower half (z < 0), or the
+  radially inner half (x < 0), exerts on the other half across the plane:
+  positive pushes the halves apart.  A particle at exactly 0 belongs to the
+  upper (outer) half.
+* Stress tensors ``Pi_*`` are vertically integrated (N/m): momentum flux per unit
+  length, sum over the particles or pairs divided by the ring's area.
+* Viscosities (m^2/s) follow Wisdom & Tremaine (1988) and Salo (1995):
+  nu = Pi_xy / (sigma (-Psi)), so that nu > 0 transports angular momentum
+  outwards (Pi_xy > 0 for Psi < 0).  sigma cancels: nu = sum_xy / (M (-Psi)).
+* Area: the ring's surface A = W Ly with W the radial extent given by
+  ``ring_width``: ``"box"`` (W = Lx, a T1 patch whose particles fill the box:
+  then tau is exactly eq. C.3), ``"w_r"`` (W = w_r rp, the paper's A_z = w_r y_TS,
+  for T2) or a number in m.  tau, sigma, n_s, Q and A_z use it; A_x = t_v rp Ly.
+* rp is the mean particle radius; t_v and w_r are in units of rp, as the paper.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import warnings
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from numbers import Real
+from typing import Any
+
+import numpy as np
+import rebound
+from numpy.typing import ArrayLike, NDArray
+from scipy.constants import G as G_CODATA
+
+from ._lib import lib
+from .body import Frequencies
+
+__all__ = [
+    "BlockAverage",
+    "Box",
+    "ContactAccumulators",
+    "ParticleState",
+    "SteadyState",
+    "block_average",
+    "collisional",
+    "gravitational_stress",
+    "impact_frequency",
+    "linear_trend",
+    "local_dispersion",
+    "particle_state",
+    "snapshot",
+    "spreading_rate",
+    "steady_state",
+    "streaming_pressure",
+]
+
+_dp = ctypes.POINTER(ctypes.c_double)
+_ip = ctypes.POINTER(ctypes.c_int)
+lib.rp_diag_rve_dispersion.restype = ctypes.c_int
+lib.rp_diag_rve_dispersion.argtypes = [
+    ctypes.c_int, _dp, _dp, _dp, _dp, _dp, _dp,
+    ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double, _dp, _ip,
+]
+lib.rp_diag_gravity_stress.restype = ctypes.c_int
+lib.rp_diag_gravity_stress.argtypes = [
+    ctypes.c_int, _dp, _dp, _dp, _dp,
+    ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+    _dp, _dp, _dp,
+]
+_C_ERRORS = {-1: "out of memory", -2: "argument out of range"}
+
+RVE_DIAMETER_RP = 20.0
+"""The paper's RVE diameter, in particle radii (Appendix C, item 1)."""
+GRAVITY_CUTOFF_RP = 50.0
+"""The paper's gravity cut-off ('sphere of influence'), in particle radii (Appendix A)."""
+TOOMRE_CONSTANT = 3.36
+"""Toomre's constant for a particle disk (eq. C.8)."""
+
+
+def _c(a: NDArray[np.float64]) -> Any:
+    return a.ctypes.data_as(_dp)
+
+
+def _positive(name: str, value: object, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be finite and > 0 {unit}, got {v}")
+    return v
+
+
+# --------------------------------------------------------------------------- state
+
+
+@dataclass(frozen=True)
+class ParticleState:
+    """The particles of a patch at one time, as contiguous float64 arrays.
+
+    Parameters
+    ----------
+    x, y, z : ndarray, shape (N,)
+        Positions relative to the guiding centre (m).
+    vx, vy, vz : ndarray, shape (N,)
+        Velocities in the rotating frame (m/s); vy includes the shear flow Psi x.
+    m : ndarray, shape (N,)
+        Masses (kg), > 0.
+    r : ndarray, shape (N,)
+        Radii (m), > 0.
+    t : float
+        Time (s) since the images of the box were aligned (REBOUND's ``sim.t``);
+        sets the slip Psi Lx t of the x images.
+    """
+
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    z: NDArray[np.float64]
+    vx: NDArray[np.float64]
+    vy: NDArray[np.float64]
+    vz: NDArray[np.float64]
+    m: NDArray[np.float64]
+    r: NDArray[np.float64]
+    t: float = 0.0
+
+    def __post_init__(self) -> None:
+        n = None
+        for name in ("x", "y", "z", "vx", "vy", "vz", "m", "r"):
+            a = np.ascontiguousarray(getattr(self, name), dtype=np.float64)
+            if a.ndim != 1:
+                raise ValueError(f"ParticleState.{name} must be 1-D, got shape {a.shape}")
+            if n is None:
+                n = a.size
+            elif a.size != n:
+                raise ValueError(f"ParticleState.{name} has {a.size} entries, x has {n}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"ParticleState.{name} has non-finite values")
+            object.__setattr__(self, name, a)
+        if n == 0:
+            raise ValueError("ParticleState needs at least one particle")
+        if not (np.all(self.m > 0) and np.all(self.r > 0)):
+            raise ValueError("ParticleState masses m (kg) and radii r (m) must all be > 0")
+        t = float(self.t)
+        if not math.isfinite(t):
+            raise ValueError(f"ParticleState.t must be finite (s), got {t}")
+        object.__setattr__(self, "t", t)
+
+    @property
+    def n(self) -> int:
+        """Number of particles N."""
+        return int(self.x.size)
+
+    @property
+    def M(self) -> float:
+        """Total mass (kg)."""
+        return float(self.m.sum())
+
+    @property
+    def rp(self) -> float:
+        """Particle radius rp (m): the mean radius."""
+        return float(self.r.mean())
+
+
+def particle_state(sim: rebound.Simulation) -> ParticleState:
+    """Copy the particles of ``sim`` (all ``sim.N``) and ``sim.t`` into a `ParticleState`.
+
+    Uses ``sim.serialize_particle_data`` (one C copy, C-contiguous buffers).
+    """
+    if not isinstance(sim, rebound.Simulation):
+        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    n = sim.N
+    xyz = np.empty((n, 3), dtype=np.float64)
+    v = np.empty((n, 3), dtype=np.float64)
+    m = np.empty(n, dtype=np.float64)
+    r = np.empty(n, dtype=np.float64)
+    sim.serialize_particle_data(xyz=xyz, vxvyvz=v, m=m, r=r)
+    p, q = xyz.T, v.T
+    return ParticleState(p[0], p[1], p[2], q[0], q[1], q[2], m, r, t=sim.t)
+
+
+@dataclass(frozen=True)
+class Box:
+    """The shear-periodic box, centred on the guiding centre.
+
+    Parameters
+    ----------
+    Lx, Ly : float
+        Radial and azimuthal sides (m), > 0.
+    Lz : float
+        Vertical side (m), > 0, may be ``math.inf``; REBOUND wraps z at +-Lz/2.
+    """
+
+    Lx: float
+    Ly: float
+    Lz: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ("Lx", "Ly"):
+            object.__setattr__(self, name, _positive(f"Box.{name}", getattr(self, name), "m"))
+        Lz = float(self.Lz)
+        if not Lz > 0.0:
+            raise ValueError(f"Box.Lz must be > 0 m (or inf), got {Lz}")
+        object.__setattr__(self, "Lz", Lz)
+
+    @classmethod
+    def from_sim(cls, sim: rebound.Simulation) -> Box:
+        """The box of ``sim``: ``root_size`` times ``N_root_x``, ``N_root_y``, ``N_root_z``."""
+        s = sim.root_size
+        return cls(s * sim.N_root_x, s * sim.N_root_y, s * sim.N_root_z)
+
+    def slip(self, Psi: float, t: float) -> float:
+        """y offset (m) of the +Lx image at time t (s): Psi Lx t wrapped into [-Ly/2, Ly/2)."""
+        s = math.fmod(Psi * self.Lx * t, self.Ly)
+        if s >= 0.5 * self.Ly:
+            s -= self.Ly
+        elif s < -0.5 * self.Ly:
+            s += self.Ly
+        return s
+
+
+def _width(ring_width: str | float, state: ParticleState, box: Box) -> float:
+    """Radial extent W (m) of the ring, see the module docstring."""
+    if isinstance(ring_width, str):
+        if ring_width == "box":
+            return box.Lx
+        if ring_width == "w_r":
+            return math.sqrt(12.0 * np.mean(state.x**2))
+        raise ValueError(f"ring_width must be 'box', 'w_r' or a width in m, got {ring_width!r}")
+    return _positive("ring_width", ring_width, "m")
+
+
+def _check_inputs(state: ParticleState, box: Box, freqs: Frequencies) -> None:
+    if not isinstance(state, ParticleState):
+        raise TypeError(f"state must be a ParticleState, got {type(state).__name__}")
+    if not isinstance(box, Box):
+        raise TypeError(f"box must be a ringplug.diagnostics.Box, got {type(box).__name__}")
+    if not isinstance(freqs, Frequencies):
+        raise TypeError(f"freqs must be a ringplug.Frequencies, got {type(freqs).__name__}")
+
+
+def _check_radius(name: str, radius: float, box: Box) -> None:
+    if not (box.Lx >= 2 * radius and box.Ly >= 2 * radius):
+        raise ValueError(
+            f"{name} = {2 * radius:g} m (diameter) does not fit the box "
+            f"{box.Lx:g} x {box.Ly:g} m: each side must be at least the diameter"
+        )
+
+
+# ------------------------------------------------------------------ snapshot parts
+
+
+def local_dispersion(state: ParticleState, box: Box, Psi: float, *,
+                     rve_diameter: float | None = None) -> tuple[NDArray[np.float64],
+                                                                 NDArray[np.intc]]:
+    r"""Per-particle local velocity dispersion over its RVE (paper eq. C.1, inner part).
+
+    For each particle k, over the n_k particles i whose centres lie in the sphere of
+    diameter ``rve_diameter`` centred on k (k included; neighbours taken from the
+    nearest shear-periodic image),
+
+    .. math:: c_{j,k} = \sqrt{\langle (v^{(i)}_j - \langle v_j\rangle_k)^2\rangle_k},
+
+    with :math:`\langle\cdot\rangle_k` the plain mean over the sphere and the effective
+    velocities v_1 = x', v_2 = y' - Psi x, v_3 = z'.
+
+    Parameters
+    ----------
+    state : ParticleState
+    box : Box
+    Psi : float
+        Shear rate (1/s).
+    rve_diameter : float, optional
+        Diameter of the RVE (m); default 20 rp.  Must not exceed Lx or Ly.
+
+    Returns
+    -------
+    c : ndarray, shape (N, 3)
+        c_x, c_y, c_z of each particle's RVE (m/s).
+    n_rve : ndarray of int, shape (N,)
+        Number of particles in each RVE.
+
+    Notes
+    -----
+    The mean inside the sum is the RVE's own mean and the variance is divided by
+    n_k, as in the paper; with few particles per RVE (tau = 0.05 gives ~5) this
+    underestimates the dispersion of the velocity distribution (for Gaussian
+    velocities by the factor sqrt(2/n) Gamma(n/2)/Gamma((n-1)/2), 0.84 at n = 5).
+    """
+    D = rve_diameter if rve_diameter is not None else RVE_DIAMETER_RP * state.rp
+    D = _positive("rve_diameter", D, "m")
+    _check_radius("rve_diameter", 0.5 * D, box)
+    n = state.n
+    v2 = np.ascontiguousarray(state.vy - Psi * state.x)
+    c = np.empty((n, 3), dtype=np.float64)
+    count = np.empty(n, dtype=np.intc)
+    err = lib.rp_diag_rve_dispersion(
+        n, _c(state.x), _c(state.y), _c(state.z), _c(state.vx), _c(v2), _c(state.vz),
+        box.Lx, box.Ly, box.slip(Psi, state.t), 0.5 * D, _c(c), count.ctypes.data_as(_ip),
+    )
+    if err:
+        raise RuntimeError(f"rp_diag_rve_dispersion failed: {_C_ERRORS.get(err, err)}")
+    return c, count
+
+
+def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, *,
+                       ring_width: str | float = "box") -> dict[str, float]:
+    r"""Streaming pressures on the z = 0 and x = 0 planes between two states (eq. C.6).
+
+    .. math::
+        p_{z,str} = \frac{1}{A_z\,\delta t}\sum_{z_i(t) z_i(t+\delta t) < 0} \delta q^i_z,
+        \qquad \delta q^i_z = m_i\,|\bar v_{z,i}|,
+
+    over the particles that crossed the plane between ``previous`` (time t) and
+    ``state`` (t + dt).  A particle crossing upwards brings +m|v_z| into the upper
+    half, one crossing downwards takes m v_z < 0 out of it: both add m|v_z|.  As the
+    paper, forces are taken constant over dt, so v̄_z is the mean of the two
+    velocities.  A_z = W Ly (W from ``ring_width``); p_x,str likewise with
+    A_x = t_v rp Ly (t_v of ``state``).  Sign changes of z (x) through REBOUND's
+    periodic faces (a jump of more than half the box) are not crossings.
+
+    The expectation is the kinetic pressure rho(0) c_z^2 at the plane.  The rule
+    misses a particle that crosses twice within dt: keep dt << 1/nu (1/kappa for
+    p_x).  With dt a few steps there are few crossings per call: average over time.
+
+    Parameters
+    ----------
+    previous, state : ParticleState
+        The same particles in the same order (REBOUND keeps the order unless
+        particles are removed) at two times, ``state.t > previous.t``.
+    box : Box
+    ring_width : {"box", "w_r"} or float
+        Radial extent for A_z (see module docstring).
+
+    Returns
+    -------
+    dict
+        ``p_z_str``, ``p_x_str`` (Pa), ``n_cross_z``, ``n_cross_x`` (crossings counted).
+    """
+    if not (isinstance(previous, ParticleState) and isinstance(state, ParticleState)):
+        raise TypeError("previous and state must be ParticleState")
+    if previous.n != state.n:
+        raise ValueError(f"previous has {previous.n} particles, state has {state.n}")
+    dt = state.t - previous.t
+    if not dt > 0.0:
+        raise ValueError(f"state.t - previous.t must be > 0 s, got {dt}")
+    m = state.m
+    out: dict[str, float] = {}
+    W = _width(ring_width, state, box)
+    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    for axis, pos0, pos1, v0, v1, L, area in (
+        ("z", previous.z, state.z, previous.vz, state.vz, box.Lz, W * box.Ly),
+        ("x", previous.x, state.x, previous.vx, state.vx, box.Lx, t_v_m * box.Ly),
+    ):
+        crossed = (np.signbit(pos0) != np.signbit(pos1)) & (np.abs(pos1 - pos0) < 0.5 * L)
+        dq = np.sum(m[crossed] * np.abs(0.5 * (v0[crossed] + v1[crossed])))
+        out[f"p_{axis}_str"] = float(dq / (dt * area)) if area > 0 else math.nan
+        out[f"n_cross_{axis}"] = float(np.count_nonzero(crossed))
+    return out
+
+
+@dataclass(frozen=True)
+class ContactAccumulators:
+    """Sums the contact force accumulates over its evaluations since the last read.
+
+    This is what ``Contacts.read_accumulators()`` returns (or a mapping with the same
+    keys).  Every sum is over force evaluations (each pair once per evaluation, with
+    the relative position through the image the force used):
+
+    Parameters
+    ----------
+    n_evaluations : int
+        Number of force evaluations summed (> 0).
+    Fz_across_z0 : float
+        Sum of F_z on the particle with z >= 0 by its partner with z < 0 (N),
+        positive when they push apart.
+    Fx_across_x0 : float
+        Sum of F_x on the particle with x >= 0 by its partner with x < 0 (N), over
+        pairs straddling the plane x = 0 inside the box (not through the periodic
+        x faces).
+    virial : array_like, shape (3, 3)
+        Sum over pairs of (r_i - r_j)_a F_ij,b (N m), F_ij the force on i by j.
+    """
+
+    n_evaluations: int
+    Fz_across_z0: float
+    Fx_across_x0: float
+    virial: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        n = self.n_evaluations
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
+            raise ValueError(f"n_evaluations must be an int > 0, got {n!r}")
+        for name in ("Fz_across_z0", "Fx_across_x0"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be finite (N), got {v}")
+            object.__setattr__(self, name, v)
+        W = np.array(self.virial, dtype=np.float64)
+        if W.shape != (3, 3) or not np.all(np.isfinite(W)):
+            raise ValueError(f"virial must be a finite 3x3 array (N m), got shape {W.shape}")
+        object.__setattr__(self, "n_evaluations", int(n))
+        object.__setattr__(self, "virial", W)
+
+    @classmethod
+    def of(cls, acc: ContactAccumulators | Mapping[str, Any]) -> ContactAccumulators:
+        """``acc`` itself, or one built from a mapping with the four keys."""
+        if isinstance(acc, cls):
+            return acc
+        if isinstance(acc, Mapping):
+            keys = ("n_evaluations", "Fz_across_z0", "Fx_across_x0", "virial")
+            missing = [k for k in keys if k not in acc]
+            if missing:
+                raise ValueError(f"contact accumulators lack {', '.join(missing)}")
+            return cls(*(acc[k] for k in keys))
+        raise TypeError(f"accumulators must be ContactAccumulators or a mapping, "
+                        f"got {type(acc).__name__}")
+
+
+def collisional(acc: ContactAccumulators | Mapping[str, Any], state: ParticleState,
+                box: Box, freqs: Frequencies, *,
+                ring_width: str | float = "box") -> dict[str, float]:
+    r"""Collisional pressures and viscosity from the contact force's sums (eq. C.6).
+
+    .. math::
+        p_{z,coll} = \frac{\overline{\sum_{z_i z_j<0} F^{ij}_{z}}}{A_z},\quad
+        \Pi^{coll}_{ab} = \frac{\overline{\sum_{pairs} (r_i-r_j)_a F_{ij,b}}}{A},\quad
+        \nu_{coll} = \frac{\Pi^{coll}_{xy}}{\sigma(-\Psi)}
+                   = \frac{\overline{\sum (x_i-x_j) F_{ij,y}}}{M(-\Psi)},
+
+    the bar being the mean over the accumulated force evaluations.  A = A_z = W Ly,
+    A_x = t_v rp Ly (module docstring).
+
+    Parameters
+    ----------
+    acc : ContactAccumulators or mapping
+        Sums since the last read (see `ContactAccumulators`).
+    state : ParticleState
+        The particles (for M, t_v, w_r) at the end of the accumulation.
+    box : Box
+    freqs : Frequencies
+        For Psi (1/s).
+    ring_width : {"box", "w_r"} or float
+
+    Returns
+    -------
+    dict
+        ``p_z_coll``, ``p_x_coll`` (Pa); ``nu_coll`` (m^2/s, NaN if Psi = 0);
+        ``Pi_coll_xx``, ``Pi_coll_yy``, ``Pi_coll_zz``, ``Pi_coll_xy`` (N/m).
+    """
+    _check_inputs(state, box, freqs)
+    a = ContactAccumulators.of(acc)
+    n = a.n_evaluations
+    W = _width(ring_width, state, box)
+    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    A = W * box.Ly
+    Psi = freqs.Psi
+    V = a.virial / n
+    return {
+        "p_z_coll": a.Fz_across_z0 / n / A,
+        "p_x_coll": a.Fx_across_x0 / n / (t_v_m * box.Ly) if t_v_m > 0 else math.nan,
+        "nu_coll": float(V[0, 1] / (state.M * -Psi)) if Psi != 0 else math.nan,
+        "Pi_coll_xx": float(V[0, 0] / A),
+        "Pi_coll_yy": float(V[1, 1] / A),
+        "Pi_coll_zz": float(V[2, 2] / A),
+        "Pi_coll_xy": float(V[0, 1] / A),
+    }
+
+
+def gravitational_stress(state: ParticleState, box: Box, freqs: Frequencies, *,
+                         G: float = G_CODATA, cutoff: float | None = None,
+                         ring_width: str | float = "box") -> dict[str, float]:
+    r"""Gravitational stress, viscosity and pressures of point masses within a cut-off.
+
+    Beyond the paper.  Over the pairs closer than ``cutoff`` (nearest shear-periodic
+    image), with F_ij = -G m_i m_j (r_i - r_j)/|r_i - r_j|^3 the force on i by j,
+
+    .. math::
+        \Pi^{grav}_{ab} = \frac{1}{A}\sum_{pairs}(r_i - r_j)_a F_{ij,b},\qquad
+        \nu_{grav} = \frac{\sum (x_i - x_j) F_{ij,y}}{M(-\Psi)},
+
+    and p_z,grav, p_x,grav as the collisional parts of eq. C.6 with gravity in place
+    of the contact force (negative: the halves attract).  This is the stress of the
+    paper's cut-off gravity (Appendix A); tree gravity without a cut-off adds the
+    (small, for a cut-off of tens of rp) stress of farther pairs.
+
+    Parameters
+    ----------
+    state : ParticleState
+    box : Box
+    freqs : Frequencies
+    G : float
+        Gravitational constant (m^3 kg^-1 s^-2), CODATA 2018 by default.
+    cutoff : float, optional
+        Cut-off radius (m); default 50 rp.  2 cutoff must not exceed Lx or Ly.
+    ring_width : {"box", "w_r"} or float
+
+    Returns
+    -------
+    dict
+        ``nu_grav`` (m^2/s), ``p_z_grav``, ``p_x_grav`` (Pa),
+        ``Pi_grav_xx``, ``Pi_grav_yy``, ``Pi_grav_zz``, ``Pi_grav_xy`` (N/m).
+    """
+    _check_inputs(state, box, freqs)
+    R = cutoff if cutoff is not None else GRAVITY_CUTOFF_RP * state.rp
+    R = _positive("cutoff", R, "m")
+    G = _positive("G", G, "m^3 kg^-1 s^-2")
+    _check_radius("2 * cutoff", R, box)
+    Psi = freqs.Psi
+    V = np.zeros(9)
+    fz = ctypes.c_double()
+    fx = ctypes.c_double()
+    err = lib.rp_diag_gravity_stress(
+        state.n, _c(state.x), _c(state.y), _c(state.z), _c(state.m),
+        box.Lx, box.Ly, box.slip(Psi, state.t), R, G, _c(V), ctypes.byref(fz), ctypes.byref(fx),
+    )
+    if err:
+        raise RuntimeError(f"rp_diag_gravity_stress failed: {_C_ERRORS.get(err, err)}")
+    V = V.reshape(3, 3)
+    A = _width(ring_width, state, box) * box.Ly
+    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    return {
+        "nu_grav": float(V[0, 1] / (state.M * -Psi)) if Psi != 0 else math.nan,
+        "p_z_grav": fz.value / A,
+        "p_x_grav": fx.value / (t_v_m * box.Ly) if t_v_m > 0 else math.nan,
+        "Pi_grav_xx": float(V[0, 0] / A),
+        "Pi_grav_yy": float(V[1, 1] / A),
+        "Pi_grav_zz": float(V[2, 2] / A),
+        "Pi_grav_xy": float(V[0, 1] / A),
+    }
+
+
+SNAPSHOT_KEYS = (
+    "t", "N", "M", "rp", "c_x", "c_y", "c_z", "T_g", "n_rve", "tau", "sigma", "t_v", "w_r",
+    "n_s", "Q", "u", "w", "nu_trans", "Pi_str_xy", "p_z_str", "p_x_str",
+    "p_z_coll", "p_x_coll", "nu_coll", "p_z", "p_x", "nu_grav", "p_z_grav", "p_x_grav",
+)
+"""The keys of every `snapshot` result, in a fixed order (NaN where not computed)."""
+
+
+def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G_CODATA,
+             rve_diameter: float | None = None, ring_width: str | float = "box",
+             previous: ParticleState | None = None,
+             contacts: ContactAccumulators | Mapping[str, Any] | None = None,
+             self_gravity: bool = False,
+             gravity_cutoff: float | None = None) -> dict[str, float]:
+    r"""The ring's state at one time: every diagnostic of Appendix C that one state gives.
+
+    Parameters
+    ----------
+    state : ParticleState
+        The particles at time ``state.t`` (s).
+    box : Box
+    freqs : Frequencies
+        Omega, kappa (rad/s) and the shear rate Psi.
+    G : float
+        Gravitational constant (m^3 kg^-1 s^-2), for Q and the gravitational stress.
+    rve_diameter : float, optional
+        RVE diameter (m) for c_x, c_y, c_z; default 20 rp (the paper).
+    ring_width : {"box", "w_r"} or float
+        Radial extent W of the ring for the areas (module docstring): ``"box"`` for T1,
+        ``"w_r"`` for T2.
+    previous : ParticleState, optional
+        The same particles a short time earlier: gives the streaming pressures
+        (`streaming_pressure`); NaN without it.
+    contacts : ContactAccumulators or mapping, optional
+        The contact force's sums since ``previous`` (or the last read): gives the
+        collisional parts (`collisional`) and the totals p_z, p_x; NaN without them.
+    self_gravity : bool
+        Also compute the gravitational stress (`gravitational_stress`) within
+        ``gravity_cutoff`` (m, default 50 rp); NaN otherwise.
+
+    Returns
+    -------
+    dict[str, float]
+        Exactly the keys `SNAPSHOT_KEYS`:
+
+        ``t`` (s), ``N``, ``M`` (kg), ``rp`` (m, mean radius);
+        ``c_x``, ``c_y``, ``c_z`` (m/s): eq. C.1, the mean over particles of the
+        RVE dispersions of `local_dispersion`; ``n_rve``: mean particles per RVE;
+        ``T_g`` (m^2/s^2): (c_x^2 + c_y^2 + c_z^2)/3, eq. C.2;
+        ``tau``: sum(pi r^2)/(W Ly), eq. C.3 (N pi rp^2/(x_TS y_TS) for ``"box"``);
+        ``sigma`` (kg/m^2): M/(W Ly);
+        ``t_v``: sqrt(12 <z^2>)/rp, eq. C.4 (in rp; the side of a uniform slab);
+        ``w_r``: sqrt(12 <x^2>)/rp, eq. C.5 (in rp);
+        ``n_s`` (1/m^3): N/(W Ly t_v rp), particles per volume of the ring;
+        ``Q``: c_x kappa/(3.36 G sigma), eq. C.8;
+        ``u``, ``w`` (m/s): sum m x'/M and sum m (y' - Psi x)/M (Sec. 2.3.2);
+        ``Pi_str_xy`` (N/m): sum m (x' - u)(y' - Psi x - w)/(W Ly), the streaming
+        (kinetic) xy stress; ``nu_trans`` (m^2/s): Pi_str_xy/(sigma (-Psi)), the
+        translational viscosity (Wisdom & Tremaine 1988), NaN if Psi = 0;
+        ``p_z_str``, ``p_x_str`` (Pa): eq. C.6 streaming parts (needs ``previous``);
+        ``p_z_coll``, ``p_x_coll`` (Pa), ``nu_coll`` (m^2/s): collisional parts
+        (needs ``contacts``); ``p_z``, ``p_x`` (Pa): their sums, eq. C.6;
+        ``nu_grav`` (m^2/s), ``p_z_grav``, ``p_x_grav`` (Pa): gravitational stress
+        (needs ``self_gravity``), not included in p_z, p_x (the paper's pressures
+        are collisional plus streaming).
+    """
+    _check_inputs(state, box, freqs)
+    Psi, kappa = freqs.Psi, freqs.kappa
+    G = _positive("G", G, "m^3 kg^-1 s^-2")
+    rp = state.rp
+    m, M = state.m, state.M
+    c, count = local_dispersion(state, box, Psi, rve_diameter=rve_diameter)
+    c_x, c_y, c_z = (float(v) for v in c.mean(axis=0))
+    W = _width(ring_width, state, box)
+    A = W * box.Ly
+    sigma = M / A
+    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    u = float(np.sum(m * state.vx) / M)
+    vy_rel = state.vy - Psi * state.x
+    w = float(np.sum(m * vy_rel) / M)
+    Pi_xy = float(np.sum(m * (state.vx - u) * (vy_rel - w)) / A)
+    out = dict.fromkeys(SNAPSHOT_KEYS, math.nan)
+    out.update({
+        "t": state.t,
+        "N": float(state.n),
+        "M": M,
+        "rp": rp,
+        "c_x": c_x,
+        "c_y": c_y,
+        "c_z": c_z,
+        "T_g": (c_x**2 + c_y**2 + c_z**2) / 3.0,
+        "n_rve": float(count.mean()),
+        "tau": float(np.sum(math.pi * state.r**2) / A),
+        "sigma": sigma,
+        "t_v": t_v_m / rp,
+        "w_r": math.sqrt(12.0 * np.mean(state.x**2)) / rp,
+        "n_s": state.n / (A * t_v_m) if t_v_m > 0 else math.inf,
+        "Q": c_x * kappa / (TOOMRE_CONSTANT * G * sigma),
+        "u": u,
+        "w": w,
+        "Pi_str_xy": Pi_xy,
+        "nu_trans": Pi_xy / (sigma * -Psi) if Psi != 0 else math.nan,
+    })
+    if previous is not None:
+        dt = state.t - previous.t
+        nu_max = max(kappa, math.sqrt(abs(freqs.nu2)))
+        if dt * nu_max > 0.3:
+            warnings.warn(
+                f"streaming pressure over dt = {dt:g} s = {dt * nu_max:.2f}/max(kappa, |nu|): "
+                "particles crossing twice are missed; sample the previous state closer "
+                "(dt << 1/nu)", stacklevel=2)
+        sp = streaming_pressure(previous, state, box, ring_width=ring_width)
+        out["p_z_str"], out["p_x_str"] = sp["p_z_str"], sp["p_x_str"]
+    if contacts is not None:
+        col = collisional(contacts, state, box, freqs, ring_width=ring_width)
+        for k in ("p_z_coll", "p_x_coll", "nu_coll"):
+            out[k] = col[k]
+        out["p_z"] = out["p_z_coll"] + out["p_z_str"]
+        out["p_x"] = out["p_x_coll"] + out["p_x_str"]
+    if self_gravity:
+        gs = gravitational_stress(state, box, freqs, G=G, cutoff=gravity_cutoff,
+                                  ring_width=ring_width)
+        for k in ("nu_grav", "p_z_grav", "p_x_grav"):
+            out[k] = gs[k]
+    return out
+
+
+def impact_frequency(impacts_delta: int, n_particles: int, dt_elapsed: float) -> float:
+    """Impact frequency omega_c (1/s): new contacts per particle per second (Appendix C, 6).
+
+    omega_c = impacts_delta / (n_particles dt_elapsed), the paper's "total number of
+    impacts in the TS per second per particle".
+
+    Counting rule (the contact force's): a pair counts once, when it starts to
+    overlap (optionally only if it then approaches faster than a minimum speed, to
+    ignore chattering soft contacts that break and re-form at tiny speeds).  Each
+    impact involves two particles, so the rate at which one given particle is hit
+    is 2 omega_c.  Hard-sphere codes count differently: they re-detect persistent
+    contacts every step, which in self-gravitating runs changes the count by ~60x
+    (DESIGN.md): compare omega_c only between codes that count alike.
+
+    Parameters
+    ----------
+    impacts_delta : int
+        New contacts counted during the interval (>= 0).
+    n_particles : int
+        Number of particles N (> 0).
+    dt_elapsed : float
+        Length of the interval (s), > 0.
+    """
+    if isinstance(impacts_delta, bool) or not isinstance(impacts_delta, (int, np.integer)) \
+            or impacts_delta < 0:
+        raise ValueError(f"impacts_delta must be an int >= 0, got {impacts_delta!r}")
+    if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) \
+            or n_particles <= 0:
+        raise ValueError(f"n_particles must be an int > 0, got {n_particles!r}")
+    dt = _positive("dt_elapsed", dt_elapsed, "s")
+    return int(impacts_delta) / (int(n_particles) * dt)
+
+
+# ---------------------------------------------------------------- time series
+
+
+@dataclass(frozen=True)
+class BlockAverage:
+    """Mean of a time series with its blocking error; unpacks as ``mean, error``.
+
+    Attributes
+    ----------
+    mean : float
+        Mean of the whole series.
+    error : float
+        Standard error of the mean (same unit as the series).
+    n_blocks : int
+        Number of blocks at the chosen blocking level: blocks long enough to be
+        nearly independent.
+    block_size : int
+        Samples per block at that level.
+    n_eff : float
+        Effective number of independent samples, var(series)/error^2.
+    g : float
+        Statistical inefficiency (error / naive error)^2 = 1 + 2 (integrated
+        autocorrelation time in samples); N/g = n_eff.
+    converged : bool
+        Whether a blocking level met the optimal-block criterion; if not the
+        series is too short for its correlation time and ``error`` is a lower bound.
+    """
+
+    mean: float
+    error: float
+    n_blocks: int
+    block_size: int
+    n_eff: float
+    g: float
+    converged: bool
+
+    def __iter__(self) -> Iterator[float]:
+        return iter((self.mean, self.error))
+
+
+def block_average(series: ArrayLike) -> BlockAverage:
+    r"""Mean and honest standard error of a correlated, stationary series.
+
+    Flyvbjerg & Petersen (1989) blocking: the series is repeatedly halved by
+    averaging neighbouring pairs; at level l (blocks of B = 2^l samples, n_l of them)
+    the naive error of the block means, sqrt(var_l/n_l), rises with B until the
+    blocks are longer than the correlation time and then stays on a plateau.  The
+    level used is the smallest B with B^3 > 2 N g_B^2, g_B = (err_B/err_1)^2 (the
+    criterion of Wolff 2004 as used by Lee, Needs & Drummond 2011 and pyblock),
+    which puts B well past the correlation time while keeping many blocks.  An odd
+    sample left over at a level is dropped at that level only; the mean is always
+    that of the whole series.
+
+    Parameters
+    ----------
+    series : array_like, shape (N,)
+        Samples at a fixed cadence, N >= 4, finite.
+
+    Returns
+    -------
+    BlockAverage
+        ``mean, error = block_average(x)`` works; the other fields say how reliable.
+    """
+    x = np.asarray(series, dtype=np.float64).ravel()
+    n = x.size
+    if n < 4:
+        raise ValueError(f"block_average needs at least 4 samples, got {n}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("block_average: the series has non-finite values")
+    mean = float(x.mean())
+    var = float(x.var(ddof=1))
+    if var == 0.0:
+        return BlockAverage(mean, 0.0, n, 1, math.inf, 1.0, True)
+    errs, sizes, counts = [], [], []
+    data, B = x, 1
+    while data.size >= 4:  # fewer than 4 blocks give no usable variance
+        errs.append(math.sqrt(data.var(ddof=1) / data.size))
+        sizes.append(B)
+        counts.append(data.size)
+        k = data.size // 2
+        data = 0.5 * (data[0:2 * k:2] + data[1:2 * k:2])
+        B *= 2
+    chosen = None
+    for i, (e, b) in enumerate(zip(errs, sizes, strict=True)):
+        if b**3 > 2.0 * n * (e / errs[0]) ** 4:
+            chosen = i
+            break
+    converged = chosen is not None
+    if chosen is None:
+        chosen = int(np.argmax(errs))
+    e = errs[chosen]
+    g = (e / errs[0]) ** 2
+    return BlockAverage(mean, e, counts[chosen], sizes[chosen], var / e**2, g, converged)
+
+
+def linear_trend(t: ArrayLike, series: ArrayLike) -> tuple[float, float]:
+    """Least-squares slope of ``series`` against ``t`` and its standard error.
+
+    The ordinary least-squares error assumes independent residuals; it is scaled by
+    sqrt(g), g the statistical inefficiency of the residuals (`block_average`), so
+    that correlated noise does not pass for a significant trend.
+
+    Returns
+    -------
+    slope, error : float
+        In units of the series per unit of t.
+    """
+    tt = np.asarray(t, dtype=np.float64).ravel()
+    y = np.asarray(series, dtype=np.float64).ravel()
+    if tt.size != y.size:
+        raise ValueError(f"t has {tt.size} samples, series has {y.size}")
+    if y.size < 4:
+        raise ValueError(f"linear_trend needs at least 4 samples, got {y.size}")
+    tc = tt - tt.mean()
+    stt = float(np.sum(tc * tc))
+    if not stt > 0:
+        raise ValueError("linear_trend: t must not be constant")
+    b = float(np.sum(tc * (y - y.mean())) / stt)
+    resid = y - y.mean() - b * tc
+    s2 = float(np.sum(resid**2) / (y.size - 2))
+    g = block_average(resid).g if s2 > 0 else 1.0
+    return b, math.sqrt(s2 / stt * g)
+
+
+def spreading_rate(t: ArrayLike, w_r: ArrayLike, freqs: Frequencies | None = None,
+                   rp: float | None = None) -> dict[str, float]:
+    r"""Radial spreading of a T2 ring from a time series of w_r (Appendix C, item 5).
+
+    The paper's s_wr is the change of w_r over the averaging period divided by its
+    length; here it is the least-squares slope over the series (same quantity, less
+    noisy), with `linear_trend`'s error.  Viscous spreading makes w_r^2, not w_r,
+    grow linearly, so d(w_r^2)/dt is returned too, and with ``freqs`` and ``rp`` the
+    mass-weighted mean viscosity it implies.  From the mean y-momentum equation of the
+    sheet, sigma v_x (kappa^2/2 Omega) = -d Pi_xy/dx with Pi_xy = -sigma nu Psi, and
+    continuity, d<x^2>/dt = -4 Omega Psi <nu>/kappa^2, so with <x^2> = w_r^2 rp^2/12
+
+    .. math:: \langle\nu\rangle_\sigma = \frac{r_p^2}{12}\frac{d w_r^2}{dt}
+              \frac{\kappa^2}{-4\Omega\Psi}\quad(= \tfrac{1}{6}\,d\langle x^2\rangle/dt
+              \text{ for a Keplerian disk}).
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s), increasing, fixed cadence.
+    w_r : array_like
+        Effective radial width (in rp) at those times.
+    freqs : Frequencies, optional
+    rp : float, optional
+        Particle radius (m).
+
+    Returns
+    -------
+    dict
+        ``s_wr``, ``s_wr_err`` (rp/s); ``dwr2_dt``, ``dwr2_dt_err`` (rp^2/s);
+        ``nu_spread``, ``nu_spread_err`` (m^2/s; NaN without freqs and rp or for Psi = 0).
+    """
+    tt = np.asarray(t, dtype=np.float64).ravel()
+    wr = np.asarray(w_r, dtype=np.float64).ravel()
+    s, se = linear_trend(tt, wr)
+    s2, s2e = linear_trend(tt, wr**2)
+    out = {"s_wr": s, "s_wr_err": se, "dwr2_dt": s2, "dwr2_dt_err": s2e,
+           "nu_spread": math.nan, "nu_spread_err": math.nan}
+    if freqs is not None and rp is not None and freqs.Psi != 0:
+        rp = _positive("rp", rp, "m")
+        f = rp**2 / 12.0 * freqs.kappa**2 / (-4.0 * freqs.Omega * freqs.Psi)
+        out["nu_spread"], out["nu_spread_err"] = s2 * f, s2e * abs(f)
+    return out
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """Where a time series is stationary, and its mean there.
+
+    Attributes
+    ----------
+    steady : bool
+        Whether a stationary window was found.
+    t_start : float
+        Start of the averaging window (s); NaN if not steady.
+    i_start : int
+        Index of its first sample; -1 if not steady.
+    mean, error : float
+        Block average over the window (the last ``1 - max_discard`` of the series if
+        not steady, for information only).
+    n_blocks : int
+        Independent blocks in the window (`BlockAverage.n_blocks`).
+    slope, slope_error : float
+        Linear trend over the window (series unit per s).
+    reason : str
+        Why the series is (not) steady.
+    """
+
+    steady: bool
+    t_start: float
+    i_start: int
+    mean: float
+    error: float
+    n_blocks: int
+    slope: float
+    slope_error: float
+    reason: str
+
+
+_HEAD_FRACTIONS = (0.125, 0.25)
+
+
+def _transient_at_start(y: NDArray[np.float64], g: float, n_sigma: float) -> str:
+    """Why the head of ``y`` differs from the rest beyond ``n_sigma`` errors, or ''."""
+    var = float(y.var(ddof=1))
+    for h in _HEAD_FRACTIONS:
+        q = int(h * y.size)
+        if q < 2:
+            continue
+        # Errors from the window's statistical inefficiency g: the head alone may be
+        # too short for blocking of its own.
+        e = math.sqrt(g * var * (1.0 / q + 1.0 / (y.size - q)))
+        d = float(y[:q].mean() - y[q:].mean())
+        if abs(d) > n_sigma * e:
+            return f"its first {h:g} differs from the rest by {d:.3g} +- {e:.3g}"
+    return ""
+
+
+def steady_state(t: ArrayLike, series: ArrayLike, *, n_sigma: float = 2.0,
+                 max_discard: float = 0.5, n_candidates: int = 9,
+                 min_blocks: int = 8) -> SteadyState:
+    r"""Detect when a time series has reached a steady state, and average it from there.
+
+    Candidate windows run from t_s to the end of the series, t_s at
+    ``n_candidates`` evenly spaced fractions 0 ... ``max_discard`` of the series (at
+    least half is averaged by default).  The earliest window that passes all of
+
+    1. no trend: the window's least-squares slope b is within ``n_sigma`` of zero,
+       |b| <= n_sigma sigma_b, sigma_b from `linear_trend` (correlation-corrected);
+    2. `block_average` of the window converges with at least ``min_blocks``
+       independent blocks (the window is long compared with the correlation time,
+       so its error bar can be trusted);
+    3. no transient left at its start: the means of its first eighth and of its
+       first quarter each agree with the mean of the rest within ``n_sigma``
+       combined errors (errors from the window's statistical inefficiency), which
+       catches a decay that has flattened but not finished;
+
+    is the steady state; the time average is that window's block average.  A series
+    that still trends by more than its error (for instance a dilute non-gravitating
+    ring still cooling towards a monolayer, e-folding in ~9 orbits, sampled for a few
+    orbits) fails 1, 2 or 3 for every window and is reported not steady: run longer.
+    The remaining bias of an accepted window is then of the order of its error.
+    Several windows are tried, so a truly stationary series is occasionally
+    accepted later than its start (a false alarm costs data, not bias).
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times (s), strictly increasing, fixed cadence (block averaging
+        assumes it).
+    series : array_like
+        The quantity (any unit), finite.
+    n_sigma : float
+        Significance of the trend tests.
+    max_discard : float
+        Largest fraction of the series that may be discarded as transient, in [0, 1).
+    n_candidates : int
+        Number of window starts tried (>= 1).
+    min_blocks : int
+        Independent blocks a window needs (>= 4).
+
+    Returns
+    -------
+    SteadyState
+    """
+    tt = np.asarray(t, dtype=np.float64).ravel()
+    y = np.asarray(series, dtype=np.float64).ravel()
+    if tt.size != y.size:
+        raise ValueError(f"t has {tt.size} samples, series has {y.size}")
+    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(y))):
+        raise ValueError("steady_state: t and series must be finite")
+    if tt.size < 16:
+        raise ValueError(f"steady_state needs at least 16 samples, got {tt.size}")
+    if not np.all(np.diff(tt) > 0):
+        raise ValueError("steady_state: t must be strictly increasing")
+    if not 0.0 <= max_discard < 1.0:
+        raise ValueError(f"max_discard must be in [0, 1), got {max_discard}")
+    if not (isinstance(n_candidates, int) and n_candidates >= 1):
+        raise ValueError(f"n_candidates must be an int >= 1, got {n_candidates!r}")
+    if not (isinstance(min_blocks, int) and min_blocks >= 4):
+        raise ValueError(f"min_blocks must be an int >= 4, got {min_blocks!r}")
+    n = y.size
+    fracs = np.linspace(0.0, max_discard, n_candidates) if n_candidates > 1 else [0.0]
+    reason = ""
+    last = None
+    for f in fracs:
+        i0 = int(round(f * n))
+        tw, yw = tt[i0:], y[i0:]
+        if yw.size < 16:
+            reason = "window shorter than 16 samples"
+            continue
+        ba = block_average(yw)
+        b, be = linear_trend(tw, yw)
+        last = (i0, ba, b, be)
+        if abs(b) > n_sigma * be:
+            reason = (f"trend {b:.3g} +- {be:.3g} per s over the window from t = {tw[0]:g} s "
+                      f"(drift {b * (tw[-1] - tw[0]):.3g} vs error of the mean {ba.error:.3g})")
+            continue
+        if not ba.converged or ba.n_blocks < min_blocks:
+            reason = (f"window from t = {tw[0]:g} s too short for its correlation time "
+                      f"({ba.n_blocks} blocks, blocking {'' if ba.converged else 'not '}converged)")
+            continue
+        head = _transient_at_start(yw, ba.g, n_sigma)
+        if head:
+            reason = f"the window from t = {tw[0]:g} s starts with a transient: {head}"
+            continue
+        return SteadyState(True, float(tw[0]), i0, ba.mean, ba.error, ba.n_blocks, b, be,
+                           f"stationary from t = {tw[0]:g} s: slope {b:.3g} +- {be:.3g} per s, "
+                           f"{ba.n_blocks} blocks")
+    if last is None:
+        i0 = int(round(max_discard * n))
+        ba = block_average(y[i0:])
+        last = (i0, ba, *linear_trend(tt[i0:], y[i0:]))
+    _, ba, b, be = last
+    return SteadyState(False, math.nan, -1, ba.mean, ba.error, ba.n_blocks, b, be,
+                       "not steady: " + reason)
