@@ -393,9 +393,11 @@ def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, 
 class ContactAccumulators:
     """Sums the contact force accumulates over its evaluations since the last read.
 
-    This is what ``Contacts.read_accumulators()`` returns (or a mapping with the same
-    keys).  Every sum is over force evaluations (each pair once per evaluation, with
-    the relative position through the image the force used):
+    The interface `collisional` needs; ``Contacts.read_accumulators()`` returns the
+    same sums as a `ringplug.contact.ContactSums` (``samples``, ``Fz_cross``,
+    ``Fx_cross``, ``virial``), which `of` converts.  Every sum is over (sampled)
+    force evaluations, each pair once per evaluation, with the relative position
+    through the image the force used:
 
     Parameters
     ----------
@@ -433,21 +435,44 @@ class ContactAccumulators:
         object.__setattr__(self, "virial", W)
 
     @classmethod
-    def of(cls, acc: ContactAccumulators | Mapping[str, Any]) -> ContactAccumulators:
-        """``acc`` itself, or one built from a mapping with the four keys."""
+    def of(cls, acc: object) -> ContactAccumulators:
+        """``acc`` itself, or one built from a mapping or an object with the four sums.
+
+        Accepts the names above or those of `ringplug.contact.ContactSums`
+        (``samples``, ``Fz_cross``, ``Fx_cross``, ``virial``), as keys or attributes.
+        """
         if isinstance(acc, cls):
             return acc
         if isinstance(acc, Mapping):
-            keys = ("n_evaluations", "Fz_across_z0", "Fx_across_x0", "virial")
-            missing = [k for k in keys if k not in acc]
-            if missing:
-                raise ValueError(f"contact accumulators lack {', '.join(missing)}")
-            return cls(*(acc[k] for k in keys))
-        raise TypeError(f"accumulators must be ContactAccumulators or a mapping, "
-                        f"got {type(acc).__name__}")
+            def get(name: str) -> Any:
+                return acc[name]
+
+            def has(name: str) -> bool:
+                return name in acc
+        else:
+            def get(name: str) -> Any:
+                return getattr(acc, name)
+
+            def has(name: str) -> bool:
+                return hasattr(acc, name)
+        values, missing = [], []
+        for names in _ACCUMULATOR_NAMES:
+            found = [n for n in names if has(n)]
+            if found:
+                values.append(get(found[0]))
+            else:
+                missing.append(names[0])
+        if missing:
+            raise ValueError(f"contact accumulators {type(acc).__name__} lack "
+                             f"{', '.join(missing)}")
+        return cls(*values)
 
 
-def collisional(acc: ContactAccumulators | Mapping[str, Any], state: ParticleState,
+_ACCUMULATOR_NAMES = (("n_evaluations", "samples"), ("Fz_across_z0", "Fz_cross"),
+                      ("Fx_across_x0", "Fx_cross"), ("virial",))
+
+
+def collisional(acc: ContactAccumulators | Mapping[str, Any] | Any, state: ParticleState,
                 box: Box, freqs: Frequencies, *,
                 ring_width: str | float = "box") -> dict[str, float]:
     r"""Collisional pressures and viscosity from the contact force's sums (eq. C.6).
@@ -463,8 +488,9 @@ def collisional(acc: ContactAccumulators | Mapping[str, Any], state: ParticleSta
 
     Parameters
     ----------
-    acc : ContactAccumulators or mapping
-        Sums since the last read (see `ContactAccumulators`).
+    acc : ContactAccumulators, ContactSums or mapping
+        Sums since the last read (see `ContactAccumulators`), for instance
+        ``Contacts.read_accumulators()``.
     state : ParticleState
         The particles (for M, t_v, w_r) at the end of the accumulation.
     box : Box
@@ -571,7 +597,7 @@ SNAPSHOT_KEYS = (
 def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G_CODATA,
              rve_diameter: float | None = None, ring_width: str | float = "box",
              previous: ParticleState | None = None,
-             contacts: ContactAccumulators | Mapping[str, Any] | None = None,
+             contacts: ContactAccumulators | Mapping[str, Any] | Any | None = None,
              self_gravity: bool = False,
              gravity_cutoff: float | None = None) -> dict[str, float]:
     r"""The ring's state at one time: every diagnostic of Appendix C that one state gives.
@@ -593,8 +619,9 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     previous : ParticleState, optional
         The same particles a short time earlier: gives the streaming pressures
         (`streaming_pressure`); NaN without it.
-    contacts : ContactAccumulators or mapping, optional
-        The contact force's sums since ``previous`` (or the last read): gives the
+    contacts : ContactAccumulators, ContactSums or mapping, optional
+        The contact force's sums since ``previous`` (or the last read), e.g.
+        ``Contacts.read_accumulators()``: gives the
         collisional parts (`collisional`) and the totals p_z, p_x; NaN without them.
     self_gravity : bool
         Also compute the gravitational stress (`gravitational_stress`) within

@@ -361,7 +361,6 @@ def test_particle_state_and_box_are_read_from_a_rebound_simulation() -> None:
     sim = rebound.Simulation()
     sim.G = G
     sim.boundary = "shear"
-    sim.configure_ghostboxes(1, 1, 0) if hasattr(sim, "configure_ghostboxes") else None
     sim.root_size = 30.0
     sim.N_root_x = 10
     sim.N_root_y = 1
@@ -497,3 +496,29 @@ def test_spreading_rate_recovers_linear_growth_of_w_r_squared_and_its_viscosity(
     assert s["s_wr"] == pytest.approx(np.polyfit(t, w, 1)[0], rel=1e-9)
     b, e = linear_trend(t, 2.0 * t + 1.0)
     assert b == pytest.approx(2.0, rel=1e-12) and e < 1e-12
+
+
+def test_collisional_pressure_of_a_real_contact_straddling_the_midplane() -> None:
+    # Two particles resting on each other across z = 0 (overlap 0.2 m) in a Hill
+    # patch: after one step the contact force's own sums give p_z_coll = k delta / A.
+    box = Box(60.0, 60.0, 60.0)
+    sim = rebound.Simulation()
+    sim.G = G
+    sim.gravity = "none"
+    sim.boundary = "shear"
+    sim.root_size = 60.0
+    sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
+    for z in (0.9, -0.9):
+        sim.add(m=M_P, r=1.0, x=0.0, y=0.0, z=z, vy=0.0)
+    ringplug.attach(sim, KEPLER)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=400.0)
+    sim.dt = 1.0  # 400 steps per contact: the overlap hardly changes in one step
+    sim.steps(1)
+    acc = contacts.read_accumulators()
+    got = collisional(acc, particle_state(sim), box, KEPLER)
+    k = contacts.pair_law(M_P, M_P).k
+    # The sampled evaluation is at mid-step, when the overlap has changed by
+    # ~(k delta/m*) dt^2/8 ~ 1e-5 of delta: 1e-3 covers it and the damping term.
+    assert got["p_z_coll"] == pytest.approx(k * 0.2 / (60.0 * 60.0), rel=1e-3)
+    assert got["Pi_coll_zz"] == pytest.approx(k * 0.2 * 1.8 / 3600.0, rel=1e-3)
+    assert got["p_z_coll"] > 0  # the halves push each other apart
