@@ -13,8 +13,9 @@
  * not periodic here: a ring particle never comes within R of REBOUND's z faces.
  * Requiring Lx >= 2R and Ly >= 2R makes that nearest copy unique.
  *
- * Neighbours are found with a cell grid over (x, y), cells at least R wide,
- * built per call (no state outlives a call, nothing global).  Particles a
+ * Neighbours are found with a cell grid over (x, y), cells at least R/2 wide
+ * and a stencil of two cells on each side, built per call (no state outlives a
+ * call, nothing global).  Particles a
  * little outside the box (REBOUND wraps them only after a step) are put into
  * the edge cells, which stays exact because distances are always recomputed.
  *
@@ -26,6 +27,10 @@
 
 #define RP_DIAG_EBADARG (-2)
 #define RP_DIAG_ENOMEM (-1)
+/* Cells are R/RP_DGRID_REACH wide: a (2 reach + 1)^2 stencil covers 6.25 R^2
+ * for reach 2 against 9 R^2 for reach 1 (fewer distance checks). */
+#define RP_DGRID_REACH 2
+#define RP_DGRID_STENCIL ((2*RP_DGRID_REACH + 1)*(2*RP_DGRID_REACH + 1))
 
 int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double* z,
                            const double* v1, const double* v2, const double* v3,
@@ -61,6 +66,19 @@ static int rp_dgrid_cell_y(const struct rp_dgrid* g, double y){
     return (int)f;
 }
 
+/* y wrapped into [-Ly/2, Ly/2). */
+static double rp_dgrid_wrap_y(const struct rp_dgrid* g, double y){
+    return y - g->Ly*floor(y*g->invLy + 0.5);
+}
+
+/* The y separation through the nearest y image, for a query point wrapped into
+ * the box and a particle at most a little outside it (one wrap suffices). */
+static inline double rp_dgrid_nearest_dy(const struct rp_dgrid* g, double dy){
+    if (dy > 0.5*g->Ly) return dy - g->Ly;
+    if (dy < -0.5*g->Ly) return dy + g->Ly;
+    return dy;
+}
+
 static void rp_dgrid_free(struct rp_dgrid* g){
     free(g->start);
     free(g->order);
@@ -68,7 +86,7 @@ static void rp_dgrid_free(struct rp_dgrid* g){
 
 static int rp_dgrid_build(struct rp_dgrid* g, int n, const double* x, const double* y,
                           double Lx, double Ly, double radius){
-    double nx = floor(Lx/radius), ny = floor(Ly/radius);
+    double nx = floor(RP_DGRID_REACH*Lx/radius), ny = floor(RP_DGRID_REACH*Ly/radius);
     /* A radius much smaller than the box would make far more cells than
      * particles: coarser cells are still exact, only slower to scan. */
     const double most = 2.*(double)n + 64.;
@@ -111,21 +129,20 @@ static int rp_dgrid_build(struct rp_dgrid* g, int n, const double* x, const doub
     return 0;
 }
 
-/* The distinct cells that can hold a particle within R (<= cell size) of the
- * point (qx, qy); returns how many (at most 9). */
+/* The distinct cells that can hold a particle within R of the point (qx, qy):
+ * RP_DGRID_REACH cells on each side, cells being at least R/RP_DGRID_REACH
+ * wide.  Returns how many (at most RP_DGRID_STENCIL). */
 static int rp_dgrid_cells_near(const struct rp_dgrid* g, double qx, double qy, int* cells){
     const int cx = rp_dgrid_cell_x(g, qx), cy = rp_dgrid_cell_y(g, qy);
-    int ys[3], nys = 0;
-    if (g->ny >= 3){
-        ys[0] = (cy + g->ny - 1) % g->ny;
-        ys[1] = cy;
-        ys[2] = (cy + 1) % g->ny;
-        nys = 3;
+    const int w = RP_DGRID_REACH;
+    int ys[2*RP_DGRID_REACH + 1], nys = 0;
+    if (g->ny >= 2*w + 1){
+        for (int j = -w; j <= w; j++) ys[nys++] = (cy + j + g->ny) % g->ny;
     }else{
-        for (int j = 0; j < g->ny; j++) ys[nys++] = j;   /* fewer than 3 rows: each once */
+        for (int j = 0; j < g->ny; j++) ys[nys++] = j;   /* few rows: each once */
     }
     int nc = 0;
-    for (int ix = cx - 1; ix <= cx + 1; ix++){
+    for (int ix = cx - w; ix <= cx + w; ix++){
         if (ix < 0 || ix >= g->nx) continue;   /* x is not periodic: images are explicit */
         for (int j = 0; j < nys; j++) cells[nc++] = ix*g->ny + ys[j];
     }
@@ -176,16 +193,15 @@ int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double
         int sx[3];
         const int ns = rp_diag_shifts(x[k], Lx, radius, sx);
         for (int s = 0; s < ns; s++){
-            const double qx = x[k] - sx[s]*Lx, qy = y[k] - sx[s]*slip;
-            int cells[9];
+            const double qx = x[k] - sx[s]*Lx, qy = rp_dgrid_wrap_y(&g, y[k] - sx[s]*slip);
+            int cells[RP_DGRID_STENCIL];
             const int nc = rp_dgrid_cells_near(&g, qx, qy, cells);
             for (int ic = 0; ic < nc; ic++){
                 for (int p = g.start[cells[ic]]; p < g.start[cells[ic] + 1]; p++){
                     const int j = g.order[p];
                     if (j == k && sx[s] == 0) continue;
                     const double dx = qx - x[j];
-                    double dy = qy - y[j];
-                    dy -= Ly*floor(dy*g.invLy + 0.5);
+                    const double dy = rp_dgrid_nearest_dy(&g, qy - y[j]);
                     const double dz = z[k] - z[j];
                     if (dx*dx + dy*dy + dz*dz >= R2) continue;
                     const double d[3] = {v1[j] - v1[k], v2[j] - v2[k], v3[j] - v3[k]};
@@ -237,15 +253,15 @@ int rp_diag_gravity_stress(int n, const double* x, const double* y, const double
         const int ns = rp_diag_shifts(x[k], Lx, cutoff, sx);
         for (int s = 0; s < ns; s++){
             if (sx[s] < 0) continue;   /* that pair is visited from its +x partner */
-            const double qx = x[k] - sx[s]*Lx, qy = y[k] - sx[s]*slip;
-            int cells[9];
+            const double qx = x[k] - sx[s]*Lx, qy = rp_dgrid_wrap_y(&g, y[k] - sx[s]*slip);
+            int cells[RP_DGRID_STENCIL];
             const int nc = rp_dgrid_cells_near(&g, qx, qy, cells);
             for (int ic = 0; ic < nc; ic++){
                 for (int p = g.start[cells[ic]]; p < g.start[cells[ic] + 1]; p++){
                     const int j = g.order[p];
                     if (sx[s] == 0 && j <= k) continue;
-                    double d[3] = {qx - x[j], qy - y[j], z[k] - z[j]};
-                    d[1] -= Ly*floor(d[1]*g.invLy + 0.5);
+                    const double d[3] = {qx - x[j], rp_dgrid_nearest_dy(&g, qy - y[j]),
+                                         z[k] - z[j]};
                     const double r2 = d[0]*d[0] + d[1]*d[1] + d[2]*d[2];
                     if (r2 >= R2 || !(r2 > 0.)) continue;
                     const double f = -G*m[k]*m[j]/(r2*sqrt(r2));   /* force on k: f d */

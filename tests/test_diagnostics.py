@@ -72,11 +72,14 @@ def brute_neighbours(state: ParticleState, box: Box, Psi: float, R: float):
 
 
 @pytest.mark.parametrize("freqs", [FREQS, FREQS_PSI_POSITIVE])
-def test_rve_dispersion_kernel_matches_brute_force_over_sheared_images(freqs) -> None:
-    # A box of 40 x 25 m with RVE radius 10 m: a large share of every RVE lies in
-    # the images, and t makes the slip a non-trivial fraction of Ly for either sign of Psi.
-    box = Box(40.0, 25.0)
-    state = random_state(300, 40.0, freqs, seed=11, t=3.7e4, Ly=25.0)
+@pytest.mark.parametrize("Lx, Ly", [(40.0, 25.0), (20.0, 20.0), (150.0, 21.0)])
+def test_rve_dispersion_kernel_matches_brute_force_over_sheared_images(freqs, Lx, Ly) -> None:
+    # RVE radius 10 m in boxes of 2 to 7 radii: a large share of every RVE lies in
+    # the images (down to boxes just one RVE wide, where the grid has fewer rows
+    # than its stencil), and t makes the slip a non-trivial fraction of Ly for
+    # either sign of Psi.
+    box = Box(Lx, Ly)
+    state = random_state(300, Lx, freqs, seed=11, t=3.7e4, Ly=Ly)
     c, count = local_dispersion(state, box, freqs.Psi, rve_diameter=20.0)
     k, j, _, _ = brute_neighbours(state, box, freqs.Psi, 10.0)
     v = np.stack([state.vx, state.vy - freqs.Psi * state.x, state.vz], axis=1)
