@@ -27,3 +27,6 @@ __all__ += [
 from .contact import Contacts, add_contacts  # noqa: E402
 
 __all__ += ["Contacts", "add_contacts"]
+from . import diagnostics  # noqa: E402
+
+__all__ += ["diagnostics"]
