@@ -345,11 +345,15 @@ def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, 
     ``state`` (t + dt).  A particle crossing upwards brings +m|v_z| into the upper
     half, one crossing downwards takes m v_z < 0 out of it: both add m|v_z|.  As the
     paper, forces are taken constant over dt, so v̄_z is the mean of the two
-    velocities.  A_z = W Ly (W from ``ring_width``); p_x,str likewise with
+    velocities.  A_z = W Ly (W from ``ring_width``; the paper's A_z = w_r y_TS
+    read with w_r in metres, w_r rp); p_x,str likewise with
     A_x = t_v rp Ly (t_v of ``state``).  Sign changes of z (x) through REBOUND's
     periodic faces (a jump of more than half the box) are not crossings.
 
-    The expectation is the kinetic pressure rho(0) c_z^2 at the plane.  The rule
+    The expectation is the kinetic pressure rho(0) c_z^2 = m n_s(0) c_z^2 at the
+    plane.  (The scaling model of the paper's Sec. 5.1 writes 2 m n_s c_z^2: its
+    integral of m v_z^2 f over v_z > 0 is m n_s c_z^2/2, not m n_s c_z^2; the factor
+    does not affect the scaling t_v ~ c_z/nu.)  The rule
     misses a particle that crosses twice within dt: keep dt << 1/nu (1/kappa for
     p_x).  With dt a few steps there are few crossings per call: average over time.
 
