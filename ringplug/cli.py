@@ -318,7 +318,7 @@ def plot_frequency_figures(
 
 # The built-in default scene: a small non-gravitating Saturn T1 patch (N = 1432,
 # tau0 = 0.05, eps_n = 0.1, dt = 2.5 s at 100,000 km), short enough for a minute.
-DEFAULT_SCENE = {"box": "T1", "tau0": 0.05, "gravity": "none", "orbits": 10.0}
+DEFAULT_SCENE = {"box": "T1", "tau0": 0.05, "gravity": "none", "orbits": 60.0}
 DEFAULT_OUTPUT = "ringplug-run.h5"
 
 

@@ -843,7 +843,8 @@ def block_average(series: ArrayLike) -> BlockAverage:
         chosen = int(np.argmax(errs))
     e = errs[chosen]
     g = (e / errs[0]) ** 2
-    return BlockAverage(mean, e, counts[chosen], sizes[chosen], var / e**2, g, converged)
+    n_eff = var / e**2 if e > 0 else math.inf  # e = 0: the blocked series is constant
+    return BlockAverage(mean, e, counts[chosen], sizes[chosen], n_eff, g, converged)
 
 
 def linear_trend(t: ArrayLike, series: ArrayLike) -> tuple[float, float]:

@@ -26,7 +26,16 @@ from . import io
 from .body import Frequencies
 from .hill import attach
 
-__all__ = ["Patch", "PatchConfig", "load_config"]
+__all__ = ["Patch", "PatchConfig", "UNITS", "load_config"]
+
+UNITS = {  # of the time-series quantities (SI; t_v and w_r in particle radii)
+    "t": "s", "M": "kg", "rp": "m", "c_x": "m/s", "c_y": "m/s", "c_z": "m/s",
+    "T_g": "m^2/s^2", "sigma": "kg/m^2", "t_v": "rp", "w_r": "rp", "n_s": "1/m^3",
+    "u": "m/s", "w": "m/s", "nu_trans": "m^2/s", "nu_coll": "m^2/s", "nu_grav": "m^2/s",
+    "Pi_str_xy": "N/m", "p_z_str": "Pa", "p_x_str": "Pa", "p_z_coll": "Pa", "p_x_coll": "Pa",
+    "p_z": "Pa", "p_x": "Pa", "p_z_grav": "Pa", "p_x_grav": "Pa", "omega_c": "1/s",
+    "max_overlap": "min(Ri,Rj)", "Omega": "rad/s",
+}
 
 G = scipy.constants.G
 
@@ -272,6 +281,10 @@ def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float
                      f"a {x_range} x {ly} x {2 * z0} m layer: lower tau0/N or raise z0")
 
 
+# Bookkeeping series that have no meaningful time average.
+_NOT_AVERAGED = {"t", "N", "M", "rp", "Omega", "impacts"}
+
+
 class Patch:
     """A local ring patch around a (possibly non-spherical) body.
 
@@ -358,7 +371,12 @@ class Patch:
         pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng)
         sigma = c.v_disp0 if c.v_disp0 is not None else 2.0 * f.Omega * c.radius
         vel = rng.normal(0.0, sigma, pos.shape)
-        pos -= pos.mean(axis=0)  # centre of mass at the guiding centre
+        # Centre of mass at the guiding centre; re-wrapping the few particles the
+        # shift pushed through a face leaves a residual of a few particle radii/N.
+        for _ in range(3):
+            pos -= pos.mean(axis=0)
+            pos[:, 0] = (pos[:, 0] + self.lx / 2) % self.lx - self.lx / 2
+            pos[:, 1] = (pos[:, 1] + self.ly / 2) % self.ly - self.ly / 2
         vel[:, 0] -= vel[:, 0].mean()  # u = 0
         vel[:, 1] -= vel[:, 1].mean()  # w = mean(vy - Psi x) = 0 once the shear is added
         vel[:, 1] += f.Psi * pos[:, 0]
@@ -428,8 +446,7 @@ class Patch:
         """
         from tqdm.auto import tqdm
 
-        from .diagnostics import block_average, steady_state
-        from .measure import measure, units
+        from .diagnostics import block_average, particle_state, steady_state
 
         if output is not None and os.path.exists(output) and not overwrite \
                 and not self.history.timeseries:
@@ -438,28 +455,34 @@ class Patch:
         c = self.config
         sim = self.sim
         n_out = self._steps(c.output_every, 0.25)
-        n_snap = self._steps(c.snapshot_every, 5.0)
-        n_ckpt = self._steps(c.checkpoint_every, 5.0)
-        n_total = max(n_out, round(self.t_end / c.dt))
-        n_total = n_out * math.ceil(n_total / n_out)
+        # Snapshots and checkpoints fall on output times.
+        n_snap = n_out * max(1, round(self._steps(c.snapshot_every, 5.0) / n_out))
+        n_ckpt = n_out * max(1, round(self._steps(c.checkpoint_every, 5.0) / n_out))
+        n_total = n_out * max(1, round(self.t_end / c.dt / n_out))  # whole output intervals
         ts = self.history.timeseries
         if not ts:
-            self._record(measure(self, reset=True), units())
+            self._record(self.measure(None))
             self._snapshot()
-        bar = tqdm(total=round(n_total * c.dt / self.period, 3), unit="orbit", disable=not progress,
-                   dynamic_ncols=True)
-        bar.update(round(sim.steps_done * c.dt / self.period, 3))
+        orbits = c.dt / self.period  # per step
+        bar = tqdm(total=n_total * orbits, unit="orbit", disable=not progress, dynamic_ncols=True,
+                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
+                              "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
+        bar.update(sim.steps_done * orbits)
         try:
             while sim.steps_done < n_total:
                 n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
-                sim.steps(n)
-                if sim.status > 0:
-                    raise RuntimeError(f"REBOUND stopped with status {sim.status}")
-                m = measure(self)
-                self._record(m, units())
+                # The state one step before the output gives the streaming pressures.
+                if n > 1:
+                    sim.steps(n - 1)
+                previous = particle_state(sim)
+                sim.steps(1)
+                if sim._status > 0:  # an error REBOUND's Python layer did not raise
+                    raise RuntimeError(f"REBOUND stopped with status {sim._status}")
+                m = self.measure(previous)
+                self._record(m)
                 if sim.steps_done % n_snap == 0:
                     self._snapshot()
-                bar.update(n * c.dt / self.period)
+                bar.update(n * orbits)
                 bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(self.contacts.impacts))
                 if output is not None and sim.steps_done % n_ckpt == 0:
                     self.save(output)
@@ -478,11 +501,42 @@ class Patch:
     def _gravity_k(self) -> int:
         return self.config.gravity_every if self.config.gravity != "none" else 1
 
-    def _record(self, m: dict[str, float], units: dict[str, str]) -> None:
+    def measure(self, previous: Any = None) -> dict[str, float]:
+        """The diagnostics of the current state (`ringplug.diagnostics.snapshot`) plus
+        the contact counters and the impact frequency since the last measurement.
+
+        Parameters
+        ----------
+        previous : ParticleState, optional
+            The particles one step earlier (for the streaming pressures).
+        """
+        from .diagnostics import Box, impact_frequency, particle_state, snapshot
+
+        sim = self.sim
+        state = particle_state(sim)
+        acc = self.contacts.read_accumulators()
+        d = snapshot(state, Box.from_sim(sim), self.frequencies, G=sim.G, previous=previous,
+                     contacts=acc if acc.samples else None,
+                     ring_width="box" if self.config.box == "T1" else "w_r",
+                     self_gravity=self.gravity is not None)
+        impacts = self.contacts.impacts
+        ts = self.history.timeseries
+        if len(ts.get("t", ())):
+            dt = sim.t - ts["t"][-1]
+            d["omega_c"] = impact_frequency(impacts - int(ts["impacts"][-1]), sim.N, dt)
+        else:
+            d["omega_c"] = float("nan")
+        d["impacts"] = float(impacts)
+        d["overlapping"] = float(self.contacts.overlapping)
+        d["max_overlap"] = float(self.contacts.max_overlap)
+        d["Omega"] = self.frequencies.Omega
+        return d
+
+    def _record(self, m: dict[str, float]) -> None:
         ts = self.history.timeseries
         for k, v in m.items():
             ts[k] = np.append(ts.get(k, np.empty(0)), v)
-        self.history.units.update(units)
+        self.history.units.update({k: UNITS.get(k, "") for k in m})
 
     def _snapshot(self) -> None:
         from .diagnostics import particle_state
@@ -501,11 +555,17 @@ class Patch:
         t0 = ss.t_start if ss.steady else math.nan
         summary: dict[str, Any] = {"t_steady": t0, "steady": bool(ss.steady),
                                    "steady_reason": ss.reason}
-        sel = t >= t0 if ss.steady else slice(len(t) // 2, None)
+        # Without a steady state the last half is averaged, and the summary says so.
+        sel = t >= t0 if ss.steady else np.arange(len(t)) >= len(t) // 2
         for k, v in ts.items():
-            if k == "t":
+            if k in _NOT_AVERAGED:
                 continue
-            mean, err, _ = block_average(np.asarray(v)[sel])
+            x = np.asarray(v)[sel]
+            x = x[np.isfinite(x)]
+            if len(x) >= 4:
+                mean, err = block_average(x)
+            else:
+                mean, err = math.nan, math.nan
             summary[f"{k}_mean"] = mean
             summary[f"{k}_err"] = err
         self.history.summary = summary
