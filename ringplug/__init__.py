@@ -30,3 +30,7 @@ __all__ += ["Contacts", "add_contacts"]
 from . import diagnostics  # noqa: E402
 
 __all__ += ["diagnostics"]
+from .gravity import SelfGravity, add_self_gravity  # noqa: E402
+from .patch import Patch, PatchConfig, load_config  # noqa: E402
+
+__all__ += ["Patch", "PatchConfig", "SelfGravity", "add_self_gravity", "load_config"]

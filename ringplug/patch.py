@@ -13,6 +13,7 @@ import math
 import os
 import sys
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -371,12 +372,12 @@ class Patch:
         pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng)
         sigma = c.v_disp0 if c.v_disp0 is not None else 2.0 * f.Omega * c.radius
         vel = rng.normal(0.0, sigma, pos.shape)
-        # Centre of mass at the guiding centre; re-wrapping the few particles the
-        # shift pushed through a face leaves a residual of a few particle radii/N.
-        for _ in range(3):
-            pos -= pos.mean(axis=0)
-            pos[:, 0] = (pos[:, 0] + self.lx / 2) % self.lx - self.lx / 2
-            pos[:, 1] = (pos[:, 1] + self.ly / 2) % self.ly - self.ly / 2
+        # Centre of mass at the guiding centre: in z always; in x and y only where
+        # the particles do not fill the periodic box (T2's strip) -- a box they fill
+        # has no preferred origin, and shifting would push particles through a face.
+        pos[:, 2] -= pos[:, 2].mean()
+        if self.strip < self.lx:
+            pos[:, 0] -= pos[:, 0].mean()
         vel[:, 0] -= vel[:, 0].mean()  # u = 0
         vel[:, 1] -= vel[:, 1].mean()  # w = mean(vy - Psi x) = 0 once the shear is added
         vel[:, 1] += f.Psi * pos[:, 0]
@@ -551,12 +552,15 @@ class Patch:
     def _summary(self, steady_state, block_average) -> dict[str, Any]:
         ts = self.history.timeseries
         t = ts["t"]
-        ss = steady_state(t, ts["T_g"])
-        t0 = ss.t_start if ss.steady else math.nan
-        summary: dict[str, Any] = {"t_steady": t0, "steady": bool(ss.steady),
-                                   "steady_reason": ss.reason}
+        if len(t) >= 16:  # what steady_state needs to test for trends
+            ss = steady_state(t, ts["T_g"])
+            steady, t0, reason = bool(ss.steady), ss.t_start, ss.reason
+        else:
+            steady, t0, reason = False, math.nan, f"only {len(t)} outputs, 16 needed"
+        t0 = t0 if steady else math.nan
+        summary: dict[str, Any] = {"t_steady": t0, "steady": steady, "steady_reason": reason}
         # Without a steady state the last half is averaged, and the summary says so.
-        sel = t >= t0 if ss.steady else np.arange(len(t)) >= len(t) // 2
+        sel = t >= t0 if steady else np.arange(len(t)) >= len(t) // 2
         for k, v in ts.items():
             if k in _NOT_AVERAGED:
                 continue
@@ -606,7 +610,11 @@ class Patch:
             p = os.path.join(d, "sim.bin")
             with open(p, "wb") as fh:
                 fh.write(rec.checkpoint["simulation"].tobytes())
-            sim = rebound.Simulation(p)
+            with warnings.catch_warnings():
+                # REBOUND reminds that function pointers are not saved: the Patch
+                # attaches the Hill terms, contacts and gravity again just below.
+                warnings.filterwarnings("ignore", "You have to reset function pointers")
+                sim = rebound.Simulation(p)
         patch = cls(config, _sim=sim)
         patch.contacts.set_state({k[len("contacts_"):]: v for k, v in rec.checkpoint.items()
                                   if k.startswith("contacts_")})

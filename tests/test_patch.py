@@ -1,0 +1,166 @@
+"""Ring patches: configuration, T1/T2 initial conditions, runs, HDF5 output, resume."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import ringplug
+from ringplug import io
+from ringplug.diagnostics import particle_state
+from ringplug.patch import Patch, PatchConfig, config_from_mapping, load_config
+
+# A small, quick patch: 1/9 of the T1 area at tau0 = 0.2, 2 orbits (period 32,270 s).
+SMALL = {"box_x": 100.0, "box_y": 100.0, "tau0": 0.2, "orbits": 2.0, "output_every": 8067.5,
+         "checkpoint_every": 16135.0, "snapshot_every": 16135.0, "seed": 5}
+
+
+def test_t1_initial_conditions_fill_the_box_without_overlaps_and_with_zero_invariants() -> None:
+    p = Patch(tau0=0.05)  # the paper's T1: 300 x 300 rp, N = 1432
+    assert p.sim.N == 1432
+    s = particle_state(p.sim)
+    pos = np.column_stack([s.x, s.y, s.z])
+    from scipy.spatial import cKDTree
+
+    big = 1e3
+    wrapped = np.column_stack([(s.x + 150) % 300, (s.y + 150) % 300, s.z + big / 2])
+    pairs = cKDTree(wrapped, boxsize=(300, 300, big)).query_pairs(2.0 * 1.0)
+    assert not pairs  # no two spheres overlap, across the periodic faces too
+    assert np.abs(pos[:, :2]).max() <= 150.0
+    f = p.frequencies
+    M = s.m.sum()
+    u = np.sum(s.m * s.vx) / M
+    w = np.sum(s.m * (s.vy - f.Psi * s.x)) / M
+    # Means of 1432 velocities of ~4e-4 m/s subtracted exactly: round-off only.
+    assert abs(u) < 1e-18 and abs(w) < 1e-18
+    assert abs(s.z.mean()) < 1e-13  # m: the mid-plane; x, y fill the periodic box
+
+
+def test_t2_particles_start_in_the_central_strip() -> None:
+    p = Patch(box="T2", tau0=0.05)
+    assert (p.lx, p.ly) == (3000.0, 300.0)
+    assert p.sim.N_root_x == 10 and p.sim.N == 1432
+    s = particle_state(p.sim)
+    # The strip is 300 m wide, moved by its random mean (~87 m/sqrt(1432) = 2.3 m).
+    assert np.abs(s.x).max() <= 150.0 + 10.0
+    assert np.ptp(s.x) <= 300.0
+    assert abs(s.x.mean()) < 1e-12  # m: the strip's centre of mass on the guiding centre
+
+
+def test_seed_reproduces_initial_conditions_and_changes_them() -> None:
+    a = particle_state(Patch(seed=1, **{k: SMALL[k] for k in ("box_x", "box_y", "tau0")}).sim)
+    b = particle_state(Patch(seed=1, **{k: SMALL[k] for k in ("box_x", "box_y", "tau0")}).sim)
+    c = particle_state(Patch(seed=2, **{k: SMALL[k] for k in ("box_x", "box_y", "tau0")}).sim)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.vy, b.vy)
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_body_choices_give_the_expected_frequencies() -> None:
+    sphere = Patch(N=10, box_x=50.0, box_y=50.0).frequencies
+    assert sphere.Omega == pytest.approx(1.947e-4, rel=1e-3)
+    oblate = Patch(N=10, box_x=50.0, box_y=50.0, theta=0.7).frequencies
+    direct = ringplug.Spheroid(mass=5.68e26, density=687.0, theta=0.7).frequencies(1e8)
+    assert oblate.kappa == direct.kappa
+    given = Patch(N=10, box_x=50.0, box_y=50.0, frequencies=[2e-4, 1.9e-4, 2.1e-4]).frequencies
+    assert (given.Omega, given.kappa, given.nu) == (2e-4, 1.9e-4, pytest.approx(2.1e-4))
+    with pytest.warns(ringplug.LaplaceWarning):
+        scaled = Patch(N=10, box_x=50.0, box_y=50.0, scaled_frequencies=[1.1, 1.0, 1.0])
+    assert scaled.frequencies.kappa == pytest.approx(1.1 * sphere.kappa)
+
+
+@pytest.mark.parametrize(
+    "key, value, words",
+    [
+        ("eps_n", 0.0, "eps_n"), ("eps_n", 1.5, "eps_n"), ("dt", -1.0, "dt"),
+        ("tau0", math.nan, "tau0"), ("box", "T3", "box"), ("gravity", "magic", "gravity"),
+        ("gravity_every", 0, "gravity_every"), ("N", 0, "N"), ("theta", 0.0, "theta"),
+        ("frequencies", [1.0, 2.0], "frequencies"), ("nonsense", 1, "unknown"),
+    ],
+)
+def test_bad_configuration_is_refused_naming_the_key(key, value, words) -> None:
+    with pytest.raises(ValueError, match=words):
+        config_from_mapping({key: value})
+
+
+def test_box_that_is_not_whole_root_boxes_is_refused() -> None:
+    with pytest.raises(ValueError, match="box_x"):
+        Patch(box_x=250.0, box_y=100.0, N=5)
+
+
+def test_toml_with_tables_loads(tmp_path) -> None:
+    path = tmp_path / "run.toml"
+    path.write_text('[body]\ntheta = 2.0\n[particles]\ntau0 = 0.1\n[run]\ndt = 2.0\nseed = 4\n')
+    c = load_config(path)
+    assert (c.theta, c.tau0, c.dt, c.seed) == (2.0, 0.1, 2.0, 4)
+    assert config_from_mapping({"theta": 2.0}).to_toml().count("theta = 2.0") == 1
+
+
+def test_run_writes_a_complete_readable_file_and_refuses_to_overwrite(tmp_path) -> None:
+    out = tmp_path / "run.h5"
+    p = Patch(**SMALL)
+    summary = p.run(out, progress=False)
+    rec = io.read_run(out)
+    assert rec.attrs["complete"] == 1
+    assert rec.attrs["rebound_version"] == "5.2.2" and rec.attrs["seed"] == 5
+    ts = rec.timeseries
+    assert len(ts["t"]) == 9  # t = 0 plus 8 quarter-orbit outputs
+    assert rec.snapshots["x"].shape == (5, p.sim.N)
+    for key in ("c_x", "c_z", "T_g", "tau", "t_v", "w_r", "omega_c", "Q", "p_z_coll", "nu_trans"):
+        assert np.all(np.isfinite(ts[key][1:])), key
+    assert summary["T_g_mean"] == rec.summary["T_g_mean"]
+    assert np.abs(ts["u"]).max() < 1e-15 and np.abs(ts["w"]).max() < 1e-15  # contacts: pairwise
+    with pytest.raises(FileExistsError):
+        Patch(**SMALL).run(out, progress=False)
+
+
+def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path) -> None:
+    full = tmp_path / "full.h5"
+    Patch(**SMALL).run(full, progress=False)
+    part = tmp_path / "part.h5"
+    first = Patch(**{**SMALL, "orbits": 1.0})
+    first.run(part, progress=False)
+    # Continue the half-length run to the full length from its checkpoint.
+    resumed = Patch.resume(part)
+    resumed.config.orbits = 2.0
+    resumed.run(part, progress=False)
+    a, b = io.read_run(full), io.read_run(part)
+    for q in ("x", "y", "vz"):
+        assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
+    for k in ("T_g", "impacts", "p_z_coll", "c_x"):
+        assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
+
+
+def test_ctrl_c_leaves_a_usable_checkpoint_that_resumes(tmp_path) -> None:
+    out = tmp_path / "run.h5"
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(PatchConfig(**{**SMALL, "orbits": 40.0}).to_toml())
+    cmd = [sys.executable, "-m", "ringplug.cli", "run", str(cfg), "-o", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while not out.exists() and time.time() < deadline:
+            time.sleep(0.2)
+        assert out.exists(), "no checkpoint was written"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    assert not os.path.exists(str(out) + ".tmp")
+    rec = io.read_run(out)
+    assert rec.attrs["complete"] == 0
+    p = Patch.resume(out)
+    t_saved = p.sim.t
+    assert t_saved > 0
+    p.config.orbits = t_saved / p.period + 0.5
+    p.run(out, progress=False)
+    assert io.read_run(out).attrs["complete"] == 1
