@@ -1,0 +1,96 @@
+"""Sweeps on a real Dask LocalCluster: results, skipping, retries, a killed worker."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from ringplug import io
+from ringplug.sweep import SweepSpec, load_sweep, run_sweep
+
+distributed = pytest.importorskip("dask.distributed")
+
+# Tiny runs (~1 s each): a 50 x 50 m patch at tau0 = 0.1, half an orbit.
+BASE = {"box_x": 50.0, "box_y": 50.0, "tau0": 0.1, "orbits": 0.5, "output_every": 1613.5,
+        "checkpoint_every": 4034.0, "seed": 1}
+
+
+def rows(table: str) -> list[dict[str, str]]:
+    with open(table, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_sweep_runs_every_grid_point_and_gathers_one_table(tmp_path) -> None:
+    spec = SweepSpec(base=BASE, grid={"theta": [0.8, 1.0], "eps_n": [0.1, 0.5]},
+                     output_dir=str(tmp_path / "out"))
+    table = run_sweep(spec, n_workers=2, progress=False)
+    got = rows(table)
+    assert len(got) == 4 and all(r["status"] == "ok" for r in got)
+    assert {(float(r["theta"]), float(r["eps_n"])) for r in got} == {
+        (0.8, 0.1), (0.8, 0.5), (1.0, 0.1), (1.0, 0.5)}
+    for r in got:
+        rec = io.read_run(tmp_path / "out" / r["file"])
+        assert rec.attrs["complete"] == 1
+        assert float(r["T_g_mean"]) == rec.summary["T_g_mean"]
+    # Running again skips the finished runs: the files are not rewritten.
+    mtimes = {r["file"]: os.path.getmtime(tmp_path / "out" / r["file"]) for r in got}
+    run_sweep(spec, n_workers=2, progress=False)
+    assert mtimes == {f: os.path.getmtime(tmp_path / "out" / f) for f in mtimes}
+
+
+def test_failing_run_is_retried_then_reported_and_the_others_finish(tmp_path) -> None:
+    # A contact duration of 5 s with dt = 2.5 s (2 steps per contact) is refused when
+    # the run starts (ringplug.contact refuses fewer than 3 steps per contact).
+    spec = SweepSpec(base=BASE, grid={"t_contact": [None, 5.0]}, retries=1,
+                     output_dir=str(tmp_path / "out"))
+    got = rows(run_sweep(spec, n_workers=2, progress=False))
+    by = {r["t_contact"]: r for r in got}
+    assert by[""]["status"] == "ok"
+    assert by["5.0"]["status"] == "failed" and "t_contact" in by["5.0"]["error"]
+
+
+def test_killed_worker_loses_no_finished_result(tmp_path) -> None:
+    spec = SweepSpec(base={**BASE, "orbits": 1.5}, grid={"seed": list(range(6))},
+                     output_dir=str(tmp_path / "out"), retries=2)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+    client = distributed.Client(cluster)
+    try:
+        result: dict[str, str] = {}
+        sweep = threading.Thread(target=lambda: result.update(
+            table=run_sweep(spec, scheduler=cluster.scheduler_address, progress=False)))
+        sweep.start()
+        out = tmp_path / "out"
+        deadline = time.time() + 120
+        while time.time() < deadline and not any(out.glob("*.h5")):
+            time.sleep(0.1)  # wait until the first run has checkpointed
+        victim = next(iter(client.run(os.getpid).values()))
+        os.kill(victim, signal.SIGKILL)  # the nanny restarts it; Dask reschedules its task
+        sweep.join(timeout=600)
+        assert not sweep.is_alive()
+    finally:
+        client.close()
+        cluster.close()
+    got = rows(result["table"])
+    assert len(got) == 6 and all(r["status"] == "ok" for r in got), got
+    for r in got:
+        assert io.read_run(tmp_path / "out" / r["file"]).attrs["complete"] == 1
+    assert not list((tmp_path / "out").glob("*.tmp"))
+
+
+def test_sweep_file_is_read_and_checked(tmp_path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('output_dir = "res"\n[base]\norbits = 1.0\n[grid]\ntheta = [0.5, 2.0]\n')
+    spec = load_sweep(path)
+    assert spec.output_dir == str(tmp_path / "res") and len(spec.runs()) == 2
+    path.write_text("[grid]\nnot_a_key = [1, 2]\n")
+    with pytest.raises(ValueError, match="not_a_key"):
+        load_sweep(path)
+    path.write_text("oops = 1\n")
+    with pytest.raises(ValueError, match="oops"):
+        load_sweep(path)
