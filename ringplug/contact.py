@@ -62,6 +62,8 @@ HARD_MIN_STEPS_PER_CONTACT = 3.0
 #: default Verlet skin, as a fraction of the largest particle radius
 SKIN_PER_RADIUS = 0.5
 _ADAPTIVE_INTEGRATORS = ("ias15", "bs")
+#: IAS15's minimum step, as a fraction of t_contact, set by add_contacts if unset
+IAS15_MIN_DT_PER_CONTACT = 1.0e-3
 
 
 # --------------------------------------------------------------- the C state ---
@@ -544,6 +546,13 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         terms); a step longer than t_contact/3; a periodic box smaller than three
         contact ranges (four along y in a shear box).
 
+    Notes
+    -----
+    With ``sim.integrator = "ias15"`` whose ``min_dt`` is 0, ``min_dt`` is set to
+    t_contact/1000: the dashpot force jumps from zero to −c v_n when two particles
+    touch, and IAS15's step control, which assumes smooth forces, would otherwise
+    shrink the step without end at the first touch.
+
     Warns
     -----
     RuntimeWarning
@@ -594,8 +603,8 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         bad = np.flatnonzero(~(np.isfinite(arr) & (arr > 0.0)))
         if bad.size:
             i = int(bad[0])
-            raise ValueError(f"particle {i} has {name} {arr[i]!r} {unit}; contacts need every "
-                             f"particle's {name} finite and > 0")
+            raise ValueError(f"particle {i} has {name} {float(arr[i])!r} {unit}; contacts "
+                             f"need every particle's {name} finite and > 0")
     rebx = getattr(sim, "_extras_ref", None)
     if rebx is not None:
         try:
@@ -634,6 +643,10 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
 
     # The step.
     adaptive = str(sim.integrator) in _ADAPTIVE_INTEGRATORS
+    if str(sim.integrator) == "ias15" and sim.integrator.min_dt == 0.0:
+        # The linear dashpot's force jumps from 0 to -c vn at touch: IAS15's error
+        # estimate sees the jump at any step size and would shrink dt to ~1e-30 s.
+        sim.integrator.min_dt = IAS15_MIN_DT_PER_CONTACT * tc
     params.check_dt = 0 if adaptive else 1
     dt = abs(sim.dt)
     if not adaptive and dt > 0.0:

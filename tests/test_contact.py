@@ -1,0 +1,494 @@
+"""Spring-dashpot contacts: restitution and duration, momentum, sheared x faces,
+a packed layer, the pressure sums, checkpoints, and bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import rebound
+
+import ringplug
+from ringplug.contact import clipped_dashpot_impact, damping_ratio_for_restitution
+
+OMEGA = 1.947e-4                      # Saturn at 100,000 km (rad/s)
+KEPLER = ringplug.Frequencies.keplerian(OMEGA)
+# kappa > 2 Omega: Psi > 0, so sim.OMEGA < 0 and REBOUND's ghost-box fmod is one box off
+PSI_POSITIVE = ringplug.Frequencies(OMEGA, 2.5 * OMEGA, OMEGA)
+RHO_ICE = 900.0                       # kg/m^3
+
+
+def sphere_mass(radius: float) -> float:
+    return 4.0 / 3.0 * math.pi * radius**3 * RHO_ICE
+
+
+def positions_velocities(sim: rebound.Simulation) -> tuple[np.ndarray, np.ndarray]:
+    xyz = np.empty((sim.N, 3))
+    v = np.empty((sim.N, 3))
+    sim.serialize_particle_data(xyz=xyz, vxvyvz=v)
+    return xyz, v
+
+
+def plain_sim(dt: float, boundary: str = "none", box: float = 0.0,
+              integrator: str = "leapfrog") -> rebound.Simulation:
+    sim = rebound.Simulation()
+    sim.G = 6.67430e-11
+    sim.gravity = "none"
+    sim.integrator = integrator
+    sim.dt = dt
+    if boundary != "none":
+        sim.boundary = boundary
+        sim.root_size = box
+        sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
+    return sim
+
+
+def shear_sim(freqs: ringplug.Frequencies, box: float, dt: float, t0: float = 0.0,
+              integrator: str = "ghill") -> rebound.Simulation:
+    sim = plain_sim(dt, "shear", box)
+    sim.t = t0
+    ringplug.attach(sim, freqs, integrator)
+    return sim
+
+
+# ------------------------------------------------------------------ 1. impacts ---
+T_CONTACT = 10.0          # s
+STEPS_PER_CONTACT = 2000
+
+
+def head_on(eps: float, m1: float, m2: float, R1: float, R2: float,
+            speed: float) -> tuple[float, float, ringplug.Contacts]:
+    """Measured restitution and contact duration of an isolated head-on impact.
+
+    Leapfrog without Hill terms (an isolated pair), centre-of-mass frame.  The
+    duration is the time during which the pair exchanges momentum: leapfrog kicks
+    once per step with that step's force, so it is (steps with a non-zero
+    contact acceleration) x dt.
+    """
+    dt = T_CONTACT / STEPS_PER_CONTACT
+    sim = plain_sim(dt)
+    gap = 10.3 * speed * dt              # touch inside a step, not on its edge
+    sim.add(m=m1, r=R1, x=-R1 - gap / 2, vx=speed * m2 / (m1 + m2))
+    sim.add(m=m2, r=R2, x=R2 + gap / 2, vx=-speed * m1 / (m1 + m2))
+    contacts = ringplug.add_contacts(sim, eps, t_contact=T_CONTACT)
+    v_in = sim.particles[1].vx - sim.particles[0].vx
+    steps_with_force = 0
+    # the clipped law ends the force with the pair still overlapping: run well past
+    for _ in range(int(gap / speed / dt) + 3 * STEPS_PER_CONTACT):
+        sim.steps(1)
+        steps_with_force += sim.particles[0].ax != 0.0
+    v_out = sim.particles[1].vx - sim.particles[0].vx
+    return -v_out / v_in, steps_with_force * dt, contacts
+
+
+@pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
+@pytest.mark.parametrize("pair", ["equal", "unequal"])
+def test_head_on_impact_has_calibrated_restitution_and_duration_at_any_speed(eps, pair):
+    if pair == "equal":
+        m1 = m2 = sphere_mass(1.0)
+        R1 = R2 = 1.0
+    else:                                  # 8x the mass, 2x the radius
+        m1, m2, R1, R2 = sphere_mass(1.0), sphere_mass(2.0), 1.0, 2.0
+    results = [head_on(eps, m1, m2, R1, R2, v) for v in (1e-3, 1e-2)]
+    for e, duration, contacts in results:
+        # Leapfrog lags the dashpot by half a step: a first-order error of about
+        # zeta * omega0 * dt ~ 1e-3 at 2000 steps per contact, well inside 1%.
+        assert e == pytest.approx(eps, rel=0.01)
+        # Exact but for where touch and release fall within a step: +-1 step (5e-4).
+        assert duration == pytest.approx(T_CONTACT, rel=0.05)
+        assert contacts.impacts == 1
+        assert contacts.overlapping == 0 or contacts.max_overlap > 0.0
+    # Linear law: the impact does not depend on its speed; what is left is where
+    # touch falls within a step (seen: 2e-10).
+    assert results[0][0] == pytest.approx(results[1][0], rel=1e-5)
+    # ... and the overlap scales with it
+    assert results[1][2].max_overlap == pytest.approx(10 * results[0][2].max_overlap, rel=1e-3)
+
+
+def test_calibration_solves_the_clipped_law():
+    # Clipping makes the restitution of critical damping e^-2, not 0 (DESIGN.md).
+    assert clipped_dashpot_impact(1.0)[0] == pytest.approx(math.exp(-2.0), rel=1e-12)
+    # Undamped: a half period of the spring.
+    assert clipped_dashpot_impact(0.0) == (1.0, math.pi)
+    # The paper's eps = 0.1 needs an overdamped dashpot, zeta ~ 1.24.
+    assert damping_ratio_for_restitution(0.1) == pytest.approx(1.2432, abs=1e-4)
+    for eps in (1e-3, 0.1, 0.3, 0.5, 0.9, 0.999):
+        assert clipped_dashpot_impact(damping_ratio_for_restitution(eps))[0] == pytest.approx(
+            eps, rel=1e-10)
+
+
+def test_min_impact_speed_excludes_slow_contacts_from_the_count():
+    m = sphere_mass(1.0)
+    sim = plain_sim(T_CONTACT / 200)
+    # two pairs far apart, approaching at 1 mm/s and 1 cm/s
+    for y, v in ((0.0, 1e-3), (50.0, 1e-2)):
+        sim.add(m=m, r=1.0, x=-1.01, y=y, vx=v / 2)
+        sim.add(m=m, r=1.0, x=1.01, y=y, vx=-v / 2)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=T_CONTACT, min_impact_speed=5e-3)
+    sim.integrate(200.0)
+    assert contacts.impacts == 1
+    contacts.min_impact_speed = 0.0
+    assert contacts.min_impact_speed == 0.0
+
+
+# ---------------------------------------------------------------- 2. momentum ---
+def test_momentum_is_conserved_to_round_off_with_hundreds_of_contacts():
+    rng = np.random.default_rng(1)
+    n, spacing = 10, 2.04               # 10^3 unit spheres 4 cm apart: volume fraction 0.49
+    L = n * spacing
+    sim = plain_sim(0.5, "periodic", L)
+    m0 = sphere_mass(1.0)
+    grid = (np.arange(n) + 0.5) * spacing - L / 2
+    for x in grid:
+        for y in grid:
+            for z in grid:
+                v = rng.normal(0.0, 0.01, 3)
+                sim.add(m=m0 * rng.uniform(0.5, 2.0), r=rng.uniform(0.95, 1.0),
+                        x=x, y=y, z=z, vx=v[0], vy=v[1], vz=v[2])
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    m = np.array([p.m for p in sim.particles])
+    _, v0 = positions_velocities(sim)
+    p0 = m @ v0
+    scale = m @ np.abs(v0).sum(axis=1)
+    most = 0
+    for _ in range(20):
+        sim.steps(10)
+        most = max(most, contacts.overlapping)
+    _, v1 = positions_velocities(sim)
+    assert most >= 300
+    assert contacts.impacts >= 300
+    # Every pair force is applied once to each partner, with opposite signs:
+    # what is left is round-off of ~1e3 particles' sums (scale * 1e-16 * a few).
+    assert np.abs(m @ v1 - p0).max() < 1e-14 * scale
+
+
+# ------------------------------------------------------------- 3. x faces ---
+def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float) -> tuple[np.ndarray, int]:
+    """Two particles about to collide, particle 1 at radial position x1.
+
+    Both particles get the shear-flow velocity Psi x of where they are, so the
+    pair's relative state is the same wherever x1 is.  The partner's position
+    past the +x face is wrapped into the box the way REBOUND's boundary does.
+    Returns the final relative velocity (vx, vy - Psi x, vz) and the impacts.
+    """
+    L = 60.0
+    sim = shear_sim(freqs, L, dt=0.5, t0=t0)
+    Psi = freqs.Psi
+    r1 = np.array([x1, 3.0, 0.05])
+    v1 = np.array([0.012, Psi * x1, 0.0])
+    rel = np.array([2.3, 0.3, 0.1])          # 0.12 m apart, closing at ~1 cm/s
+    r2 = r1 + rel
+    v2 = v1 + np.array([-0.01, Psi * rel[0] - 0.002, 0.0005])
+    if r2[0] > L / 2:
+        slip = Psi * L * t0
+        r2 += [-L, -slip, 0.0]
+        v2[1] -= Psi * L
+        r2[1] = (r2[1] + L / 2) % L - L / 2
+    sim.add(m=sphere_mass(1.0), r=1.0, x=r1[0], y=r1[1], z=r1[2], vx=v1[0], vy=v1[1], vz=v1[2])
+    sim.add(m=sphere_mass(1.2), r=1.2, x=r2[0], y=r2[1], z=r2[2], vx=v2[0], vy=v2[1], vz=v2[2])
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=20.0)
+    crossed = False
+    for _ in range(40):
+        sim.steps(20)
+        crossed |= sim.particles[0].x < 0.0 < x1
+    assert crossed or x1 == 0.0
+    a, b = sim.particles[0], sim.particles[1]
+    w = np.array([b.vx - a.vx, (b.vy - Psi * b.x) - (a.vy - Psi * a.x), b.vz - a.vz])
+    return w, contacts.impacts
+
+
+@pytest.mark.parametrize("freqs", [KEPLER, PSI_POSITIVE], ids=["keplerian", "Psi>0"])
+def test_pair_straddling_sheared_x_face_evolves_like_pair_in_box_middle(freqs):
+    t0 = 12345.6                    # slip Psi Lx t0 = -216 m (Keplerian): 2.4 box lengths
+    assert abs(math.remainder(freqs.Psi * 60.0 * t0, 60.0)) > 5.0
+    middle, n_middle = pair_run(freqs, 0.0, t0)
+    # particle 1 0.2 m inside the +x face, moving out: its partner starts beyond the
+    # face (wrapped to the -x side) and particle 1 itself crosses during the contact
+    face, n_face = pair_run(freqs, 29.8, t0)
+    assert n_middle == n_face == 1
+    # Same relative state, evolved in coordinates ~30 m larger: round-off of those
+    # coordinates (3e-15 m) over a contact, far inside 1e-9.
+    assert np.abs(face - middle).max() <= 1e-9 * np.abs(middle).max()
+    # and the impact did change the relative velocity
+    assert np.abs(middle[0] + 0.01) > 1e-3
+
+
+# --------------------------------------------------------- 4. packed layer ---
+def packed_layer(n_side: int, orbits: float, seed: int = 2) -> tuple[ringplug.Contacts,
+                                                                     rebound.Simulation]:
+    """Two staggered layers of unit ice spheres, optical depth ~1, in a ghill
+    shear box at the paper's step and default contact duration."""
+    rng = np.random.default_rng(seed)
+    spacing = 2.5
+    L = n_side * spacing
+    sim = shear_sim(KEPLER, L, dt=2.5)
+    m = sphere_mass(1.0)
+    grid = (np.arange(n_side) + 0.5) * spacing - L / 2
+    for layer, z in ((0.0, -0.9), (0.5, 0.9)):
+        for x in grid + layer * spacing:
+            for y in grid + layer * spacing:
+                v = rng.normal(0.0, 2e-3, 3)
+                sim.add(m=m, r=1.0, x=x, y=y, z=z, vx=v[0], vy=KEPLER.Psi * x + v[1], vz=v[2])
+    contacts = ringplug.add_contacts(sim, 0.1)
+    tau = sim.N * math.pi / L**2
+    assert 0.95 < tau < 1.1
+    sim.integrate(orbits * KEPLER.period, exact_finish_time=0)
+    return contacts, sim
+
+
+def check_packed_layer(contacts: ringplug.Contacts, sim: rebound.Simulation) -> None:
+    xyz, v = positions_velocities(sim)
+    assert np.isfinite(xyz).all() and np.isfinite(v).all()
+    # Overlaps stay a few percent of a radius (impacts of mm/s on a 32 s contact).
+    assert contacts.max_overlap < 0.1
+    # No particle has passed through another: every nearest-image distance > 2R - 0.1 R.
+    L = sim.root_size
+    slip = math.remainder(KEPLER.Psi * L * sim.t, L)
+    d = xyz[None, :, :] - xyz[:, None, :]
+    shift = np.rint(d[..., 0] / L)
+    d[..., 0] -= shift * L
+    d[..., 1] -= shift * slip
+    d[..., 1] -= np.rint(d[..., 1] / L) * L
+    dist = np.sqrt((d**2).sum(axis=-1)) + 10.0 * np.eye(sim.N)
+    assert dist.min() > 1.9
+    # Settled: the initial 2 mm/s have cooled to the steady dispersion of a dense
+    # non-gravitating ring, a few Omega R = 0.2 mm/s (seen: 0.12-0.22 mm/s from 3 to
+    # 30 orbits), and the layer is a couple of radii thick (rms z seen: 1.2 m).
+    w = v.copy()
+    w[:, 1] -= KEPLER.Psi * xyz[:, 0]
+    dispersion = np.sqrt((w**2).mean(axis=0))
+    assert dispersion.max() < 1e-3
+    assert np.sqrt((xyz[:, 2] ** 2).mean()) < 2.0
+    assert contacts.impacts > sim.N            # seen: ~15 impacts per particle per orbit
+    assert contacts.overlapping > 0
+
+
+def test_packed_layer_settles_and_stays_finite_in_ghill_shear_box():
+    contacts, sim = packed_layer(n_side=12, orbits=10)      # 288 particles, ~1.3e5 steps
+    check_packed_layer(contacts, sim)
+
+
+@pytest.mark.slow
+def test_packed_layer_stays_finite_for_a_hundred_orbits():
+    contacts, sim = packed_layer(n_side=24, orbits=100)     # 1152 particles, 1.3e6 steps
+    check_packed_layer(contacts, sim)
+
+
+# ---------------------------------------------- integrators and self-gravity ---
+@pytest.mark.parametrize("integrator", ["ghill", "rk4", "ias15", "leapfrog"])
+@pytest.mark.parametrize("gravity", ["none", "basic", "tree"])
+def test_contacts_work_with_every_integrator_and_gravity(integrator, gravity):
+    sim = plain_sim(1.0, "shear", 40.0)
+    sim.gravity = gravity
+    ringplug.attach(sim, KEPLER, integrator)
+    if integrator in ("ias15", "leapfrog"):
+        sim.integrator = integrator
+    sim.dt = 1.0
+    m = sphere_mass(1.0)
+    sim.add(m=m, r=1.0, x=-1.05, vx=0.005)
+    sim.add(m=m, r=1.0, x=1.05, vx=-0.005, vy=KEPLER.Psi * 2.1)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=20.0)
+    sim.integrate(200.0)
+    _, v = positions_velocities(sim)
+    assert contacts.impacts == 1
+    assert np.isfinite(v).all()
+    vrel = v[1, 0] - v[0, 0]
+    # ias15 adapts its step inside the contact; the fixed steps resolve it with 20
+    assert vrel == pytest.approx(0.5 * 0.01, rel=0.05)
+
+
+# --------------------------------------------------------------- the sums ---
+def test_sums_give_the_momentum_carried_across_the_z_and_x_planes():
+    dt = 0.01
+    m = sphere_mass(1.0)
+    sim = plain_sim(dt)
+    # one pair colliding along z across z = 0, one along x across x = 0
+    sim.add(m=m, r=1.0, x=50.0, z=-1.01, vz=0.005)
+    sim.add(m=m, r=1.0, x=50.0, z=1.01, vz=-0.005)
+    sim.add(m=m, r=1.0, y=50.0, x=-1.01, vx=0.005)
+    sim.add(m=m, r=1.0, y=50.0, x=1.01, vx=-0.005)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    sim.integrate(40.0)
+    sums = contacts.read_accumulators()
+    assert sums.samples == contacts.samples == round(40.0 / dt)
+    # leapfrog kicks each step with the sampled force: sum F dt is the momentum
+    # the upper (outer) particle received, to round-off of the sums
+    dp_up = m * (sim.particles[1].vz + 0.005)
+    dp_out = m * (sim.particles[3].vx + 0.005)
+    assert sums.Fz_cross * dt == pytest.approx(dp_up, rel=1e-9)
+    assert sums.Fx_cross * dt == pytest.approx(dp_out, rel=1e-9)
+    assert dp_up == pytest.approx(m * 0.0075, rel=0.01)       # (1 + eps) * m v / 2 ...
+    # virial: repulsive contacts along z and x, nothing off-diagonal
+    W = sums.virial
+    assert W[2, 2] > 0 and W[0, 0] > 0
+    assert np.abs(W - np.diag(np.diag(W))).max() < 1e-12 * W.max()
+    assert contacts.read_accumulators().samples == 0          # read resets
+
+
+def test_pair_across_an_x_face_is_not_across_the_x_plane():
+    sim = shear_sim(KEPLER, 40.0, dt=0.5, t0=1000.0)
+    m = sphere_mass(1.0)
+    slip = math.remainder(KEPLER.Psi * 40.0 * 1000.0, 40.0)
+    sim.add(m=m, r=1.0, x=19.0, vx=0.003, vy=KEPLER.Psi * 19.0)
+    # partner's image at x = 21.05 (past the face), wrapped to the -x side
+    sim.add(m=m, r=1.0, x=21.05 - 40.0, y=-slip, vx=-0.003, vy=KEPLER.Psi * (21.05 - 40.0))
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=20.0)
+    sim.integrate(1060.0)
+    sums = contacts.read_accumulators()
+    assert contacts.impacts == 1
+    assert sums.Fx_cross == 0.0
+    assert sums.virial[0, 0] > 0.0
+
+
+# ------------------------------------------------------------- checkpoints ---
+@pytest.mark.filterwarnings("ignore:You have to reset function pointers")
+def test_checkpoint_resumes_bit_for_bit(tmp_path):
+    rng = np.random.default_rng(3)
+    sim = plain_sim(0.5, "periodic", 20.4)
+    for x in np.arange(-9.18, 10.0, 2.04):
+        for y in np.arange(-9.18, 10.0, 2.04):
+            v = rng.normal(0, 0.01, 3)
+            sim.add(m=sphere_mass(1.0), r=1.0, x=x, y=y, vx=v[0], vy=v[1], vz=v[2])
+    contacts = ringplug.add_contacts(sim, 0.3, t_contact=10.0)
+    sim.steps(113)
+    path = str(tmp_path / "sim.bin")
+    sim.save_to_file(path)
+    state = contacts.get_state()
+    assert len(state["pairs"]) > 0
+    sim.steps(200)
+    again = rebound.Simulation(path)
+    resumed = ringplug.add_contacts(again, 0.3, t_contact=10.0)
+    resumed.set_state(state)
+    again.steps(200)
+    a, va = positions_velocities(sim)
+    b, vb = positions_velocities(again)
+    assert np.array_equal(a, b) and np.array_equal(va, vb)
+    assert resumed.impacts == contacts.impacts
+    assert resumed.max_overlap == contacts.max_overlap
+
+
+# --------------------------------------------------------------- bad input ---
+def two_particle_sim() -> rebound.Simulation:
+    sim = plain_sim(0.5)
+    sim.add(m=1.0, r=1.0, x=-2.0)
+    sim.add(m=1.0, r=1.0, x=2.0)
+    return sim
+
+
+@pytest.mark.parametrize("eps", [0.0, -0.1, 1.0001, math.nan, math.inf])
+def test_restitution_outside_zero_one_is_refused(eps):
+    with pytest.raises(ValueError, match=r"eps_n must be in \(0, 1\]"):
+        ringplug.add_contacts(two_particle_sim(), eps, t_contact=10.0)
+
+
+@pytest.mark.parametrize("tc", [-1.0, 0.0, math.inf, math.nan])
+def test_non_positive_or_non_finite_contact_duration_is_refused(tc):
+    with pytest.raises(ValueError, match="t_contact must be finite and > 0 s"):
+        ringplug.add_contacts(two_particle_sim(), 0.5, t_contact=tc)
+
+
+def test_k_and_c_are_an_alternative_to_t_contact():
+    with pytest.raises(ValueError, match="either t_contact .* or k and c"):
+        ringplug.add_contacts(two_particle_sim(), None, t_contact=10.0, k=1.0, c=0.1)
+    with pytest.raises(ValueError, match="k .* and c .* together"):
+        ringplug.add_contacts(two_particle_sim(), None, k=1.0)
+    with pytest.raises(ValueError, match="eps_n=None"):
+        ringplug.add_contacts(two_particle_sim(), 0.5, k=1.0, c=0.1)
+    with pytest.raises(ValueError, match="k must be finite and > 0"):
+        ringplug.add_contacts(two_particle_sim(), None, k=-1.0, c=0.1)
+    sim = two_particle_sim()
+    contacts = ringplug.add_contacts(sim, None, k=0.01, c=0.02)
+    law = contacts.pair_law(1.0, 1.0)                     # m* = 0.5 kg
+    assert (law.k, law.c) == (0.01, 0.02) == (contacts.k, contacts.c)
+    zeta = 0.02 / (2 * math.sqrt(0.01 * 0.5))
+    assert law.eps_n == pytest.approx(clipped_dashpot_impact(zeta)[0], rel=1e-14)
+
+
+@pytest.mark.parametrize("field", ["r", "m"])
+def test_zero_radius_or_mass_is_refused(field):
+    sim = two_particle_sim()
+    setattr(sim.particles[1], field, 0.0)
+    with pytest.raises(ValueError, match="particle 1 has (radius|mass) 0.0"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
+def test_zero_radius_particle_added_later_stops_the_run_with_an_error():
+    sim = two_particle_sim()
+    ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    sim.add(m=1.0, r=0.0, x=10.0)
+    with pytest.raises(RuntimeError, match="particle 2 has radius 0 m"):
+        sim.integrate(10.0)
+
+
+def test_non_finite_position_stops_the_run_with_an_error():
+    sim = two_particle_sim()
+    ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    sim.particles[0].vx = math.nan
+    with pytest.raises(RuntimeError, match="particle 0 has a non-finite position or velocity"):
+        sim.integrate(10.0)
+
+
+def test_runaway_overlap_stops_the_run_with_an_error():
+    sim = plain_sim(0.5)
+    sim.add(m=1.0, r=1.0, x=-1.1, vx=1.0)       # 2 m/s into a 10 s contact: overlap ~ 6 m
+    sim.add(m=1.0, r=1.0, x=1.1, vx=-1.0)
+    ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    with pytest.raises(RuntimeError, match="passing through each other"):
+        sim.integrate(20.0)
+
+
+def test_rebound_collision_module_is_refused():
+    sim = two_particle_sim()
+    sim.collision = "direct"
+    with pytest.raises(ValueError, match="sim.collision is 'direct'"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
+def test_second_contact_force_and_missing_default_are_refused():
+    sim = two_particle_sim()
+    with pytest.raises(ValueError, match="no default without Hill terms"):
+        ringplug.add_contacts(sim, 0.5)
+    ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    with pytest.raises(ValueError, match="already attached"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
+def test_coarse_step_is_warned_about_or_refused():
+    sim = two_particle_sim()
+    sim.dt = 2.0
+    with pytest.warns(RuntimeWarning, match=r"dt = 2 s .* t_contact = 10 s in only 5 steps"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    sim = two_particle_sim()
+    sim.dt = 5.0
+    with pytest.raises(ValueError, match=r"dt = 5 s .* t_contact = 10 s in 2 steps"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
+def test_default_contact_duration_is_a_thousandth_of_an_orbit():
+    sim = shear_sim(KEPLER, 40.0, dt=2.5)
+    sim.add(m=1.0, r=1.0)
+    contacts = ringplug.add_contacts(sim, 0.1)
+    assert contacts.t_contact == pytest.approx(KEPLER.period / 1000, rel=1e-12)
+    assert contacts.damping_ratio == pytest.approx(1.2432, abs=1e-4)
+    sim = plain_sim(2.5, "shear", 40.0)
+    ringplug.attach(sim, KEPLER, "leapfrog")                # Omega from the REBOUNDx Hill force
+    sim.add(m=1.0, r=1.0)
+    assert ringplug.add_contacts(sim, 0.1).t_contact == pytest.approx(KEPLER.period / 1000)
+
+
+def test_bad_types_are_refused():
+    with pytest.raises(TypeError, match="sim must be a rebound.Simulation"):
+        ringplug.add_contacts("sim", 0.5, t_contact=10.0)
+    with pytest.raises(TypeError, match="eps_n must be a real number"):
+        ringplug.add_contacts(two_particle_sim(), "0.5", t_contact=10.0)
+
+
+def test_box_too_small_for_the_grid_is_refused():
+    sim = plain_sim(0.5, "periodic", 8.0)        # range 2.5 m: 3 cells need 7.5 m, ok
+    sim.add(m=1.0, r=1.0)
+    ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    sim = plain_sim(0.5, "periodic", 7.0)
+    sim.add(m=1.0, r=1.0)
+    with pytest.raises(ValueError, match="too small for contacts of range 2.5 m"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
