@@ -13,24 +13,21 @@
  * not periodic here: a ring particle never comes within R of REBOUND's z faces.
  * Requiring Lx >= 2R and Ly >= 2R makes that nearest copy unique.
  *
- * Neighbours are found with a cell grid over (x, y), cells at least R/2 wide
- * and a stencil of two cells on each side, built per call (no state outlives a
- * call, nothing global).  Particles a
- * little outside the box (REBOUND wraps them only after a step) are put into
- * the edge cells, which stays exact because distances are always recomputed.
+ * Neighbours are found with the cell grid of dgrid.h over the whole box
+ * (cells at least R/2 wide, a stencil of two cells on each side, built per
+ * call: no state outlives a call, nothing global).  Particles a little
+ * outside the box (REBOUND wraps them only after a step) are put into the edge
+ * cells, which stays exact because distances are always recomputed.
  *
  * Functions return 0, RP_DIAG_EBADARG for arguments out of range or
  * RP_DIAG_ENOMEM when memory runs out; outputs are then unspecified.
  */
 #include <math.h>
 #include <stdlib.h>
+#include "dgrid.h"
 
 #define RP_DIAG_EBADARG (-2)
-#define RP_DIAG_ENOMEM (-1)
-/* Cells are R/RP_DGRID_REACH wide: a (2 reach + 1)^2 stencil covers 6.25 R^2
- * for reach 2 against 9 R^2 for reach 1 (fewer distance checks). */
-#define RP_DGRID_REACH 2
-#define RP_DGRID_STENCIL ((2*RP_DGRID_REACH + 1)*(2*RP_DGRID_REACH + 1))
+#define RP_DIAG_ENOMEM RP_DGRID_ENOMEM
 
 int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double* z,
                            const double* v1, const double* v2, const double* v3,
@@ -40,114 +37,6 @@ int rp_diag_gravity_stress(int n, const double* x, const double* y, const double
                            const double* m, double Lx, double Ly, double slip,
                            double cutoff, double G, double* virial,
                            double* Fz_across_z0, double* Fx_across_x0);
-
-/* Particles sorted by (x, y) cell: the members of cell i are
- * order[start[i]] ... order[start[i+1]-1]. */
-struct rp_dgrid {
-    int nx, ny;
-    double Lx, Ly, invLy, hx, hy;
-    int* start;   /* nx*ny + 1 */
-    int* order;   /* n */
-};
-
-static int rp_dgrid_cell_x(const struct rp_dgrid* g, double x){
-    const double f = floor((x + 0.5*g->Lx)/g->hx);
-    if (!(f >= 0.)) return 0;                 /* also NaN: distances then never match */
-    if (f >= (double)g->nx) return g->nx - 1;
-    return (int)f;
-}
-
-static int rp_dgrid_cell_y(const struct rp_dgrid* g, double y){
-    double u = y + 0.5*g->Ly;
-    u -= g->Ly*floor(u*g->invLy);             /* periodic: into [0, Ly) */
-    const double f = floor(u/g->hy);
-    if (!(f >= 0.)) return 0;
-    if (f >= (double)g->ny) return g->ny - 1;
-    return (int)f;
-}
-
-/* y wrapped into [-Ly/2, Ly/2). */
-static double rp_dgrid_wrap_y(const struct rp_dgrid* g, double y){
-    return y - g->Ly*floor(y*g->invLy + 0.5);
-}
-
-/* The y separation through the nearest y image, for a query point wrapped into
- * the box and a particle at most a little outside it (one wrap suffices). */
-static inline double rp_dgrid_nearest_dy(const struct rp_dgrid* g, double dy){
-    if (dy > 0.5*g->Ly) return dy - g->Ly;
-    if (dy < -0.5*g->Ly) return dy + g->Ly;
-    return dy;
-}
-
-static void rp_dgrid_free(struct rp_dgrid* g){
-    free(g->start);
-    free(g->order);
-}
-
-static int rp_dgrid_build(struct rp_dgrid* g, int n, const double* x, const double* y,
-                          double Lx, double Ly, double radius){
-    double nx = floor(RP_DGRID_REACH*Lx/radius), ny = floor(RP_DGRID_REACH*Ly/radius);
-    /* A radius much smaller than the box would make far more cells than
-     * particles: coarser cells are still exact, only slower to scan. */
-    const double most = 2.*(double)n + 64.;
-    if (nx*ny > most){
-        const double s = sqrt(nx*ny/most);
-        nx = floor(nx/s);
-        ny = floor(ny/s);
-    }
-    g->nx = nx < 1. ? 1 : (int)nx;
-    g->ny = ny < 1. ? 1 : (int)ny;
-    g->Lx = Lx;
-    g->Ly = Ly;
-    g->invLy = 1./Ly;
-    g->hx = Lx/g->nx;
-    g->hy = Ly/g->ny;
-    const int ncell = g->nx*g->ny;
-    g->start = calloc((size_t)ncell + 1, sizeof(int));
-    g->order = malloc((size_t)(n > 0 ? n : 1)*sizeof(int));
-    int* cell = malloc((size_t)(n > 0 ? n : 1)*sizeof(int));
-    if (!g->start || !g->order || !cell){
-        free(cell);
-        rp_dgrid_free(g);
-        return RP_DIAG_ENOMEM;
-    }
-    for (int i = 0; i < n; i++){   /* counting sort by cell */
-        cell[i] = rp_dgrid_cell_x(g, x[i])*g->ny + rp_dgrid_cell_y(g, y[i]);
-        g->start[cell[i] + 1]++;
-    }
-    for (int c = 0; c < ncell; c++) g->start[c + 1] += g->start[c];
-    int* fill = malloc((size_t)ncell*sizeof(int));
-    if (!fill){
-        free(cell);
-        rp_dgrid_free(g);
-        return RP_DIAG_ENOMEM;
-    }
-    for (int c = 0; c < ncell; c++) fill[c] = g->start[c];
-    for (int i = 0; i < n; i++) g->order[fill[cell[i]]++] = i;
-    free(fill);
-    free(cell);
-    return 0;
-}
-
-/* The distinct cells that can hold a particle within R of the point (qx, qy):
- * RP_DGRID_REACH cells on each side, cells being at least R/RP_DGRID_REACH
- * wide.  Returns how many (at most RP_DGRID_STENCIL). */
-static int rp_dgrid_cells_near(const struct rp_dgrid* g, double qx, double qy, int* cells){
-    const int cx = rp_dgrid_cell_x(g, qx), cy = rp_dgrid_cell_y(g, qy);
-    const int w = RP_DGRID_REACH;
-    int ys[2*RP_DGRID_REACH + 1], nys = 0;
-    if (g->ny >= 2*w + 1){
-        for (int j = -w; j <= w; j++) ys[nys++] = (cy + j + g->ny) % g->ny;
-    }else{
-        for (int j = 0; j < g->ny; j++) ys[nys++] = j;   /* few rows: each once */
-    }
-    int nc = 0;
-    for (int ix = cx - w; ix <= cx + w; ix++){
-        if (ix < 0 || ix >= g->nx) continue;   /* x is not periodic: images are explicit */
-        for (int j = 0; j < nys; j++) cells[nc++] = ix*g->ny + ys[j];
-    }
-    return nc;
-}
 
 static int rp_diag_bad_box(int n, double Lx, double Ly, double slip, double radius){
     if (n < 0) return 1;
