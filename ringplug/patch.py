@@ -78,10 +78,16 @@ class PatchConfig:
         Half-thickness of the initial layer (m); default 5 r.
     v_disp0 : float or None
         Initial velocity dispersion per component (m/s); default 2 Ω r.
-    gravity : {"none", "tree", "basic"}
-        Self-gravity: none, REBOUND's tree with shear ghost boxes, or direct sums.
+    gravity : {"none", "tree", "basic", "cutoff"}
+        Self-gravity: none, REBOUND's tree with shear ghost boxes, direct sums, or the
+        paper's pairwise cut-off gravity (`ringplug.gravity`; also for Ψ > 0, where
+        REBOUND's tree ghost boxes are wrong).
     gravity_every : int
         Steps between self-gravity refreshes (paper: 50).
+    gravity_cutoff : float or None
+        Cut-off radius (m) of ``gravity = "cutoff"``, and of the gravitational stress
+        measured with any self-gravity; default 50 ``radius`` (the paper).  At most half
+        of either box side.
     opening_angle, ghost_boxes : float, int
         Tree opening angle (rad) and ghost boxes per side.
     eps_n, t_contact : float, float or None
@@ -120,6 +126,7 @@ class PatchConfig:
     v_disp0: float | None = None
     gravity: str = "none"
     gravity_every: int = 50
+    gravity_cutoff: float | None = None
     opening_angle: float = 0.5
     ghost_boxes: int = 2
     eps_n: float = 0.1
@@ -147,7 +154,7 @@ class PatchConfig:
 
         for name in ("mass", "density", "theta", "r_gc", "radius", "particle_density", "tau0",
                      "dt", "box_x", "box_y", "strip", "z0", "t_end", "orbits", "output_every",
-                     "snapshot_every", "checkpoint_every", "opening_angle"):
+                     "snapshot_every", "checkpoint_every", "opening_angle", "gravity_cutoff"):
             positive(name)
         if self.v_disp0 is not None and not (math.isfinite(self.v_disp0) and self.v_disp0 >= 0):
             raise ValueError(f"v_disp0 must be finite and >= 0 m/s, got {self.v_disp0!r}")
@@ -157,8 +164,9 @@ class PatchConfig:
             raise ValueError(f"N must be an integer >= 1, got {self.N!r}")
         if self.box not in ("T1", "T2"):
             raise ValueError(f"box must be 'T1' or 'T2', got {self.box!r}")
-        if self.gravity not in ("none", "tree", "basic"):
-            raise ValueError(f"gravity must be 'none', 'tree' or 'basic', got {self.gravity!r}")
+        if self.gravity not in ("none", "tree", "basic", "cutoff"):
+            raise ValueError("gravity must be 'none', 'tree', 'basic' or 'cutoff', "
+                             f"got {self.gravity!r}")
         if not isinstance(self.gravity_every, int) or self.gravity_every < 1:
             raise ValueError(f"gravity_every must be an integer >= 1, got {self.gravity_every!r}")
         if not isinstance(self.ghost_boxes, int) or self.ghost_boxes < 0:
@@ -317,6 +325,12 @@ class Patch:
         self.frequencies = self._frequencies()
         self.mass_particle = 4.0 / 3.0 * math.pi * config.radius**3 * config.particle_density
         self.lx, self.ly = self._box_size()
+        if config.gravity != "none" and 2.0 * self.gravity_cutoff > min(self.lx, self.ly):
+            raise ValueError(
+                f"gravity_cutoff = {self.gravity_cutoff:g} m is larger than half the box "
+                f"({self.lx:g} x {self.ly:g} m): the cut-off gravity and the gravitational "
+                "stress take each pair through its nearest periodic image only, so "
+                f"gravity_cutoff must be <= {0.5 * min(self.lx, self.ly):g} m")
         self.n_particles = self._n_particles()
         self.sim = _sim if _sim is not None else self._initial_simulation()
         self._attach_physics()
@@ -344,6 +358,12 @@ class Patch:
             raise ValueError(f"box_x ({lx} m) must be a whole multiple of box_y ({ly} m): "
                              "REBOUND's box is N_root_x square root boxes")
         return lx, ly
+
+    @property
+    def gravity_cutoff(self) -> float:
+        """Cut-off radius of the cut-off gravity and of the gravitational stress (m)."""
+        c = self.config
+        return c.gravity_cutoff if c.gravity_cutoff is not None else 50.0 * c.radius
 
     @property
     def strip(self) -> float:
@@ -407,9 +427,14 @@ class Patch:
         if c.gravity != "none":
             from .gravity import add_self_gravity
 
-            g = c.ghost_boxes
-            self.gravity = add_self_gravity(sim, c.gravity, every=c.gravity_every,
-                                            opening_angle=c.opening_angle, ghost_boxes=(g, g))
+            if c.gravity == "cutoff":
+                self.gravity = add_self_gravity(sim, "cutoff", every=c.gravity_every,
+                                                cutoff=self.gravity_cutoff)
+            else:
+                g = c.ghost_boxes
+                self.gravity = add_self_gravity(sim, c.gravity, every=c.gravity_every,
+                                                opening_angle=c.opening_angle,
+                                                ghost_boxes=(g, g))
 
     # -- cadences ---------------------------------------------------------
     def _steps(self, seconds: float | None, default_orbits: float) -> int:
@@ -519,7 +544,8 @@ class Patch:
         d = snapshot(state, Box.from_sim(sim), self.frequencies, G=sim.G, previous=previous,
                      contacts=acc if acc.samples else None,
                      ring_width="box" if self.config.box == "T1" else "w_r",
-                     self_gravity=self.gravity is not None)
+                     self_gravity=self.gravity is not None,
+                     gravity_cutoff=self.gravity_cutoff)
         impacts = self.contacts.impacts
         ts = self.history.timeseries
         if len(ts.get("t", ())):
