@@ -190,12 +190,12 @@ def test_leapfrog_with_hill_force_is_second_order() -> None:
 
 def test_hill_force_composes_with_reboundx_effect() -> None:
     # A constant radial acceleration g (a REBOUNDx force added before ringplug's)
-    # shifts the epicycle centre to x = g/kappa^2: a particle started there with
-    # vy = -2 Omega x stays at that x only if both forces act.
+    # moves the epicycle centre to x_c = (2 Omega C + g)/kappa^2: with C = 0 the
+    # particle oscillates as x = g/kappa^2 + A cos(kappa t), only if both forces act.
     f = FREQS_DISTINCT
-    g = 1e-7
-    xe = g / f.kappa**2
-    sim = new_sim(np.array([xe, 0, 0, 0, -2 * f.Omega * xe, 0]))
+    g, A = 1e-7, 1.0
+    xc = g / f.kappa**2
+    sim = new_sim(np.array([xc + A, 0, 0, 0, -2 * f.Omega * (xc + A), 0]))
     rebx = reboundx.Extras(sim)
     push = rebx.create_force("push")
     push.force_type = "pos"
@@ -207,8 +207,9 @@ def test_hill_force_composes_with_reboundx_effect() -> None:
     push.update_accelerations = accel
     rebx.add_force(push)
     ringplug.attach(sim, f, "ias15")
-    sim.integrate(3 * f.period)
-    assert sim.particles[0].x == pytest.approx(xe, rel=1e-9)
+    sim.integrate(3.3 * f.period)
+    expected = xc + A * math.cos(f.kappa * sim.t)
+    assert sim.particles[0].x == pytest.approx(expected, rel=1e-9)  # IAS15: machine precision
 
 
 @pytest.mark.parametrize("kappa_factor", [0.83, 2.0, 2.5])  # Psi < 0, Psi = 0, Psi > 0
