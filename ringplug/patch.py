@@ -35,6 +35,7 @@ UNITS = {  # of the time-series quantities (SI; t_v and w_r in particle radii)
     "u": "m/s", "w": "m/s", "nu_trans": "m^2/s", "nu_coll": "m^2/s", "nu_grav": "m^2/s",
     "Pi_str_xy": "N/m", "p_z_str": "Pa", "p_x_str": "Pa", "p_z_coll": "Pa", "p_x_coll": "Pa",
     "p_z": "Pa", "p_x": "Pa", "p_z_grav": "Pa", "p_x_grav": "Pa", "omega_c": "1/s",
+    "n_cross_z": "1", "n_cross_x": "1",
     "max_overlap": "min(Ri,Rj)", "Omega": "rad/s",
 }
 
@@ -311,8 +312,9 @@ class Patch:
         Ω, κ, ν at the guiding centre.
     sim : rebound.Simulation
         The REBOUND simulation (SI units).
-    hill, contacts, gravity
-        Handles on the Hill terms, the contact force and the self-gravity (or None).
+    hill, contacts, gravity, streaming
+        Handles on the Hill terms, the contact force, the self-gravity (or None) and
+        the per-step streaming-flux sums.
     """
 
     def __init__(self, config: PatchConfig | None = None, *, _sim: rebound.Simulation | None = None,
@@ -423,6 +425,9 @@ class Patch:
         from .contact import add_contacts
 
         self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact)
+        from .streaming import add_streaming_flux
+
+        self.streaming = add_streaming_flux(sim)
         self.gravity = None
         if c.gravity != "none":
             from .gravity import add_self_gravity
@@ -472,7 +477,7 @@ class Patch:
         """
         from tqdm.auto import tqdm
 
-        from .diagnostics import block_average, particle_state, steady_state
+        from .diagnostics import block_average, steady_state
 
         if output is not None and os.path.exists(output) and not overwrite \
                 and not self.history.timeseries:
@@ -487,7 +492,7 @@ class Patch:
         n_total = n_out * max(1, round(self.t_end / c.dt / n_out))  # whole output intervals
         ts = self.history.timeseries
         if not ts:
-            self._record(self.measure(None))
+            self._record(self.measure())
             self._snapshot()
         orbits = c.dt / self.period  # per step
         bar = tqdm(total=n_total * orbits, unit="orbit", disable=not progress, dynamic_ncols=True,
@@ -497,14 +502,10 @@ class Patch:
         try:
             while sim.steps_done < n_total:
                 n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
-                # The state one step before the output gives the streaming pressures.
-                if n > 1:
-                    sim.steps(n - 1)
-                previous = particle_state(sim)
-                sim.steps(1)
+                sim.steps(n)
                 if sim._status > 0:  # an error REBOUND's Python layer did not raise
                     raise RuntimeError(f"REBOUND stopped with status {sim._status}")
-                m = self.measure(previous)
+                m = self.measure()
                 self._record(m)
                 if sim.steps_done % n_snap == 0:
                     self._snapshot()
@@ -527,25 +528,34 @@ class Patch:
     def _gravity_k(self) -> int:
         return self.config.gravity_every if self.config.gravity != "none" else 1
 
-    def measure(self, previous: Any = None) -> dict[str, float]:
+    def measure(self) -> dict[str, float]:
         """The diagnostics of the current state (`ringplug.diagnostics.snapshot`) plus
         the contact counters and the impact frequency since the last measurement.
 
-        Parameters
-        ----------
-        previous : ParticleState, optional
-            The particles one step earlier (for the streaming pressures).
+        The collisional (``p_z_coll``, ``p_x_coll``) and streaming (``p_z_str``,
+        ``p_x_str``, eq. C.6) pressures are time averages over every step since the
+        last measurement: the contact force's sums and the streaming flux summed
+        at every step in C (`ringplug.streaming`), with ``n_cross_z``/``n_cross_x`` the
+        crossings they saw.  All are NaN at the first measurement (nothing summed).
         """
         from .diagnostics import Box, impact_frequency, particle_state, snapshot
 
         sim = self.sim
         state = particle_state(sim)
+        box = Box.from_sim(sim)
+        ring_width = "box" if self.config.box == "T1" else "w_r"
         acc = self.contacts.read_accumulators()
-        d = snapshot(state, Box.from_sim(sim), self.frequencies, G=sim.G, previous=previous,
-                     contacts=acc if acc.samples else None,
-                     ring_width="box" if self.config.box == "T1" else "w_r",
+        d = snapshot(state, box, self.frequencies, G=sim.G,
+                     contacts=acc if acc.samples else None, ring_width=ring_width,
                      self_gravity=self.gravity is not None,
                      gravity_cutoff=self.gravity_cutoff)
+        flux = self.streaming.read_accumulators()
+        if flux.steps:
+            d.update(flux.pressures(state, box, ring_width=ring_width))
+        else:
+            d.update({"n_cross_z": math.nan, "n_cross_x": math.nan})
+        d["p_z"] = d["p_z_coll"] + d["p_z_str"]
+        d["p_x"] = d["p_x_coll"] + d["p_x_str"]
         impacts = self.contacts.impacts
         ts = self.history.timeseries
         if len(ts.get("t", ())):
@@ -614,6 +624,7 @@ class Patch:
             with open(p, "rb") as fh:
                 rec.checkpoint["simulation"] = np.frombuffer(fh.read(), dtype=np.uint8)
         rec.checkpoint.update({f"contacts_{k}": v for k, v in self.contacts.get_state().items()})
+        rec.checkpoint.update({f"streaming_{k}": v for k, v in self.streaming.get_state().items()})
         io.write_run(path, rec)
 
     def _provenance(self) -> dict[str, Any]:
@@ -644,6 +655,10 @@ class Patch:
         patch = cls(config, _sim=sim)
         patch.contacts.set_state({k[len("contacts_"):]: v for k, v in rec.checkpoint.items()
                                   if k.startswith("contacts_")})
+        streaming = {k[len("streaming_"):]: v for k, v in rec.checkpoint.items()
+                     if k.startswith("streaming_")}
+        if streaming:  # run files written before the flux was summed have none
+            patch.streaming.set_state(streaming)
         n = int(np.searchsorted(rec.timeseries["t"], sim.t, side="right"))
         rec.timeseries = {k: v[:n] for k, v in rec.timeseries.items()}
         if "t" in rec.snapshots:

@@ -1,0 +1,168 @@
+/**
+ * streaming.c: the streaming momentum flux across the planes z = 0 and x = 0,
+ * accumulated at every step (two REBOUNDx operators: "ringplug_streaming_start"
+ * before each step, "ringplug_streaming" after it).
+ *
+ * The streaming part of the paper's pressures (its eq. C.6) is the momentum the
+ * particles carry across a plane per unit time and area:
+ *     p_z,str = (1/(A_z dt)) sum over particles whose z changed sign in dt of m |v_z|,
+ * and likewise p_x,str with x and v_x.  Sampled between two states at an output
+ * time it sees a handful of crossings (tau = 0.05: ~0.2 per output); summed over
+ * every step it sees them all.  The start operator records x, z, x', z' of every
+ * particle before the step; the end operator, after the integrator's step and
+ * before REBOUND's boundary wraps the particles, adds m |(v(start) + v(end))/2|
+ * for each particle whose z (x) changed sign during the step: the velocity at the
+ * crossing with the force taken constant over the step, the convention of
+ * ringplug.diagnostics.streaming_pressure, so that both estimators agree exactly
+ * over a single step.  A particle counts as being below the plane when its
+ * coordinate has its sign bit set (numpy's signbit, as that function).  Because
+ * REBOUND wraps only after the end operator, a passage through a periodic x or z
+ * face never looks like a crossing; a jump of more than half the box (which no
+ * particle makes in a step) is ignored as well, for safety.  The step is the one
+ * REBOUND reports (dt_last_done), so adaptive integrators are summed correctly;
+ * a step whose start was not recorded (particles added or removed in between) is
+ * not summed.
+ *
+ * Why operators and not the ghill integrator's particle loop: the flux then works
+ * with every integrator (ghill, rk4, REBOUND's own), needs no change of the
+ * integrator, and costs one copy of 4 doubles per particle and step (~1 % of a
+ * contact step).
+ *
+ * Sums (struct rp_streaming_sums, read and reset by Python):
+ *   steps (uint64)   steps summed
+ *   n_cross_z, n_cross_x (uint64)   crossings counted
+ *   time (double, s)   sum of the summed steps' lengths
+ *   q_z, q_x (double, kg m/s)   sum of m |v_z| over z = 0 crossings, m |v_x| over x = 0
+ * p_z,str = q_z/(A_z time), p_x,str = q_x/(A_x time) (ringplug/streaming.py).
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "ringplug.h"
+
+/* REBOUNDx exports this lookup but does not declare it in reboundx.h. */
+enum rebx_param_type rebx_get_type(struct rebx_extras* const rebx, const char* name);
+
+struct rp_streaming_sums {
+    uint64_t steps;
+    uint64_t n_cross_z;
+    uint64_t n_cross_x;
+    double time;
+    double q_z;
+    double q_x;
+};
+
+/* The state shared by the two operators; freed with the end operator.  The
+ * first two members are what Python maps (ringplug/streaming.py). */
+struct rp_streaming {
+    struct rp_force_head head;
+    struct rp_streaming_sums sums;
+    int armed;              /* the start of the step steps_done == armed_step is recorded */
+    uint64_t armed_step;
+    size_t N_start;         /* particles at the start */
+    size_t N_allocated;
+    double* start;          /* 4 per particle: x, z, vx, vz at the start of the step */
+};
+
+static void rp_streaming_free(void* p){
+    struct rp_streaming* s = p;
+    free(s->start);
+    free(s);
+}
+
+static struct rp_streaming* rp_streaming_of(struct reb_simulation* r, struct rebx_operator* op){
+    if (r->extras == NULL) return NULL;
+    return rebx_get_param(r->extras, op->ap, RP_PARAM_STATE);
+}
+
+static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* op, const double dt){
+    struct rp_streaming* s = rp_streaming_of(r, op);
+    if (s == NULL) return;
+    s->armed = 0;
+    const size_t N = (size_t)r->N;
+    if (s->N_allocated < N){
+        double* a = realloc(s->start, 4*N*sizeof(double));
+        if (a == NULL){
+            reb_simulation_error(r, "ringplug: out of memory in the streaming flux.");
+            r->status = REB_STATUS_GENERIC_ERROR;
+            return;
+        }
+        s->start = a;
+        s->N_allocated = N;
+    }
+    const struct reb_particle* ps = r->particles;
+    double* q = s->start;
+    for (size_t i = 0; i < N; i++){
+        q[4*i] = ps[i].x;
+        q[4*i + 1] = ps[i].z;
+        q[4*i + 2] = ps[i].vx;
+        q[4*i + 3] = ps[i].vz;
+    }
+    s->N_start = N;
+    s->armed_step = r->steps_done;
+    s->armed = 1;
+}
+
+static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op, const double dt){
+    struct rp_streaming* s = rp_streaming_of(r, op);
+    if (s == NULL) return;
+    const int armed = s->armed && s->armed_step == r->steps_done && s->N_start == (size_t)r->N;
+    s->armed = 0;
+    if (!armed) return;
+    const int periodic = r->boundary == REB_BOUNDARY_PERIODIC || r->boundary == REB_BOUNDARY_SHEAR;
+    const double half_Lx = periodic ? 0.5*r->root_size*(double)r->N_root_x : INFINITY;
+    const double half_Lz = periodic ? 0.5*r->root_size*(double)r->N_root_z : INFINITY;
+    const struct reb_particle* ps = r->particles;
+    const double* q = s->start;
+    const size_t N = s->N_start;
+    double qz = 0., qx = 0.;
+    uint64_t nz = 0, nx = 0;
+    for (size_t i = 0; i < N; i++){
+        const double* a = q + 4*i;
+        const struct reb_particle* p = &ps[i];
+        if (signbit(a[1]) != signbit(p->z) && fabs(p->z - a[1]) < half_Lz){
+            qz += p->m*fabs(0.5*(a[3] + p->vz));
+            nz++;
+        }
+        if (signbit(a[0]) != signbit(p->x) && fabs(p->x - a[0]) < half_Lx){
+            qx += p->m*fabs(0.5*(a[2] + p->vx));
+            nx++;
+        }
+    }
+    s->sums.q_z += qz;
+    s->sums.q_x += qx;
+    s->sums.n_cross_z += nz;
+    s->sums.n_cross_x += nx;
+    s->sums.steps++;
+    s->sums.time += r->dt_last_done;
+}
+
+static void rp_streaming_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){
+    struct rp_force_head* head = rebx_get_param(rebx, op->ap, RP_PARAM_STATE);
+    if (head) head->free_state(head);
+}
+
+/* Set up the two operators created by rebx_create_operator and add them before
+ * and after every step.  Returns the state (its sums first after the head), or
+ * NULL on failure. */
+struct rp_streaming* rp_streaming_setup(struct rebx_extras* rebx, struct rebx_operator* start,
+                                        struct rebx_operator* end){
+    if (rebx == NULL || start == NULL || end == NULL) return NULL;
+    struct rp_streaming* s = calloc(1, sizeof(*s));
+    if (s == NULL) return NULL;
+    s->head.free_state = rp_streaming_free;
+    if (rebx_get_type(rebx, RP_PARAM_STATE) == REBX_TYPE_NONE){
+        rebx_register_param(rebx, RP_PARAM_STATE, REBX_TYPE_POINTER);
+    }
+    rebx_set_param_pointer(rebx, &start->ap, RP_PARAM_STATE, s);
+    rebx_set_param_pointer(rebx, &end->ap, RP_PARAM_STATE, s);
+    start->operator_type = REBX_OPERATOR_RECORDER;
+    end->operator_type = REBX_OPERATOR_RECORDER;
+    start->step_function = rp_streaming_start;
+    end->step_function = rp_streaming_end;
+    start->free_memory = NULL;                      /* the end operator owns the state */
+    end->free_memory = rp_streaming_free_operator;
+    if (!rebx_add_operator_step(rebx, start, 1., REBX_TIMING_PRE)) return NULL;
+    if (!rebx_add_operator_step(rebx, end, 1., REBX_TIMING_POST)) return NULL;
+    return s;
+}
