@@ -52,11 +52,13 @@ struct rp_streaming_sums {
     double q_x;
 };
 
-/* The state shared by the two operators; freed with the end operator.  The
- * first two members are what Python maps (ringplug/streaming.py). */
+/* The state shared by the two operators, freed when both are (each holds a
+ * reference, so removing one leaves the other harmless).  The first two
+ * members are what Python maps (ringplug/streaming.py). */
 struct rp_streaming {
     struct rp_force_head head;
     struct rp_streaming_sums sums;
+    int references;         /* operators holding the state */
     int armed;              /* the start of the step steps_done == armed_step is recorded */
     uint64_t armed_step;
     size_t N_start;         /* particles at the start */
@@ -138,19 +140,20 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
 }
 
 static void rp_streaming_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){
-    struct rp_force_head* head = rebx_get_param(rebx, op->ap, RP_PARAM_STATE);
-    if (head) head->free_state(head);
+    struct rp_streaming* s = rebx_get_param(rebx, op->ap, RP_PARAM_STATE);
+    if (s != NULL && --s->references == 0) s->head.free_state(s);
 }
 
 /* Set up the two operators created by rebx_create_operator and add them before
  * and after every step.  Returns the state (its sums first after the head), or
- * NULL on failure. */
+ * NULL on failure (the operators then still own the state and free it). */
 struct rp_streaming* rp_streaming_setup(struct rebx_extras* rebx, struct rebx_operator* start,
                                         struct rebx_operator* end){
     if (rebx == NULL || start == NULL || end == NULL) return NULL;
     struct rp_streaming* s = calloc(1, sizeof(*s));
     if (s == NULL) return NULL;
     s->head.free_state = rp_streaming_free;
+    s->references = 2;
     if (rebx_get_type(rebx, RP_PARAM_STATE) == REBX_TYPE_NONE){
         rebx_register_param(rebx, RP_PARAM_STATE, REBX_TYPE_POINTER);
     }
@@ -160,7 +163,7 @@ struct rp_streaming* rp_streaming_setup(struct rebx_extras* rebx, struct rebx_op
     end->operator_type = REBX_OPERATOR_RECORDER;
     start->step_function = rp_streaming_start;
     end->step_function = rp_streaming_end;
-    start->free_memory = NULL;                      /* the end operator owns the state */
+    start->free_memory = rp_streaming_free_operator;
     end->free_memory = rp_streaming_free_operator;
     if (!rebx_add_operator_step(rebx, start, 1., REBX_TIMING_PRE)) return NULL;
     if (!rebx_add_operator_step(rebx, end, 1., REBX_TIMING_POST)) return NULL;

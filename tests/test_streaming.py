@@ -1,0 +1,187 @@
+"""Streaming pressures summed at every step (csrc/streaming.c, ringplug/streaming.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import rebound
+
+import ringplug
+from ringplug import Frequencies, Patch, io
+from ringplug.diagnostics import Box, particle_state, streaming_pressure
+from ringplug.streaming import add_streaming_flux
+
+SATURN = Frequencies(1.9470496655196e-4, 1.9470496655196e-4, nu=1.9470496655196e-4)
+SMALL = {"box_x": 100.0, "box_y": 100.0, "tau0": 0.2, "orbits": 2.0, "output_every": 8067.5,
+         "checkpoint_every": 16135.0, "snapshot_every": 16135.0, "seed": 5}
+
+
+@pytest.mark.parametrize("integrator", ["ghill", "rk4"])
+def test_one_step_sums_equal_the_two_state_estimator_exactly(integrator: str) -> None:
+    # Over a single step both estimators see the same crossings with the same
+    # m |mean v|: counts equal, pressures equal to round-off (one sum, two orders).
+    p = Patch(box_x=100.0, box_y=100.0, tau0=0.2, seed=4, integrator=integrator)
+    sim = p.sim
+    box = Box.from_sim(sim)
+    sim.steps(2000)
+    p.streaming.read_accumulators()
+    n_z = n_x = 0
+    for _ in range(1500):
+        before = particle_state(sim)
+        sim.steps(1)
+        after = particle_state(sim)
+        s = p.streaming.read_accumulators()
+        assert s.steps == 1 and s.time == sim.dt
+        two = streaming_pressure(before, after, box)
+        one = s.pressures(after, box)
+        assert (s.n_cross_z, s.n_cross_x) == (two["n_cross_z"], two["n_cross_x"])
+        for k in ("p_z_str", "p_x_str"):
+            assert one[k] == pytest.approx(two[k], rel=1e-14, abs=0.0), k
+        n_z += s.n_cross_z
+        n_x += s.n_cross_x
+    assert n_z > 100 and n_x > 5  # both planes were crossed
+
+
+def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossings() -> None:
+    # A run sampled every 10 steps by the two-state estimator (what Patch.measure did
+    # once per output) and summed at every step.  They estimate the same p_z,str;
+    # the sample sees ~1/10 of the crossings, so its error dominates.  Measured
+    # (seed 8, N = 955, 30,000 steps): 3,918 crossings summed, 374 sampled; the sums
+    # give p_z,str = 6.97e-6 Pa (+- 1.6 %), the samples 6.54e-6 +- 0.40e-6 Pa; the
+    # kinetic pressure m n(0) <v_z^2> of the last state is 6.76e-6 Pa.
+    p = Patch(box_x=100.0, box_y=100.0, tau0=0.3, seed=8)
+    sim = p.sim
+    box = Box.from_sim(sim)
+    sim.steps(5000)  # past the first cooling
+    p.streaming.read_accumulators()
+    q_samples, t_samples, n_samples = [], 0.0, 0
+    for _ in range(3000):
+        sim.steps(9)
+        before = particle_state(sim)
+        sim.steps(1)
+        after = particle_state(sim)
+        crossed = (np.signbit(before.z) != np.signbit(after.z)) \
+            & (np.abs(after.z - before.z) < 0.5 * box.Lz)
+        q_samples.extend(after.m[crossed] * np.abs(0.5 * (before.vz + after.vz))[crossed])
+        t_samples += after.t - before.t
+        n_samples += int(np.count_nonzero(crossed))
+    summed = p.streaming.read_accumulators()
+    state = particle_state(sim)
+    A_z = box.Lx * box.Ly
+    assert summed.steps == 30_000 and summed.time == pytest.approx(30_000 * sim.dt, rel=1e-15)
+    p_sum = summed.pressures(state, box)["p_z_str"]
+    assert p_sum == pytest.approx(summed.q_z / (summed.time * A_z), rel=1e-15)
+    q = np.array(q_samples)
+    p_sampled = q.sum() / (t_samples * A_z)
+    err_sampled = math.sqrt(np.sum(q**2)) / (t_samples * A_z)  # Poisson: sqrt(sum q^2)
+    assert n_samples > 300 and summed.n_cross_z > 8 * n_samples
+    assert abs(p_sum - p_sampled) < 3.0 * err_sampled
+    # and the sums' own statistical error is ~3x smaller
+    assert err_sampled / p_sampled > 2.5 / math.sqrt(summed.n_cross_z)
+    # the expectation: the kinetic pressure at the plane (snapshot of n(0): loose)
+    n0 = np.count_nonzero(np.abs(state.z) < 0.5) / (A_z * 1.0)
+    assert p_sum == pytest.approx(state.m.mean() * n0 * np.mean(state.vz**2), rel=0.25)
+
+
+def test_passages_through_periodic_faces_are_not_crossings() -> None:
+    sim = rebound.Simulation()
+    sim.root_size = 100.0
+    sim.boundary = "shear"
+    sim.gravity = "none"
+    sim.dt = 2.0
+    m = 3770.0
+    # through the +x face (x > 0 before and, unwrapped, after: not x = 0), through
+    # the +z face (REBOUND wraps z too), and across x = 0 and z = 0 for real
+    sim.add(m=m, r=1.0, x=49.9, y=0.0, z=1.0, vx=0.3, vy=SATURN.Psi * 49.9)
+    sim.add(m=m, r=1.0, x=10.0, y=0.0, z=49.9, vz=0.3, vy=SATURN.Psi * 10.0)
+    sim.add(m=m, r=1.0, x=-0.1, y=20.0, z=2.0, vx=0.2, vy=SATURN.Psi * -0.1)
+    sim.add(m=2 * m, r=1.0, x=20.0, y=20.0, z=0.1, vz=-0.2, vy=SATURN.Psi * 20.0)
+    ringplug.attach(sim, SATURN, "ghill")
+    st = add_streaming_flux(sim)
+    before = particle_state(sim)
+    sim.steps(1)
+    after = particle_state(sim)
+    assert after.x[0] < 0 and after.z[1] < 0  # wrapped by REBOUND
+    s = st.read_accumulators()
+    assert (s.n_cross_x, s.n_cross_z) == (1, 1)
+    assert s.q_x == pytest.approx(m * abs(0.5 * (before.vx[2] + after.vx[2])), rel=1e-15)
+    assert s.q_z == pytest.approx(2 * m * abs(0.5 * (before.vz[3] + after.vz[3])), rel=1e-15)
+    assert st.read_accumulators().steps == 0  # read resets
+
+
+def test_the_flux_does_not_change_trajectories() -> None:
+    a = Patch(box_x=100.0, box_y=100.0, tau0=0.2, seed=2)  # the patch sums the flux
+    # the same patch without the flux: a copy of the initial state, Hill terms and
+    # contacts attached as Patch does
+    with pytest.warns(RuntimeWarning, match="function pointers"):
+        sim = a.sim.copy()
+    ringplug.attach(sim, a.frequencies, "ghill")
+    ringplug.add_contacts(sim, a.config.eps_n)
+    a.sim.steps(3000)
+    sim.steps(3000)
+    assert a.streaming.peek().steps == 3000
+    for q in ("x", "y", "z", "vx", "vy", "vz"):
+        assert np.array_equal(getattr(particle_state(a.sim), q), getattr(particle_state(sim), q))
+
+
+def test_removing_one_operator_leaves_the_other_harmless() -> None:
+    p = Patch(box_x=50.0, box_y=50.0, N=30)
+    rebx = p.sim._extras_ref
+    rebx.remove_operator(rebx.get_operator("ringplug_streaming"))
+    p.sim.steps(10)  # the start operator still runs, on a live state
+    assert p.streaming.peek().steps == 0
+    rebx.remove_operator(rebx.get_operator("ringplug_streaming_start"))
+    p.sim.steps(10)
+
+
+def test_patch_measures_streaming_pressures_from_every_step(tmp_path) -> None:
+    p = Patch(**{**SMALL, "orbits": 1.0})
+    p.run(progress=False)
+    ts = p.history.timeseries
+    assert math.isnan(ts["p_z_str"][0]) and math.isnan(ts["n_cross_z"][0])  # t = 0
+    # every output (a quarter orbit, 3,227 steps) sums ~300 crossings of z = 0 (the
+    # two-state sample of the old Patch.measure saw ~0.1 per output here)
+    assert np.all(ts["n_cross_z"][1:] > 150)
+    assert np.all(ts["p_z_str"][1:] > 0)
+    assert np.allclose(ts["p_z"][1:], ts["p_z_coll"][1:] + ts["p_z_str"][1:], rtol=0, atol=0)
+
+
+def test_resumed_run_keeps_the_streaming_sums_bit_identical(tmp_path) -> None:
+    full = tmp_path / "full.h5"
+    Patch(**SMALL).run(full, progress=False)
+    part = tmp_path / "part.h5"
+    Patch(**{**SMALL, "orbits": 1.0}).run(part, progress=False)
+    resumed = Patch.resume(part)
+    resumed.config.orbits = 2.0
+    resumed.run(part, progress=False)
+    a, b = io.read_run(full), io.read_run(part)
+    for k in ("p_z_str", "p_x_str", "n_cross_z", "n_cross_x", "p_z", "p_x"):
+        assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
+
+
+def test_unread_sums_survive_a_checkpoint(tmp_path) -> None:
+    p = Patch(**SMALL)
+    p._record(p.measure())  # the t = 0 output, as run() records it
+    p.sim.steps(500)  # mid-interval: the sums are not zero
+    before = p.streaming.peek()
+    assert before.steps == 500 and before.n_cross_z > 0
+    out = tmp_path / "ck.h5"
+    p.save(out)
+    q = Patch.resume(out)
+    assert q.streaming.peek() == before
+
+
+def test_streaming_flux_bad_input() -> None:
+    with pytest.raises(TypeError, match="rebound.Simulation"):
+        add_streaming_flux("sim")
+    p = Patch(box_x=50.0, box_y=50.0, N=10)
+    with pytest.raises(ValueError, match="already summed"):
+        add_streaming_flux(p.sim)
+    with pytest.raises(ValueError, match="lacks"):
+        p.streaming.set_state({})
+    with pytest.raises(ValueError, match="wrong shape"):
+        p.streaming.set_state({"counters_u64": np.zeros(2), "sums_f64": np.zeros(3)})
+    s = p.streaming.read_accumulators()
+    assert math.isnan(s.pressures(particle_state(p.sim), Box.from_sim(p.sim))["p_z_str"])
