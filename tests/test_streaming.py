@@ -136,7 +136,7 @@ def test_removing_one_operator_leaves_the_other_harmless() -> None:
     p.sim.steps(10)
 
 
-def test_patch_measures_streaming_pressures_from_every_step(tmp_path) -> None:
+def test_patch_measures_streaming_pressures_from_every_step() -> None:
     p = Patch(**{**SMALL, "orbits": 1.0})
     p.run(progress=False)
     ts = p.history.timeseries
