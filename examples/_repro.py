@@ -1,0 +1,249 @@
+"""Shared plumbing of the reproduction scripts in this directory (not a public API).
+
+Each reproduction script builds one or more `ringplug.sweep.SweepSpec` grids, runs
+them on Dask with `ringplug.sweep.run_sweep` (a `LocalCluster` by default, or an
+existing scheduler with ``--scheduler``), reads back the gathered ``summary.csv``
+and the per-run HDF5 files, and writes its figures (PNG) and tables (CSV and
+Markdown) into an output directory.  This module holds what they share: the
+command line, running a grid, reading its table, trend signs, tables and plots.
+All quantities are SI (t_v, w_r in particle radii, as the paper plots them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import time
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ringplug import io  # noqa: E402
+from ringplug.sweep import SweepSpec, run_sweep  # noqa: E402
+
+#: The paper's Section 5 axis ratios.
+THETAS = [0.4, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0]
+#: Orbital period of a ring at 100,000 km around the spherical Saturn-like body (s).
+PERIOD_SPHERE = 32270.287802354644
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """The common command line: ``--full``, ``--out``, ``--scheduler``, ``--workers``."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="\n".join(doc.splitlines()[1:]))
+    p.add_argument("--full", action="store_true",
+                   help="the paper's Table 2 sizes and run lengths (hours to days)")
+    p.add_argument("--out", default=None, help="output directory (default: a name per script)")
+    p.add_argument("--scheduler", default=None,
+                   help="address of an existing Dask scheduler (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="LocalCluster workers (default: the number of cores)")
+    p.add_argument("--t-end", type=float, default=None,
+                   help="override every run's length (s), e.g. for a quick smoke test")
+    return p
+
+
+def with_t_end(base: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """``base`` with ``t_end`` replaced by ``--t-end`` when it was given."""
+    return base if args.t_end is None else {**base, "t_end": args.t_end}
+
+
+def run_grid(name: str, base: dict[str, Any], grid: dict[str, list[Any]], out: str,
+             args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Run one grid with `run_sweep` into ``out/name`` and return its rows.
+
+    Finished runs are not repeated (the sweep skips complete files), so a script
+    that was stopped can simply be started again.
+
+    Returns
+    -------
+    list of dict
+        One row per run: the grid keys, ``status``, ``file`` (absolute path) and
+        every summary ``<q>_mean``/``<q>_err`` as floats.
+    """
+    spec = SweepSpec(base=base, grid=grid, output_dir=os.path.join(out, name), retries=1)
+    t0 = time.time()
+    table = run_sweep(spec, scheduler=args.scheduler, n_workers=args.workers, progress=True)
+    print(f"{name}: {len(spec.runs())} runs in {time.time() - t0:.0f} s -> {table}")
+    return read_table(table)
+
+
+def read_table(path: str) -> list[dict[str, Any]]:
+    """Read a sweep's ``summary.csv``; numbers become floats, JSON lists lists."""
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            row: dict[str, Any] = {}
+            for k, v in r.items():
+                if v.startswith("["):
+                    row[k] = json.loads(v)
+                    continue
+                try:
+                    row[k] = float(v)
+                except ValueError:
+                    row[k] = v
+            row["file"] = os.path.join(os.path.dirname(path), r["file"])
+            rows.append(row)
+    return rows
+
+
+def pick(rows: Iterable[dict[str, Any]], **where: Any) -> list[dict[str, Any]]:
+    """The rows whose keys equal ``where``'s values (None matches '' too)."""
+    def ok(r: dict[str, Any]) -> bool:
+        return all(r.get(k) == v or (v is None and r.get(k) == "") for k, v in where.items())
+    return [r for r in rows if ok(r)]
+
+
+def column(rows: Sequence[dict[str, Any]], q: str) -> tuple[np.ndarray, np.ndarray]:
+    """Means and 1-sigma errors of quantity ``q`` over ``rows`` (NaN where missing)."""
+    m = np.array([float(r.get(f"{q}_mean", math.nan) or math.nan) for r in rows])
+    e = np.array([float(r.get(f"{q}_err", math.nan) or math.nan) for r in rows])
+    return m, e
+
+
+def add_spreading_rate(rows: list[dict[str, Any]]) -> None:
+    """Add ``s_wr_mean``/``s_wr_err`` (rp/s, paper App. C item 5) from each run's w_r series.
+
+    The slope of w_r over the averaging window (the steady part, or the second half
+    of the run when no steady state was found), by `ringplug.diagnostics.spreading_rate`.
+    """
+    from ringplug.diagnostics import spreading_rate
+
+    for r in rows:
+        if r.get("status") != "ok":
+            continue
+        ts = io.read_run(r["file"]).timeseries
+        t, w = np.asarray(ts["t"]), np.asarray(ts["w_r"])
+        t0 = r.get("t_steady", math.nan)
+        sel = t >= t0 if isinstance(t0, float) and math.isfinite(t0) else t >= t[len(t) // 2]
+        if sel.sum() < 4:
+            r["s_wr_mean"] = r["s_wr_err"] = math.nan
+            continue
+        s = spreading_rate(t[sel], w[sel])
+        r["s_wr_mean"], r["s_wr_err"] = s["s_wr"], s["s_wr_err"]
+
+
+def trend(x: Sequence[float], y: Sequence[float], err: Sequence[float],
+          n_sigma: float = 2.0) -> tuple[str, float]:
+    """Classify how y varies with x in the arrows of the paper's Table D.4.
+
+    The elasticity s = d ln|y| / d ln x is the least-squares slope of ln|y| on ln x;
+    neighbouring points differ significantly when their difference exceeds
+    ``n_sigma`` times the combined error.  Significant differences of one sign give
+    '↑' or '↓' (repeated: one arrow for |s| < 0.5, two up to 2, three above),
+    of both signs 'l' (non-monotonic), none '∼' (no change within the errors).
+
+    Returns
+    -------
+    (str, float)
+        The arrow string and the elasticity s.
+    """
+    xa, ya, ea = (np.asarray(v, dtype=float) for v in (x, y, err))
+    ok = np.isfinite(xa) & np.isfinite(ya) & (ya != 0)
+    xa, ya, ea = xa[ok], ya[ok], np.where(np.isfinite(ea[ok]), ea[ok], 0.0)
+    if len(xa) < 2:
+        return "?", math.nan
+    o = np.argsort(xa)
+    xa, ya, ea = xa[o], ya[o], ea[o]
+    s = float(np.polyfit(np.log(xa), np.log(np.abs(ya)), 1)[0])
+    d = np.diff(ya)
+    sig = np.abs(d) > n_sigma * np.hypot(ea[1:], ea[:-1])
+    signs = set(np.sign(d[sig]).astype(int))
+    if not signs:
+        return "∼", s
+    if len(signs) == 2:
+        return "l", s
+    n = 1 if abs(s) < 0.5 else 2 if abs(s) < 2.0 else 3
+    # The arrow follows y itself; for a negative quantity (xi) a falling |y| is a rise.
+    return ("↑" if signs == {1} else "↓") * n, s
+
+
+def write_table(path_stem: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+    """Write ``<stem>.csv`` and ``<stem>.md`` (a Markdown table) with the same content."""
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return "nan" if not math.isfinite(v) else f"{v:.4g}"
+        return str(v)
+
+    with open(path_stem + ".csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows([[fmt(v) for v in r] for r in rows])
+    with open(path_stem + ".md", "w") as fh:
+        fh.write("| " + " | ".join(header) + " |\n")
+        fh.write("|" + "---|" * len(header) + "\n")
+        for r in rows:
+            fh.write("| " + " | ".join(fmt(v) for v in r) + " |\n")
+    print(f"wrote {path_stem}.csv and .md")
+
+
+def errorbar(ax: plt.Axes, x: Sequence[float], rows: Sequence[dict[str, Any]], q: str,
+             label: str, fmt: str = "-o", scale: float = 1.0) -> None:
+    """Plot quantity ``q`` of ``rows`` against ``x`` with its 1-sigma error bars."""
+    m, e = column(rows, q)
+    ax.errorbar(x, m * scale, yerr=e * scale, fmt=fmt, ms=4, capsize=2, label=label)
+
+
+def save(fig: plt.Figure, path: str) -> None:
+    """Write a figure (PNG) and close it.
+
+    A log axis with no positive data (e.g. a quantity that a very short run leaves
+    NaN or zero) falls back to a linear one instead of failing.
+    """
+    for ax in fig.axes:
+        for name in ("x", "y"):
+            if getattr(ax, f"get_{name}scale")() != "log":
+                continue
+            data = [np.asarray(getattr(ln, f"get_{name}data")(), dtype=float)
+                    for ln in ax.get_lines()]
+            if not any(np.any(np.isfinite(d) & (d > 0)) for d in data):
+                getattr(ax, f"set_{name}scale")("linear")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+def clumping(x: np.ndarray, y: np.ndarray, lx: float, ly: float, cell: float) -> float:
+    """Wake strength of a face-on snapshot: var(n)/mean(n) − 1 of the counts per cell.
+
+    Counts of particles in square cells of side ``cell`` (m) over the region the
+    ring occupies (its radial extent for T2); 0 for a Poisson (uniform random)
+    distribution, positive when particles gather into wakes or clumps, slightly
+    negative for a packed, repulsive layer.
+    """
+    xlo, xhi = (-lx / 2, lx / 2) if np.ptp(x) > 0.9 * lx else (np.percentile(x, 2),
+                                                                 np.percentile(x, 98))
+    nx = max(1, int((xhi - xlo) // cell))
+    ny = max(1, int(ly // cell))
+    h, _, _ = np.histogram2d(x, y, bins=[nx, ny], range=[[xlo, xlo + nx * cell],
+                                                          [-ly / 2, -ly / 2 + ny * cell]])
+    mean = h.mean()
+    return float(h.var() / mean - 1.0) if mean > 0 else math.nan
+
+
+def snapshot_panel(ax_xy: plt.Axes, ax_xz: plt.Axes | None, file: str, title: str,
+                   index: int = -1) -> dict[str, np.ndarray]:
+    """Draw one snapshot of a run file face-on (and side-on); return its positions (m)."""
+    rec = io.read_run(file)
+    s = rec.snapshots
+    x, y, z = s["x"][index], s["y"][index], s["z"][index]
+    rp = float(rec.config.get("radius", 1.0))
+    ax_xy.scatter(x / rp, y / rp, s=0.6, c="k", lw=0)
+    ax_xy.set_aspect("equal")
+    ax_xy.set_title(title, fontsize=9)
+    ax_xy.set_ylabel("y (r_p)")
+    if ax_xz is not None:
+        ax_xz.scatter(x / rp, z / rp, s=0.6, c="k", lw=0)
+        ax_xz.set_ylabel("z (r_p)")
+        ax_xz.set_xlabel("x (r_p)")
+    return {"x": x, "y": y, "z": z, "t": np.asarray(s["t"])[index]}
