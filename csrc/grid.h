@@ -108,16 +108,18 @@ struct rp_pair {
     uint32_t i, j;
 };
 
-/* The neighbour grid: its buffers, reused from build to build. */
+/* The neighbour grid: its buffers, reused from build to build.  Cells are
+ * columns in x and y; within a column the bodies are sorted by z. */
 struct rp_grid {
     size_t cap_bodies;
-    uint32_t* cell_of;      /* cell id of each body */
-    uint32_t* order;        /* body indices grouped by cell, ascending within a cell */
+    uint32_t* cell_of;      /* column id of each body */
+    uint32_t* order;        /* body indices grouped by column, ascending z within one */
+    double* zs;             /* z of order[s] */
     size_t cap_cells;
-    int64_t* cell_key;      /* 3 per cell: integer cell coordinates */
-    uint32_t* cell_start;   /* first slot in `order`, per cell (+1 sentinel) */
+    int64_t* cell_key;      /* 2 per column: integer column coordinates */
+    uint32_t* cell_start;   /* first slot in `order`, per column (+1 sentinel) */
     size_t cap_table;
-    uint32_t* table;        /* open-addressing hash table of cell ids, UINT32_MAX = empty */
+    uint32_t* table;        /* open-addressing hash table of column ids, UINT32_MAX = empty */
 };
 
 /* Free the grid's buffers (the struct itself is the caller's). */
@@ -134,11 +136,12 @@ enum {
 /* All pairs i < j of the N wrapped bodies whose nearest images are closer than
  * r_i + r_j + skin, appended to *pairs (a buffer of *cap entries, grown with
  * realloc as needed); their number is stored in *n_pairs.  `range` must be at
- * least max_i 2 r_i + skin: it sets the cell size.  Cost O(N + pairs checked),
- * independent of the box volume: only occupied cells are stored (in a hash
- * table), so an empty 90% of the box costs nothing.  Returns RP_GRID_OK, or
- * RP_GRID_BOX_TOO_SMALL when a periodic side is shorter than three cells (four
- * along y for a sheared box), or RP_GRID_NOMEM. */
+ * least max_i 2 r_i + skin: it sets the column width and the z window.  Cost
+ * O(N + pairs checked), independent of the box volume: only occupied columns
+ * are stored (in a hash table), so an empty 90% of the box costs nothing, and
+ * a thick layer costs no more than a thin one of the same volume density.
+ * Returns RP_GRID_OK, or RP_GRID_BOX_TOO_SMALL when a periodic side is shorter
+ * than three ranges (four along y for a sheared box), or RP_GRID_NOMEM. */
 int rp_grid_pairs(struct rp_grid* g, const struct rp_box* box, const struct rp_body* b,
                   size_t N, double range, double skin,
                   struct rp_pair** pairs, size_t* cap, size_t* n_pairs);

@@ -59,8 +59,9 @@ T_CONTACT_PER_ORBIT = 1.0e-3
 MIN_STEPS_PER_CONTACT = 10.0
 #: below this many steps per contact the explicit dashpot is near instability (refused)
 HARD_MIN_STEPS_PER_CONTACT = 3.0
-#: default Verlet skin, as a fraction of the largest particle radius
-SKIN_PER_RADIUS = 0.5
+#: default Verlet skin, as a fraction of the largest particle radius (fastest of
+#: 0, 0.25, 0.5, 1, 1.5, 2 in benchmarks/bench_contacts.py at tau = 0.05 and 0.5)
+SKIN_PER_RADIUS = 1.0
 _ADAPTIVE_INTEGRATORS = ("ias15", "bs")
 #: IAS15's minimum step, as a fraction of t_contact, set by add_contacts if unset
 IAS15_MIN_DT_PER_CONTACT = 1.0e-3

@@ -3,6 +3,7 @@ a packed layer, the pressure sums, checkpoints, and bad input."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -130,6 +131,122 @@ def test_min_impact_speed_excludes_slow_contacts_from_the_count():
     assert contacts.impacts == 1
     contacts.min_impact_speed = 0.0
     assert contacts.min_impact_speed == 0.0
+
+
+# ------------------------------------------------- grid against brute force ---
+def nearest_images(xyz, v, L, slip, dvy, periodic):
+    """Distances, separations r_i - r_j' and velocity differences v_i - v_j' to the
+    nearest image j' of every j, searched over 3^3 neighbouring images (5 in y),
+    without the minimal-image shortcuts of the C code."""
+    images = [(0, 0, 0)]
+    if periodic:
+        images = [(a, b, c) for a in (-1, 0, 1) for b in (-2, -1, 0, 1, 2) for c in (-1, 0, 1)]
+    n = len(xyz)
+    best = np.full((n, n), np.inf)
+    sep = np.zeros((n, n, 3))
+    dv = np.zeros((n, n, 3))
+    for a, b, c in images:
+        shift = np.array([a * L, a * slip + b * L, c * L])
+        d = xyz[:, None, :] - (xyz[None, :, :] + shift)
+        dist = np.sqrt((d**2).sum(axis=-1))
+        nearer = dist < best
+        best[nearer] = dist[nearer]
+        sep[nearer] = d[nearer]
+        dv[nearer] = (v[:, None, :] - (v[None, :, :] + [0.0, a * dvy, 0.0]))[nearer]
+    np.fill_diagonal(best, np.inf)
+    return best, sep, dv
+
+
+def brute_force_accelerations(xyz, v, r, m, L, slip, dvy, periodic, omega0, zeta):
+    """O(N^2) contact accelerations of the clipped law over nearest images."""
+    best, sep, dv = nearest_images(xyz, v, L, slip, dvy, periodic)
+    delta = r[:, None] + r[None, :] - best
+    touching = delta > 0
+    nvec = np.where(touching[..., None], sep / np.where(touching, best, 1.0)[..., None], 0.0)
+    ms = m[:, None] * m[None, :] / (m[:, None] + m[None, :])
+    vn = (dv * nvec).sum(axis=-1)
+    F = np.where(touching, np.maximum(0.0, ms * (omega0**2 * delta - 2 * zeta * omega0 * vn)), 0.0)
+    # F[i, j] n[i, j] is the force on i from j; the (j, i) entry mirrors it
+    return (F[..., None] * nvec).sum(axis=1) / m[:, None]
+
+
+def check_against_brute_force(boundary, freqs, skin, t, layer, seed):
+    rng = np.random.default_rng(seed)
+    L = 13.0
+    sim = plain_sim(0.5, boundary, L) if boundary != "none" else plain_sim(0.5)
+    sim.t = t
+    if freqs is not None:
+        ringplug.attach(sim, freqs, "leapfrog")
+    slip = math.remainder(freqs.Psi * L * t, L) if freqs is not None else 0.0
+    dvy = freqs.Psi * L if freqs is not None else 0.0
+    # Random particles filling the box (pairs touch at every angle across every
+    # face, and the z faces, which REBOUND also wraps) or a dense ring layer
+    # (many pairs across the sheared x faces), thinned so that no overlap exceeds
+    # 40% of the smaller radius.
+    n_try = 600
+    if layer:
+        xyz = np.column_stack([rng.uniform(-L / 2, L / 2, (n_try, 2)),
+                               rng.uniform(-1, 1, n_try)])
+    else:
+        xyz = rng.uniform(-L / 2, L / 2, (n_try, 3))
+    r = rng.uniform(0.8, 1.0, n_try)
+    v = rng.normal(0, 0.01, xyz.shape)
+    images = np.array([[a * L, a * slip + b * L, c * L] for a in (-1, 0, 1)
+                       for b in (-2, -1, 0, 1, 2) for c in (-1, 0, 1)])
+    if boundary == "none":
+        images = np.zeros((1, 3))
+    keep = [0]                                 # random sequential addition
+    for i in range(1, n_try):
+        d = xyz[i] - (xyz[keep][:, None, :] + images)           # (kept, images, 3)
+        dist = np.sqrt((d**2).sum(axis=-1)).min(axis=1)
+        if np.all(r[i] + r[keep] - dist < 0.4 * np.minimum(r[i], r[keep])):
+            keep.append(i)
+    xyz, r, v = xyz[keep], r[keep], v[keep]
+    m = sphere_mass(1.0) * rng.uniform(0.5, 2.0, len(xyz))
+    for p, vv, rr, mm in zip(xyz, v, r, m, strict=True):
+        sim.add(m=mm, r=rr, x=p[0], y=p[1], z=p[2], vx=vv[0], vy=vv[1], vz=vv[2])
+    contacts = ringplug.add_contacts(sim, 0.3, t_contact=10.0)
+    contacts.skin = skin
+    if freqs is not None:
+        sim.integrator = "leapfrog"
+    if boundary != "none":
+        # Particles of the -x column moved to their +x images, up to 1 m outside the
+        # box (as REBOUND leaves particles mid-step, if further): the C side must
+        # wrap them back with the slip.  The brute force keeps the in-box copies.
+        for i in np.flatnonzero(xyz[:, 0] < -L / 2 + 1.0)[:25]:
+            p = sim.particles[int(i)]
+            p.x += L
+            p.y += slip
+            p.vy += dvy
+    expected = brute_force_accelerations(xyz, v, r, m, L, slip, dvy,
+                                         boundary != "none", contacts.omega0,
+                                         contacts.damping_ratio)
+    hill = np.zeros_like(xyz)
+    xyz_c, v_c = positions_velocities(sim)
+    if freqs is not None:                  # the Hill force sees the C side's copies
+        hill[:, 0] = 2 * OMEGA * v_c[:, 1] - (freqs.kappa**2 - 4 * OMEGA**2) * xyz_c[:, 0]
+        hill[:, 1] = -2 * OMEGA * v_c[:, 0]
+        hill[:, 2] = -freqs.nu2 * xyz_c[:, 2]
+    for _ in range(2):                     # the second evaluation reuses the Verlet list
+        ringplug._lib.rebound_lib.reb_simulation_update_acceleration(ctypes.byref(sim))
+        got = np.array([[p.ax, p.ay, p.az] for p in sim.particles]) - hill
+        assert contacts.overlapping > 50
+        # the same sums in another order: round-off of the largest accelerations
+        assert np.abs(got - expected).max() < 1e-12 * np.abs(expected).max()
+    assert contacts.builds == (2 if skin == 0.0 else 1)
+
+
+@pytest.mark.parametrize("boundary,freqs", [("none", None), ("periodic", None),
+                                            ("shear", KEPLER), ("shear", PSI_POSITIVE)],
+                         ids=["none", "periodic", "shear", "shear-Psi>0"])
+@pytest.mark.parametrize("skin", [0.0, 0.7])
+@pytest.mark.parametrize("layer", [False, True], ids=["volume", "layer"])
+def test_grid_finds_the_same_contacts_as_brute_force_over_images(boundary, freqs, skin, layer):
+    # several times: slips at different fractions of a grid column
+    for k, t in enumerate((9876.5, 3210.0, 777.7)):
+        check_against_brute_force(boundary, freqs, skin, t, layer, seed=7 + k)
+        if freqs is None:
+            break
 
 
 # ---------------------------------------------------------------- 2. momentum ---
@@ -485,10 +602,10 @@ def test_bad_types_are_refused():
 
 
 def test_box_too_small_for_the_grid_is_refused():
-    sim = plain_sim(0.5, "periodic", 8.0)        # range 2.5 m: 3 cells need 7.5 m, ok
+    sim = plain_sim(0.5, "periodic", 9.0)        # range 2 R + skin = 3 m: 3 cells, ok
     sim.add(m=1.0, r=1.0)
     ringplug.add_contacts(sim, 0.5, t_contact=10.0)
-    sim = plain_sim(0.5, "periodic", 7.0)
+    sim = plain_sim(0.5, "periodic", 8.5)
     sim.add(m=1.0, r=1.0)
-    with pytest.raises(ValueError, match="too small for contacts of range 2.5 m"):
+    with pytest.raises(ValueError, match="too small for contacts of range 3 m"):
         ringplug.add_contacts(sim, 0.5, t_contact=10.0)
