@@ -1,0 +1,95 @@
+"""Shared helpers of the issue-7 benchmark scripts: timing and BENCHMARKS.md sections.
+
+Each script owns one or more sections of benchmarks/BENCHMARKS.md, each keyed by
+its ``## `` heading; `write_section` replaces that section (or appends it) and
+leaves every other section alone.  The file is read, edited and written under an
+exclusive ``flock`` so that two scripts (or two developers) writing at the same
+time do not lose each other's sections (the lock is taken on the benchmarks/
+directory itself, so no lock file is left behind).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import platform
+import re
+import subprocess
+import time
+from collections.abc import Callable
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+MARKDOWN = os.path.join(HERE, "BENCHMARKS.md")
+
+
+def write_section(title: str, body: str, path: str = MARKDOWN) -> None:
+    """Replace (or append) the section headed ``## title`` of ``path`` with ``body``."""
+    heading = "## " + title
+    section = heading + "\n\n" + body.strip("\n") + "\n"
+    fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        text = open(path).read() if os.path.exists(path) else "# Benchmarks\n"
+        pattern = re.compile(r"^" + re.escape(heading) + r"\n.*?(?=^## |\Z)", re.S | re.M)
+        if pattern.search(text):
+            text = pattern.sub(lambda _m: section + "\n", text, count=1).rstrip("\n") + "\n"
+        else:
+            text = text.rstrip("\n") + "\n\n" + section
+        tmp = path + ".tmp"
+        with open(tmp, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    finally:
+        os.close(fd)   # releases the lock
+
+
+def machine() -> str:
+    """One line naming this machine, its load and the software versions."""
+    import rebound
+    import reboundx
+
+    import ringplug
+
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor() or "unknown CPU"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    try:
+        rev = subprocess.run(["git", "-C", HERE, "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True, check=False).stdout.strip()
+    except OSError:
+        rev = "?"
+    return (f"{time.strftime('%Y-%m-%d %H:%M')}, {cpu}, {os.cpu_count()} cores, load average "
+            f"{load:.1f} at start, one thread; ringplug {ringplug.__version__} (git {rev}), "
+            f"REBOUND {rebound.__version__}, REBOUNDx {reboundx.__version__}")
+
+
+class Timer:
+    """Wall and CPU time of a block (``with Timer() as t: ...; t.wall, t.cpu``).
+
+    On this shared 2-core machine other processes steal cycles: the process's CPU
+    time is the better measure of the work done, the wall time what a user waits.
+    """
+
+    def __enter__(self) -> Timer:
+        self._w = time.perf_counter()
+        self._c = time.process_time()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall = time.perf_counter() - self._w
+        self.cpu = time.process_time() - self._c
+
+
+def best_rate(fn: Callable[[], float], repeats: int) -> tuple[float, float]:
+    """Run ``fn`` (returns work units done) ``repeats`` times; best units per wall
+    second and per CPU second."""
+    best_w = best_c = 0.0
+    for _ in range(repeats):
+        with Timer() as t:
+            work = fn()
+        best_w = max(best_w, work / t.wall)
+        best_c = max(best_c, work / max(t.cpu, 1e-9))
+    return best_w, best_c
