@@ -549,6 +549,25 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
 
     Notes
     -----
+    The calibration is exact for a resolved contact; a finite step adds an error
+    that depends on the integrator and on where in a step the touch falls (the
+    dashpot force jumps at touch).  Measured for isolated head-on impacts at
+    dt = 2.5 s, averaged over 16 touch phases (mean ± scatter of ε/ε_n − 1):
+
+    ==================  =============  =============  =============
+    steps per contact   13 (default)   40             100
+    ==================  =============  =============  =============
+    ghill, ε_n = 0.1    −0.14 ± 0.11   −0.045 ± 0.03  −0.018 ± 0.01
+    ghill, ε_n = 0.5    −0.018 ± 0.03  −0.006 ± 0.01  −0.002 ± 0.004
+    rk4, ε_n = 0.1      +0.011 ± 0.06  +0.004 ± 0.02  +0.001 ± 0.008
+    rk4, ε_n = 0.5      +0.003 ± 0.02  +0.001 ± 0.006 +0.000 ± 0.002
+    ==================  =============  =============  =============
+
+    (ghill and leapfrog alike: their one force evaluation per step sees the
+    velocity before the kick, a first-order lag of the dashpot).  Lengthen
+    ``t_contact`` or use ``rk4`` when the restitution of individual impacts
+    matters at that level.
+
     With ``sim.integrator = "ias15"`` whose ``min_dt`` is 0, ``min_dt`` is set to
     t_contact/1000: the dashpot force jumps from zero to −c v_n when two particles
     touch, and IAS15's step control, which assumes smooth forces, would otherwise
