@@ -136,35 +136,46 @@ def trend(x: Sequence[float], y: Sequence[float], err: Sequence[float],
           n_sigma: float = 2.0) -> tuple[str, float]:
     """Classify how y varies with x in the arrows of the paper's Table D.4.
 
-    The elasticity s = d ln|y| / d ln x is the least-squares slope of ln|y| on ln x;
-    neighbouring points differ significantly when their difference exceeds
-    ``n_sigma`` times the combined error.  Significant differences of one sign give
-    '↑' or '↓' (repeated: one arrow for |s| < 0.5, two up to 2, three above),
-    of both signs 'l' (non-monotonic), none '∼' (no change within the errors).
+    Non-monotonic ('l'): the largest or the smallest value lies inside the range and
+    differs from both end values by more than ``n_sigma`` combined errors.
+    Otherwise the straight-line fit of y against ln x decides: a slope more than
+    ``n_sigma`` standard errors from zero gives '↑' or '↓', else '∼' (no change
+    within the errors).  The slope's error is the larger of the one propagated from
+    the points' errors and the one from the scatter about the line.  The number of
+    arrows follows the elasticity s = d ln|y| / d ln x of a fit of ln|y| on ln x: one
+    for |s| < 0.5, two up to 2, three above (one if y changes sign).
 
     Returns
     -------
     (str, float)
-        The arrow string and the elasticity s.
+        The arrow string and the elasticity s (NaN if y changes sign).
     """
     xa, ya, ea = (np.asarray(v, dtype=float) for v in (x, y, err))
-    ok = np.isfinite(xa) & np.isfinite(ya) & (ya != 0)
+    ok = np.isfinite(xa) & np.isfinite(ya) & (xa > 0)
     xa, ya, ea = xa[ok], ya[ok], np.where(np.isfinite(ea[ok]), ea[ok], 0.0)
-    if len(xa) < 2:
+    if len(xa) < 3:
         return "?", math.nan
     o = np.argsort(xa)
     xa, ya, ea = xa[o], ya[o], ea[o]
-    s = float(np.polyfit(np.log(xa), np.log(np.abs(ya)), 1)[0])
-    d = np.diff(ya)
-    sig = np.abs(d) > n_sigma * np.hypot(ea[1:], ea[:-1])
-    signs = set(np.sign(d[sig]).astype(int))
-    if not signs:
+    lx = np.log(xa)
+    s = float(np.polyfit(lx, np.log(np.abs(ya)), 1)[0]) \
+        if np.all(ya > 0) or np.all(ya < 0) else math.nan
+    for i in (int(np.argmax(ya)), int(np.argmin(ya))):
+        if 0 < i < len(ya) - 1 and all(
+                abs(ya[i] - ya[j]) > n_sigma * math.hypot(ea[i], ea[j]) for j in (0, -1)):
+            return "l", s
+    A = np.column_stack([lx - lx.mean(), np.ones_like(lx)])
+    coef, *_ = np.linalg.lstsq(A, ya, rcond=None)
+    sxx = float(np.sum((lx - lx.mean()) ** 2))
+    resid = ya - A @ coef
+    err_scatter = math.sqrt(float(np.sum(resid**2)) / (len(ya) - 2) / sxx)
+    err_points = math.sqrt(float(np.sum((lx - lx.mean()) ** 2 * ea**2))) / sxx
+    slope_err = max(err_scatter, err_points)
+    if not abs(coef[0]) > n_sigma * slope_err:
         return "∼", s
-    if len(signs) == 2:
-        return "l", s
-    n = 1 if abs(s) < 0.5 else 2 if abs(s) < 2.0 else 3
-    # The arrow follows y itself; for a negative quantity (xi) a falling |y| is a rise.
-    return ("↑" if signs == {1} else "↓") * n, s
+    n = 1 if not abs(s) >= 0.5 else 2 if abs(s) < 2.0 else 3
+    # The arrow follows y itself; pass |y| for a negative quantity such as xi.
+    return ("↑" if coef[0] > 0 else "↓") * n, s
 
 
 def write_table(path_stem: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:

@@ -145,9 +145,11 @@ def compare_with_stock_rebound(box: float, orbits: float, seed: int) -> None:
         print(f"  {q:8s} ringplug {a[0]:.4g} +- {a[1]:.2g}   REBOUND {b[0]:.4g} +- {b[1]:.2g}"
               f"   ratio {a[0] / b[0]:.3f}")
     raw = window_mean(ref["t"], ref["omega_c_raw"], t0)
-    ours_patch.contacts.min_impact_speed = 0.0
-    print(f"  omega_c with every event counted: REBOUND collisions_log_n {raw[0]:.3g} 1/s "
-          f"({raw[0] / results['omega_c'][1][0]:.0f}x its impacts above v_min)")
+    every = run_ringplug(Patch(**cfg))  # the same run, every new contact counted
+    every_c = window_mean(every["t"], every["omega_c"], t0)
+    print(f"  omega_c, every event counted: REBOUND collisions_log_n {raw[0]:.3g} 1/s "
+          f"({raw[0] / results['omega_c'][1][0]:.0f}x its impacts above v_min); ringplug "
+          f"new contacts {every_c[0]:.4g} +- {every_c[1]:.2g} 1/s")
     for q, (a, b, syst) in results.items():
         # omega_c: 15% -- the soft contact's dashpot slows the pair between touch and
         # the first sample (by up to ~30% within one step of 2.5 s), so ringplug sees

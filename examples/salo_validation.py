@@ -1,0 +1,126 @@
+"""Appendix B of the paper: validation against Salo (1995), Figures B.19 and B.20.
+
+B.19: τ = 0.1, identical 1 m particles of 900 kg/m³, ε = 0.1, 100,000 km from a
+spherical Saturn-sized body, self-gravitating (the paper's cut-off gravity): time
+series of c_x, c_z/c_x, t_v and Q.  The paper's box is 1000 m × 1000 m with 31,830
+particles; by default this script runs a 200 m × 200 m patch (N = 1273) for 20
+orbits, plus the same patch without self-gravity for comparison (Salo, and the
+paper's Sec. 5.1 footnote, find self-gravitating rings thicker).
+
+B.20: Salo's Fig. 3 set-up, 1000 particles in a 65 m × 65 m box (τ = 0.74), ε = 0.5,
+non-gravitating and self-gravitating (REBOUND's tree with shear ghost boxes: the
+box is too small for a 50 m cut-off), initial and final snapshots face-on and
+side-on; the self-gravitating run shows transient wakes at Q of order 1 (the paper:
+Q ~ 0.8).  This part runs at the paper's size by default (10 orbits).
+
+``--full``: the 1000 m box (N = 31,830) for 20 orbits, B.20 for 20 orbits.
+
+Writes figB19.png, figB20.png, salo.csv/.md (the averaged values of the last half
+of each run, with 1-sigma errors) into the output directory (default ``repro-salo``).
+
+Run:  python examples/salo_validation.py [--full] [--out DIR] [--scheduler ADDR]
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import _repro as rp
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ringplug import io
+from ringplug.diagnostics import block_average
+
+SALO = {"tau0": 0.1, "radius": 1.0, "particle_density": 900.0, "eps_n": 0.1, "theta": 1.0,
+        "r_gc": 1.0e8, "dt": 2.5, "seed": 1}
+
+
+def averages(file: str) -> dict[str, tuple[float, float]]:
+    """Means and errors of the last half of a run (c_x, c_z/c_x, t_v, Q, ω_c, T_g)."""
+    ts = io.read_run(file).timeseries
+    t = np.asarray(ts["t"])
+    sel = t >= 0.5 * t[-1]
+    out = {}
+    series = {q: np.asarray(ts[q]) for q in ("c_x", "t_v", "Q", "omega_c", "T_g", "c_z")}
+    series["c_z/c_x"] = series["c_z"] / series["c_x"]
+    for q, y in series.items():
+        y = y[sel]
+        y = y[np.isfinite(y)]
+        b = block_average(y)
+        out[q] = (float(b.mean), float(b.error))
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = rp.parser(__doc__).parse_args(argv)
+    out = args.out or "repro-salo"
+    os.makedirs(out, exist_ok=True)
+    L = 1000.0 if args.full else 200.0
+    orbits = 20.0
+    b19 = rp.run_grid("B19", rp.with_t_end({**SALO, "box_x": L, "box_y": L,
+                                             "t_end": orbits * rp.PERIOD_SPHERE}, args),
+                      {"gravity": ["none", "cutoff"]}, out, args)
+    b20_base = {**SALO, "N": 1000, "box_x": 65.0, "box_y": 65.0, "eps_n": 0.5,
+                "gravity_cutoff": 30.0, "ghost_boxes": 2,
+                "t_end": (20.0 if args.full else 10.0) * rp.PERIOD_SPHERE,
+                "snapshot_every": rp.PERIOD_SPHERE}
+    b20 = rp.run_grid("B20", rp.with_t_end(b20_base, args), {"gravity": ["none", "tree"]},
+                      out, args)
+
+    # -- Figure B.19 -------------------------------------------------------------------
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for g, style, label in (("cutoff", "-", "SG"), ("none", "--", "NG")):
+        rows = rp.pick(b19, gravity=g)
+        if not rows or rows[0]["status"] != "ok":
+            continue
+        ts = io.read_run(rows[0]["file"]).timeseries
+        orb = np.asarray(ts["t"]) / rp.PERIOD_SPHERE
+        panels = [(ts["c_x"] * 1e3, "(a) c_x (mm/s)"), (ts["c_z"] / ts["c_x"], "(b) c_z/c_x"),
+                  (ts["t_v"], "(c) t_v (r_p)"), (ts["Q"], "(d) Toomre Q")]
+        for ax, (y, yl) in zip(axes.flat, panels, strict=True):
+            ax.plot(orb, y, style, lw=1, label=label)
+            ax.set_ylabel(yl)
+    for ax in axes.flat:
+        ax.legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (orbits)")
+    fig.suptitle(f"Salo (1995) set-up, τ = 0.1, {L:g} m box")
+    rp.save(fig, os.path.join(out, "figB19.png"))
+
+    # -- Figure B.20 -------------------------------------------------------------------
+    fig, axes = plt.subplots(2, 4, figsize=(14, 6), height_ratios=[3, 1])
+    clump = {}
+    for j, (g, label) in enumerate((("none", "NG"), ("tree", "SG"))):
+        rows = rp.pick(b20, gravity=g)
+        if not rows or rows[0]["status"] != "ok":
+            continue
+        for k, (idx, when) in enumerate(((0, "initial"), (-1, "final"))):
+            s = rp.snapshot_panel(axes[0, 2 * j + k], axes[1, 2 * j + k], rows[0]["file"],
+                                  f"{label} {when}", index=idx)
+            clump[(g, when)] = rp.clumping(s["x"], s["y"], 65.0, 65.0, 5.0)
+    rp.save(fig, os.path.join(out, "figB20.png"))
+
+    # -- the numbers -------------------------------------------------------------------
+    header = ["case", "gravity", "N", "c_x (m/s)", "c_x err", "c_z/c_x", "c_z/c_x err",
+              "t_v (r_p)", "t_v err", "Q", "Q err", "omega_c (1/s)", "omega_c err",
+              "clumping final"]
+    table = []
+    for case, rows in (("B.19", b19), ("B.20", b20)):
+        for r in rows:
+            if r["status"] != "ok":
+                table.append([case, r["gravity"], "", "failed: " + str(r.get("error"))])
+                continue
+            a = averages(r["file"])
+            n = len(io.read_run(r["file"]).snapshots["x"][0])
+            vals = []
+            for q in ("c_x", "c_z/c_x", "t_v", "Q", "omega_c"):
+                vals += list(a[q])
+            c = clump.get((r["gravity"], "final"), math.nan) if case == "B.20" else math.nan
+            table.append([case, r["gravity"], n] + vals + [c])
+    rp.write_table(os.path.join(out, "salo"), header, table)
+
+
+if __name__ == "__main__":
+    main()
