@@ -104,3 +104,5 @@ lib.rp_contacts_memory.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_si
 lib.rp_contacts_set_memory.restype = ctypes.c_int
 lib.rp_contacts_set_memory.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
                                        ctypes.c_size_t]
+reboundx_lib.rebx_get_param.restype = ctypes.c_void_p
+reboundx_lib.rebx_get_param.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p]

@@ -286,8 +286,6 @@ def _orbital_frequency(sim: rebound.Simulation) -> float | None:
         force = rebx.get_force(_HILL_FORCE_NAME)
     except AttributeError:
         return None
-    reboundx_lib.rebx_get_param.restype = ctypes.c_void_p
-    reboundx_lib.rebx_get_param.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p]
     state = reboundx_lib.rebx_get_param(ctypes.addressof(rebx),
                                         ctypes.cast(force.ap, ctypes.c_void_p).value,
                                         b"ringplug_state")
@@ -367,16 +365,23 @@ class Contacts:
         eps, tau = clipped_dashpot_impact(c / (2.0 * math.sqrt(k * ms)))
         return PairLaw(k, c, eps, tau / w0)
 
+    def _mean_particle_mass(self) -> float:
+        m = _particle_masses_radii(self.sim)[0]
+        return float(m.mean()) if m.size else self._mean_mass
+
     @property
     def k(self) -> float:
         """Spring constant (N/m): the fixed law's, or the calibrated law's for two
-        particles of the mean particle mass at set-up."""
-        return self.pair_law(self._mean_mass, self._mean_mass).k
+        particles of the simulation's mean particle mass (per pair it scales with
+        the reduced mass, see `pair_law`)."""
+        m = self._mean_particle_mass()
+        return self.pair_law(m, m).k
 
     @property
     def c(self) -> float:
         """Dashpot constant (kg/s), as for `k`."""
-        return self.pair_law(self._mean_mass, self._mean_mass).c
+        m = self._mean_particle_mass()
+        return self.pair_law(m, m).c
 
     @property
     def min_impact_speed(self) -> float:
