@@ -21,6 +21,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -105,8 +106,11 @@ def pick(rows: Iterable[dict[str, Any]], **where: Any) -> list[dict[str, Any]]:
 
 def column(rows: Sequence[dict[str, Any]], q: str) -> tuple[np.ndarray, np.ndarray]:
     """Means and 1-sigma errors of quantity ``q`` over ``rows`` (NaN where missing)."""
-    m = np.array([float(r.get(f"{q}_mean", math.nan) or math.nan) for r in rows])
-    e = np.array([float(r.get(f"{q}_err", math.nan) or math.nan) for r in rows])
+    def num(v: Any) -> float:
+        return float(v) if isinstance(v, (int, float)) else math.nan
+
+    m = np.array([num(r.get(f"{q}_mean")) for r in rows])
+    e = np.array([num(r.get(f"{q}_err")) for r in rows])
     return m, e
 
 
@@ -218,6 +222,14 @@ def save(fig: plt.Figure, path: str) -> None:
                     for ln in ax.get_lines()]
             if not any(np.any(np.isfinite(d) & (d > 0)) for d in data):
                 getattr(ax, f"set_{name}scale")("linear")
+        if ax.get_xscale() == "log":
+            # Label the scanned values themselves (theta, scaled frequencies).
+            xs = sorted({float(v) for ln in ax.get_lines() for v in ln.get_xdata()
+                         if np.isfinite(v) and v > 0})
+            if 0 < len(xs) <= 12:
+                ax.set_xticks(xs)
+                ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+                ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
