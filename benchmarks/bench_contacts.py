@@ -14,8 +14,9 @@ eps = 0.1, dt = 2.5 s; N = 1432 (tau = 0.05) and N = 14324 (tau = 0.5).
 
 Same initial particles and dt for both, measured side by side in this process
 after a common warm-up (best of several repeats, alternating).  Prints
-particle-steps per second and the ratio; ``--markdown`` writes the table to its
-own section of benchmarks/BENCHMARKS.md (replacing an older one).
+particle-steps per CPU second and per wall second and their ratios (CPU time is
+the fairer measure on this shared machine); ``--markdown`` writes the table to
+its own section of benchmarks/BENCHMARKS.md (benchmarks/_report.py).
 
     python benchmarks/bench_contacts.py [--steps 2000] [--repeats 3] [--markdown]
 """
@@ -25,14 +26,17 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import re
-import time
+import sys
 
 import numpy as np
 import rebound
 from scipy.spatial import cKDTree
 
-import ringplug
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from _report import Timer, machine, write_section  # noqa: E402
+
+import ringplug  # noqa: E402
 
 G = 6.67430e-11
 OMEGA = math.sqrt(G * 5.68e26 / 1e8**3)    # Saturn at 100,000 km, 1.947e-4 1/s
@@ -110,10 +114,11 @@ def rebound_sim(state: np.ndarray, collision: str) -> tuple[rebound.Simulation, 
     return sim, cor
 
 
-def rate(sim: rebound.Simulation, steps: int) -> float:
-    t0 = time.perf_counter()
-    sim.steps(steps)
-    return sim.N * steps / (time.perf_counter() - t0)
+def rates(sim: rebound.Simulation, steps: int) -> tuple[float, float]:
+    """Particle-steps per wall second and per CPU second of ``steps`` steps."""
+    with Timer() as t:
+        sim.steps(steps)
+    return sim.N * steps / t.wall, sim.N * steps / max(t.cpu, 1e-9)
 
 
 def main() -> None:
@@ -128,57 +133,71 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true")
     args = ap.parse_args()
     rows = []
+    where = machine()
     for n in args.sizes:
         state = initial_conditions(n)
         rp, contacts = ringplug_sim(state, args.skin)
         rb, cor = rebound_sim(state, args.collision)
         rp.steps(args.warmup)
         rb.steps(args.warmup)
-        best = {"ringplug": 0.0, "rebound": 0.0}
+        wall = {"ringplug": 0.0, "rebound": 0.0}
+        cpu = {"ringplug": 0.0, "rebound": 0.0}
         imp0, cor0, steps = contacts.impacts, cor.calls, 0
-        for _ in range(args.repeats):
-            best["ringplug"] = max(best["ringplug"], rate(rp, args.steps))
-            best["rebound"] = max(best["rebound"], rate(rb, args.steps))
+        for _ in range(args.repeats):          # alternate, keep the best of each
+            for name, sim in (("ringplug", rp), ("rebound", rb)):
+                w, c = rates(sim, args.steps)
+                wall[name] = max(wall[name], w)
+                cpu[name] = max(cpu[name], c)
             steps += args.steps
-        ratio = best["ringplug"] / best["rebound"]
-        imp = (contacts.impacts - imp0) / steps
-        col = (cor.calls - cor0) / steps
-        rows.append((n, best["ringplug"], best["rebound"], ratio, imp, col, contacts.skin,
-                     contacts.builds / contacts.evaluations))
-        print(f"N={n:6d}  ringplug {best['ringplug']:.3e}  rebound {best['rebound']:.3e} "
-              f"particle-steps/s  ratio {ratio:.1f}   impacts/step {imp:.2f} "
-              f"(REBOUND collisions/step {col:.2f}), skin {contacts.skin:g} m, "
-              f"list builds per step {contacts.builds / contacts.evaluations:.3f}")
+        row = {"n": n, "wall": wall, "cpu": cpu,
+               "ratio_cpu": cpu["ringplug"] / cpu["rebound"],
+               "ratio_wall": wall["ringplug"] / wall["rebound"],
+               "impacts": (contacts.impacts - imp0) / steps,
+               "collisions": (cor.calls - cor0) / steps, "skin": contacts.skin,
+               "builds": contacts.builds / contacts.evaluations}
+        rows.append(row)
+        print(f"N={n:6d}  per CPU s: ringplug {cpu['ringplug']:.3e}  REBOUND "
+              f"{cpu['rebound']:.3e} particle-steps/s, ratio {row['ratio_cpu']:.1f}  "
+              f"(per wall s: {wall['ringplug']:.3e} vs {wall['rebound']:.3e}, ratio "
+              f"{row['ratio_wall']:.1f}); impacts/step {row['impacts']:.2f}, REBOUND "
+              f"collisions/step {row['collisions']:.2f}, skin {contacts.skin:g} m, list "
+              f"builds per step {row['builds']:.3f}")
     if args.markdown:
-        write_markdown(rows, args)
+        write_markdown(rows, args, where)
 
 
-def write_markdown(rows: list[tuple], args: argparse.Namespace) -> None:
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "BENCHMARKS.md")
-    title = ("## Colliding T1 ring: ghill + contacts vs REBOUND sei + hard spheres "
-             "(bench_contacts.py)")
-    lines = [title, "",
-             "Non-gravitating T1 patch (300 x 300 m shear box, R = 1 m ice, eps = 0.1, "
-             "dt = 2.5 s),"
-             f" same initial particles, {args.warmup} warm-up steps, best of {args.repeats} x "
-             f"{args.steps} steps, REBOUND collision = {args.collision!r}, "
-             f"{time.strftime('%Y-%m-%d')}, this machine (2 cores, one thread used).", "",
-             "| N | tau | ringplug (particle-steps/s) | REBOUND (particle-steps/s) | ratio |"
-             " impacts/step (ringplug) | collisions/step (REBOUND) | skin (m) | list builds/step |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for n, a, b, r, imp, col, skin, builds in rows:
-        tau = n * math.pi * RADIUS**2 / BOX**2
-        lines.append(f"| {n} | {tau:.2f} | {a:.3e} | {b:.3e} | {r:.1f} | {imp:.2f} | {col:.2f} |"
-                     f" {skin:g} | {builds:.3f} |")
-    section = "\n".join(lines) + "\n"
-    text = open(path).read() if os.path.exists(path) else "# Benchmarks\n"
-    pattern = re.compile(re.escape(title) + r"\n.*?(?=\n## |\Z)", re.S)
-    if pattern.search(text):
-        text = pattern.sub(section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    with open(path, "w") as fh:
-        fh.write(text)
+def write_markdown(rows: list[dict], args: argparse.Namespace, where: str) -> None:
+    lines = [
+        "Non-gravitating T1 patch (300 x 300 m shear box, R = 1 m ice, eps = 0.1, dt = 2.5 s): "
+        "ringplug `ghill` + `add_contacts` (t_contact = P/1000 = 32.3 s, Verlet list) against "
+        f"REBOUND `sei` + collision {args.collision!r} + hard spheres (coefficient of "
+        "restitution 0.1 as a Python callback, called once per collision; one ghost box in x "
+        "and y), same initial particles and dt, side by side, "
+        f"{args.warmup} warm-up steps, best of {args.repeats} x {args.steps} steps each. "
+        f"{where}.",
+        "",
+        "| N | tau | ringplug (particle-steps per CPU s) | REBOUND (per CPU s) | ratio (CPU) |"
+        " ratio (wall) | impacts/step (ringplug) | collisions/step (REBOUND) | skin (m) |"
+        " list builds/step |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        tau = r["n"] * math.pi * RADIUS**2 / BOX**2
+        lines.append(f"| {r['n']} | {tau:.2f} | {r['cpu']['ringplug']:.3e} | "
+                     f"{r['cpu']['rebound']:.3e} | {r['ratio_cpu']:.1f} | {r['ratio_wall']:.1f} |"
+                     f" {r['impacts']:.2f} | {r['collisions']:.2f} | {r['skin']:g} |"
+                     f" {r['builds']:.3f} |")
+    lines += [
+        "",
+        "Target: at least 10x stock REBOUND at both N.  The two codes count differently: "
+        "ringplug counts a pair once when it starts to overlap, REBOUND's hard spheres "
+        "resolve every approaching overlapping pair it detects after a step.  Skin chosen by "
+        "measurement: 0 (grid rebuilt every step), 0.25, 0.5, 1, 1.5, 2 m gave ratios of "
+        "about 18, 32, 36, 39, 48 (noisy), 43 at N = 1432 and 13, 37, 41, 45, 59 (noisy), "
+        "40 at N = 14324 in one wall-clock sweep under load; 1 R is the default.",
+    ]
+    write_section("Colliding T1 ring: ghill + contacts vs REBOUND sei + hard spheres "
+                  "(bench_contacts.py)", "\n".join(lines))
 
 
 if __name__ == "__main__":
