@@ -27,11 +27,18 @@
  *   kappa (double, rad/s, required, > 0)
  *   nu2   (double, rad^2/s^2, required, any sign: nu^2 < 0 is a vertically
  *          unstable plane, evolved with cosh/sinh)
+ * Errors: both integrators refuse to step (REBOUND error and status) without
+ * valid frequencies, and stop the integration after a step that leaves a
+ * particle with a non-finite position or velocity or a position beyond 1e15 m,
+ * naming the particle; such particles' positions are set to NaN so that
+ * REBOUND's boundary wrap (which runs after every step) cannot spin on them.
  * The shear-periodic boundary is REBOUND's: ringplug.attach sets
  * sim.OMEGA = -2 Psi/3 so that REBOUND's Keplerian rate 1.5*OMEGA equals the
  * generalised shear rate -Psi.
  */
+#include <float.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "ringplug.h"
@@ -113,6 +120,45 @@ static int rp_hill_step_refused(struct reb_simulation* r, const struct rp_hill* 
     return 0;
 }
 
+/* Positions beyond this (m) are a blown-up run: no ring patch is that large, and
+ * REBOUND's shear/periodic wrap (a while loop subtracting the box side) would
+ * take of order |x|/L iterations on them, for ever on an infinite coordinate. */
+#define RP_HILL_POS_MAX 1e15
+
+/* 1 if the particle's position and velocity are finite and the position is
+ * within RP_HILL_POS_MAX (NaN compares false, so it fails too). */
+static inline int rp_particle_sane(const struct reb_particle* p){
+    return (fabs(p->x) < RP_HILL_POS_MAX) & (fabs(p->y) < RP_HILL_POS_MAX)
+         & (fabs(p->z) < RP_HILL_POS_MAX)
+         & (fabs(p->vx) + fabs(p->vy) + fabs(p->vz) <= DBL_MAX);
+}
+
+/* After a step that produced a non-finite or runaway particle: report the first
+ * one (index, state, time) as a REBOUND error, which stops the integration, and
+ * set the position of every such particle to NaN so that REBOUND's boundary wrap,
+ * which runs after the step whatever the status, does not spin on it.  The last
+ * good state is the caller's to keep (ringplug.Patch keeps its checkpoint). */
+static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrator){
+    struct reb_particle* const ps = r->particles;
+    int reported = 0;
+    for (size_t i = 0; i < (size_t)r->N; i++){
+        struct reb_particle* p = &ps[i];
+        if (rp_particle_sane(p)) continue;
+        if (!reported){
+            char msg[512];
+            snprintf(msg, sizeof msg,
+                     "ringplug %s: particle %zu has a non-finite or runaway state after the "
+                     "step to t = %.9g s (x = %g, y = %g, z = %g m; v = %g, %g, %g m/s; "
+                     "|position| must stay below %g m): the integration is stopped.",
+                     integrator, i, r->t, p->x, p->y, p->z, p->vx, p->vy, p->vz, RP_HILL_POS_MAX);
+            reb_simulation_error(r, msg);
+            reported = 1;
+        }
+        p->x = p->y = p->z = NAN;
+    }
+    r->status = REB_STATUS_GENERIC_ERROR;
+}
+
 /* ---------------------------------------------------------------- ghill --- */
 
 struct rp_ghill_state {
@@ -141,14 +187,17 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     /* Forces see the mid-step time: ghost-box slips are computed from r->t. */
     r->t += 0.5*dt;
     reb_simulation_update_acceleration(r);
+    int sane = 1;
     for (size_t i = 0; i < N; i++){
         ps[i].vx += ps[i].ax*dt;
         ps[i].vy += ps[i].ay*dt;
         ps[i].vz += ps[i].az*dt;
         rp_flow_apply(&f, &ps[i]);
+        sane &= rp_particle_sane(&ps[i]);
     }
     r->t += 0.5*dt;
     r->dt_last_done = dt;
+    if (!sane) rp_hill_report_blowup(r, "ghill");
 }
 
 static const struct reb_binarydata_field_descriptor rp_ghill_fields[] = {
@@ -250,6 +299,9 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
     }
     r->t = (t0 + 0.5*dt) + 0.5*dt;   /* the same rounding as REBOUND's two half steps */
     r->dt_last_done = dt;
+    int sane = 1;
+    for (size_t i = 0; i < N; i++) sane &= rp_particle_sane(&ps[i]);
+    if (!sane) rp_hill_report_blowup(r, "ghill_rk4");
 }
 
 static const struct reb_binarydata_field_descriptor rp_rk4_fields[] = {
