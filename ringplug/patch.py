@@ -337,6 +337,7 @@ class Patch:
         self.sim = _sim if _sim is not None else self._initial_simulation()
         self._attach_physics()
         self.history = io.RunRecord()
+        self._checkpoint_t = math.nan  # time of the checkpoint last written (s)
 
     # -- set-up -----------------------------------------------------------
     def _frequencies(self) -> Frequencies:
@@ -491,9 +492,14 @@ class Patch:
         n_ckpt = n_out * max(1, round(self._steps(c.checkpoint_every, 5.0) / n_out))
         n_total = n_out * max(1, round(self.t_end / c.dt / n_out))  # whole output intervals
         ts = self.history.timeseries
+        self.history.attrs.pop("error", None)  # of an earlier, resumed attempt
         if not ts:
             self._record(self.measure())
             self._snapshot()
+            if output is not None:
+                # A resumable file from the first step on: an error or a kill before the
+                # first checkpoint still leaves a state to resume from.
+                self.save(output)
         orbits = c.dt / self.period  # per step
         bar = tqdm(total=n_total * orbits, unit="orbit", disable=not progress, dynamic_ncols=True,
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
@@ -502,9 +508,13 @@ class Patch:
         try:
             while sim.steps_done < n_total:
                 n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
-                sim.steps(n)
+                try:
+                    sim.steps(n)
+                except Exception as e:  # an error reported by the C code (RuntimeError)
+                    raise self._stopped_by_error(output, e) from e
                 if sim._status > 0:  # an error REBOUND's Python layer did not raise
-                    raise RuntimeError(f"REBOUND stopped with status {sim._status}")
+                    raise self._stopped_by_error(
+                        output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
                 m = self.measure()
                 self._record(m)
                 if sim.steps_done % n_snap == 0:
@@ -524,6 +534,40 @@ class Patch:
         if output is not None:
             self.save(output, complete=True)
         return summary
+
+    def _stopped_by_error(self, output: str | os.PathLike | None,
+                          err: Exception) -> RuntimeError:
+        """Save what an error leaves and say where it is.
+
+        The C code stops the integration at a non-finite or runaway particle, an overlap
+        larger than a radius, an unusable box, ... (`ringplug.attach`, `add_contacts`).
+        The run file keeps its last checkpoint (resumable with `Patch.resume`) and gets
+        the time series measured so far and the error (root attribute ``error``); the
+        simulation as the error left it goes to ``<output>.failed.bin`` (load it with
+        ``rebound.Simulation(path)`` after importing ringplug) for a post-mortem.
+        """
+        sim = self.sim
+        where = f"t = {sim.t:.9g} s (step {sim.steps_done})"
+        if output is None:
+            return RuntimeError(f"the run stopped with an error at {where}: {err} "
+                                "(no output file: nothing was saved)")
+        failed = os.fspath(output) + ".failed.bin"
+        notes = []
+        try:
+            sim.save_to_file(failed)
+            notes.append(f"the state at the error is in {failed!r}")
+        except Exception as e2:  # the state may be beyond saving
+            notes.append(f"the state at the error could not be saved ({e2})")
+        rec = self.history
+        rec.attrs["error"] = f"{where}: {err}"
+        if rec.checkpoint:
+            # time series so far, with the checkpoint of the last save (resume truncates
+            # the series to its time)
+            io.write_run(output, rec)
+            notes.append(f"the last checkpoint (t = {self._checkpoint_t:.9g} s) in "
+                         f"{os.fspath(output)!r} resumes the run (Patch.resume)")
+        return RuntimeError(f"the run stopped with an error at {where}: {err}; "
+                            + "; ".join(notes))
 
     def _gravity_k(self) -> int:
         return self.config.gravity_every if self.config.gravity != "none" else 1
@@ -625,6 +669,7 @@ class Patch:
                 rec.checkpoint["simulation"] = np.frombuffer(fh.read(), dtype=np.uint8)
         rec.checkpoint.update({f"contacts_{k}": v for k, v in self.contacts.get_state().items()})
         rec.checkpoint.update({f"streaming_{k}": v for k, v in self.streaming.get_state().items()})
+        self._checkpoint_t = self.sim.t
         io.write_run(path, rec)
 
     def _provenance(self) -> dict[str, Any]:
@@ -665,4 +710,5 @@ class Patch:
             ns = int(np.searchsorted(rec.snapshots["t"], sim.t, side="right"))
             rec.snapshots = {k: v[:ns] for k, v in rec.snapshots.items()}
         patch.history = rec
+        patch._checkpoint_t = sim.t
         return patch
