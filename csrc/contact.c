@@ -52,8 +52,8 @@
  *             divided by the plane's area (paper eq. C.6);
  *   Fx_cross  the same for x = 0, the x-force on the particle at x > 0 (N);
  *             pairs straddling an x face of the box are not across x = 0;
- *   virial    sum over pairs of (ri - rj')_a (F on i)_b (N m): minus the box
- *             volume times the collisional stress tensor.
+ *   virial    sum over pairs of (ri - rj')_a (F on i)_b (N m): the box volume
+ *             times the collisional pressure tensor (positive for repulsion).
  *
  * Errors (reb_simulation_error and REB_STATUS_GENERIC_ERROR, never an abort):
  * a non-finite position or velocity, a particle with radius or mass <= 0, an

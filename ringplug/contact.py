@@ -239,9 +239,14 @@ class ContactSums:
         are not across x = 0.
     virial : numpy.ndarray
         3×3 sum over overlapping pairs of (r_i − r_j)_a (F on i)_b (N m), with r_j
-        the partner's nearest image.  The collisional stress tensor is
-        ``-virial / samples / V`` (Pa for a volume V in m³); its xy component gives
-        the collisional (local) viscosity.
+        the partner's nearest image (symmetric: the forces are central).  The
+        collisional part of the pressure tensor is ``virial / samples / V`` (Pa for a
+        volume V in m³; positive for repulsive contacts, the stress is its negative);
+        vertically integrated over the box area A = Lx Ly it is
+        ``virial / samples / A`` (N/m), and the collisional (local) kinematic
+        viscosity of a sheet of surface density Σ (kg/m²) and shear rate Ψ is
+        ``ν_c = -virial[0, 1] / (samples · A · Σ · Ψ)`` (m²/s; Wisdom & Tremaine's
+        ``2 P_xy / (3 Ω Σ)`` for Ψ = −3Ω/2).
     """
 
     samples: int
