@@ -5,7 +5,7 @@ is an ordinary shared object placed inside the package.  It links to the very
 ``librebound`` file the ``rebound`` wheel ships (``-l:<file name>``), with an rpath
 to the site-packages directory, so that the dynamic linker binds it to the
 library Python already loaded.  The REBOUND version and struct size it was built
-against are compiled in and checked at import (``ringplug/_lib.py``).
+against are compiled in and checked at import (``src/ringplug/_lib.py``).
 """
 
 import glob
