@@ -29,14 +29,13 @@
  *          unstable plane, evolved with cosh/sinh)
  * Errors: both integrators refuse to step (REBOUND error and status) without
  * valid frequencies, and stop the integration after a step that leaves a
- * particle with a non-finite position or velocity or a position beyond 1e15 m,
+ * particle with a non-finite position or velocity or |x| + |y| + |z| >= 1e15 m,
  * naming the particle; such particles' positions are set to NaN so that
  * REBOUND's boundary wrap (which runs after every step) cannot spin on them.
  * The shear-periodic boundary is REBOUND's: ringplug.attach sets
  * sim.OMEGA = -2 Psi/3 so that REBOUND's Keplerian rate 1.5*OMEGA equals the
  * generalised shear rate -Psi.
  */
-#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -125,12 +124,13 @@ static int rp_hill_step_refused(struct reb_simulation* r, const struct rp_hill* 
  * take of order |x|/L iterations on them, for ever on an infinite coordinate. */
 #define RP_HILL_POS_MAX 1e15
 
-/* 1 if the particle's position and velocity are finite and the position is
- * within RP_HILL_POS_MAX (NaN compares false, so it fails too). */
+/* 1 if the particle's position is finite and |x| + |y| + |z| < RP_HILL_POS_MAX
+ * (NaN compares false, so it fails too).  Checked after the last drift of a
+ * step, which carries every velocity component into the position, so a
+ * non-finite velocity fails here in the same step.  One sum and one compare:
+ * checking each component separately cost 6 % of a whole contact step. */
 static inline int rp_particle_sane(const struct reb_particle* p){
-    return (fabs(p->x) < RP_HILL_POS_MAX) & (fabs(p->y) < RP_HILL_POS_MAX)
-         & (fabs(p->z) < RP_HILL_POS_MAX)
-         & (fabs(p->vx) + fabs(p->vy) + fabs(p->vz) <= DBL_MAX);
+    return fabs(p->x) + fabs(p->y) + fabs(p->z) < RP_HILL_POS_MAX;
 }
 
 /* After a step that produced a non-finite or runaway particle: report the first
@@ -149,7 +149,7 @@ static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrat
             snprintf(msg, sizeof msg,
                      "ringplug %s: particle %zu has a non-finite or runaway state after the "
                      "step to t = %.9g s (x = %g, y = %g, z = %g m; v = %g, %g, %g m/s; "
-                     "|position| must stay below %g m): the integration is stopped.",
+                     "|x| + |y| + |z| must stay below %g m): the integration is stopped.",
                      integrator, i, r->t, p->x, p->y, p->z, p->vx, p->vy, p->vz, RP_HILL_POS_MAX);
             reb_simulation_error(r, msg);
             reported = 1;
