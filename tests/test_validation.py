@@ -1,6 +1,7 @@
 """Physics cross-validation: ringplug against stock REBOUND and the paper's Appendix B.
 
-Scaled down so the default suite stays fast (this file: about 1.5 min on two cores);
+Scaled down so the default suite stays fast (this file: ~62 s of CPU, 2.7 min wall on
+the shared 2-core machine under load);
 the full-size versions are marked ``slow`` (``pytest -m slow tests/test_validation.py``).
 ghill against REBOUND's sei for free particles and the shear boundary is in
 tests/test_hill.py and is not repeated here.
