@@ -12,10 +12,14 @@ and more) are marked ``slow``.
 
 What breaks bit-for-bit reproducibility (checked where it can be, documented where
 it cannot): nothing within one machine and build -- no threads (ringplug's C code
-has no OpenMP; the REBOUND wheel's tree gravity runs serially), no dependence on
+has no OpenMP, and the REBOUND 5.2.2 wheel is built without it: no libgomp,
+reb_omp_set_num_threads is a stub, so OMP_NUM_THREADS changes nothing; the
+determinism test runs its second copy with OMP_NUM_THREADS=2), no dependence on
 addresses or on the order of hash-table insertion (the Verlet list is sorted by
 particle index), the initial conditions come from numpy's PCG64 and scipy's cKDTree,
-both deterministic.  A different machine or build can break it: libm's sin/cos
+both deterministic.  The raw bytes of a checkpoint do differ from run to run, in
+REBOUND's particle pointers, its own random seed and its wall times only (tested
+below).  A different machine or build can break it: libm's sin/cos
 (the flow coefficients, once per step) and pow/exp/log in the set-up may differ in
 the last bit between libm versions, a compiler or flags that contract a*b + c into
 an FMA (GCC does so by default outside ISO C mode, or with -ffp-contract=fast; the
@@ -277,9 +281,13 @@ def test_strong_self_gravity_r_h_1_3_aggregates_and_stays_bounded() -> None:
 
 @pytest.mark.slow
 def test_strong_self_gravity_r_h_1_5_long() -> None:
+    # 10 orbits at r_h = 1.5: the particles gather into aggregates (seen: 4.6 contacts
+    # per particle) whose weight compresses the puffy default contacts (t_contact =
+    # P/1000, k ~ 1 N/m) to about a fifth of a radius (seen: 0.23): bounded, but
+    # stiffer springs (a shorter t_contact) are needed for small overlaps there.
     p = aggregates(1.5, 10.0)
-    assert_bounded(p)
-    assert p.contacts.overlapping > 0.5 * p.sim.N
+    assert_bounded(p, overlap_tol=0.5)
+    assert p.contacts.overlapping > 2 * p.sim.N
 
 
 # --------------------------------------------------------------- NaN / inf ---
