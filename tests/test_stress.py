@@ -261,22 +261,23 @@ def test_hill_parameter_of_the_reference_patch() -> None:
     assert r_h == pytest.approx(0.82, abs=0.005)
 
 
-def aggregates(r_h: float, orbits: float) -> Patch:
+def aggregates(r_h: float, orbits: float, every: int = 25) -> Patch:
     Om = hill_omega(r_h)
     P = 2.0 * math.pi / Om
     return run(round(orbits * P / 2.5), box_x=100.0, box_y=100.0, tau0=0.25,
-               frequencies=[Om, Om, Om], gravity="cutoff", gravity_every=10,
+               frequencies=[Om, Om, Om], gravity="cutoff", gravity_every=every,
                gravity_cutoff=50.0)
 
 
 def test_strong_self_gravity_r_h_1_3_aggregates_and_stays_bounded() -> None:
     # Beyond r_h ~ 1.2 a touching pair is bound against the tide and particles
     # clump (Salo et al. 2018); below, they separate again.
-    strong = aggregates(1.3, 0.5)
-    weak = aggregates(0.8, 0.5)
+    # a third of an orbit: 435 overlapping pairs among 796 particles against 62 at 0.8
+    strong = aggregates(1.3, 0.3)
+    weak = aggregates(0.8, 0.3)
     assert_bounded(strong)
     assert_bounded(weak)
-    assert strong.contacts.overlapping > 2.0 * max(1, weak.contacts.overlapping)
+    assert strong.contacts.overlapping > 3.0 * max(1, weak.contacts.overlapping)
 
 
 @pytest.mark.slow
@@ -285,7 +286,7 @@ def test_strong_self_gravity_r_h_1_5_long() -> None:
     # per particle) whose weight compresses the puffy default contacts (t_contact =
     # P/1000, k ~ 1 N/m) to about a fifth of a radius (seen: 0.23): bounded, but
     # stiffer springs (a shorter t_contact) are needed for small overlaps there.
-    p = aggregates(1.5, 10.0)
+    p = aggregates(1.5, 10.0, every=10)
     assert_bounded(p, overlap_tol=0.5)
     assert p.contacts.overlapping > 2 * p.sim.N
 
