@@ -3,6 +3,7 @@
 SI units throughout (m, kg, s; G = scipy.constants.G).
 """
 
+from . import diagnostics
 from ._lib import ReboundVersionError
 from .body import (
     Frequencies,
@@ -12,25 +13,33 @@ from .body import (
     Spheroid,
     frequency_squares_over_beta,
 )
+from .contact import Contacts, add_contacts
+from .gravity import SelfGravity, add_self_gravity
 from .hill import HillTerms, attach
+from .patch import Patch, PatchConfig, load_config
+from .streaming import Streaming, add_streaming_flux
 
 __version__ = "0.1.0"
 
-__all__ = ["Frequencies", "HillTerms", "ReboundVersionError", "attach", "__version__"]
-__all__ += [
+__all__ = [
+    "Contacts",
+    "Frequencies",
     "FrequencySquares",
+    "HillTerms",
     "LaplaceWarning",
+    "Patch",
+    "PatchConfig",
+    "ReboundVersionError",
     "ScaledFrequencies",
+    "SelfGravity",
     "Spheroid",
+    "Streaming",
+    "__version__",
+    "add_contacts",
+    "add_self_gravity",
+    "add_streaming_flux",
+    "attach",
+    "diagnostics",
     "frequency_squares_over_beta",
+    "load_config",
 ]
-from .contact import Contacts, add_contacts  # noqa: E402
-
-__all__ += ["Contacts", "add_contacts"]
-from . import diagnostics  # noqa: E402
-
-__all__ += ["diagnostics"]
-from .gravity import SelfGravity, add_self_gravity  # noqa: E402
-from .patch import Patch, PatchConfig, load_config  # noqa: E402
-
-__all__ += ["Patch", "PatchConfig", "SelfGravity", "add_self_gravity", "load_config"]
