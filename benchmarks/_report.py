@@ -93,3 +93,15 @@ def best_rate(fn: Callable[[], float], repeats: int) -> tuple[float, float]:
         best_w = max(best_w, work / t.wall)
         best_c = max(best_c, work / max(t.cpu, 1e-9))
     return best_w, best_c
+
+
+class Restitution:
+    """Constant coefficient of restitution for REBOUND, counting its calls."""
+
+    def __init__(self, eps: float) -> None:
+        self.eps = eps
+        self.calls = 0
+
+    def __call__(self, sim_pointer: object, v: float) -> float:
+        self.calls += 1
+        return self.eps

@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _report import Timer, machine, write_section  # noqa: E402
+from _report import Restitution, Timer, machine, write_section  # noqa: E402
 
 import ringplug  # noqa: E402
 
@@ -87,19 +87,7 @@ def ringplug_sim(state: np.ndarray, skin: float | None) -> tuple[rebound.Simulat
     return sim, contacts
 
 
-class _Restitution:
-    """Constant coefficient of restitution for REBOUND, counting its calls."""
-
-    def __init__(self, eps: float) -> None:
-        self.eps = eps
-        self.calls = 0
-
-    def __call__(self, sim_pointer: object, v: float) -> float:
-        self.calls += 1
-        return self.eps
-
-
-def rebound_sim(state: np.ndarray, collision: str) -> tuple[rebound.Simulation, _Restitution]:
+def rebound_sim(state: np.ndarray, collision: str) -> tuple[rebound.Simulation, Restitution]:
     sim = base_sim(state)
     sim.integrator = "sei"
     sim.OMEGA = OMEGA
@@ -108,7 +96,7 @@ def rebound_sim(state: np.ndarray, collision: str) -> tuple[rebound.Simulation, 
     sim.N_ghost_y = 1
     sim.collision = collision
     sim.collision_resolve = "hardsphere"
-    cor = _Restitution(EPS)
+    cor = Restitution(EPS)
     sim.coefficient_of_restitution = cor
     sim.minimum_collision_velocity = 0.001 * OMEGA * RADIUS
     return sim, cor

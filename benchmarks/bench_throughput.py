@@ -44,7 +44,7 @@ import rebound
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _report import HERE, Timer, machine, write_section  # noqa: E402
+from _report import HERE, Restitution, Timer, machine, write_section  # noqa: E402
 
 import ringplug  # noqa: E402
 
@@ -52,18 +52,6 @@ EPS = 0.1
 DT = 2.5
 OPENING = 0.5   # rad (REBOUND's opening_angle2 = 0.25)
 GHOSTS = 2      # ghost boxes per side for tree gravity
-
-
-class _Restitution:
-    """Constant coefficient of restitution for REBOUND, counting its calls."""
-
-    def __init__(self, eps: float) -> None:
-        self.eps = eps
-        self.calls = 0
-
-    def __call__(self, sim_pointer: object, v: float) -> float:
-        self.calls += 1
-        return self.eps
 
 
 def ringplug_patch(n: int, gravity: str, every: int, seed: int) -> ringplug.Patch:
@@ -74,7 +62,7 @@ def ringplug_patch(n: int, gravity: str, every: int, seed: int) -> ringplug.Patc
 
 
 def stock_sim(patch: ringplug.Patch, collision: str, gravity: bool) -> tuple[rebound.Simulation,
-                                                                             _Restitution]:
+                                                                             Restitution]:
     """Stock REBOUND with the patch's particles, box, dt and (Keplerian) shear."""
     src = patch.sim
     sim = rebound.Simulation()
@@ -103,7 +91,7 @@ def stock_sim(patch: ringplug.Patch, collision: str, gravity: bool) -> tuple[reb
         sim.N_ghost_x = sim.N_ghost_y = 1
     sim.collision = collision
     sim.collision_resolve = "hardsphere"
-    cor = _Restitution(EPS)
+    cor = Restitution(EPS)
     sim.coefficient_of_restitution = cor
     sim.minimum_collision_velocity = 0.001 * patch.frequencies.Omega * float(r.mean())
     return sim, cor
