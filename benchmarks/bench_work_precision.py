@@ -601,7 +601,9 @@ def run_replicas(args: argparse.Namespace) -> None:
 
     R = args.replicas
     spin, length = (10, 5) if args.quick else (60, 40)
-    dts = {"ghill": [0.625, 1.25, 2.5, 5.0], "rk4": [1.25, 5.0]}
+    # rk4 on every dt ghill gets from 1.25 s up, so that the cheapest accurate setting of
+    # each is found on the same grid (rk4 at 0.625 s would only refine the reference)
+    dts = {"ghill": [0.625, 1.25, 2.5, 5.0], "rk4": [1.25, 2.5, 5.0]}
     if args.quick:
         dts = {"ghill": [1.25, 5.0], "rk4": [1.25]}
     per: dict[tuple[str, float], list[dict]] = {}
