@@ -109,6 +109,17 @@ def _box_sides(sim: rebound.Simulation) -> tuple[float, float] | None:
     return sim.root_size * sim.N_root_x, sim.root_size * sim.N_root_y
 
 
+def _cutoff_and_softening(cutoff: object, softening: object) -> tuple[float, float]:
+    """Check the cut-off radius (finite, > 0 m) and the softening (finite, >= 0 m)."""
+    R = _real("cutoff", cutoff, "m")
+    if not (math.isfinite(R) and R > 0.0):
+        raise ValueError(f"cutoff must be finite and > 0 m, got {R!r}")
+    eps = _real("softening", softening, "m")
+    if not (math.isfinite(eps) and eps >= 0.0):
+        raise ValueError(f"softening must be finite and >= 0 m, got {eps!r}")
+    return R, eps
+
+
 def _check_cutoff(cutoff: float, sides: tuple[float, float] | None) -> None:
     if sides is None:
         return
@@ -206,12 +217,7 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
                 raise ValueError("cutoff has no default without particles of radius > 0: "
                                  "give cutoff (m)")
             cutoff = CUTOFF_RP * float(r.mean())
-        R = _real("cutoff", cutoff, "m")
-        if not (math.isfinite(R) and R > 0.0):
-            raise ValueError(f"cutoff must be finite and > 0 m, got {R!r}")
-        eps = _real("softening", softening, "m")
-        if not (math.isfinite(eps) and eps >= 0.0):
-            raise ValueError(f"softening must be finite and >= 0 m, got {eps!r}")
+        R, eps = _cutoff_and_softening(cutoff, softening)
         _check_cutoff(R, _box_sides(sim))
     rebx = extras_for(sim)
     try:
@@ -271,12 +277,7 @@ def cutoff_accelerations(positions: ArrayLike, masses: ArrayLike, cutoff: float,
     m = np.ascontiguousarray(masses, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 3 or m.shape != (pos.shape[0],):
         raise ValueError(f"positions must be (N, 3) and masses (N,), got {pos.shape} and {m.shape}")
-    R = _real("cutoff", cutoff, "m")
-    if not (math.isfinite(R) and R > 0.0):
-        raise ValueError(f"cutoff must be finite and > 0 m, got {R!r}")
-    eps = _real("softening", softening, "m")
-    if not (math.isfinite(eps) and eps >= 0.0):
-        raise ValueError(f"softening must be finite and >= 0 m, got {eps!r}")
+    R, eps = _cutoff_and_softening(cutoff, softening)
     if box is not None:
         Lx, Ly = (_real("box side", v, "m") for v in box)
         if not (math.isfinite(Lx) and math.isfinite(Ly) and Lx > 0.0 and Ly > 0.0):
