@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 import rebound
-import reboundx
 import scipy.constants
 from scipy.spatial import cKDTree
 
 from . import io
+from ._lib import reboundx  # loaded after ringplug's C library (see _lib.py)
 from .body import Frequencies
 from .hill import attach
 

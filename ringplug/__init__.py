@@ -5,6 +5,7 @@ SI units throughout (m, kg, s; G = scipy.constants.G).
 
 from . import diagnostics
 from ._lib import ReboundVersionError
+from ._version import __version__
 from .body import (
     Frequencies,
     FrequencySquares,
@@ -18,8 +19,6 @@ from .gravity import SelfGravity, add_self_gravity
 from .hill import HillTerms, attach
 from .patch import Patch, PatchConfig, load_config
 from .streaming import Streaming, add_streaming_flux
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Contacts",

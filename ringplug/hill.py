@@ -22,9 +22,11 @@ from __future__ import annotations
 import ctypes
 
 import rebound
-import reboundx
 
-from ._lib import lib
+from ._lib import (
+    lib,
+    reboundx,  # loaded after ringplug's C library (see _lib.py)
+)
 from .body import Frequencies
 
 __all__ = ["attach", "HillTerms", "extras_for"]

@@ -13,7 +13,6 @@ import glob
 import os
 
 import rebound
-import reboundx
 
 __all__ = ["lib", "rebound_lib", "reboundx_lib", "ReboundVersionError"]
 
@@ -33,11 +32,46 @@ def _find_library() -> str:
     return candidates[0]
 
 
-def _global(cdll: ctypes.CDLL) -> ctypes.CDLL:
-    # Re-open the library REBOUND(x) already loaded with RTLD_GLOBAL: the same
-    # instance (same globals) then resolves our library's undefined symbols,
-    # whichever directory an editable or a wheel install put us in.
-    return ctypes.CDLL(cdll._name, mode=ctypes.RTLD_GLOBAL)
+_REINSTALL_REBOUNDX = (
+    "pip install --force-reinstall --no-deps --no-cache-dir --no-binary reboundx "
+    "reboundx==5.1.0"
+)
+
+
+def _load_library() -> ctypes.CDLL:
+    """Load ``_libringplug`` and, through it, the environment's ``libreboundx``.
+
+    ringplug's library names ``librebound`` and ``libreboundx`` by file name with an
+    ``$ORIGIN``-relative rpath, so loading it maps both from this environment.  The
+    dynamic linker then knows ``librebound`` under the bare name that ``libreboundx``
+    asks for, and ``libreboundx`` loads whatever absolute RUNPATHs its own build
+    baked in (REBOUNDx 5.1.0 ships only an sdist; a wheel built for another venv and
+    reused from pip's cache points at that venv).  This is why ringplug imports
+    ``reboundx`` only after this call.
+    """
+    path = _find_library()
+    try:
+        return ctypes.CDLL(path)
+    except OSError as exc:
+        raise ImportError(
+            f"ringplug's C library {path} could not be loaded ({exc}); it looks for "
+            "librebound and libreboundx next to the ringplug package (site-packages); "
+            "reinstall ringplug in this environment: pip install --force-reinstall "
+            "--no-deps --no-cache-dir ."
+        ) from None
+
+
+def _import_reboundx():
+    try:
+        import reboundx
+    except OSError as exc:
+        raise ImportError(
+            f"REBOUNDx's own library does not load in this environment ({exc}). "
+            "REBOUNDx 5.1.0 is built from source and bakes absolute library paths of the "
+            "environment it was first built in; a copy reused from pip's cache breaks in "
+            f"another venv. Rebuild it here: {_REINSTALL_REBOUNDX}"
+        ) from None
+    return reboundx
 
 
 def check_versions(built_rebound: str, built_reboundx: str, built_size: int,
@@ -71,9 +105,10 @@ def check_versions(built_rebound: str, built_reboundx: str, built_size: int,
         )
 
 
-rebound_lib = _global(rebound.clibrebound)
-reboundx_lib = _global(reboundx.clibreboundx)
-lib = ctypes.CDLL(_find_library())
+lib = _load_library()
+reboundx = _import_reboundx()
+rebound_lib = rebound.clibrebound
+reboundx_lib = reboundx.clibreboundx
 
 lib.rp_built_rebound_version.restype = ctypes.c_char_p
 lib.rp_built_reboundx_version.restype = ctypes.c_char_p
