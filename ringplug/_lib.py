@@ -61,6 +61,33 @@ def _load_library() -> ctypes.CDLL:
         ) from None
 
 
+def loaded_librebound_files(maps: str) -> list[str]:
+    """Distinct ``librebound`` files mapped into a process, from its ``/proc/self/maps``."""
+    files = set()
+    for line in maps.splitlines():
+        path = line.split()[-1] if line.split() else ""
+        name = os.path.basename(path)
+        if name.startswith("librebound.") or name.startswith("librebound-"):
+            files.add(path)
+    return sorted(files)
+
+
+def _check_one_librebound() -> None:
+    # reboundx imported before ringplug, from a wheel built for another venv, binds to
+    # that venv's librebound: two copies of REBOUND's globals in one process.
+    try:
+        with open("/proc/self/maps") as fh:
+            files = loaded_librebound_files(fh.read())
+    except OSError:
+        return  # not Linux: nothing to read, the dynamic linker differs anyway
+    if len(files) > 1:
+        raise ImportError(
+            f"two copies of librebound are loaded ({', '.join(files)}): reboundx was "
+            "imported before ringplug and bound to another environment's librebound. "
+            f"Import ringplug first, or rebuild reboundx for this venv: {_REINSTALL_REBOUNDX}"
+        )
+
+
 def _import_reboundx():
     try:
         import reboundx
@@ -107,6 +134,7 @@ def check_versions(built_rebound: str, built_reboundx: str, built_size: int,
 
 lib = _load_library()
 reboundx = _import_reboundx()
+_check_one_librebound()
 rebound_lib = rebound.clibrebound
 reboundx_lib = reboundx.clibreboundx
 
