@@ -12,7 +12,7 @@
  * kappa = nu = Omega are the classical Hill equations.  Three ways to evolve them:
  *
  *   "ghill"      a REBOUND integrator: drift-kick-drift, the drift being the
- *                exact flow of the unforced equations (DESIGN.md), one force
+ *                exact flow of the unforced equations (docs/physics.md), one force
  *                evaluation per step (gravity from REBOUND plus every
  *                additional force, REBOUNDx effects and ringplug contacts).
  *                A free particle is followed exactly at any step size.

@@ -730,7 +730,7 @@ def impact_frequency(impacts_delta: int, n_particles: int, dt_elapsed: float) ->
     impact involves two particles, so the rate at which one given particle is hit
     is 2 omega_c.  Hard-sphere codes count differently: they re-detect persistent
     contacts every step, which in self-gravitating runs changes the count by ~60x
-    (DESIGN.md): compare omega_c only between codes that count alike.
+    (docs/physics.md, Sec. 2): compare omega_c only between codes that count alike.
 
     Parameters
     ----------

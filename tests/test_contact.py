@@ -108,7 +108,7 @@ def test_head_on_impact_has_calibrated_restitution_and_duration_at_any_speed(eps
 
 
 def test_calibration_solves_the_clipped_law():
-    # Clipping makes the restitution of critical damping e^-2, not 0 (DESIGN.md).
+    # Clipping makes the restitution of critical damping e^-2, not 0 (docs/physics.md).
     assert clipped_dashpot_impact(1.0)[0] == pytest.approx(math.exp(-2.0), rel=1e-12)
     # Undamped: a half period of the spring.
     assert clipped_dashpot_impact(0.0) == (1.0, math.pi)

@@ -468,7 +468,8 @@ def test_steady_state_waits_for_an_exponential_relaxation_to_finish(seed: int) -
 
 
 def test_steady_state_refuses_a_run_stopped_during_the_transient() -> None:
-    # The dilute ring of DESIGN.md: cooling with an e-folding of 9 orbits, stopped after
+    # A dilute non-gravitating T1 ring (tau 0.05, eps 0.1) cools with an e-folding of ~9
+    # orbits (measured in the first-wave runs); this series mimics it, stopped after
     # 12 orbits (after 5 the noise swamps nothing yet): still trending, not steady.
     for orbits in (5, 12, 25):
         t, y, period = relaxing_series(orbits, seed=3)
