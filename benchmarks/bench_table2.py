@@ -28,7 +28,8 @@ import ringplug  # noqa: E402
 
 T_END = 2.5e7        # s (paper Table 2)
 DT = 2.5             # s
-STOCK_RATE = 8.7e5   # particle-steps/s, stock REBOUND non-gravitating T1 (bench_throughput.py, BENCHMARKS.md)
+# particle-steps/s of stock REBOUND, non-gravitating T1 (bench_throughput.py, BENCHMARKS.md)
+STOCK_RATE = 8.7e5
 TARGET_S = 15 * 60.0
 
 
