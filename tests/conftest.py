@@ -1,24 +1,32 @@
-"""Make the tests import the installed ringplug, with its compiled library.
+"""Make the tests, and every Python process they start, import the installed ringplug.
 
 ``python -m pytest`` from the repository root puts the root on ``sys.path``, where
 the bare ``ringplug/`` source tree lies.  After a regular (non-editable) install that
 tree holds no compiled ``_libringplug``, so it is taken off the path and the installed
 package is used; after an editable install (library built in place) it is the
-package.  ringplug is imported here, before any test module imports ``reboundx``:
-ringplug's library makes ``libreboundx`` loadable wherever the venv lives.
+package.  Subprocesses that tests start (``python -c``, the CLI, Dask workers) put
+their working directory first on their path: the tests therefore run in a scratch
+directory outside the repository, which also keeps files a test writes by relative
+name out of the source tree.  ringplug is imported here, before any test module
+imports ``reboundx``: ringplug's library makes ``libreboundx`` loadable wherever the
+venv lives.
 """
 
+import atexit
 import glob
 import os
+import shutil
 import sys
+import tempfile
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _SOURCE_PACKAGE = os.path.join(_ROOT, "ringplug")
 
 if not glob.glob(os.path.join(_SOURCE_PACKAGE, "_libringplug*.so")):
-    sys.path[:] = [
-        p for p in sys.path if os.path.abspath(p or os.curdir) != _ROOT
-    ]
+    sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _ROOT]
+
+_SCRATCH = tempfile.mkdtemp(prefix="ringplug-tests-")
+os.chdir(_SCRATCH)
+atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
 
 import ringplug  # noqa: E402,F401
-
