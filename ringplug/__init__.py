@@ -17,6 +17,8 @@ from .body import (
 from .contact import Contacts, add_contacts
 from .gravity import SelfGravity, add_self_gravity
 from .hill import HillTerms, attach
+from .multipole import PRESETS, Multipole, preset
+from .orbit import OrbitFrequencies, add_body_force, measure_orbit_frequencies
 from .patch import Patch, PatchConfig, load_config
 from .streaming import Streaming, add_streaming_flux
 
@@ -26,6 +28,9 @@ __all__ = [
     "FrequencySquares",
     "HillTerms",
     "LaplaceWarning",
+    "Multipole",
+    "OrbitFrequencies",
+    "PRESETS",
     "Patch",
     "PatchConfig",
     "ReboundVersionError",
@@ -34,6 +39,7 @@ __all__ = [
     "Spheroid",
     "Streaming",
     "__version__",
+    "add_body_force",
     "add_contacts",
     "add_self_gravity",
     "add_streaming_flux",
@@ -41,4 +47,6 @@ __all__ = [
     "diagnostics",
     "frequency_squares_over_beta",
     "load_config",
+    "measure_orbit_frequencies",
+    "preset",
 ]

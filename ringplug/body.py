@@ -746,6 +746,51 @@ class Spheroid:
         """Zonal harmonic J2 = (a_r² − a_z²)/(5 a_r²) relative to a_r (dimensionless)."""
         return (1.0 - self._theta) * (1.0 + self._theta) / 5.0
 
+    def zonal_harmonics(self, n_terms: int) -> NDArray[np.float64]:
+        r"""J₂, J₄, …, J_2N of the homogeneous spheroid relative to a_r (dimensionless).
+
+        .. math::
+            J_{2n} = (-1)^{n+1}\,\frac{3\,(a_r^2 - a_z^2)^n}{(2n+1)(2n+3)\,a_r^{2n}},
+
+        from the axis potential expanded in 1/z (derivation in ``docs/bodies.md``).
+        Oblate: alternating, J₂ > 0; prolate (a_z > a_r): every J_2n < 0.
+
+        Parameters
+        ----------
+        n_terms : int
+            N ≥ 0, the number of harmonics.
+        """
+        if isinstance(n_terms, bool) or not isinstance(n_terms, int) or n_terms < 0:
+            raise ValueError(f"n_terms must be an integer >= 0, got {n_terms!r}")
+        n = np.arange(1, n_terms + 1, dtype=float)
+        e2 = (1.0 - self._theta) * (1.0 + self._theta)  # (a_r² − a_z²)/a_r²
+        return -3.0 * (-e2) ** n / ((2.0 * n + 1.0) * (2.0 * n + 3.0))
+
+    def multipole(self, n_terms: int = 40):  # -> ringplug.Multipole (import cycle)
+        """This body's exterior field as a `ringplug.Multipole` with N zonal harmonics.
+
+        The series converges for r² > |a_r² − a_z²| (outside the focal circle of an
+        oblate body, the foci of a prolate one) like qᴺ, q = |a_r² − a_z²|/r²; its
+        frequencies then agree with `frequencies` to ~3qᴺ⁺¹ relative.  Reference
+        radius a_r, mean radius `effective_radius` (so `zeta` agrees).
+
+        Parameters
+        ----------
+        n_terms : int
+            N ≥ 0 (default 40: < 1e-12 where q ≤ 0.48).
+        """
+        from .multipole import Multipole
+
+        return Multipole(GM=G * self._mass, R=self._a_r, J=self.zonal_harmonics(n_terms),
+                         mean_radius=self.effective_radius)
+
+    def guiding_centre_radius(self, L_z: float) -> float:
+        """Radius r_g (m) of the circular equatorial orbit of angular momentum `L_z`
+        (m²/s): r_g² Ω(r_g) = L_z, the centre of a slightly eccentric orbit's epicycle."""
+        from .multipole import _guiding_centre
+
+        return _guiding_centre(self, L_z, self._a_r)
+
     def __repr__(self) -> str:
         return (
             f"Spheroid(a_r={self._a_r:.6g} m, a_z={self._a_z:.6g} m, theta={self._theta:.6g}, "

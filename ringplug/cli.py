@@ -22,6 +22,7 @@ import numpy as np
 
 from . import __version__
 from .body import Spheroid
+from .multipole import PRESETS, Multipole, preset
 
 # The paper's θ range (Tables 1-2), used for figures when no --theta-range is given.
 _PAPER_THETA = (0.4, 5.0, 93)
@@ -48,18 +49,23 @@ _COLUMNS = (
 def _add_frequencies(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "frequencies",
-        help="Omega, kappa, nu of a homogeneous spheroid at ring radii",
+        help="Omega, kappa, nu of a central body at ring radii",
         description=(
             "Circular (Omega), epicyclic (kappa) and vertical (nu) frequencies of a "
-            "homogeneous oblate/prolate spheroid in its equatorial plane, with "
+            "homogeneous oblate/prolate spheroid, or of a named body (--body), in its "
+            "equatorial plane, with "
             "zeta = r^2/(a_r^2 a_z)^(2/3), xi = kappa^2 - 3 Omega^2, the shear rate "
             "Psi = (kappa^2 - 4 Omega^2)/(2 Omega) and the Laplace residual "
             "(kappa^2 + nu^2 - 2 Omega^2)/Omega^2.  Give the body as --mass, --density "
             "and --theta (volume fixed as theta varies), or as two of --a-r, --a-z, "
-            "--theta with --density or --mass.  SI units."
+            "--theta with --density or --mass, or as --body NAME: "
+            + "; ".join(f"{k}: {v.description} [{v.source}]" for k, v in PRESETS.items())
+            + ".  SI units."
         ),
     )
     body = p.add_argument_group("central body")
+    body.add_argument("--body", choices=tuple(PRESETS), metavar="NAME",
+                      help=f"a named body instead of the spheroid options: {', '.join(PRESETS)}")
     body.add_argument("--mass", type=float, metavar="KG", help="mass M (kg)")
     body.add_argument("--density", type=float, metavar="KG/M3", help="density (kg/m^3)")
     body.add_argument("--theta", type=float, help="axis ratio a_z/a_r (dimensionless)")
@@ -104,7 +110,20 @@ def _theta_grid(spec: Sequence[str]) -> np.ndarray:
     return np.linspace(a, b, k)
 
 
-def _base_body(args: argparse.Namespace) -> Spheroid:
+_SPHEROID_OPTIONS = ("mass", "density", "theta", "a_r", "a_z")
+
+
+def _base_body(args: argparse.Namespace) -> Spheroid | Multipole:
+    if args.body is not None:
+        given = [f"--{k.replace('_', '-')}" for k in _SPHEROID_OPTIONS
+                 if getattr(args, k) is not None]
+        if given:
+            raise ValueError(f"--body {args.body} is a complete body: drop {', '.join(given)}")
+        body = preset(args.body)
+        if isinstance(body, Multipole) and (args.theta_range is not None or args.plot):
+            raise ValueError(f"--theta-range and --plot vary a homogeneous spheroid's axis "
+                             f"ratio; --body {args.body} is given by its zonal harmonics")
+        return body
     theta = args.theta
     if theta is None and args.theta_range is not None and args.a_r is None and args.a_z is None:
         theta = 1.0  # any member of the family will do; the rows use --theta-range
@@ -112,16 +131,30 @@ def _base_body(args: argparse.Namespace) -> Spheroid:
                     a_r=args.a_r, a_z=args.a_z)
 
 
-def _ring_radii(body: Spheroid, args: argparse.Namespace) -> np.ndarray:
+def _ring_radii(body: Spheroid | Multipole, args: argparse.Namespace) -> np.ndarray:
     if args.radius is not None:
         return np.asarray(args.radius, dtype=float)
     zeta = np.asarray(args.zeta, dtype=float)
     if np.any(~np.isfinite(zeta) | (zeta <= 0.0)):
         raise ValueError(f"--zeta must be finite and > 0, got {args.zeta}")
+    if isinstance(body, Multipole):
+        if body.mean_radius is None:
+            raise ValueError("--zeta needs the body's mean radius; give --radius")
+        return body.mean_radius * np.sqrt(zeta)
     return body.effective_radius * np.sqrt(zeta)
 
 
-def _frequency_rows(bodies: Sequence[Spheroid], args: argparse.Namespace,
+def _roche_or_nan(body: Spheroid | Multipole, particle_density: float) -> float:
+    try:
+        return body.roche_radius(particle_density)
+    except ValueError:
+        if isinstance(body, Multipole) and math.isfinite(particle_density) \
+                and particle_density > 0.0:
+            return math.nan  # inside the reference sphere, where the series fails
+        raise
+
+
+def _frequency_rows(bodies: Sequence[Spheroid | Multipole], args: argparse.Namespace,
                     particle_density: float) -> list[dict[str, Any]]:
     """One dict per (body, ring radius): the table's columns plus squares, the
     frequencies scaled by the equal-volume sphere's (paper eq. 13) and r_Roche."""
@@ -130,14 +163,14 @@ def _frequency_rows(bodies: Sequence[Spheroid], args: argparse.Namespace,
         r = _ring_radii(body, args)
         sq = body.frequency_squares(r, method=args.method)
         ref = body.equivalent_sphere().frequency_squares(r, method=args.method)
-        roche = body.roche_radius(particle_density)
+        roche = _roche_or_nan(body, particle_density)
         for i, ri in enumerate(r):
             O2, k2, n2 = float(sq.Omega2[i]), float(sq.kappa2[i]), float(sq.nu2[i])
             Om = math.sqrt(O2)
             kap = math.sqrt(k2) if k2 > 0.0 else math.nan
             nu = math.sqrt(n2) if n2 >= 0.0 else math.nan
             rows.append({
-                "theta": body.theta,
+                "theta": getattr(body, "theta", math.nan),
                 "r": float(ri),
                 "zeta": float(body.zeta(float(ri))),
                 "Omega": Om,
@@ -153,8 +186,8 @@ def _frequency_rows(bodies: Sequence[Spheroid], args: argparse.Namespace,
                 "Omega_star": Om / math.sqrt(float(ref.Omega2[i])),
                 "nu_star": nu / math.sqrt(float(ref.nu2[i])),
                 "roche_radius": roche,
-                "a_r": body.a_r,
-                "a_z": body.a_z,
+                "a_r": getattr(body, "a_r", None),
+                "a_z": getattr(body, "a_z", None),
             })
     return rows
 
@@ -193,14 +226,23 @@ def _run_frequencies(args: argparse.Namespace) -> int:
     header = (f"{what}; method={args.method}; SI units; "
               f"Laplace res. = (kappa^2 + nu^2 - 2 Omega^2)/Omega^2")
     if args.json:
+        if isinstance(base, Multipole):
+            body_info = {"name": base.name, "GM": base.GM, "mass": base.mass, "R": base.R,
+                         "J": list(base.J), "mean_radius": base.mean_radius}
+        else:
+            body_info = {"mass": base.mass, "density": base.density, "a_r": base.a_r,
+                         "a_z": base.a_z, "theta": base.theta,
+                         "effective_radius": base.effective_radius}
+        if args.body is not None:
+            body_info["preset"] = args.body
+            body_info["source"] = PRESETS[args.body].source
         payload = {
-            "body": {"mass": base.mass, "density": base.density, "a_r": base.a_r,
-                     "a_z": base.a_z, "theta": base.theta,
-                     "effective_radius": base.effective_radius},
+            "body": body_info,
             "family": "equal mass and volume" if thetas is not None else None,
             "method": args.method,
             "particle_density": args.particle_density,
-            "units": {"r": "m", "a_r": "m", "a_z": "m", "roche_radius": "m",
+            "units": {"r": "m", "a_r": "m", "a_z": "m", "roche_radius": "m", "R": "m",
+                      "GM": "m^3/s^2", "mean_radius": "m", "J": "1",
                       "Omega": "rad/s", "kappa": "rad/s", "nu": "rad/s", "Psi": "rad/s",
                       "Omega2": "rad^2/s^2", "kappa2": "rad^2/s^2", "nu2": "rad^2/s^2",
                       "xi": "rad^2/s^2", "theta": "1", "zeta": "1", "laplace_residual": "1",

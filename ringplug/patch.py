@@ -54,7 +54,11 @@ class PatchConfig:
         axis ratio θ = a_z/a_r varies (the paper's Saturn family); or
         ``frequencies`` = [Ω, κ, ν] in rad/s given directly; or
         ``scaled_frequencies`` = [κ*, Ω*, ν*] relative to the spherical body of the
-        same mass at ``r_gc`` (paper eq. 13).
+        same mass at ``r_gc`` (paper eq. 13); or
+        ``preset`` = a named body of `ringplug.PRESETS` ("saturn": Cassini's zonal
+        harmonics); or ``GM``, ``R``, ``J`` = [J2, J4, ...] (a `ringplug.Multipole`).
+        ``scaled_frequencies`` may go with a preset or a multipole (then relative to
+        its point mass).
     Attributes
     ----------
     mass, density : float
@@ -65,6 +69,11 @@ class PatchConfig:
         Distance of the patch's guiding centre from the body's centre (m).
     frequencies, scaled_frequencies : list of 3 floats or None
         See above.
+    preset : str or None
+        Name of a body in `ringplug.PRESETS`.
+    GM, R, J : float, float, list of float, or None
+        Gravitational parameter (m³/s²), reference radius (m) and even zonal harmonics
+        J2, J4, ... (dimensionless) of a `ringplug.Multipole` body.
     radius, particle_density : float
         Particle radius (m) and internal density (kg/m³).
     N, tau0 : int or None, float
@@ -115,6 +124,10 @@ class PatchConfig:
     r_gc: float = 1.0e8
     frequencies: list[float] | None = None
     scaled_frequencies: list[float] | None = None
+    preset: str | None = None
+    GM: float | None = None
+    R: float | None = None
+    J: list[float] | None = None
     radius: float = 1.0
     particle_density: float = 900.0
     N: int | None = None
@@ -180,6 +193,7 @@ class PatchConfig:
                 raise ValueError(f"{name} must be three finite numbers, got {v!r}")
         if self.frequencies is not None and self.scaled_frequencies is not None:
             raise ValueError("give frequencies or scaled_frequencies, not both")
+        _config_body(self)  # the body keys: refused here, with their names, if unusable
         if not isinstance(self.seed, int):
             raise ValueError(f"seed must be an integer, got {self.seed!r}")
         if self.extra:
@@ -241,6 +255,33 @@ def load_config(path: str | os.PathLike) -> PatchConfig:
         import tomli as tomllib
     with open(path, "rb") as fh:
         return config_from_mapping(tomllib.load(fh))
+
+
+def _config_body(c: PatchConfig) -> Any:
+    """The central body the config's keys describe (None for ``frequencies``)."""
+    from .body import Spheroid
+    from .multipole import Multipole, preset
+
+    multipole = {k: getattr(c, k) for k in ("GM", "R", "J") if getattr(c, k) is not None}
+    if c.preset is None and not multipole:
+        return None if c.frequencies is not None else Spheroid(
+            mass=c.mass, density=c.density, theta=c.theta)
+    what = f"preset = {c.preset!r}" if c.preset is not None else "GM, R, J"
+    clash = [k for k in ("mass", "density", "theta")
+             if getattr(c, k) != PatchConfig.__dataclass_fields__[k].default]
+    clash += ["frequencies"] if c.frequencies is not None else []
+    clash += list(multipole) if c.preset is not None else []
+    if clash:
+        raise ValueError(f"{what} defines the central body: drop {', '.join(clash)}")
+    if c.preset is None and ("GM" not in multipole or "R" not in multipole):
+        raise ValueError("a multipole body needs GM (m^3/s^2) and R (m), and optionally "
+                         f"J = [J2, J4, ...]; got only {', '.join(multipole)}")
+    try:
+        if c.preset is not None:
+            return preset(c.preset)
+        return Multipole(GM=c.GM, R=c.R, J=c.J if c.J is not None else ())
+    except TypeError as exc:  # a configuration file's wrong type is a bad value
+        raise ValueError(str(exc)) from None
 
 
 def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float, z0: float,
@@ -342,11 +383,10 @@ class Patch:
     # -- set-up -----------------------------------------------------------
     def _frequencies(self) -> Frequencies:
         c = self.config
+        self.body = _config_body(c)  # None when frequencies are given directly
         if c.frequencies is not None:
             return Frequencies(*map(float, c.frequencies))
-        from .body import Spheroid
-
-        body = Spheroid(mass=c.mass, density=c.density, theta=c.theta)
+        body = self.body
         if c.scaled_frequencies is not None:
             ref = body.equivalent_sphere().frequencies(c.r_gc)
             ks, os_, ns = map(float, c.scaled_frequencies)

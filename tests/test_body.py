@@ -393,6 +393,49 @@ def test_cli_bad_input_exits_2_with_message(argv, match, capsys):
     assert re.search(match, err)
 
 
+def test_cli_frequencies_body_saturn_matches_the_library_and_cites_its_source(capsys):
+    radii = [9.2e7, 1.1758e8, 1.2217e8, 1.36775e8]  # B ring edges, A ring edges
+    rc = main(["frequencies", "--body", "saturn", "--radius", *map(str, radii), "--json"])
+    assert rc == 0
+    data = json.loads(capsys.readouterr().out)
+    saturn = ringplug.preset("saturn")
+    assert data["body"]["preset"] == "saturn" and "Iess et al. (2019)" in data["body"]["source"]
+    assert data["body"]["J"] == list(saturn.J) and data["body"]["R"] == 60330e3
+    for row, r in zip(data["rows"], radii, strict=True):
+        f = saturn.frequencies(r)
+        assert (row["Omega"], row["kappa"], row["nu"]) == (f.Omega, f.kappa, f.nu)
+        assert row["theta"] is None and abs(row["laplace_residual"]) < 1e-15
+        assert row["zeta"] == pytest.approx((r / 58232e3) ** 2, rel=1e-15)
+        # relative to Saturn's point mass
+        assert row["kappa_star"] == pytest.approx(f.kappa / math.sqrt(G * saturn.mass / r**3))
+    rc = main(["frequencies", "--body", "saturn", "--zeta", "2.95"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "Multipole('saturn'" in out.splitlines()[0]
+    assert float(out.splitlines()[2].split()[1]) == pytest.approx(58232e3 * math.sqrt(2.95))
+
+
+def test_cli_frequencies_body_chariklo_is_the_papers_spheroid(capsys):
+    rc = main(["frequencies", "--body", "chariklo", "--radius", "4e5", "--json"])
+    assert rc == 0
+    row = json.loads(capsys.readouterr().out)["rows"][0]
+    f = Spheroid(a_r=144.9e3, theta=0.787, density=1000.0).frequencies(4e5)
+    assert (row["Omega"], row["kappa"], row["nu"]) == pytest.approx((f.Omega, f.kappa, f.nu),
+                                                                    rel=1e-15)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--body", "saturn", "--theta", "0.9"], "--body saturn is a complete body: drop --theta"),
+    (["--body", "saturn", "--theta-range", "0.5", "1", "3"], "--theta-range and --plot"),
+    (["--body", "saturn", "--radius", "5e7"], "r must be > R = 60330000.0 m"),
+])
+def test_cli_frequencies_body_bad_combinations_exit_2(argv, match, capsys):
+    if "--radius" not in argv:
+        argv = argv + ["--radius", "1e8"]
+    assert main(["frequencies", *argv]) == 2
+    err = capsys.readouterr().err
+    assert "ringplug frequencies: error:" in err and re.search(match, err)
+
+
 def test_example_saturn_vs_chariklo_reports_both_zetas(capsys, monkeypatch, tmp_path):
     script = Path(__file__).resolve().parents[1] / "examples" / "saturn_vs_chariklo.py"
     fig = tmp_path / "fig15.png"
