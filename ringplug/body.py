@@ -14,12 +14,15 @@ import math
 import warnings
 from dataclasses import dataclass
 from numbers import Real
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import integrate, optimize
 from scipy.constants import G
+
+if TYPE_CHECKING:
+    from .multipole import Multipole
 
 __all__ = [
     "Frequencies",
@@ -766,7 +769,7 @@ class Spheroid:
         e2 = (1.0 - self._theta) * (1.0 + self._theta)  # (a_r² − a_z²)/a_r²
         return -3.0 * (-e2) ** n / ((2.0 * n + 1.0) * (2.0 * n + 3.0))
 
-    def multipole(self, n_terms: int = 40):  # -> ringplug.Multipole (import cycle)
+    def multipole(self, n_terms: int = 40) -> Multipole:
         """This body's exterior field as a `ringplug.Multipole` with N zonal harmonics.
 
         The series converges for r² > |a_r² − a_z²| (outside the focal circle of an
