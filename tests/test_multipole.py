@@ -274,3 +274,19 @@ def test_ring_patch_around_real_saturn_runs_and_resumes(tmp_path):
     assert patch.sim.t > 0 and "T_g_mean" in summary
     again = Patch.resume(out)
     assert again.config.preset == "saturn" and again.frequencies == patch.frequencies
+
+
+def test_cli_run_of_a_toml_multipole_body_writes_and_resumes(tmp_path, capsys):
+    from ringplug.cli import main
+
+    cfg = tmp_path / "ring.toml"
+    cfg.write_text("[body]\nGM = 3.7931e16\nR = 6.033e7\nJ = [0.01629, -9.35e-4, 8.6e-5]\n"
+                   "r_gc = 1.3e8\n[particles]\nN = 12\nbox_x = 40.0\nbox_y = 40.0\n"
+                   "[run]\norbits = 0.25\n")
+    out = tmp_path / "ring.h5"
+    assert main(["run", str(cfg), "-o", str(out), "--no-progress"]) == 0
+    body = Multipole(GM=3.7931e16, R=6.033e7, J=[0.01629, -9.35e-4, 8.6e-5])
+    f = body.frequencies(1.3e8)
+    assert f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}" in capsys.readouterr().out
+    again = Patch.resume(out)  # the body keys survive the HDF5 round trip
+    assert again.config.J == [0.01629, -9.35e-4, 8.6e-5] and again.frequencies == f
