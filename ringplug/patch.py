@@ -351,6 +351,8 @@ class Patch:
     config : PatchConfig
     frequencies : Frequencies
         Ω, κ, ν at the guiding centre.
+    body : Spheroid, Multipole or None
+        The central body (None when ``frequencies`` are given directly).
     sim : rebound.Simulation
         The REBOUND simulation (SI units).
     hill, contacts, gravity, streaming

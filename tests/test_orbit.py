@@ -81,9 +81,10 @@ def test_global_orbit_oscillates_at_the_local_kappa_and_nu_of_its_guiding_centre
     for rel in (res.Omega_rel, res.kappa_rel, res.nu_rel):
         assert abs(rel) <= 20 * AMP**2
     assert res.kappa_err / res.kappa < 1e-11 and res.nu_err / res.nu < 1e-11
-    # The guiding centre is not the starting radius: there kappa is off at first order.
+    # The guiding centre is not the starting radius: there kappa is off at first order
+    # (~3 AMP = 3e-5 here), which alone would miss the 1e-6 target.
     start = body.frequencies(r0)
-    assert abs(res.kappa / start.kappa - 1) > 100 * AMP**2
+    assert abs(res.kappa / start.kappa - 1) > 1e-5
 
 
 def test_global_orbit_residual_is_the_second_order_amplitude_shift():
