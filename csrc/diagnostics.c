@@ -37,6 +37,8 @@ int rp_diag_gravity_stress(int n, const double* x, const double* y, const double
                            const double* m, double Lx, double Ly, double slip,
                            double cutoff, double G, double* virial,
                            double* Fz_across_z0, double* Fx_across_x0);
+int rp_diag_box_moments(int n, const double* v1, const double* v2, const double* v3,
+                        const double* z, double* out);
 
 static int rp_diag_bad_box(int n, double Lx, double Ly, double slip, double radius){
     if (n < 0) return 1;
@@ -110,6 +112,46 @@ int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double
         count[k] = nk;
     }
     rp_dgrid_free(&g);
+    return 0;
+}
+
+/**
+ * Box-wide moments of the effective velocities and of the height: the
+ * dispersions hard-sphere codes report (one mean over the whole box) and both
+ * thicknesses.  Plain (number) means, divided by n:
+ *     out[a]     = <v_a>,                       a = 0, 1, 2
+ *     out[3 + a] = <(v_a - <v_a>)^2>,
+ *     out[6] = <z>,  out[7] = <z^2>,  out[8] = <(z - <z>)^2>.
+ * Two passes (means first, then squared deviations), so a large mean flow does
+ * not cancel the dispersion.
+ */
+int rp_diag_box_moments(int n, const double* v1, const double* v2, const double* v3,
+                        const double* z, double* out){
+    if (n < 1) return RP_DIAG_EBADARG;
+    const double* v[3] = {v1, v2, v3};
+    double mean[4] = {0., 0., 0., 0.};
+    for (int i = 0; i < n; i++){
+        for (int a = 0; a < 3; a++) mean[a] += v[a][i];
+        mean[3] += z[i];
+    }
+    for (int a = 0; a < 4; a++) mean[a] /= n;
+    double var[4] = {0., 0., 0., 0.}, z2 = 0.;
+    for (int i = 0; i < n; i++){
+        for (int a = 0; a < 3; a++){
+            const double d = v[a][i] - mean[a];
+            var[a] += d*d;
+        }
+        const double dz = z[i] - mean[3];
+        var[3] += dz*dz;
+        z2 += z[i]*z[i];
+    }
+    for (int a = 0; a < 3; a++){
+        out[a] = mean[a];
+        out[3 + a] = var[a]/n;
+    }
+    out[6] = mean[3];
+    out[7] = z2/n;
+    out[8] = var[3]/n;
     return 0;
 }
 

@@ -15,6 +15,7 @@ from .body import (
     frequency_squares_over_beta,
 )
 from .contact import Contacts, add_contacts
+from .crosscheck import crosscheck
 from .gravity import SelfGravity, add_self_gravity
 from .hill import HillTerms, attach
 from .multipole import PRESETS, Multipole, preset
@@ -44,6 +45,7 @@ __all__ = [
     "add_self_gravity",
     "add_streaming_flux",
     "attach",
+    "crosscheck",
     "diagnostics",
     "frequency_squares_over_beta",
     "load_config",

@@ -488,11 +488,78 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 # ---------------------------------------------------------------------------
+# ringplug crosscheck (self-contained: the physics is in ringplug.crosscheck)
+# ---------------------------------------------------------------------------
+
+
+def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "crosscheck",
+        help="run a scene in ringplug and in stock REBOUND and compare them",
+        description=(
+            "Build the stock-REBOUND equivalent of a configuration (sei, shear boundary, "
+            "hard spheres with the same restitution, REBOUND's own gravity with ghost "
+            "boxes) from the same initial particles, run both codes on Dask, and write "
+            "a table of every quantity in both codes (both definitions where codes "
+            "differ), their ratio and agreement, the CPU times and speed-up, and a "
+            "figure of the time series overlaid.  Scenes stock REBOUND cannot "
+            "represent (kappa != Omega, nu^2 <= 0) are refused.  Without CONFIG, the "
+            "built-in default scene of 'ringplug run'."
+        ),
+    )
+    p.add_argument("config", nargs="?", help="TOML configuration file")
+    p.add_argument("-o", "--output", default=None, metavar="DIR",
+                   help="output directory (default: CONFIG stem + '-crosscheck', or "
+                        "ringplug-crosscheck)")
+    p.add_argument("--seeds", type=int, default=1, metavar="K",
+                   help="seeds seed .. seed+K-1, each run in both codes (default 1)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="address of an existing Dask scheduler (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="workers of the local cluster (default: min(2K, cores))")
+    p.add_argument("--impact-threshold", type=float, default=0.1, metavar="V",
+                   help="normal approach speed (units of Omega rp) from which an impact "
+                        "counts, in both codes (default 0.1)")
+    p.add_argument("--collision", choices=("tree", "line", "linetree"), default="tree",
+                   help="REBOUND's collision search (default tree)")
+    p.add_argument("--t-start", type=float, default=0.5, metavar="F",
+                   help="averaging window: the run from this fraction on (default 0.5)")
+
+    def run(a: argparse.Namespace) -> int:
+        import os
+
+        from .crosscheck import crosscheck
+        from .patch import config_from_mapping, load_config
+
+        out = a.output
+        if out is None:
+            out = (os.path.splitext(a.config)[0] + "-crosscheck") if a.config \
+                else "ringplug-crosscheck"
+        config = load_config(a.config) if a.config else config_from_mapping(DEFAULT_SCENE)
+        if a.seeds < 1:
+            raise ValueError(f"--seeds must be an integer >= 1, got {a.seeds}")
+        if a.workers is not None and a.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {a.workers}")
+        print(f"ringplug crosscheck: {a.config or 'default scene'}, {a.seeds} seed(s) -> {out}",
+              file=sys.stderr)
+        result = crosscheck(config, out, seeds=a.seeds, scheduler=a.scheduler,
+                            n_workers=a.workers, impact_threshold=a.impact_threshold,
+                            collision=a.collision, t_start=a.t_start)
+        print(result.table)
+        for path in result.files.values():
+            print(f"# wrote {path}", file=sys.stderr)
+        return 0
+
+    p.set_defaults(func=run)
+
+
+# ---------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------
 
 _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_frequencies, _add_run, _add_show, _add_plot, _add_sweep]
+_SUBCOMMANDS.append(_add_crosscheck)
 
 
 def build_parser() -> argparse.ArgumentParser:

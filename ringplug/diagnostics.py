@@ -13,12 +13,16 @@ What is computed, and where it is defined
     (C.6), Toomre Q (C.8), the centre-of-mass invariants u and w (Sec. 2.3.2)
     and the translational viscosity; with accumulators from the contact force
     also the collisional parts (`collisional`), with ``self_gravity=True`` the
-    gravitational stress (`gravitational_stress`).
+    gravitational stress (`gravitational_stress`).  Where other codes define a
+    quantity differently, both are given, labelled (`DEFINITIONS`): the box-RMS
+    dispersions ``c_x_box`` ... ``T_g_box``, ``Q_box`` (`box_dispersion`) and the
+    thickness about the mean height ``t_v_centred`` (`vertical_thickness`).
 `collisional`
     p_z,coll and p_x,coll (C.6) and the collisional viscosity, from the sums
     the contact force accumulates (`ContactAccumulators`).
 `impact_frequency`
-    omega_c (item 6 of Appendix C).
+    omega_c (item 6 of Appendix C: each impact counted once) and the rate at
+    which one particle is hit (each impact counted for both partners, 2x).
 `spreading_rate`
     s_wr (item 5 of Appendix C) and d(w_r^2)/dt of a T2 ring.
 `block_average`, `steady_state`
@@ -68,12 +72,14 @@ from ._lib import lib
 from .body import Frequencies
 
 __all__ = [
+    "DEFINITIONS",
     "BlockAverage",
     "Box",
     "ContactAccumulators",
     "ParticleState",
     "SteadyState",
     "block_average",
+    "box_dispersion",
     "collisional",
     "gravitational_stress",
     "impact_frequency",
@@ -84,6 +90,7 @@ __all__ = [
     "spreading_rate",
     "steady_state",
     "streaming_pressure",
+    "vertical_thickness",
 ]
 
 _dp = ctypes.POINTER(ctypes.c_double)
@@ -99,6 +106,8 @@ lib.rp_diag_gravity_stress.argtypes = [
     ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double,
     _dp, _dp, _dp,
 ]
+lib.rp_diag_box_moments.restype = ctypes.c_int
+lib.rp_diag_box_moments.argtypes = [ctypes.c_int, _dp, _dp, _dp, _dp, _dp]
 _C_ERRORS = {-1: "out of memory", -2: "argument out of range"}
 
 RVE_DIAMETER_RP = 20.0
@@ -107,6 +116,28 @@ GRAVITY_CUTOFF_RP = 50.0
 """The paper's gravity cut-off ('sphere of influence'), in particle radii (Appendix A)."""
 TOOMRE_CONSTANT = 3.36
 """Toomre's constant for a particle disk (eq. C.8)."""
+
+
+DEFINITIONS: dict[str, str] = {
+    "c_x": "paper (Appendix C, eq. C.1): per-particle dispersion about the mean of its "
+           "20-rp RVE (1/n), averaged over particles",
+    "c_y": "paper (eq. C.1), of y' - Psi x: local RVE dispersion averaged over particles",
+    "c_z": "paper (eq. C.1): local RVE dispersion averaged over particles",
+    "T_g": "paper (eq. C.2): (c_x^2 + c_y^2 + c_z^2)/3 of the local (RVE) dispersions",
+    "Q": "paper (eq. C.8): c_x kappa/(3.36 G sigma) with the local (RVE) c_x",
+    "c_x_box": "box RMS of x' about its box mean (hard-sphere codes: REBOUND, Salo)",
+    "c_y_box": "box RMS of y' - Psi x (about the mean shear flow) about its box mean",
+    "c_z_box": "box RMS of z' about its box mean",
+    "T_g_box": "(c_x_box^2 + c_y_box^2 + c_z_box^2)/3",
+    "Q_box": "c_x_box kappa/(3.36 G sigma)",
+    "t_v": "paper (eq. C.4): sqrt(12 <z^2>)/rp, about z = 0",
+    "t_v_centred": "sqrt(12 <(z - <z>)^2>)/rp, about the mean height",
+    "omega_c": "paper (Appendix C, item 6): impacts per second per particle, each "
+               "impact counted once",
+    "omega_c_both": "impacts per second per particle, each impact counted for both "
+                    "partners (2 omega_c): the rate at which one particle is hit",
+}
+"""How each quantity with more than one accepted definition is defined, by key."""
 
 
 def _c(a: NDArray[np.float64]) -> Any:
@@ -331,6 +362,71 @@ def local_dispersion(state: ParticleState, box: Box, Psi: float, *,
     if err:
         raise RuntimeError(f"rp_diag_rve_dispersion failed: {_C_ERRORS.get(err, err)}")
     return c, count
+
+
+def _box_moments(state: ParticleState, Psi: float) -> NDArray[np.float64]:
+    out = np.empty(9, dtype=np.float64)
+    v2 = np.ascontiguousarray(state.vy - Psi * state.x)
+    err = lib.rp_diag_box_moments(state.n, _c(state.vx), _c(v2), _c(state.vz), _c(state.z),
+                                  _c(out))
+    if err:
+        raise RuntimeError(f"rp_diag_box_moments failed: {_C_ERRORS.get(err, err)}")
+    return out
+
+
+def box_dispersion(state: ParticleState, Psi: float) -> tuple[NDArray[np.float64],
+                                                              NDArray[np.float64]]:
+    r"""Box-RMS velocity dispersion about the mean shear flow (hard-sphere codes' definition).
+
+    .. math:: c_{j,box} = \sqrt{\frac{1}{N}\sum_{i=1}^N (v^{(i)}_j - \bar v_j)^2},
+              \qquad \bar v_j = \frac{1}{N}\sum_i v^{(i)}_j,
+
+    over all N particles of the box, with the effective velocities v_1 = x',
+    v_2 = y' - Psi x, v_3 = z' of eq. C.1.  This is what REBOUND's shearing-sheet
+    examples and Salo's codes report; the paper's `local_dispersion` averages
+    dispersions about the mean of each 20-rp RVE instead, which is smaller when an
+    RVE holds few particles (0.82x c_x at tau = 0.05).  Plain means (equal weight
+    per particle, as eq. C.1); 1/N, not 1/(N - 1).
+
+    Parameters
+    ----------
+    state : ParticleState
+    Psi : float
+        Shear rate (1/s).
+
+    Returns
+    -------
+    c : ndarray, shape (3,)
+        c_x, c_y, c_z (m/s).
+    mean : ndarray, shape (3,)
+        The box means of x', y' - Psi x, z' (m/s) the dispersions are taken about.
+    """
+    if not isinstance(state, ParticleState):
+        raise TypeError(f"state must be a ParticleState, got {type(state).__name__}")
+    o = _box_moments(state, float(Psi))
+    return np.sqrt(o[3:6]), o[0:3].copy()
+
+
+def vertical_thickness(state: ParticleState) -> tuple[float, float]:
+    r"""Effective vertical thickness in particle radii, about z = 0 and about the mean z.
+
+    The paper's eq. C.4, t_v = sqrt(12 <z^2>)/rp, measures heights from the plane
+    z = 0 (the ring's mid-plane when the centre of mass does not oscillate
+    vertically); codes that measure the thickness of the particle distribution use
+    its mean height, t_v' = sqrt(12 <(z - <z>)^2>)/rp.  They differ by the
+    centre of mass's vertical excursion: t_v^2 = t_v'^2 + 12 <z>^2/rp^2.
+    Plain means over the N particles; rp the mean radius.
+
+    Returns
+    -------
+    t_v, t_v_centred : float
+        Both in rp.
+    """
+    if not isinstance(state, ParticleState):
+        raise TypeError(f"state must be a ParticleState, got {type(state).__name__}")
+    o = _box_moments(state, 0.0)
+    rp = state.rp
+    return math.sqrt(12.0 * o[7]) / rp, math.sqrt(12.0 * o[8]) / rp
 
 
 def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, *,
@@ -594,6 +690,7 @@ SNAPSHOT_KEYS = (
     "t", "N", "M", "rp", "c_x", "c_y", "c_z", "T_g", "n_rve", "tau", "sigma", "t_v", "w_r",
     "n_s", "Q", "u", "w", "nu_trans", "Pi_str_xy", "p_z_str", "p_x_str",
     "p_z_coll", "p_x_coll", "nu_coll", "p_z", "p_x", "nu_grav", "p_z_grav", "p_x_grav",
+    "c_x_box", "c_y_box", "c_z_box", "T_g_box", "Q_box", "t_v_centred",
 )
 """The keys of every `snapshot` result, in a fixed order (NaN where not computed)."""
 
@@ -646,6 +743,10 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
         ``w_r``: sqrt(12 <x^2>)/rp, eq. C.5 (in rp);
         ``n_s`` (1/m^3): N/(W Ly t_v rp), particles per volume of the ring;
         ``Q``: c_x kappa/(3.36 G sigma), eq. C.8;
+        ``c_x_box``, ``c_y_box``, ``c_z_box`` (m/s), ``T_g_box`` (m^2/s^2),
+        ``Q_box``: the same with the box-RMS dispersions of `box_dispersion` (the
+        definition of hard-sphere codes); ``t_v_centred`` (rp): the thickness about
+        the mean height (`vertical_thickness`);
         ``u``, ``w`` (m/s): sum m x'/M and sum m (y' - Psi x)/M (Sec. 2.3.2);
         ``Pi_str_xy`` (N/m): sum m (x' - u)(y' - Psi x - w)/(W Ly), the streaming
         (kinetic) xy stress; ``nu_trans`` (m^2/s): Pi_str_xy/(sigma (-Psi)), the
@@ -664,6 +765,8 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     m, M = state.m, state.M
     c, count = local_dispersion(state, box, Psi, rve_diameter=rve_diameter)
     c_x, c_y, c_z = (float(v) for v in c.mean(axis=0))
+    cb = _box_moments(state, Psi)
+    cbx, cby, cbz = (math.sqrt(v) for v in cb[3:6])
     W = _width(ring_width, state, box)
     A = W * box.Ly
     sigma = M / A
@@ -693,6 +796,12 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
         "w": w,
         "Pi_str_xy": Pi_xy,
         "nu_trans": Pi_xy / (sigma * -Psi) if Psi != 0 else math.nan,
+        "c_x_box": cbx,
+        "c_y_box": cby,
+        "c_z_box": cbz,
+        "T_g_box": (cbx**2 + cby**2 + cbz**2) / 3.0,
+        "Q_box": cbx * kappa / (TOOMRE_CONSTANT * G * sigma),
+        "t_v_centred": math.sqrt(12.0 * cb[8]) / rp,
     })
     if previous is not None:
         dt = state.t - previous.t
@@ -718,19 +827,24 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     return out
 
 
-def impact_frequency(impacts_delta: int, n_particles: int, dt_elapsed: float) -> float:
-    """Impact frequency omega_c (1/s): new contacts per particle per second (Appendix C, 6).
+def impact_frequency(impacts_delta: int, n_particles: int, dt_elapsed: float, *,
+                     count: str = "once") -> float:
+    """Impact frequency (1/s): impacts per particle per second (Appendix C, item 6).
 
-    omega_c = impacts_delta / (n_particles dt_elapsed), the paper's "total number of
-    impacts in the TS per second per particle".
+    ``count="once"``: omega_c = impacts_delta / (n_particles dt_elapsed), the paper's
+    "total number of impacts in the TS per second per particle", each impact
+    counted once.  ``count="both"``: each impact counted for both partners,
+    2 omega_c, the rate at which one given particle is hit (what many codes call
+    the collision frequency).
 
     Counting rule (the contact force's): a pair counts once, when it starts to
     overlap (optionally only if it then approaches faster than a minimum speed, to
-    ignore chattering soft contacts that break and re-form at tiny speeds).  Each
-    impact involves two particles, so the rate at which one given particle is hit
-    is 2 omega_c.  Hard-sphere codes count differently: they re-detect persistent
-    contacts every step, which in self-gravitating runs changes the count by ~60x
-    (docs/physics.md, Sec. 2): compare omega_c only between codes that count alike.
+    ignore chattering soft contacts that break and re-form at tiny speeds).
+    Hard-sphere codes count differently: REBOUND's ``collisions_log_n`` counts every
+    resolved approaching overlap, re-detecting persistent contacts every step,
+    which in self-gravitating runs changes the count by more than an order of
+    magnitude: compare only counts made with the same rule and speed threshold
+    (``ringplug.crosscheck`` does; docs/physics.md, docs/diagnostics.md).
 
     Parameters
     ----------
@@ -740,7 +854,11 @@ def impact_frequency(impacts_delta: int, n_particles: int, dt_elapsed: float) ->
         Number of particles N (> 0).
     dt_elapsed : float
         Length of the interval (s), > 0.
+    count : {"once", "both"}
+        Each impact counted once (the paper) or for both partners (2x).
     """
+    if count not in ("once", "both"):
+        raise ValueError(f"count must be 'once' or 'both', got {count!r}")
     if isinstance(impacts_delta, bool) or not isinstance(impacts_delta, (int, np.integer)) \
             or impacts_delta < 0:
         raise ValueError(f"impacts_delta must be an int >= 0, got {impacts_delta!r}")
@@ -748,7 +866,8 @@ def impact_frequency(impacts_delta: int, n_particles: int, dt_elapsed: float) ->
             or n_particles <= 0:
         raise ValueError(f"n_particles must be an int > 0, got {n_particles!r}")
     dt = _positive("dt_elapsed", dt_elapsed, "s")
-    return int(impacts_delta) / (int(n_particles) * dt)
+    per = 2.0 if count == "both" else 1.0
+    return per * int(impacts_delta) / (int(n_particles) * dt)
 
 
 # ---------------------------------------------------------------- time series

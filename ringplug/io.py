@@ -8,12 +8,16 @@ Layout (readable with plain h5py or xarray, no ringplug needed)::
                                  complete (1 once the run reached t_end), written (UTC)
     /config               attrs: every configuration key (SI units)
     /timeseries/<name>    1-D float64, one entry per output time; /timeseries/t (s)
-                          first.  Each dataset has a "units" attribute.
+                          first.  Each dataset has a "units" attribute; those with
+                          more than one accepted definition (c_x and c_x_box, t_v
+                          and t_v_centred, omega_c and omega_c_both, ...) also a
+                          "definition" (ringplug.diagnostics.DEFINITIONS).
     /snapshots/t          (n_snapshots,) s
     /snapshots/<q>        (n_snapshots, N) for q in x, y, z (m), vx, vy, vz (m/s)
     /summary              attrs: t_steady (s, start of the averaging window, NaN if
                           no steady state was found), and for each time-series
-                          quantity <name>_mean, <name>_err (1-sigma, block averaging)
+                          quantity <name>_mean, <name>_err (1-sigma, block averaging),
+                          <name>_definition where the definition is labelled
     /checkpoint/simulation   uint8: REBOUND's binary of the simulation at the last
                              checkpoint (load with rebound.Simulation after writing
                              the bytes to a file; ringplug must be imported first so
@@ -90,6 +94,8 @@ def write_run(path: str | os.PathLike, rec: RunRecord) -> None:
     rec : RunRecord
         What to write.
     """
+    from .diagnostics import DEFINITIONS
+
     path = os.fspath(path)
     tmp = path + ".tmp"
     try:
@@ -106,6 +112,8 @@ def write_run(path: str | os.PathLike, rec: RunRecord) -> None:
             for k, v in rec.timeseries.items():
                 d = g.create_dataset(k, data=np.asarray(v, dtype=float))
                 d.attrs["units"] = rec.units.get(k, "")
+                if k in DEFINITIONS:  # a quantity other codes define differently
+                    d.attrs["definition"] = DEFINITIONS[k]
             g = f.create_group("snapshots")
             for k, v in rec.snapshots.items():
                 g.create_dataset(k, data=np.asarray(v), compression="gzip", shuffle=True)

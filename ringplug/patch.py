@@ -37,6 +37,8 @@ UNITS = {  # of the time-series quantities (SI; t_v and w_r in particle radii)
     "p_z": "Pa", "p_x": "Pa", "p_z_grav": "Pa", "p_x_grav": "Pa", "omega_c": "1/s",
     "n_cross_z": "1", "n_cross_x": "1",
     "max_overlap": "min(Ri,Rj)", "Omega": "rad/s",
+    "c_x_box": "m/s", "c_y_box": "m/s", "c_z_box": "m/s", "T_g_box": "m^2/s^2",
+    "t_v_centred": "rp", "omega_c_both": "1/s",
 }
 
 G = scipy.constants.G
@@ -647,8 +649,10 @@ class Patch:
         if len(ts.get("t", ())):
             dt = sim.t - ts["t"][-1]
             d["omega_c"] = impact_frequency(impacts - int(ts["impacts"][-1]), sim.N, dt)
+            d["omega_c_both"] = impact_frequency(impacts - int(ts["impacts"][-1]), sim.N, dt,
+                                                 count="both")
         else:
-            d["omega_c"] = float("nan")
+            d["omega_c"] = d["omega_c_both"] = float("nan")
         d["impacts"] = float(impacts)
         d["overlapping"] = float(self.contacts.overlapping)
         d["max_overlap"] = float(self.contacts.max_overlap)
@@ -694,6 +698,10 @@ class Patch:
                 mean, err = math.nan, math.nan
             summary[f"{k}_mean"] = mean
             summary[f"{k}_err"] = err
+        # Quantities with two accepted definitions carry both, each labelled.
+        from .diagnostics import DEFINITIONS
+
+        summary.update({f"{k}_definition": v for k, v in DEFINITIONS.items() if k in ts})
         self.history.summary = summary
         return summary
 

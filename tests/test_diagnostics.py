@@ -12,11 +12,13 @@ from scipy.special import gammaln
 
 import ringplug
 from ringplug.diagnostics import (
+    DEFINITIONS,
     SNAPSHOT_KEYS,
     Box,
     ContactAccumulators,
     ParticleState,
     block_average,
+    box_dispersion,
     collisional,
     gravitational_stress,
     impact_frequency,
@@ -27,6 +29,7 @@ from ringplug.diagnostics import (
     spreading_rate,
     steady_state,
     streaming_pressure,
+    vertical_thickness,
 )
 
 OMEGA = 1.947e-4  # Saturn at 100,000 km (rad/s)
@@ -349,8 +352,62 @@ def test_streaming_pressure_of_a_vertical_oscillator_ensemble_is_its_kinetic_pre
     assert got["p_z_str"] == pytest.approx(expected, rel=4 * math.sqrt(4 / math.pi / n))
 
 
+def test_box_rms_dispersion_thicknesses_and_q_match_numpy_brute_force() -> None:
+    # An independent computation of the hard-sphere codes' definitions: plain numpy
+    # over a known particle set with a mean flow and a raised mid-plane, so that
+    # "about the box mean" and "about the mean shear flow" are both exercised.
+    L = 80.0
+    st0 = random_state(150, L, FREQS, seed=31, t=2.3e4, H=1.3)
+    off = np.array([2e-4, -3e-4, 1e-4])  # a mean drift of each effective velocity (m/s)
+    state = ParticleState(st0.x, st0.y, st0.z + 0.8, st0.vx + off[0], st0.vy + off[1],
+                          st0.vz + off[2], st0.m, st0.r, t=st0.t)
+    v = np.stack([state.vx, state.vy - FREQS.Psi * state.x, state.vz])
+    ref_c = np.array([math.sqrt(sum((vi - sum(vi) / vi.size) ** 2) / vi.size) for vi in v])
+    c, mean = box_dispersion(state, FREQS.Psi)
+    # Two-pass sums in C vs numpy's pairwise sums of the same numbers: round-off only.
+    np.testing.assert_allclose(c, ref_c, rtol=1e-12)
+    np.testing.assert_allclose(mean, v.mean(axis=1), rtol=1e-10)
+    z = state.z
+    ref_tv = math.sqrt(12 * np.mean(z**2)) / state.rp
+    ref_tvc = math.sqrt(12 * np.mean((z - z.mean()) ** 2)) / state.rp
+    tv, tvc = vertical_thickness(state)
+    assert tv == pytest.approx(ref_tv, rel=1e-12)
+    assert tvc == pytest.approx(ref_tvc, rel=1e-12)
+    assert tv > tvc  # the raised mid-plane adds 12 <z>^2 to t_v^2 only
+    assert tv**2 == pytest.approx(tvc**2 + 12 * z.mean() ** 2 / state.rp**2, rel=1e-10)
+    d = snapshot(state, Box(L, L), FREQS)
+    assert [d["c_x_box"], d["c_y_box"], d["c_z_box"]] == pytest.approx(list(ref_c), rel=1e-12)
+    assert d["T_g_box"] == pytest.approx(np.sum(ref_c**2) / 3, rel=1e-12)
+    sigma = state.M / (L * L)
+    assert d["Q_box"] == pytest.approx(ref_c[0] * FREQS.kappa / (3.36 * G * sigma), rel=1e-12)
+    assert d["t_v"] == pytest.approx(ref_tv, rel=1e-12)
+    assert d["t_v_centred"] == pytest.approx(ref_tvc, rel=1e-12)
+    # The paper's local c_x is a different estimator of the same distribution: with
+    # ~8 particles per RVE (here) its divide-by-n local mean shrinks it (by ~0.94 for
+    # Gaussian velocities; 0.91 in this sample), so the box value must be the larger.
+    assert d["c_x"] < 0.97 * d["c_x_box"]
+    for k in ("c_x", "c_x_box", "T_g", "T_g_box", "Q", "Q_box", "t_v", "t_v_centred",
+              "omega_c", "omega_c_both"):
+        assert DEFINITIONS[k]  # every labelled quantity says what it is
+
+
+def test_box_rms_of_gaussian_velocities_about_the_shear_is_their_sigma() -> None:
+    # Velocities drawn about the shear flow: the box RMS estimates sigma itself (no
+    # RVE factor), with relative scatter 1/sqrt(2N) = 0.8% at N = 8000: 5 sigma.
+    sig = np.array([1.2e-3, 6e-4, 3e-4])
+    N, L = 8000, 120.0
+    state = random_state(N, L, FREQS, seed=21, t=7.7e4, sig=tuple(sig), H=0.5)
+    d = snapshot(state, Box(L, L), FREQS)
+    got = np.array([d["c_x_box"], d["c_y_box"], d["c_z_box"]])
+    np.testing.assert_allclose(got, sig, rtol=5 / math.sqrt(2 * N))
+
+
 def test_impact_frequency_is_new_contacts_per_particle_per_second() -> None:
     assert impact_frequency(1432, 1432, 2.5) == pytest.approx(0.4)
+    # each impact counted for both partners: twice the paper's omega_c
+    assert impact_frequency(1432, 1432, 2.5, count="both") == pytest.approx(0.8)
+    with pytest.raises(ValueError, match="count"):
+        impact_frequency(1, 1, 1.0, count="twice")
     assert impact_frequency(0, 10, 1.0) == 0.0
     with pytest.raises(ValueError, match="impacts_delta"):
         impact_frequency(-1, 10, 1.0)

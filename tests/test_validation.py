@@ -18,15 +18,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-import rebound
 
-from ringplug.diagnostics import (
-    Box,
-    block_average,
-    impact_frequency,
-    particle_state,
-    snapshot,
-)
+from ringplug.crosscheck import compare, run_code
+from ringplug.diagnostics import block_average
 from ringplug.patch import Patch
 
 EPS_N = 0.1  # the paper's constant restitution
@@ -51,65 +45,20 @@ def run_ringplug(patch: Patch) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in patch.history.timeseries.items()}
 
 
-def run_stock_rebound(patch: Patch, eps_n: float, min_impact_speed: float,
-                      output_every: int, n_outputs: int) -> dict[str, np.ndarray]:
-    """The same initial particles in stock REBOUND: sei, shear box, tree collision
-    search, hard spheres with constant restitution; measured with ringplug's diagnostics.
-
-    REBOUND 5.2.2 has no constant-restitution setting: ``sim.coefficient_of_restitution``
-    takes a function of the normal impact speed (here a Python constant function,
-    called once per resolved collision, so it also counts them by speed).
-    ``sim.minimum_collision_velocity`` (a rate, multiplied by the smaller radius) is
-    left at 0: with ε = 0.1 it would add energy to the slowest impacts, which the
-    soft-sphere law does not.
-    """
-    f = patch.frequencies
-    src = particle_state(patch.sim)
-    sim = rebound.Simulation()
-    sim.G = patch.sim.G
-    sim.integrator = "sei"
-    sim.OMEGA = f.Omega  # sei's epicycles and the boundary's Keplerian shear 1.5 Omega
-    sim.boundary = "shear"
-    sim.gravity = "none"
-    sim.collision = "tree"
-    sim.collision_resolve = "hardsphere"
-    sim.root_size = patch.ly
-    sim.N_root_x, sim.N_root_y, sim.N_root_z = round(patch.lx / patch.ly), 1, 1
-    sim.N_ghost_x, sim.N_ghost_y, sim.N_ghost_z = 1, 1, 0
-    sim.dt = patch.config.dt
-    fast = [0]
-
-    def restitution(_sim: Any, v_n: float) -> float:
-        if abs(v_n) >= min_impact_speed:
-            fast[0] += 1
-        return eps_n
-
-    sim.coefficient_of_restitution = restitution
-    for i in range(len(src.x)):
-        sim.add(m=src.m[i], r=src.r[i], x=src.x[i], y=src.y[i], z=src.z[i],
-                vx=src.vx[i], vy=src.vy[i], vz=src.vz[i])
-    box = Box.from_sim(sim)
-    ts: dict[str, list[float]] = {}
-    last_raw = last_fast = 0
-    for _ in range(n_outputs):
-        sim.steps(output_every - 1)
-        prev = particle_state(sim)
-        sim.steps(1)
-        d = snapshot(particle_state(sim), box, f, G=sim.G, previous=prev)
-        span = output_every * sim.dt
-        d["omega_c"] = impact_frequency(fast[0] - last_fast, sim.N, span)
-        d["omega_c_raw"] = impact_frequency(sim.collisions_log_n - last_raw, sim.N, span)
-        last_fast, last_raw = fast[0], sim.collisions_log_n
-        for k, v in d.items():
-            ts.setdefault(k, []).append(v)
-    return {k: np.asarray(v) for k, v in ts.items()}
-
-
 # -- 1. spherical body, non-gravitating: soft spheres vs stock REBOUND hard spheres -----
 
 
 def compare_with_stock_rebound(box: float, orbits: float, seed: int) -> None:
     """Run both codes from the same initial state and compare the steady state.
+
+    The stock-REBOUND side (sei, shear box, tree collision search, hard spheres with
+    constant restitution) and the comparison are ringplug's own cross-check
+    (`ringplug.crosscheck`), run here without Dask: both definitions of every
+    dispersion (box RMS and the paper's local RVE), t_v about 0 and about the mean
+    height, and impacts counted with one rule in both codes (normal approach speed
+    >= 0.1 Omega R = 2e-5 m/s: far above REBOUND's re-detections of slowly separating,
+    still overlapping pairs, ~3 Omega^2 R dt ~ 3e-7 m/s, and well below the impact
+    speeds ~c ~ 1e-3..5e-4 m/s).
 
     tau = 0.25 relaxes in ~5 orbits (t_v from 10 to 3 r_p), four times faster than
     the paper's tau = 0.05, so the second half of a 12-orbit run is steady.
@@ -117,45 +66,28 @@ def compare_with_stock_rebound(box: float, orbits: float, seed: int) -> None:
     period = 32270.287802354644  # s, Saturn-like body at 100,000 km
     cfg = dict(box_x=box, box_y=box, tau0=0.25, eps_n=EPS_N, orbits=orbits, seed=seed,
                output_every=period / 4)
-    # Impacts are compared like with like: only those approaching faster than v_min.
-    # Our rule counts a pair when it starts to overlap (at the first sample of the
-    # overlap); REBOUND's collisions_log_n counts every resolved approaching overlap,
-    # which re-detects the same slowly separating pair many times (tidal and shear
-    # drifts of ~3 Omega^2 R dt ~ 3e-7 m/s make it approach again while still
-    # overlapping).  v_min = 0.1 Omega R = 2e-5 m/s lies far above such re-detections
-    # and well below the impact speeds (~c ~ 1e-3..5e-4 m/s).
-    v_min = 2.0e-5
-    ours_patch = Patch(**cfg)
-    ours_patch.contacts.min_impact_speed = v_min
-    ref = run_stock_rebound(Patch(**cfg), EPS_N, v_min, round(period / 4 / 2.5),
-                            round(4 * orbits))
-    ours = run_ringplug(ours_patch)
-    t0 = 0.5 * orbits * period
-    print(f"\nnon-gravitating, tau = 0.25, {box:g} x {box:g} m, N = {ours_patch.sim.N}, "
-          f"{orbits:g} orbits, averages over t >= {t0 / period:g} orbits")
-    # Soft-vs-hard allowance: a soft contact lasts t_contact = 1e-3 orbit (32 s); a
-    # particle spends ~2 omega_c t_contact ~ 1% of its time in contact, which changes
-    # the collisional transport at that level; 5% covers it and the step's
-    # discretisation of the hard-sphere impacts (detected up to v dt ~ 1 mm deep).
-    results = {}
-    for q, syst in (("c_x", 0.05), ("c_y", 0.05), ("c_z", 0.05), ("t_v", 0.05),
-                    ("omega_c", 0.15)):
-        a = window_mean(ours["t"], ours[q], t0)
-        b = window_mean(ref["t"], ref[q], t0)
-        results[q] = (a, b, syst)
-        print(f"  {q:8s} ringplug {a[0]:.4g} +- {a[1]:.2g}   REBOUND {b[0]:.4g} +- {b[1]:.2g}"
-              f"   ratio {a[0] / b[0]:.3f}")
-    raw = window_mean(ref["t"], ref["omega_c_raw"], t0)
-    every = run_ringplug(Patch(**cfg))  # the same run, every new contact counted
-    every_c = window_mean(every["t"], every["omega_c"], t0)
-    print(f"  omega_c, every event counted: REBOUND collisions_log_n {raw[0]:.3g} 1/s "
-          f"({raw[0] / results['omega_c'][1][0]:.0f}x its impacts above v_min); ringplug "
-          f"new contacts {every_c[0]:.4g} +- {every_c[1]:.2g} 1/s")
-    for q, (a, b, syst) in results.items():
-        # omega_c: 15% -- the soft contact's dashpot slows the pair between touch and
-        # the first sample (by up to ~30% within one step of 2.5 s), so ringplug sees
-        # slightly lower approach speeds; impacts just above v_min are then missed.
-        assert agree(a, b, syst), (q, a, b)
+    runs = [run_code(cfg, code, impact_threshold=0.1) for code in ("ringplug", "rebound")]
+    assert runs[0]["initial_digest"] == runs[1]["initial_digest"]  # the same particles
+    rows, window = compare(runs, t_start=0.5)
+    print(f"\nnon-gravitating, tau = 0.25, {box:g} x {box:g} m, N = {runs[0]['N']}, "
+          f"{orbits:g} orbits, averages over t >= {window['t_start_s'] / period:g} orbits")
+    for r in rows:
+        print(f"  {r['quantity']:12s} ringplug {r['ringplug']:.4g} +- {r['ringplug_err']:.2g}"
+              f"   REBOUND {r['rebound']:.4g} +- {r['rebound_err']:.2g}   ratio "
+              f"{r['ratio']:.3f}   allowance {r['systematic']:.0%}")
+    ref = runs[1]["series"]
+    log = np.asarray(ref["collisions_log_n"])
+    span = ref["t"][-1] - window["t_start_s"]
+    i0 = int(np.searchsorted(ref["t"], window["t_start_s"]))
+    raw = (log[-1] - log[i0]) / (runs[1]["N"] * span)
+    om = next(r for r in rows if r["quantity"] == "omega_c")["rebound"]
+    print(f"  REBOUND collisions_log_n (every resolved approaching overlap): {raw:.3g} 1/s, "
+          f"{raw / om:.1f}x its impacts above the threshold")
+    # Each quantity within the larger of 3 combined errors and the soft-vs-hard
+    # allowance of ringplug.crosscheck.SYSTEMATIC (4% on a dispersion and t_v, 7% on
+    # T_g, 15% on omega_c; measured differences and why: see SYSTEMATIC).
+    bad = [(r["quantity"], r["ratio"], r["n_sigma"]) for r in rows if not r["within_allowance"]]
+    assert not bad, bad
 
 
 def test_non_gravitating_soft_spheres_match_stock_rebound_hard_spheres() -> None:
