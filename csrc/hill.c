@@ -105,6 +105,9 @@ static inline void rp_flow_apply(const struct rp_flow* f, struct reb_particle* p
 
 /* Refuse to step (REBOUND error + status) instead of producing NaNs. */
 static int rp_hill_step_refused(struct reb_simulation* r, const struct rp_hill* h){
+    /* An error reported before the step (ringplug's guard, a REBOUNDx operator)
+     * stops the integration: neither step nor report a second error. */
+    if (r->status == REB_STATUS_GENERIC_ERROR) return 1;
     if (rp_hill_invalid(h)){
         reb_simulation_error(r, "ringplug: the Hill integrator needs finite Omega > 0, kappa > 0 "
                                 "and nu2 (set them with ringplug.attach).");
@@ -159,10 +162,65 @@ static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrat
     r->status = REB_STATUS_GENERIC_ERROR;
 }
 
+/* ------------------------------------------------- integrator states --- */
+
+/* First member of the state of both integrators.  The record is saved and
+ * reloaded with the simulation by REBOUND (a string field of the integrator),
+ * so ringplug.restore can re-attach every effect with its parameters.  The
+ * token is set by ringplug.attach and checked by its guard (compose.c): a state
+ * that REBOUND created anew (sim.integrator selected again) has token 0. */
+struct rp_own_head {
+    struct rp_hill hill;
+    uint64_t token;
+    char* record;       /* NUL-terminated, or NULL */
+};
+
+static void rp_ghill_step(struct reb_simulation* r, void* state);
+static void rp_rk4_step(struct reb_simulation* r, void* state);
+
+static struct rp_own_head* rp_own_state(struct reb_simulation* r){
+    if (r == NULL || r->integrator.state == NULL) return NULL;
+    if (r->integrator.callbacks.step != rp_ghill_step
+        && r->integrator.callbacks.step != rp_rk4_step) return NULL;
+    return r->integrator.state;
+}
+
+struct rp_hill* rp_integrator_hill(struct reb_simulation* r){
+    struct rp_own_head* h = rp_own_state(r);
+    return h ? &h->hill : NULL;
+}
+
+uint64_t rp_integrator_token(struct reb_simulation* r){
+    struct rp_own_head* h = rp_own_state(r);
+    return h ? h->token : 0;
+}
+
+int rp_integrator_set_token(struct reb_simulation* r, uint64_t token){
+    struct rp_own_head* h = rp_own_state(r);
+    if (h == NULL) return -1;
+    h->token = token;
+    return 0;
+}
+
+const char* rp_integrator_record(struct reb_simulation* r){
+    struct rp_own_head* h = rp_own_state(r);
+    return h ? h->record : NULL;
+}
+
+int rp_integrator_set_record(struct reb_simulation* r, const char* record){
+    struct rp_own_head* h = rp_own_state(r);
+    if (h == NULL || record == NULL) return -1;
+    char* copy = strdup(record);
+    if (copy == NULL) return -1;
+    free(h->record);
+    h->record = copy;
+    return 0;
+}
+
 /* ---------------------------------------------------------------- ghill --- */
 
 struct rp_ghill_state {
-    struct rp_hill hill;
+    struct rp_own_head own;
 };
 
 static void* rp_ghill_create(void){
@@ -170,17 +228,20 @@ static void* rp_ghill_create(void){
 }
 
 static void rp_ghill_free(void* p){
-    free(p);
+    struct rp_ghill_state* g = p;
+    if (g) free(g->own.record);
+    free(g);
 }
 
 static void rp_ghill_step(struct reb_simulation* r, void* state){
     struct rp_ghill_state* g = state;
-    if (rp_hill_step_refused(r, &g->hill)) return;
+    if (rp_hill_step_refused(r, &g->own.hill)) return;
+    if (rp_operators_adopt(r) != 0) return;
     r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
     const size_t N = r->N;
     struct reb_particle* const ps = r->particles;
     const double dt = r->dt;
-    const struct rp_flow f = rp_flow_make(&g->hill, 0.5*dt);
+    const struct rp_flow f = rp_flow_make(&g->own.hill, 0.5*dt);
     for (size_t i = 0; i < N; i++){
         rp_flow_apply(&f, &ps[i]);
     }
@@ -202,11 +263,14 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
 
 static const struct reb_binarydata_field_descriptor rp_ghill_fields[] = {
     {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
-        offsetof(struct rp_ghill_state, hill.Omega), 0, 0, 0},
+        offsetof(struct rp_ghill_state, own.hill.Omega), 0, 0, 0},
     {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
-        offsetof(struct rp_ghill_state, hill.kappa), 0, 0, 0},
+        offsetof(struct rp_ghill_state, own.hill.kappa), 0, 0, 0},
     {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
-        offsetof(struct rp_ghill_state, hill.nu2), 0, 0, 0},
+        offsetof(struct rp_ghill_state, own.hill.nu2), 0, 0, 0},
+    {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
+     "ringplug.restore).", REB_STRING, "ringplug_record",
+        offsetof(struct rp_ghill_state, own.record), 0, 0, 0},
     {0},
 };
 
@@ -224,7 +288,7 @@ static const struct reb_integrator rp_integrator_ghill = {
 /* ------------------------------------------------------------ ghill_rk4 --- */
 
 struct rp_rk4_state {
-    struct rp_hill hill;
+    struct rp_own_head own;
     size_t N_allocated;
     double* y0;     /* 6 per particle: state at the start of the step */
     double* ksum;   /* 6 per particle: k1 + 2 k2 + 2 k3 + k4 */
@@ -237,6 +301,7 @@ static void* rp_rk4_create(void){
 static void rp_rk4_free(void* p){
     struct rp_rk4_state* s = p;
     if (s){
+        free(s->own.record);
         free(s->y0);
         free(s->ksum);
     }
@@ -245,7 +310,8 @@ static void rp_rk4_free(void* p){
 
 static void rp_rk4_step(struct reb_simulation* r, void* state){
     struct rp_rk4_state* s = state;
-    if (rp_hill_step_refused(r, &s->hill)) return;
+    if (rp_hill_step_refused(r, &s->own.hill)) return;
+    if (rp_operators_adopt(r) != 0) return;
     r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
     const size_t N = r->N;
     struct reb_particle* const ps = r->particles;
@@ -282,7 +348,7 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
         for (size_t i = 0; i < N; i++){
             struct reb_particle* p = &ps[i];
             double hx, hy, hz;
-            rp_hill_accel(&s->hill, p, &hx, &hy, &hz);
+            rp_hill_accel(&s->own.hill, p, &hx, &hy, &hz);
             const double k[6] = {p->vx, p->vy, p->vz, p->ax + hx, p->ay + hy, p->az + hz};
             double* y = y0 + 6*i;
             double* kk = ks + 6*i;
@@ -306,11 +372,14 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
 
 static const struct reb_binarydata_field_descriptor rp_rk4_fields[] = {
     {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
-        offsetof(struct rp_rk4_state, hill.Omega), 0, 0, 0},
+        offsetof(struct rp_rk4_state, own.hill.Omega), 0, 0, 0},
     {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
-        offsetof(struct rp_rk4_state, hill.kappa), 0, 0, 0},
+        offsetof(struct rp_rk4_state, own.hill.kappa), 0, 0, 0},
     {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
-        offsetof(struct rp_rk4_state, hill.nu2), 0, 0, 0},
+        offsetof(struct rp_rk4_state, own.hill.nu2), 0, 0, 0},
+    {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
+     "ringplug.restore).", REB_STRING, "ringplug_record",
+        offsetof(struct rp_rk4_state, own.record), 0, 0, 0},
     {0},
 };
 

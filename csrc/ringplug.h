@@ -58,4 +58,19 @@ static inline void rp_hill_accel(const struct rp_hill* h, const struct reb_parti
     *az = -h->nu2*p->z;
 }
 
+/* ringplug's own integrators ("ghill", "ghill_rk4"), hill.c.  NULL/0/-1 when
+ * the simulation's integrator is another one. */
+struct rp_hill* rp_integrator_hill(struct reb_simulation* r);
+uint64_t rp_integrator_token(struct reb_simulation* r);
+int rp_integrator_set_token(struct reb_simulation* r, uint64_t token);
+const char* rp_integrator_record(struct reb_simulation* r);
+int rp_integrator_set_record(struct reb_simulation* r, const char* record);
+
+/* REBOUNDx operators under ringplug's integrators (compose.c): give every
+ * updater operator that REBOUNDx left without a step (it does so for
+ * integrators it does not know) half a step before and half after each step.
+ * Called at the start of a ghill/ghill_rk4 step; returns 0, or -1 after
+ * reporting an error. */
+int rp_operators_adopt(struct reb_simulation* r);
+
 #endif

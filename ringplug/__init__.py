@@ -21,6 +21,7 @@ from .hill import HillTerms, attach
 from .multipole import PRESETS, Multipole, preset
 from .orbit import OrbitFrequencies, add_body_force, measure_orbit_frequencies
 from .patch import Patch, PatchConfig, load_config
+from .restore import Restored, restore
 from .streaming import Streaming, add_streaming_flux
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "Patch",
     "PatchConfig",
     "ReboundVersionError",
+    "Restored",
     "ScaledFrequencies",
     "SelfGravity",
     "Spheroid",
@@ -51,4 +53,5 @@ __all__ = [
     "load_config",
     "measure_orbit_frequencies",
     "preset",
+    "restore",
 ]

@@ -40,7 +40,7 @@ import rebound
 from scipy.optimize import brentq
 
 from ._lib import lib, reboundx_lib
-from .hill import extras_for
+from .hill import extras_for, record_effect
 
 __all__ = [
     "Contacts",
@@ -713,4 +713,8 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     if not address:
         raise MemoryError("ringplug could not set up the contact force")
     rebx.add_force(force)
+    record_effect(sim, "contacts", {  # for ringplug.restore
+        "eps_n": None if fixed else eps_v, "t_contact": None if fixed else tc,
+        "k": k_v if fixed else None, "c": c_v if fixed else None,
+        "min_impact_speed": vmin, "skin": params.skin})
     return Contacts(sim, rebx, force, address, eps_v, tc, zeta, not fixed, mean_mass)

@@ -41,7 +41,7 @@ import rebound
 from numpy.typing import ArrayLike, NDArray
 
 from ._lib import lib
-from .hill import extras_for
+from .hill import extras_for, record_effect
 
 __all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "cutoff_accelerations"]
 
@@ -240,7 +240,12 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
         raise MemoryError("ringplug could not set up self-gravity")
     rebx.add_force(force)
     if module == "cutoff":
+        record_effect(sim, "gravity", {"module": module, "every": every, "cutoff": R,
+                                       "softening": eps})  # for ringplug.restore
         return SelfGravity(sim, module, every, force, state, cutoff=R, softening=eps)
+    record_effect(sim, "gravity", {"module": module, "every": every,
+                                   "opening_angle": float(opening_angle),
+                                   "ghost_boxes": [int(g) for g in ghost_boxes]})
     return SelfGravity(sim, module, every, force, state)
 
 

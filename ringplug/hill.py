@@ -1,6 +1,6 @@
 """Attach the generalised Hill equations to a REBOUND simulation.
 
-Three ways to evolve a patch (the C side is ``csrc/hill.c``):
+Four integrators can evolve a patch (the C side is ``csrc/hill.c``):
 
 ``"ghill"``
     ringplug's REBOUND integrator: drift–kick–drift whose drift is the exact flow
@@ -8,9 +8,26 @@ Three ways to evolve a patch (the C side is ``csrc/hill.c``):
 ``"rk4"``
     classical RK4 on the full equations (REBOUND integrator ``"ghill_rk4"``), the
     reference study's scheme, four force evaluations per step.
-any REBOUND integrator name (``"ias15"``, ``"leapfrog"``, ...)
-    that integrator, with the Hill terms added as a velocity-dependent REBOUNDx
-    force written in C, so it composes with every other REBOUNDx effect.
+``"ias15"``, ``"bs"``
+    REBOUND's IAS15 or Gragg–Bulirsch–Stoer, with the Hill terms added as a
+    velocity-dependent REBOUNDx force written in C.  Both take the force at the
+    velocity of each of their stages, so they integrate it correctly.
+
+Every other REBOUND integrator is refused (see `attach`): leapfrog, janus and eos
+take a velocity-dependent force at a stale velocity (leapfrog's epicycles grow
+exponentially), whfast, saba, mercurius and trace split around a central body the
+patch does not have, sei already integrates Keplerian Hill equations (the force
+would count them twice).
+
+REBOUNDx effects compose with all four.  Forces are summed into every force
+evaluation.  Operators run where REBOUNDx puts them for ias15 and bs (once after
+each step); under ghill and rk4 each updater operator runs half a step before and
+half a step after every step (``csrc/compose.c``; REBOUNDx itself gives operators
+no step under integrators it does not know).
+
+`attach` also installs a guard that stops the integration, with a REBOUND error
+and the step undone, if the Hill terms stop acting: ``sim.integrator`` changed
+(or selected again, which resets ghill's frequencies), or the Hill force removed.
 
 In every case ``sim.OMEGA`` is set to −2Ψ/3 so that REBOUND's shear-periodic
 boundary and ghost boxes (which assume the Keplerian rate 1.5·OMEGA) shift
@@ -20,8 +37,13 @@ re-entering particles by the generalised shear rate Ψ.
 from __future__ import annotations
 
 import ctypes
+import json
+import math
+import warnings
+from typing import Any
 
 import rebound
+import scipy.constants
 
 from ._lib import (
     lib,
@@ -29,14 +51,58 @@ from ._lib import (
 )
 from .body import Frequencies
 
-__all__ = ["attach", "HillTerms", "extras_for"]
+__all__ = ["attach", "HillTerms", "extras_for", "FIT_INTEGRATORS"]
 
 _HILL_FORCE_NAME = "ringplug_hill"
+_GUARD_START = "ringplug_hill_guard_start"
+_GUARD_END = "ringplug_hill_guard"
 _ALLOWED_BOUNDARIES = ("none", "open", "shear")
 _OWN_INTEGRATORS = {"ghill": "ghill", "rk4": "ghill_rk4"}
+_FORCE_INTEGRATORS = ("ias15", "bs")
+FIT_INTEGRATORS = ("ghill", "rk4", "ias15", "bs")
+"""The integrators `attach` accepts: those that integrate the Hill terms correctly."""
+_RECORD_VERSION = 1
+_G_SI = scipy.constants.G
+
+_UNFIT = {
+    "leapfrog": "takes the velocity-dependent Coriolis term at the start-of-step velocity, "
+                "so epicycles grow exponentially (x 4.5 after 10 orbits at dt = P/300)",
+    "janus": "is symplectic for position-dependent forces only; the Coriolis term is "
+             "velocity-dependent",
+    "eos": "is a splitting for position-dependent forces only; the Coriolis term is "
+           "velocity-dependent",
+    "whfast": "splits the motion into Kepler orbits around particle 0, a central body that "
+              "a ring patch does not have",
+    "whfast512": "splits the motion into Kepler orbits around a central body that a ring "
+                 "patch does not have, and REBOUNDx refuses it",
+    "saba": "splits the motion into Kepler orbits around particle 0, a central body that a "
+            "ring patch does not have",
+    "mercurius": "splits the motion into Kepler orbits around particle 0, a central body "
+                 "that a ring patch does not have",
+    "trace": "splits the motion into Kepler orbits around particle 0, a central body that a "
+             "ring patch does not have",
+    "sei": "already integrates the Keplerian Hill equations (kappa = nu = Omega); the Hill "
+           "force on top would count them twice (ghill is sei for any Omega, kappa, nu)",
+    "none": "does not integrate",
+}
+
+lib.rp_guard_setup.restype = ctypes.c_void_p
+lib.rp_guard_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                               ctypes.c_char_p, ctypes.c_void_p]
+lib.rp_guard_problem.restype = ctypes.c_int
+lib.rp_guard_problem.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p,
+                                 ctypes.c_size_t]
+lib.rp_integrator_hill.restype = ctypes.c_void_p
+lib.rp_integrator_hill.argtypes = [ctypes.c_void_p]
+lib.rp_integrator_record.restype = ctypes.c_char_p
+lib.rp_integrator_record.argtypes = [ctypes.c_void_p]
+lib.rp_integrator_set_record.restype = ctypes.c_int
+lib.rp_integrator_set_record.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
 
 
 class _CHill(ctypes.Structure):
+    """``struct rp_hill`` of csrc/ringplug.h."""
+
     _fields_ = [("Omega", ctypes.c_double), ("kappa", ctypes.c_double), ("nu2", ctypes.c_double)]
 
 
@@ -68,6 +134,14 @@ def extras_for(sim: rebound.Simulation) -> reboundx.Extras:
     return reboundx.Extras(sim)
 
 
+def _guard_message(sim: rebound.Simulation, guard: int) -> str | None:
+    """Why the Hill terms attached with ``guard`` no longer act, or None if they do."""
+    buf = ctypes.create_string_buffer(1024)
+    if lib.rp_guard_problem(guard, ctypes.addressof(sim), buf, len(buf)):
+        return buf.value.decode()
+    return None
+
+
 class HillTerms:
     """Handle on the Hill equations attached to a simulation.
 
@@ -76,30 +150,47 @@ class HillTerms:
     sim : rebound.Simulation
         The simulation.
     integrator : str
-        The REBOUND integrator name in use (``"ghill"``, ``"ghill_rk4"``, ...).
+        The REBOUND integrator name chosen by `attach` (``"ghill"``,
+        ``"ghill_rk4"``, ``"ias15"`` or ``"bs"``).
+
+    Reading or setting `frequencies` raises RuntimeError once the terms no longer
+    act (``sim.integrator`` changed or selected again, the Hill force removed):
+    the handle then points at nothing valid.
     """
 
     def __init__(self, sim: rebound.Simulation, integrator: str, force: object | None,
-                 c_hill: _CHill) -> None:
+                 address: int, guard: int) -> None:
         self.sim = sim
         self.integrator = integrator
         self._force = force
-        self._c = c_hill
+        self._address = address
+        self._guard = guard
+
+    def _c(self) -> _CHill:
+        msg = _guard_message(self.sim, self._guard)
+        if msg is not None:
+            raise RuntimeError(f"this HillTerms handle is stale: {msg}")
+        return _CHill.from_address(self._address)
 
     @property
     def frequencies(self) -> Frequencies:
         """The Ω, κ, ν² the equations use now (rad/s, rad²/s²)."""
-        return Frequencies(self._c.Omega, self._c.kappa, nu2=self._c.nu2)
+        c = self._c()
+        return Frequencies(c.Omega, c.kappa, nu2=c.nu2)
 
     @frequencies.setter
     def frequencies(self, freqs: Frequencies) -> None:
         if not isinstance(freqs, Frequencies):
             raise TypeError(f"freqs must be a ringplug.Frequencies, got {type(freqs).__name__}")
-        self._c.Omega, self._c.kappa, self._c.nu2 = freqs.Omega, freqs.kappa, freqs.nu2
+        c = self._c()
+        c.Omega, c.kappa, c.nu2 = freqs.Omega, freqs.kappa, freqs.nu2
         self.sim.OMEGA = -2.0 * freqs.Psi / 3.0
 
     def __repr__(self) -> str:
-        f = self.frequencies
+        try:
+            f = self.frequencies
+        except RuntimeError:
+            return f"<ringplug.HillTerms integrator={self.integrator!r} (stale)>"
         return (f"<ringplug.HillTerms integrator={self.integrator!r} Omega={f.Omega:.6g} "
                 f"kappa={f.kappa:.6g} nu2={f.nu2:.6g} Psi={f.Psi:.6g}>")
 
@@ -111,19 +202,78 @@ def _hill_force(rebx: reboundx.Extras) -> object | None:
         return None
 
 
-def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill") -> HillTerms:
+def _operator(rebx: reboundx.Extras, name: str) -> object | None:
+    try:
+        return rebx.get_operator(name)
+    except AttributeError:
+        return None
+
+
+def _live_guard(sim: rebound.Simulation) -> int | None:
+    """The address of the guard of Hill terms attached earlier and still acting."""
+    rebx = getattr(sim, "_extras_ref", None)
+    if rebx is None or _operator(rebx, _GUARD_END) is None:
+        return None
+    guard = getattr(rebx, "_ringplug_guard", None)
+    if guard is None or _guard_message(sim, guard) is not None:
+        return None
+    return guard
+
+
+def _detach_stale(rebx: reboundx.Extras) -> None:
+    """Remove the guard and Hill force of an earlier attach that no longer acts."""
+    for name in (_GUARD_START, _GUARD_END):
+        op = _operator(rebx, name)
+        if op is not None:
+            rebx.remove_operator(op)
+    force = _hill_force(rebx)
+    if force is not None:
+        rebx.remove_force(force)
+
+
+def _check_units_and_gravity(sim: rebound.Simulation, rebound_gravity: bool) -> None:
+    G = sim.G
+    si = math.isfinite(G) and abs(G / _G_SI - 1.0) < 1e-9
+    if sim.gravity != "none":
+        if not si:
+            raise ValueError(
+                f"sim.G = {G:g} is not the SI value {_G_SI:g} m^3 kg^-1 s^-2 while "
+                f"sim.gravity = {sim.gravity!r} adds the particles' self-gravity with it "
+                "(REBOUND's defaults G = 1, gravity = 'basic'); ringplug works in SI: set "
+                "sim.G = scipy.constants.G, or sim.gravity = 'none' for no self-gravity")
+        if not rebound_gravity:
+            raise ValueError(
+                f"sim.gravity = {sim.gravity!r} (REBOUND's default is 'basic') adds REBOUND's "
+                "self-gravity of every particle at every force evaluation; set sim.gravity "
+                "= 'none' (no self-gravity, or ringplug.add_self_gravity for gravity "
+                "refreshed every few steps), or pass rebound_gravity=True to keep it")
+    elif not si:
+        warnings.warn(
+            f"sim.G = {G:g} is not the SI value {_G_SI:g} m^3 kg^-1 s^-2 that ringplug works "
+            "in; it is unused while there is no self-gravity, but set sim.G = "
+            "scipy.constants.G before adding any", RuntimeWarning, stacklevel=3)
+
+
+def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill", *,
+           rebound_gravity: bool = False) -> HillTerms:
     """Make ``sim`` evolve under the generalised Hill equations.
 
     Parameters
     ----------
     sim : rebound.Simulation
-        The patch.  Its boundary must be ``"shear"`` (the shearing sheet),
-        ``"none"`` or ``"open"``.  Positions in m, velocities in m/s, time in s.
+        The patch, in SI units (positions in m, velocities in m/s, time in s,
+        ``sim.G`` = scipy.constants.G).  Its boundary must be ``"shear"`` (the
+        shearing sheet), ``"none"`` or ``"open"``.
     freqs : Frequencies
         Ω, κ, ν of the central body at the guiding centre (rad/s).
-    integrator : str
-        ``"ghill"`` (default), ``"rk4"``, or any REBOUND integrator name, which
-        then gets the Hill terms as a REBOUNDx force.
+    integrator : {"ghill", "rk4", "ias15", "bs"}
+        ``"ghill"`` (default) and ``"rk4"`` carry the Hill terms themselves;
+        ``"ias15"`` and ``"bs"`` get them as a velocity-dependent REBOUNDx force.
+        Every other integrator is refused (module docstring).
+    rebound_gravity : bool
+        Keep ``sim.gravity`` as it is (REBOUND's own self-gravity at every force
+        evaluation).  Without it, ``sim.gravity`` other than ``"none"`` is refused,
+        since a hand-built ``rebound.Simulation`` has ``gravity = "basic"`` unasked.
 
     Returns
     -------
@@ -135,8 +285,23 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     TypeError
         Wrong argument types.
     ValueError
-        An unsupported boundary, an unknown integrator, or Hill terms already
-        attached; nothing on ``sim`` is changed in that case.
+        An unsupported boundary; an unknown integrator or one that cannot integrate
+        the Hill terms; Hill terms already attached to ``sim`` and still acting
+        (change them through `HillTerms.frequencies`); ``sim.gravity`` on while
+        ``sim.G`` is not SI, or without ``rebound_gravity=True``.  Nothing on
+        ``sim`` is changed in that case.
+
+    Warns
+    -----
+    RuntimeWarning
+        ``sim.G`` is not SI (harmless while there is no self-gravity).
+
+    Notes
+    -----
+    Attaching again after the terms stopped acting (``sim.integrator`` changed,
+    which stops the integration with an error) removes the old guard and Hill
+    force and attaches anew.  On a simulation reloaded from a file, prefer
+    `ringplug.restore`, which also re-attaches contacts and gravity.
     """
     if not isinstance(sim, rebound.Simulation):
         raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
@@ -144,6 +309,8 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
         raise TypeError(f"freqs must be a ringplug.Frequencies, got {type(freqs).__name__}")
     if not isinstance(integrator, str):
         raise TypeError(f"integrator must be a str, got {type(integrator).__name__}")
+    if not isinstance(rebound_gravity, bool):
+        raise TypeError(f"rebound_gravity must be a bool, got {type(rebound_gravity).__name__}")
     if sim.boundary not in _ALLOWED_BOUNDARIES:
         raise ValueError(
             f"sim.boundary is {sim.boundary!r}; the Hill equations need one of "
@@ -152,36 +319,96 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     name = _OWN_INTEGRATORS.get(integrator, integrator)
     if name.startswith("ghill") and integrator not in _OWN_INTEGRATORS:
         raise ValueError(f"use integrator='ghill' or 'rk4', not {integrator!r}")
-    known = _registered_integrators()
-    if name not in known:
-        raise ValueError(f"integrator {integrator!r} is not known; use 'ghill', 'rk4' or one of "
-                         f"{', '.join(n for n in known if not n.startswith('ghill'))}")
-    # Selecting ringplug's integrator again (e.g. on a simulation reloaded from a
-    # file) only resets its state; a second Hill force would count the terms twice.
-    rebx = getattr(sim, "_extras_ref", None)
-    if rebx is not None and _hill_force(rebx) is not None:
-        raise ValueError("the Hill equations are already attached to this simulation "
-                         "(as a REBOUNDx force)")
+    if name not in _OWN_INTEGRATORS.values() and name not in _FORCE_INTEGRATORS:
+        fit = ", ".join(repr(n) for n in FIT_INTEGRATORS)
+        if name in _UNFIT:
+            raise ValueError(f"integrator {integrator!r} cannot carry the Hill terms: it "
+                             f"{_UNFIT[name]}; use one of {fit}")
+        raise ValueError(f"integrator {integrator!r} is not known or cannot carry the Hill "
+                         f"terms; use one of {fit}")
+    if name not in _registered_integrators():
+        raise ValueError(f"integrator {integrator!r} is not registered with REBOUND")
+    if _live_guard(sim) is not None:
+        raise ValueError("the Hill equations are already attached to this simulation; "
+                         "change them through the HillTerms handle's frequencies")
+    _check_units_and_gravity(sim, rebound_gravity)
 
+    rebx = extras_for(sim)
+    _detach_stale(rebx)
     if name in _OWN_INTEGRATORS.values():
+        # Selecting the integrator (again, e.g. on a simulation reloaded from a
+        # file) gives it a fresh state; its frequencies are set below.
         sim.integrator = name
-        state = sim.integrator.state
-        c_hill = _CHill.from_address(state)  # rp_hill is the first member of the state
+        address = lib.rp_integrator_hill(ctypes.addressof(sim))
         force = None
     else:
-        rebx = extras_for(sim)
         force = rebx.create_force(_HILL_FORCE_NAME)
-        addr = lib.rp_hill_force_setup(ctypes.addressof(rebx), ctypes.addressof(force),
-                                       freqs.Omega, freqs.kappa, freqs.nu2)
-        if not addr:
+        address = lib.rp_hill_force_setup(ctypes.addressof(rebx), ctypes.addressof(force),
+                                          freqs.Omega, freqs.kappa, freqs.nu2)
+        if not address:
             raise MemoryError("ringplug could not set up the Hill force")
         rebx.add_force(force)
         if str(sim.integrator) != name:
             sim.integrator = name
-        c_hill = _CHill.from_address(addr)
-    terms = HillTerms(sim, name, force, c_hill)
+    start = rebx.create_operator(_GUARD_START)
+    end = rebx.create_operator(_GUARD_END)
+    guard = lib.rp_guard_setup(ctypes.addressof(rebx), ctypes.addressof(start),
+                               ctypes.addressof(end), name.encode(),
+                               ctypes.addressof(force) if force is not None else None)
+    rebx.process_messages()
+    if not guard:
+        raise MemoryError("ringplug could not set up the guard of the Hill terms")
+    # Python-side notes live on the Extras: a rebound.Simulation takes no new attributes.
+    rebx._ringplug_guard = guard
+    rebx._ringplug_effects = [e for e in getattr(rebx, "_ringplug_effects", [])
+                              if e[0] != "hill"]
+    rebx._ringplug_effects.insert(0, ("hill", {"integrator": integrator,
+                                               "rebound_gravity": rebound_gravity}))
+    terms = HillTerms(sim, name, force, address, guard)
     terms.frequencies = freqs
+    _write_record(sim)
     return terms
+
+
+def record_effect(sim: rebound.Simulation, kind: str, params: dict[str, Any]) -> None:
+    """Note a ringplug effect and the parameters to re-create it (for `ringplug.restore`).
+
+    Called by `add_contacts`, `add_self_gravity` and `add_streaming_flux`.  The
+    record is saved with the simulation by ``sim.save_to_file`` when the Hill
+    terms are carried by ``ghill`` or ``rk4`` (a string field of the integrator).
+    """
+    rebx = extras_for(sim)
+    effects = getattr(rebx, "_ringplug_effects", None)
+    if effects is None:
+        effects = rebx._ringplug_effects = []
+    effects.append((kind, params))
+    _write_record(sim)
+
+
+def _write_record(sim: rebound.Simulation) -> None:
+    if not lib.rp_integrator_hill(ctypes.addressof(sim)):
+        return  # ias15/bs/none yet: nothing of ringplug's is saved with the simulation
+    text = json.dumps({"ringplug_record": _RECORD_VERSION,
+                       "effects": [[k, p] for k, p in
+                                   getattr(getattr(sim, "_extras_ref", None),
+                                           "_ringplug_effects", [])]})
+    if lib.rp_integrator_set_record(ctypes.addressof(sim), text.encode()) != 0:
+        raise MemoryError("ringplug could not store its record in the simulation")
+
+
+def read_record(sim: rebound.Simulation) -> list[tuple[str, dict[str, Any]]] | None:
+    """The effects recorded in ``sim``'s integrator state, None if there is no record."""
+    raw = lib.rp_integrator_record(ctypes.addressof(sim))
+    if not raw:
+        return None
+    try:
+        data = json.loads(raw.decode())
+        if data.get("ringplug_record") != _RECORD_VERSION:
+            raise ValueError
+        return [(str(k), dict(p)) for k, p in data["effects"]]
+    except (ValueError, KeyError, TypeError, AttributeError):
+        raise ValueError("the simulation's ringplug record is damaged or of another "
+                         "ringplug version") from None
 
 
 def _registered_integrators() -> list[str]:

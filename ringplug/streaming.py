@@ -28,7 +28,7 @@ import rebound
 
 from ._lib import lib
 from .diagnostics import Box, ParticleState, _width
-from .hill import extras_for
+from .hill import extras_for, record_effect
 
 __all__ = ["Streaming", "StreamingSums", "add_streaming_flux"]
 
@@ -196,4 +196,5 @@ def add_streaming_flux(sim: rebound.Simulation) -> Streaming:
     rebx.process_messages()
     if not address:
         raise MemoryError("ringplug could not set up the streaming flux")
+    record_effect(sim, "streaming", {})  # for ringplug.restore
     return Streaming(sim, rebx, (start, end), address)

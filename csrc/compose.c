@@ -1,0 +1,237 @@
+/**
+ * compose.c: how ringplug's integrators and Hill terms live with REBOUNDx.
+ *
+ * Operators under ghill and ghill_rk4.  REBOUNDx 5.1's rebx_add_operator
+ * places an updater operator (one that changes positions, velocities or
+ * masses) in the step according to the integrator's name when the operator
+ * is added: once after the step for ias15 and bs, half before and half after
+ * for whfast, saba, leapfrog and eos; for any other name, ringplug's included,
+ * it adds nothing and the operator never runs.  Recorders (operators that only
+ * read) always get one step after.  REBOUND calls REBOUNDx's pre- and
+ * post-timestep lists around every integrator's step, custom ones included,
+ * so only the steps are missing.  At the start of each of their steps ghill
+ * and ghill_rk4 therefore give every updater operator that is in neither list
+ * half a step before and half a step after, the splitting REBOUNDx uses for
+ * leapfrog (O(dt/2), integrator(dt), O(dt/2): symmetric, second order in the
+ * coupling), and apply the first half at once, since REBOUND ran the
+ * pre-timestep list just before calling the integrator.  An operator placed
+ * explicitly with rebx_add_operator_step (Python: rebx.add_operator(op,
+ * dtfraction, timing)) is left where it was put.  An updater loaded but never
+ * added cannot be told apart from one added under these integrators, so it
+ * runs too.  The scan costs a walk over a handful of list nodes per step.
+ *
+ * Guard.  ringplug.attach adds two REBOUNDx recorder operators, one before and
+ * one after every step, sharing a struct rp_guard.  Before a step the guard
+ * checks that the Hill terms still act: for ghill/ghill_rk4 that the
+ * integrator is still the one attach chose and its state the one attach set
+ * (a token: selecting the integrator again makes REBOUND create a fresh state
+ * without frequencies); for the Hill force that the integrator is one that
+ * integrates a velocity-dependent force correctly (ias15, bs) and the force is
+ * still among REBOUNDx's forces.  Otherwise it reports a REBOUND error (which
+ * stops the integration), keeps a copy of the particles and the time, and
+ * after the step puts them back: no step is ever taken without the Hill terms.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "ringplug.h"
+
+/* REBOUNDx exports this lookup but does not declare it in reboundx.h. */
+enum rebx_param_type rebx_get_type(struct rebx_extras* const rebx, const char* name);
+
+/* ------------------------------------------------------------ operators --- */
+
+static int rp_in_step_list(const struct rebx_node* n, const struct rebx_operator* op){
+    for (; n != NULL; n = n->next){
+        const struct rebx_step* s = n->object;
+        if (s != NULL && s->operator == op) return 1;
+    }
+    return 0;
+}
+
+int rp_operators_adopt(struct reb_simulation* r){
+    struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL) return 0;
+    for (struct rebx_node* n = rebx->allocated_operators; n != NULL; n = n->next){
+        struct rebx_operator* op = n->object;
+        if (op == NULL || op->operator_type != REBX_OPERATOR_UPDATER || op->step_function == NULL){
+            continue;
+        }
+        if (rp_in_step_list(rebx->pre_timestep_modifications, op)
+            || rp_in_step_list(rebx->post_timestep_modifications, op)){
+            continue;
+        }
+        /* Both steps are prepended to their lists, not reached by a walk in
+         * progress; REBOUND's pre-timestep walk is over by now anyway. */
+        if (!rebx_add_operator_step(rebx, op, 0.5, REBX_TIMING_PRE)
+            || !rebx_add_operator_step(rebx, op, 0.5, REBX_TIMING_POST)){
+            reb_simulation_error(r, "ringplug: could not give a REBOUNDx operator its steps "
+                                    "under the ghill integrator (out of memory?).");
+            r->status = REB_STATUS_GENERIC_ERROR;
+            return -1;
+        }
+        op->step_function(r, op, 0.5*r->dt);
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------- guard --- */
+
+#define RP_NAME_MAX 64
+
+struct rp_guard {
+    struct rp_force_head head;
+    int references;                      /* operators holding the state */
+    char integrator[RP_NAME_MAX];        /* REBOUND's name of the integrator attach chose */
+    uint64_t token;                      /* ghill/ghill_rk4: the token attach set */
+    const struct rebx_force* hill_force; /* the Hill force, NULL for ghill/ghill_rk4 */
+    int tripped;                         /* this step was refused: undo it afterwards */
+    size_t N_saved;
+    struct reb_particle* saved;
+    double t_saved;
+    uint64_t steps_saved;
+};
+
+/* Integrators that integrate a velocity-dependent force correctly: the Hill
+ * force is taken at the velocity of each of their stages. */
+static const char* const rp_fit_for_force[] = {"ias15", "bs", NULL};
+
+static int rp_force_is_listed(const struct rebx_extras* rebx, const struct rebx_force* f){
+    for (const struct rebx_node* n = rebx->additional_forces; n != NULL; n = n->next){
+        if (n->object == f) return 1;
+    }
+    return 0;
+}
+
+/* 0 if the Hill terms attached with this guard still act on the next step of
+ * r, else 1 with the reason in msg. */
+int rp_guard_problem(const struct rp_guard* g, struct reb_simulation* r, char* msg, size_t n){
+    const char* now = r->integrator.name ? r->integrator.name : "";
+    static const char* undo = "so the step is refused (particles and time are left as they "
+                              "were before it).";
+    if (g->hill_force == NULL){
+        if (strcmp(now, g->integrator) != 0){
+            snprintf(msg, n, "ringplug: sim.integrator was changed from '%s' to '%s' after "
+                     "ringplug.attach, and '%s' does not carry the Hill terms, %s Set "
+                     "sim.integrator = '%s' again, or attach them anew with "
+                     "ringplug.attach(sim, freqs, integrator) (ghill, rk4, ias15 or bs).",
+                     g->integrator, now, now, undo, g->integrator);
+            return 1;
+        }
+        if (rp_integrator_token(r) != g->token){
+            snprintf(msg, n, "ringplug: sim.integrator = '%s' was selected again after "
+                     "ringplug.attach, which made REBOUND reset Omega, kappa and nu2, %s "
+                     "Attach the Hill terms anew with ringplug.attach(sim, freqs).", now, undo);
+            return 1;
+        }
+        return 0;
+    }
+    int fit = 0;
+    for (size_t i = 0; rp_fit_for_force[i]; i++) fit |= strcmp(now, rp_fit_for_force[i]) == 0;
+    if (!fit){
+        snprintf(msg, n, "ringplug: sim.integrator was changed from '%s' to '%s' after "
+                 "ringplug.attach; the Hill force is velocity-dependent and only ias15 and bs "
+                 "integrate it correctly (ghill and rk4 carry the Hill terms themselves), %s "
+                 "Set sim.integrator = '%s' again, or attach the Hill terms anew with "
+                 "ringplug.attach(sim, freqs, integrator).", g->integrator, now, undo,
+                 g->integrator);
+        return 1;
+    }
+    if (r->extras == NULL || !rp_force_is_listed(r->extras, g->hill_force)){
+        snprintf(msg, n, "ringplug: the Hill force was removed from REBOUNDx after "
+                 "ringplug.attach, %s Attach the Hill terms anew with ringplug.attach.", undo);
+        return 1;
+    }
+    return 0;
+}
+
+static struct rp_guard* rp_guard_of(struct reb_simulation* r, struct rebx_operator* op){
+    return r->extras ? rebx_get_param(r->extras, op->ap, RP_PARAM_STATE) : NULL;
+}
+
+static void rp_guard_start(struct reb_simulation* r, struct rebx_operator* op, const double dt){
+    struct rp_guard* g = rp_guard_of(r, op);
+    if (g == NULL) return;
+    char msg[768];
+    if (!rp_guard_problem(g, r, msg, sizeof msg)) return;
+    /* REBOUND's steps() goes on stepping after an error; report it once. */
+    if (r->status != REB_STATUS_GENERIC_ERROR) reb_simulation_error(r, msg);
+    r->status = REB_STATUS_GENERIC_ERROR;
+    free(g->saved);
+    g->saved = NULL;
+    g->N_saved = r->N;
+    g->t_saved = r->t;
+    g->steps_saved = r->steps_done;
+    if (r->N){
+        g->saved = malloc(r->N*sizeof(struct reb_particle));
+        if (g->saved) memcpy(g->saved, r->particles, r->N*sizeof(struct reb_particle));
+    }
+    g->tripped = 1;
+}
+
+static void rp_guard_end(struct reb_simulation* r, struct rebx_operator* op, const double dt){
+    struct rp_guard* g = rp_guard_of(r, op);
+    if (g == NULL || !g->tripped) return;
+    if (g->saved && r->N == g->N_saved){
+        memcpy(r->particles, g->saved, r->N*sizeof(struct reb_particle));
+    }
+    r->t = g->t_saved;
+    /* REBOUND counts the step after the post-timestep operators. */
+    r->steps_done = g->steps_saved - 1;
+    free(g->saved);
+    g->saved = NULL;
+    g->tripped = 0;
+}
+
+static void rp_guard_free(void* p){
+    struct rp_guard* g = p;
+    if (--g->references > 0) return;
+    free(g->saved);
+    free(g);
+}
+
+static void rp_guard_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){
+    struct rp_guard* g = rebx_get_param(rebx, op->ap, RP_PARAM_STATE);
+    if (g) rp_guard_free(g);
+}
+
+/* Set up the two guard operators (created by rebx_create_operator) for Hill
+ * terms carried by `integrator` (REBOUND's name): by ghill/ghill_rk4 when
+ * `hill_force` is NULL (the guard then stamps the integrator's state with a
+ * token, its own address), else by that REBOUNDx force.  Returns the guard, or
+ * NULL. */
+struct rp_guard* rp_guard_setup(struct rebx_extras* rebx, struct rebx_operator* start,
+                                struct rebx_operator* end, const char* integrator,
+                                const struct rebx_force* hill_force){
+    if (rebx == NULL || start == NULL || end == NULL || integrator == NULL
+        || strlen(integrator) >= RP_NAME_MAX){
+        return NULL;
+    }
+    struct rp_guard* g = calloc(1, sizeof(*g));
+    if (g == NULL) return NULL;
+    g->head.free_state = rp_guard_free;
+    g->references = 2;
+    strcpy(g->integrator, integrator);
+    g->hill_force = hill_force;
+    if (hill_force == NULL){
+        g->token = (uint64_t)(uintptr_t)g;
+        if (rp_integrator_set_token(rebx->sim, g->token) != 0){
+            free(g);
+            return NULL;
+        }
+    }
+    if (rebx_get_type(rebx, RP_PARAM_STATE) == REBX_TYPE_NONE){
+        rebx_register_param(rebx, RP_PARAM_STATE, REBX_TYPE_POINTER);
+    }
+    rebx_set_param_pointer(rebx, &start->ap, RP_PARAM_STATE, g);
+    rebx_set_param_pointer(rebx, &end->ap, RP_PARAM_STATE, g);
+    start->operator_type = REBX_OPERATOR_RECORDER;
+    end->operator_type = REBX_OPERATOR_RECORDER;
+    start->step_function = rp_guard_start;
+    end->step_function = rp_guard_end;
+    start->free_memory = rp_guard_free_operator;
+    end->free_memory = rp_guard_free_operator;
+    if (!rebx_add_operator_step(rebx, start, 1., REBX_TIMING_PRE)) return NULL;
+    if (!rebx_add_operator_step(rebx, end, 1., REBX_TIMING_POST)) return NULL;
+    return g;
+}
