@@ -19,16 +19,23 @@
  *   "ghill_rk4"  a REBOUND integrator: classical fourth-order Runge-Kutta on the
  *                full equations, four force evaluations per step (the scheme of
  *                the paper; the accuracy baseline).
- *   rp_hill_force  the Hill terms as a velocity-dependent REBOUNDx force, for any
- *                of REBOUND's own integrators (ias15, leapfrog, ...).
+ *   rp_hill_force  the Hill terms as a velocity-dependent REBOUNDx force, for
+ *                REBOUND's ias15 and bs, which take a force at the velocity of
+ *                each stage (ringplug.attach refuses the integrators that do not).
+ *
+ * REBOUNDx operators: both integrators give every updater operator that
+ * REBOUNDx left without a step half a step before and half after each step
+ * (rp_operators_adopt, compose.c, called at the start of the step).
  *
  * Integrator state fields (settable from Python as sim.integrator.<name>):
  *   Omega (double, rad/s, required, > 0)
  *   kappa (double, rad/s, required, > 0)
  *   nu2   (double, rad^2/s^2, required, any sign: nu^2 < 0 is a vertically
  *          unstable plane, evolved with cosh/sinh)
+ *   ringplug_record (bytes, a NUL-terminated JSON text written by ringplug:
+ *          the effects attached and their parameters, for ringplug.restore)
  * Errors: both integrators refuse to step (REBOUND error and status) without
- * valid frequencies, and stop the integration after a step that leaves a
+ * valid frequencies or after an error reported earlier in the step, and stop the integration after a step that leaves a
  * particle with a non-finite position or velocity or |x| + |y| + |z| >= 1e15 m,
  * naming the particle; such particles' positions are set to NaN so that
  * REBOUND's boundary wrap (which runs after every step) cannot spin on them.
@@ -172,7 +179,9 @@ static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrat
 struct rp_own_head {
     struct rp_hill hill;
     uint64_t token;
-    char* record;       /* NUL-terminated, or NULL */
+    char* record;         /* record_size bytes, the last one NUL; or NULL */
+    size_t record_size;   /* a byte array rather than REBOUND's string type, which
+                             reloads a NULL string as a zero-byte allocation */
 };
 
 static void rp_ghill_step(struct reb_simulation* r, void* state);
@@ -204,7 +213,10 @@ int rp_integrator_set_token(struct reb_simulation* r, uint64_t token){
 
 const char* rp_integrator_record(struct reb_simulation* r){
     struct rp_own_head* h = rp_own_state(r);
-    return h ? h->record : NULL;
+    /* A reloaded record is whatever the file held: use it only if terminated. */
+    if (h == NULL || h->record == NULL || h->record_size == 0
+        || h->record[h->record_size - 1] != '\0') return NULL;
+    return h->record;
 }
 
 int rp_integrator_set_record(struct reb_simulation* r, const char* record){
@@ -214,6 +226,7 @@ int rp_integrator_set_record(struct reb_simulation* r, const char* record){
     if (copy == NULL) return -1;
     free(h->record);
     h->record = copy;
+    h->record_size = strlen(copy) + 1;
     return 0;
 }
 
@@ -269,8 +282,8 @@ static const struct reb_binarydata_field_descriptor rp_ghill_fields[] = {
     {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
         offsetof(struct rp_ghill_state, own.hill.nu2), 0, 0, 0},
     {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
-     "ringplug.restore).", REB_STRING, "ringplug_record",
-        offsetof(struct rp_ghill_state, own.record), 0, 0, 0},
+     "ringplug.restore).", REB_POINTER, "ringplug_record",
+        offsetof(struct rp_ghill_state, own.record), offsetof(struct rp_ghill_state, own.record_size), 1, 0},
     {0},
 };
 
@@ -378,8 +391,8 @@ static const struct reb_binarydata_field_descriptor rp_rk4_fields[] = {
     {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
         offsetof(struct rp_rk4_state, own.hill.nu2), 0, 0, 0},
     {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
-     "ringplug.restore).", REB_STRING, "ringplug_record",
-        offsetof(struct rp_rk4_state, own.record), 0, 0, 0},
+     "ringplug.restore).", REB_POINTER, "ringplug_record",
+        offsetof(struct rp_rk4_state, own.record), offsetof(struct rp_rk4_state, own.record_size), 1, 0},
     {0},
 };
 

@@ -17,7 +17,7 @@ from .body import (
 from .contact import Contacts, add_contacts
 from .crosscheck import crosscheck
 from .gravity import SelfGravity, add_self_gravity
-from .hill import HillTerms, attach
+from .hill import FIT_INTEGRATORS, HillTerms, attach, extras_for
 from .multipole import PRESETS, Multipole, preset
 from .orbit import OrbitFrequencies, add_body_force, measure_orbit_frequencies
 from .patch import Patch, PatchConfig, load_config
@@ -25,6 +25,7 @@ from .restore import Restored, restore
 from .streaming import Streaming, add_streaming_flux
 
 __all__ = [
+    "FIT_INTEGRATORS",
     "Contacts",
     "Frequencies",
     "FrequencySquares",
@@ -49,6 +50,7 @@ __all__ = [
     "attach",
     "crosscheck",
     "diagnostics",
+    "extras_for",
     "frequency_squares_over_beta",
     "load_config",
     "measure_orbit_frequencies",

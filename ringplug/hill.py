@@ -242,11 +242,12 @@ def _check_units_and_gravity(sim: rebound.Simulation, rebound_gravity: bool) -> 
                 "(REBOUND's defaults G = 1, gravity = 'basic'); ringplug works in SI: set "
                 "sim.G = scipy.constants.G, or sim.gravity = 'none' for no self-gravity")
         if not rebound_gravity:
-            raise ValueError(
-                f"sim.gravity = {sim.gravity!r} (REBOUND's default is 'basic') adds REBOUND's "
-                "self-gravity of every particle at every force evaluation; set sim.gravity "
-                "= 'none' (no self-gravity, or ringplug.add_self_gravity for gravity "
-                "refreshed every few steps), or pass rebound_gravity=True to keep it")
+            warnings.warn(
+                f"sim.gravity = {sim.gravity!r} (REBOUND's default is 'basic'): REBOUND adds "
+                "the self-gravity of every particle at every force evaluation; set "
+                "sim.gravity = 'none' for none (or ringplug.add_self_gravity, refreshed every "
+                "few steps), or pass rebound_gravity=True to keep it without this warning",
+                RuntimeWarning, stacklevel=3)
     elif not si:
         warnings.warn(
             f"sim.G = {G:g} is not the SI value {_G_SI:g} m^3 kg^-1 s^-2 that ringplug works "
@@ -271,9 +272,10 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
         ``"ias15"`` and ``"bs"`` get them as a velocity-dependent REBOUNDx force.
         Every other integrator is refused (module docstring).
     rebound_gravity : bool
-        Keep ``sim.gravity`` as it is (REBOUND's own self-gravity at every force
-        evaluation).  Without it, ``sim.gravity`` other than ``"none"`` is refused,
-        since a hand-built ``rebound.Simulation`` has ``gravity = "basic"`` unasked.
+        Say that REBOUND's own self-gravity (``sim.gravity`` other than ``"none"``,
+        at every force evaluation) is wanted.  Without it such a ``sim.gravity``
+        is warned about: a hand-built ``rebound.Simulation`` has
+        ``gravity = "basic"`` unasked.
 
     Returns
     -------
@@ -288,13 +290,14 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
         An unsupported boundary; an unknown integrator or one that cannot integrate
         the Hill terms; Hill terms already attached to ``sim`` and still acting
         (change them through `HillTerms.frequencies`); ``sim.gravity`` on while
-        ``sim.G`` is not SI, or without ``rebound_gravity=True``.  Nothing on
-        ``sim`` is changed in that case.
+        ``sim.G`` is not SI (REBOUND's default G = 1).  Nothing on ``sim`` is
+        changed in that case.
 
     Warns
     -----
     RuntimeWarning
-        ``sim.G`` is not SI (harmless while there is no self-gravity).
+        ``sim.G`` is not SI (harmless while there is no self-gravity);
+        ``sim.gravity`` on without ``rebound_gravity=True``.
 
     Notes
     -----

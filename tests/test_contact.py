@@ -176,7 +176,7 @@ def check_against_brute_force(boundary, freqs, skin, t, layer, seed):
     sim = plain_sim(0.5, boundary, L) if boundary != "none" else plain_sim(0.5)
     sim.t = t
     if freqs is not None:
-        ringplug.attach(sim, freqs, "leapfrog")
+        ringplug.attach(sim, freqs, "ias15")       # the Hill terms as a REBOUNDx force
     slip = math.remainder(freqs.Psi * L * t, L) if freqs is not None else 0.0
     dvy = freqs.Psi * L if freqs is not None else 0.0
     # Random particles filling the box (pairs touch at every angle across every
@@ -207,8 +207,6 @@ def check_against_brute_force(boundary, freqs, skin, t, layer, seed):
         sim.add(m=mm, r=rr, x=p[0], y=p[1], z=p[2], vx=vv[0], vy=vv[1], vz=vv[2])
     contacts = ringplug.add_contacts(sim, 0.3, t_contact=10.0)
     contacts.skin = skin
-    if freqs is not None:
-        sim.integrator = "leapfrog"
     if boundary != "none":
         # Particles of the -x column moved to their +x images, up to 1 m outside the
         # box (as REBOUND leaves particles mid-step, if further): the C side must
@@ -393,14 +391,12 @@ def test_packed_layer_stays_finite_for_a_hundred_orbits():
 
 
 # ---------------------------------------------- integrators and self-gravity ---
-@pytest.mark.parametrize("integrator", ["ghill", "rk4", "ias15", "leapfrog"])
+@pytest.mark.parametrize("integrator", ["ghill", "rk4", "ias15", "bs"])
 @pytest.mark.parametrize("gravity", ["none", "basic", "tree"])
 def test_contacts_work_with_every_integrator_and_gravity(integrator, gravity):
     sim = plain_sim(1.0, "shear", 40.0)
     sim.gravity = gravity
-    ringplug.attach(sim, KEPLER, integrator)
-    if integrator in ("ias15", "leapfrog"):
-        sim.integrator = integrator
+    ringplug.attach(sim, KEPLER, integrator, rebound_gravity=gravity != "none")
     sim.dt = 1.0
     m = sphere_mass(1.0)
     sim.add(m=m, r=1.0, x=-1.05, vx=0.005)
@@ -589,7 +585,7 @@ def test_default_contact_duration_is_a_thousandth_of_an_orbit():
     assert contacts.t_contact == pytest.approx(KEPLER.period / 1000, rel=1e-12)
     assert contacts.damping_ratio == pytest.approx(1.2432, abs=1e-4)
     sim = plain_sim(2.5, "shear", 40.0)
-    ringplug.attach(sim, KEPLER, "leapfrog")                # Omega from the REBOUNDx Hill force
+    ringplug.attach(sim, KEPLER, "ias15")                   # Omega from the REBOUNDx Hill force
     sim.add(m=1.0, r=1.0)
     assert ringplug.add_contacts(sim, 0.1).t_contact == pytest.approx(KEPLER.period / 1000)
 

@@ -365,7 +365,7 @@ def _ghill_patch(gravity: str, n: int = 300, seed: int = 3) -> rebound.Simulatio
         x, y = rng.uniform(-L / 2, L / 2, 2)
         sim.add(m=3770.0, r=1.0, x=x, y=y, z=rng.normal(0.0, 2.0), vx=rng.normal(0.0, 1e-3),
                 vy=SATURN.Psi * x + rng.normal(0.0, 1e-3), vz=rng.normal(0.0, 1e-3))
-    ringplug.attach(sim, SATURN, "ghill")
+    ringplug.attach(sim, SATURN, "ghill", rebound_gravity=True)
     return sim
 
 

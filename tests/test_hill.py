@@ -172,20 +172,22 @@ def test_ias15_with_hill_force_matches_analytic_solution() -> None:
     assert err < 1e-9  # IAS15 is accurate to machine precision per step
 
 
-def test_leapfrog_with_hill_force_is_second_order() -> None:
+def test_bs_with_hill_force_matches_analytic_solution() -> None:
     f = FREQS_DISTINCT
-    errs = []
-    for dt in (f.period / 200, f.period / 400):
-        sim = new_sim(ONE_PARTICLE)
-        ringplug.attach(sim, f, "leapfrog")
-        sim.dt = dt
-        sim.steps(round(5 * f.period / dt))
-        errs.append(rel_err(state_of(sim)[0], analytic(f, ONE_PARTICLE, sim.t)))
-    p = math.log2(errs[0] / errs[1])
-    # leapfrog with a velocity-dependent force taken at the half-step velocity is
-    # first order in the Coriolis term; it must at least converge (p >= ~1).
-    print(f"leapfrog errors {errs}, order {p:.2f}")
-    assert p > 0.9
+    sim = new_sim(ONE_PARTICLE)
+    ringplug.attach(sim, f, "bs")
+    sim.integrate(100 * f.period)
+    err = rel_err(state_of(sim)[0], analytic(f, ONE_PARTICLE, sim.t))
+    print(f"bs + Hill force after 100 orbits: relative error {err:.2e}")
+    assert err < 1e-8  # Gragg-Bulirsch-Stoer at its default tolerances (1e-9 per step)
+
+
+def test_leapfrog_with_hill_force_is_refused() -> None:
+    # Leapfrog takes the velocity-dependent Coriolis term at the start-of-step
+    # velocity: the epicycles grow exponentially (tests/test_reboundx.py shows it).
+    sim = new_sim(ONE_PARTICLE)
+    with pytest.raises(ValueError, match="start-of-step velocity"):
+        ringplug.attach(sim, FREQS_DISTINCT, "leapfrog")
 
 
 def test_hill_force_composes_with_reboundx_effect() -> None:
