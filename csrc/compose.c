@@ -215,7 +215,7 @@ struct rp_guard* rp_guard_setup(struct rebx_extras* rebx, struct rebx_operator* 
     g->hill_force = hill_force;
     if (hill_force == NULL){
         g->token = (uint64_t)(uintptr_t)g;
-        if (rp_integrator_set_token(rebx->sim, g->token) != 0){
+        if (rp_integrator_set_token(rebx->sim, g->token, rebx) != 0){
             free(g);
             return NULL;
         }

@@ -179,6 +179,7 @@ static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrat
 struct rp_own_head {
     struct rp_hill hill;
     uint64_t token;
+    const void* extras;   /* the REBOUNDx extras of that attach */
     char* record;         /* record_size bytes, the last one NUL; or NULL */
     size_t record_size;   /* a byte array rather than REBOUND's string type, which
                              reloads a NULL string as a zero-byte allocation */
@@ -204,11 +205,24 @@ uint64_t rp_integrator_token(struct reb_simulation* r){
     return h ? h->token : 0;
 }
 
-int rp_integrator_set_token(struct reb_simulation* r, uint64_t token){
+int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void* extras){
     struct rp_own_head* h = rp_own_state(r);
     if (h == NULL) return -1;
     h->token = token;
+    h->extras = extras;
     return 0;
+}
+
+/* A second reboundx.Extras(sim) replaces sim->extras: the forces and operators
+ * of the first (contacts, gravity, the guard) would silently stop acting. */
+static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head* h){
+    if (h->extras == NULL || r->extras == h->extras) return 0;
+    reb_simulation_error(r, "ringplug: the simulation's REBOUNDx extras were replaced after "
+                            "ringplug.attach (a second reboundx.Extras(sim)?), which drops "
+                            "ringplug's contacts, gravity and guard: the step is refused. Use "
+                            "ringplug.extras_for(sim) to reach the extras ringplug attached.");
+    r->status = REB_STATUS_GENERIC_ERROR;
+    return 1;
 }
 
 const char* rp_integrator_record(struct reb_simulation* r){
@@ -248,7 +262,7 @@ static void rp_ghill_free(void* p){
 
 static void rp_ghill_step(struct reb_simulation* r, void* state){
     struct rp_ghill_state* g = state;
-    if (rp_hill_step_refused(r, &g->own.hill)) return;
+    if (rp_hill_step_refused(r, &g->own.hill) || rp_extras_replaced(r, &g->own)) return;
     if (rp_operators_adopt(r) != 0) return;
     r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
     const size_t N = r->N;
@@ -323,7 +337,7 @@ static void rp_rk4_free(void* p){
 
 static void rp_rk4_step(struct reb_simulation* r, void* state){
     struct rp_rk4_state* s = state;
-    if (rp_hill_step_refused(r, &s->own.hill)) return;
+    if (rp_hill_step_refused(r, &s->own.hill) || rp_extras_replaced(r, &s->own)) return;
     if (rp_operators_adopt(r) != 0) return;
     r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
     const size_t N = r->N;

@@ -62,7 +62,7 @@ static inline void rp_hill_accel(const struct rp_hill* h, const struct reb_parti
  * the simulation's integrator is another one. */
 struct rp_hill* rp_integrator_hill(struct reb_simulation* r);
 uint64_t rp_integrator_token(struct reb_simulation* r);
-int rp_integrator_set_token(struct reb_simulation* r, uint64_t token);
+int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void* extras);
 const char* rp_integrator_record(struct reb_simulation* r);
 int rp_integrator_set_record(struct reb_simulation* r, const char* record);
 

@@ -423,6 +423,21 @@ def test_removing_the_hill_force_is_refused_at_the_next_step() -> None:
         sim.steps(1)
 
 
+@pytest.mark.parametrize("integrator", ["ghill", "rk4"])
+def test_a_second_reboundx_extras_is_refused_at_the_next_step(integrator: str) -> None:
+    # It would replace the Extras that carry the contacts, gravity and the guard.
+    sim = new_sim(X0)
+    attach(sim, integrator, DT)
+    sim.steps(2)
+    before, t = all_states(sim), sim.t
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "REBOUNDx overwrites")
+        reboundx.Extras(sim)
+    with pytest.raises(RuntimeError, match="extras were replaced"):
+        sim.steps(1)
+    assert sim.t == t and np.array_equal(all_states(sim), before)   # no step taken
+
+
 @pytest.mark.parametrize("integrator", ALL)
 def test_attach_twice_raises(integrator: str) -> None:
     sim = new_sim(X0)
