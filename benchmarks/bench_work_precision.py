@@ -9,8 +9,9 @@ epicycles
     mass and density, r_gc = 100,000 km: Omega, kappa, nu all different), boundary
     "none", no forces.  Position error after 100 orbits against the closed-form
     solution (written here, independently of the C flow) against CPU time, for
-    ``ghill``, ``rk4``, REBOUND's ``leapfrog`` + the Hill force and ``ias15`` + the
-    Hill force, over a range of dt (for ias15: of its tolerance epsilon).
+    ``ghill``, ``rk4`` and ``ias15`` + the Hill force, over a range of dt (for ias15:
+    of its tolerance epsilon).  REBOUND's ``leapfrog`` + the Hill force, which
+    blew up here (errors up to 4.7e106 m), is refused by `ringplug.attach`.
 impacts
     16 isolated head-on pairs (R = 1 m ice spheres, 1 cm/s, eps_n = 0.1,
     t_contact = 32.3 s, frequencies 1e-9 rad/s so that only the contact acts),
@@ -131,7 +132,7 @@ def run_epicycles(args: argparse.Namespace) -> None:
     if args.full:
         per_orbit += [30000]
     results = {}
-    for integ in ("ghill", "rk4", "leapfrog", "ias15"):
+    for integ in ("ghill", "rk4", "ias15"):
         rows = []
         settings = per_orbit if integ != "ias15" else (
             [1e-3, 1e-5, 1e-7, 1e-9] if not args.quick else [1e-5, 1e-9])
@@ -149,7 +150,7 @@ def run_epicycles(args: argparse.Namespace) -> None:
             # the time the particles evolved (REBOUND's two half-steps round sim.t)
             t_done = sim.t
             ref = exact if abs(t_done - T) < 1e-9 * T else exact_free(freqs, s0, t_done)
-            with np.errstate(over="ignore", invalid="ignore"):   # leapfrog blows up
+            with np.errstate(over="ignore", invalid="ignore"):   # a blown-up run
                 err = float(np.max(np.linalg.norm(state_of(sim)[:, :3] - ref[:, :3], axis=1)))
             steps = sim.steps_done
             rows.append({"setting": val, "dt": dt if integ != "ias15" else T / max(steps, 1),
@@ -167,7 +168,7 @@ def run_epicycles(args: argparse.Namespace) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for integ, rows in results.items():
         ax.loglog([max(r["cpu"], 1e-5) for r in rows], [max(r["err"], 1e-16) for r in rows],
-                  "o-", label=integ + (" + Hill force" if integ in ("leapfrog", "ias15") else ""))
+                  "o-", label=integ + (" + Hill force" if integ == "ias15" else ""))
     ax.set_xlabel("CPU time for 100 orbits, 64 particles (s)")
     ax.set_ylabel("max position error after 100 orbits (m)")
     ax.set_title(f"free epicycles, theta = 0.7 (kappa/Omega = {freqs.kappa / freqs.Omega:.3f}, "
@@ -185,13 +186,14 @@ def run_epicycles(args: argparse.Namespace) -> None:
         "| integrator | P/dt (ias15: epsilon) | steps | CPU (s) | max position error (m) |",
         "|---|---|---|---|---|"]
     for integ, rows in results.items():
-        name = integ + (" + Hill force" if integ in ("leapfrog", "ias15") else "")
+        name = integ + (" + Hill force" if integ == "ias15" else "")
         for r in rows:
             lines.append(f"| {name} | {r['setting']:g} | {r['steps']} | {r['cpu']:.3g} | "
                          f"{r['err']:.2e} |")
     lines += ["", "ghill's drift is the exact flow: its error is round-off at any step. "
-              "REBOUND's leapfrog takes the velocity-dependent Coriolis term at the start-of-step "
-              "velocity (first order); ias15 converges to round-off at a higher cost.", "",
+              "ias15 converges to round-off at a higher cost. REBOUND's leapfrog, which takes "
+              "the velocity-dependent Coriolis term at the start-of-step velocity and whose "
+              "epicycles grow exponentially, is refused by ringplug.attach.", "",
               "![epicycles](work_precision_epicycles.png)"]
     write_section("Work-precision: free epicycles (bench_work_precision.py)", "\n".join(lines))
 
