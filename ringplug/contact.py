@@ -40,7 +40,7 @@ import rebound
 from scipy.optimize import brentq
 
 from ._lib import lib, reboundx_lib
-from .hill import extras_for, record_effect
+from .hill import extras_for, record_effect, refuse_non_si_gravity
 
 __all__ = [
     "Contacts",
@@ -591,6 +591,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     """
     if not isinstance(sim, rebound.Simulation):
         raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    refuse_non_si_gravity(sim, "add_contacts", sim.gravity != "none")
     if sim.collision != "none":
         raise ValueError(
             f"sim.collision is {sim.collision!r}; ringplug's contacts replace REBOUND's "

@@ -41,7 +41,7 @@ import rebound
 from numpy.typing import ArrayLike, NDArray
 
 from ._lib import lib
-from .hill import extras_for, record_effect
+from .hill import extras_for, record_effect, refuse_non_si_gravity
 
 __all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "cutoff_accelerations"]
 
@@ -189,6 +189,7 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
     """
     if module not in _MODULES:
         raise ValueError(f"module must be one of {sorted(_MODULES)}, got {module!r}")
+    refuse_non_si_gravity(sim, "add_self_gravity", True)
     if isinstance(every, bool) or not isinstance(every, Integral) or every < 1:
         raise ValueError(f"every must be an integer >= 1 (steps), got {every!r}")
     every = int(every)

@@ -231,9 +231,27 @@ def _detach_stale(rebx: reboundx.Extras) -> None:
         rebx.remove_force(force)
 
 
+def g_is_si(sim: rebound.Simulation) -> bool:
+    """True if ``sim.G`` is scipy.constants.G (to 1e-9), the value ringplug works with."""
+    G = sim.G
+    return math.isfinite(G) and abs(G / _G_SI - 1.0) < 1e-9
+
+
+def refuse_non_si_gravity(sim: rebound.Simulation, what: str, gravity_on: bool) -> None:
+    """Raise ValueError if gravity will act (``gravity_on``) while ``sim.G`` is not SI.
+
+    ``what`` names the caller in the message (e.g. ``"add_contacts"``).
+    """
+    if gravity_on and not g_is_si(sim):
+        raise ValueError(
+            f"{what}: sim.G = {sim.G:g} is not the SI value {_G_SI:g} m^3 kg^-1 s^-2 that "
+            "ringplug works in, and self-gravity would use it (REBOUND's defaults are G = 1, "
+            "gravity = 'basic'): set sim.G = scipy.constants.G, or sim.gravity = 'none'")
+
+
 def _check_units_and_gravity(sim: rebound.Simulation, rebound_gravity: bool) -> None:
     G = sim.G
-    si = math.isfinite(G) and abs(G / _G_SI - 1.0) < 1e-9
+    si = g_is_si(sim)
     if sim.gravity != "none":
         if not si:
             raise ValueError(

@@ -458,6 +458,21 @@ def test_g_not_si_with_gravity_on_is_refused() -> None:
     assert not sim.extras and str(sim.integrator) == "ias15"
 
 
+def test_contacts_and_self_gravity_refuse_g_not_si() -> None:
+    # The 236 m/s case: contacts on a hand-built simulation, REBOUND's G = 1 and
+    # gravity 'basic', without ringplug.attach.
+    sim = rebound.Simulation()
+    sim.add(m=3770.0, r=1.0)
+    sim.add(m=3770.0, r=1.0, x=5.0)
+    with pytest.raises(ValueError, match="add_contacts: sim.G = 1 is not the SI value"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    with pytest.raises(ValueError, match="add_self_gravity: sim.G = 1 is not the SI value"):
+        ringplug.add_self_gravity(sim, "basic")
+    assert not sim.extras                            # nothing attached
+    sim.gravity = "none"                             # no gravity: G is not used
+    ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
 def test_g_not_si_without_gravity_warns_once() -> None:
     sim = rebound.Simulation()
     sim.gravity = "none"
