@@ -547,6 +547,24 @@ def test_restore_continues_bit_for_bit(integrator: str, tmp_path) -> None:
     assert a.t == b.t
 
 
+def test_restore_from_a_simulationarchive_snapshot(tmp_path) -> None:
+    # Later snapshots of an archive store only what changed; the record is in the
+    # first and must reach the reconstructed snapshot.
+    a = patch_sim("ghill")
+    path = str(tmp_path / "archive.bin")
+    a.save_to_file(path)
+    a.steps(50)
+    a.save_to_file(path)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "You have to reset function pointers")
+        b = rebound.Simulationarchive(path)[1]
+    restored = ringplug.restore(b)
+    assert restored.contacts is not None and restored.gravity.every == 5
+    a.steps(100)
+    b.steps(100)
+    assert np.array_equal(all_states(a), all_states(b))
+
+
 def test_restore_warns_between_gravity_refreshes_and_refuses_the_rest(tmp_path) -> None:
     a = patch_sim("ghill")
     a.steps(7)
