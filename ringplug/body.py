@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from numbers import Real
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -23,6 +22,8 @@ from scipy.constants import G
 
 if TYPE_CHECKING:
     from .multipole import Multipole
+
+from . import checks
 
 __all__ = [
     "Frequencies",
@@ -35,12 +36,7 @@ __all__ = [
 
 
 def _finite_real(name: str, value: object, unit: str = "rad/s") -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
+    return checks.finite(name, value, unit)
 
 
 def _check_reference(reference: object) -> None:
@@ -344,14 +340,7 @@ def _check_method(method: str) -> str:
     return method
 
 
-def _positive(name: str, value: object, unit: str) -> float:
-    """A finite real > 0, or a TypeError/ValueError naming `name`, its value and range."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be finite and > 0 {unit}, got {v}")
-    return v
+_positive = checks.positive
 
 
 def _positive_array(name: str, value: ArrayLike, unit: str) -> NDArray[np.float64]:

@@ -12,20 +12,86 @@ Units are SI throughout (m, kg, kg/m³, rad/s).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
+import os
+import re
+import signal
 import sys
+import warnings
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
-from . import __version__
+from . import __version__, checks
 from .body import Spheroid
 from .multipole import PRESETS, Multipole, preset
 
 # The paper's θ range (Tables 1-2), used for figures when no --theta-range is given.
 _PAPER_THETA = (0.4, 5.0, 93)
+
+
+# ---------------------------------------------------------------------------
+# argument types and the one-line error convention
+# ---------------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and negative numbers in every notation.
+
+    argparse takes ``-5.68e26`` for an option (its negative-number pattern has no
+    exponent) and prints its usage before an error; here an error is one line and
+    any token that parses as a float is a value.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _number(check: Callable[..., Any], name: str, unit: str = "",
+            **kw: Any) -> Callable[[str], float]:
+    """An argparse type: the string as a float, then ``check(name, value, unit)``."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        try:
+            return check(name, v, **({"unit": unit} if unit else {}), **kw)
+        except (TypeError, ValueError) as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = name
+    return parse
+
+
+def _count(name: str, minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer in [minimum, maximum]."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        try:
+            return checks.integer(name, v, minimum, maximum)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = name
+    return parse
+
+
+_positive = functools.partial(_number, checks.positive)
 
 
 # ---------------------------------------------------------------------------
@@ -66,24 +132,30 @@ def _add_frequencies(sub: argparse._SubParsersAction) -> None:
     body = p.add_argument_group("central body")
     body.add_argument("--body", choices=tuple(PRESETS), metavar="NAME",
                       help=f"a named body instead of the spheroid options: {', '.join(PRESETS)}")
-    body.add_argument("--mass", type=float, metavar="KG", help="mass M (kg)")
-    body.add_argument("--density", type=float, metavar="KG/M3", help="density (kg/m^3)")
-    body.add_argument("--theta", type=float, help="axis ratio a_z/a_r (dimensionless)")
-    body.add_argument("--a-r", type=float, metavar="M", help="equatorial semi-axis a_r (m)")
-    body.add_argument("--a-z", type=float, metavar="M", help="polar semi-axis a_z (m)")
+    body.add_argument("--mass", type=_positive("mass", "kg"), metavar="KG",
+                      help="mass M (kg)")
+    body.add_argument("--density", type=_positive("density", "kg/m^3"), metavar="KG/M3",
+                      help="density (kg/m^3)")
+    body.add_argument("--theta", type=_positive("theta"),
+                      help="axis ratio a_z/a_r (dimensionless)")
+    body.add_argument("--a-r", type=_positive("a_r", "m"), metavar="M",
+                      help="equatorial semi-axis a_r (m)")
+    body.add_argument("--a-z", type=_positive("a_z", "m"), metavar="M",
+                      help="polar semi-axis a_z (m)")
     body.add_argument(
         "--theta-range", nargs=3, metavar=("START", "STOP", "N"),
         help="tabulate the family of equal mass and volume at N axis ratios from START "
              "to STOP (linear spacing); --theta is then optional",
     )
     ring = p.add_mutually_exclusive_group(required=True)
-    ring.add_argument("--radius", type=float, nargs="+", metavar="M",
+    ring.add_argument("--radius", type=_positive("r", "m"), nargs="+", metavar="M",
                       help="ring radius r, distance from the body's centre (m); several allowed")
-    ring.add_argument("--zeta", type=float, nargs="+",
+    ring.add_argument("--zeta", type=_positive("zeta"), nargs="+",
                       help="ring position as zeta = r^2/(a_r^2 a_z)^(2/3) instead of --radius")
     p.add_argument("--method", choices=("closed", "quad"), default="closed",
                    help="closed forms (default) or QUADPACK quadrature (the check)")
-    p.add_argument("--particle-density", type=float, default=900.0, metavar="KG/M3",
+    p.add_argument("--particle-density", type=_positive("particle_density", "kg/m^3"),
+                   default=900.0, metavar="KG/M3",
                    help="ring particle density for the Roche radius, paper eq. C.7 "
                         "(kg/m^3, default 900)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -107,6 +179,10 @@ def _theta_grid(spec: Sequence[str]) -> np.ndarray:
         raise ValueError(
             f"--theta-range needs START, STOP finite and > 0 and N >= 2, got {a} {b} {k}"
         )
+    if k > _MAX_ROWS:
+        raise ValueError(f"--theta-range N = {k} is too many axis ratios: at most {_MAX_ROWS} "
+                         f"rows are tabulated (about {_MAX_ROWS * _SECONDS_PER_ROW['closed']:.0f}"
+                         " s with the closed forms)")
     return np.linspace(a, b, k)
 
 
@@ -124,6 +200,24 @@ def _base_body(args: argparse.Namespace) -> Spheroid | Multipole:
             raise ValueError(f"--theta-range and --plot vary a homogeneous spheroid's axis "
                              f"ratio; --body {args.body} is given by its zonal harmonics")
         return body
+# Cost of one table row (one body, one radius) measured on one core: ~0.6 ms with the
+# closed forms, ~3 ms by quadrature; rounded up.  Tables are refused beyond _MAX_SECONDS.
+_SECONDS_PER_ROW = {"closed": 1e-3, "quad": 5e-3}
+_MAX_SECONDS = 60.0
+_MAX_ROWS = 60_000
+
+
+def _check_table_size(n_bodies: int, n_radii: int, method: str, plot: bool) -> None:
+    rows = n_bodies * n_radii
+    cost = rows * _SECONDS_PER_ROW[method] * (2 if plot else 1)
+    if cost > _MAX_SECONDS:
+        raise ValueError(
+            f"{n_bodies} axis ratio(s) x {n_radii} radius/radii = {rows} rows would take "
+            f"about {cost:.3g} s with --method {method} (~{_SECONDS_PER_ROW[method] * 1e3:g} ms "
+            f"a row); at most {_MAX_SECONDS:g} s are allowed: use fewer points")
+
+
+def _base_body(args: argparse.Namespace) -> Spheroid:
     theta = args.theta
     if theta is None and args.theta_range is not None and args.a_r is None and args.a_z is None:
         theta = 1.0  # any member of the family will do; the rows use --theta-range
@@ -161,11 +255,17 @@ def _frequency_rows(bodies: Sequence[Spheroid | Multipole], args: argparse.Names
     rows = []
     for body in bodies:
         r = _ring_radii(body, args)
-        sq = body.frequency_squares(r, method=args.method)
-        ref = body.equivalent_sphere().frequency_squares(r, method=args.method)
+        with np.errstate(all="ignore"):  # under/overflow is refused below, by the values
+            sq = body.frequency_squares(r, method=args.method)
+            ref = body.equivalent_sphere().frequency_squares(r, method=args.method)
         roche = _roche_or_nan(body, particle_density)
         for i, ri in enumerate(r):
             O2, k2, n2 = float(sq.Omega2[i]), float(sq.kappa2[i]), float(sq.nu2[i])
+            if not (math.isfinite(O2) and O2 > 0.0 and math.isfinite(k2) and math.isfinite(n2)):
+                raise ValueError(
+                    f"r = {float(ri):g} m is beyond what double precision resolves for this "
+                    f"body (Omega^2 = {O2:g} s^-2): give a ring radius where Omega^2 > 0, "
+                    f"e.g. r <= {1e6 * body.effective_radius:g} m")
             Om = math.sqrt(O2)
             kap = math.sqrt(k2) if k2 > 0.0 else math.nan
             nu = math.sqrt(n2) if n2 >= 0.0 else math.nan
@@ -214,8 +314,15 @@ def _json_safe(x: Any) -> Any:
 
 
 def _run_frequencies(args: argparse.Namespace) -> int:
+    if args.plot:
+        _check_figure_path(args.plot, "--plot")
     base = _base_body(args)
     thetas = _theta_grid(args.theta_range) if args.theta_range is not None else None
+    n_radii = len(args.radius if args.radius is not None else args.zeta)
+    _check_table_size(1 if thetas is None else len(thetas), n_radii, args.method, False)
+    if args.plot:
+        _check_table_size(len(thetas) if thetas is not None else _PAPER_THETA[2], n_radii,
+                          args.method, True)
     bodies = [base] if thetas is None else [base.with_theta(float(t)) for t in thetas]
     rows = _frequency_rows(bodies, args, args.particle_density)
     if thetas is None:
@@ -249,9 +356,9 @@ def _run_frequencies(args: argparse.Namespace) -> int:
                       "kappa_star": "1", "Omega_star": "1", "nu_star": "1"},
             "rows": rows,
         }
-        print(json.dumps(_json_safe(payload), indent=2, allow_nan=False))
+        _print(json.dumps(_json_safe(payload), indent=2, allow_nan=False))
     else:
-        print(_format_table(rows, header))
+        _print(_format_table(rows, header))
     if args.plot:
         grid = thetas if thetas is not None else np.linspace(*_PAPER_THETA)
         r = _ring_radii(base, args)
@@ -350,7 +457,31 @@ def plot_frequency_figures(
         a.grid(alpha=0.3)
         if a.get_legend_handles_labels()[1]:
             a.legend(fontsize=7)
-    fig.savefig(path, dpi=110)
+    _save_figure(fig, path, dpi=110)
+
+
+def _check_figure_path(path: str, flag: str) -> None:
+    """Refuse, before any work, a figure path matplotlib cannot write."""
+    from matplotlib.figure import Figure
+
+    checks.output_file(path, overwrite=True, what=f"{flag} file")
+    ext = os.path.splitext(path)[1].lstrip(".").lower()
+    kinds = Figure().canvas.get_supported_filetypes()
+    if ext not in kinds:
+        raise ValueError(f"{flag} {path!r}: the extension gives the image format, one of "
+                         f"{', '.join('.' + k for k in sorted(kinds))}")
+
+
+def _save_figure(fig: Any, path: str, **kw: Any) -> None:
+    """savefig to a temporary name, then rename: a failure leaves no partial image."""
+    ext = os.path.splitext(path)[1]
+    tmp = f"{path}.{os.getpid()}.tmp{ext}"
+    try:
+        fig.savefig(tmp, format=ext.lstrip(".").lower() or None, **kw)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
 
 
 
@@ -373,7 +504,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
             "optionally grouped in tables) and write one HDF5 file: time series of the "
             "Appendix C diagnostics, snapshots, steady-state summary and a checkpoint.  "
             "Without CONFIG, runs the built-in default scene (a small non-gravitating "
-            "Saturn T1 patch, about a minute)."
+            "Saturn T1 patch, about a minute).  With --resume, the run in OUTPUT continues "
+            "from its last checkpoint with its stored configuration: a CONFIG given too "
+            "must agree with it, and only the run length (--orbits, --t-end, or orbits/"
+            "t_end in CONFIG) may change, to extend the run.  Ctrl-C or SIGTERM stop at "
+            "the next output time after writing a checkpoint."
         ),
     )
     p.add_argument("config", nargs="?", help="TOML configuration file")
@@ -382,40 +517,77 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in OUTPUT from its last checkpoint")
+    length = p.add_mutually_exclusive_group()
+    length.add_argument("--orbits", type=_positive("orbits"), default=None,
+                        help="run length in orbital periods (overrides CONFIG; with "
+                             "--resume: the new, longer length)")
+    length.add_argument("--t-end", type=_positive("t_end", "s"), default=None, metavar="S",
+                        help="run length in s (overrides CONFIG; with --resume: the new end)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_run)
 
 
 def _run_run(args: argparse.Namespace) -> int:
-    import os
+    from . import io
+    from .patch import Interrupted, Patch, config_from_mapping, load_config
 
-    from .patch import Patch, config_from_mapping, load_config
-
+    if args.resume and args.overwrite:
+        raise ValueError("--resume continues OUTPUT and --overwrite replaces it: give one")
     out = args.output
     if out is None:
         out = (os.path.splitext(args.config)[0] + ".h5") if args.config else DEFAULT_OUTPUT
+    config = None
+    if args.config:
+        config = load_config(args.config)
+    elif not args.resume:
+        config = config_from_mapping(DEFAULT_SCENE)
     if args.resume:
-        if not os.path.exists(out):
-            raise ValueError(f"--resume: {out!r} does not exist")
-        patch = Patch.resume(out)
+        checks.input_file(out, "--resume: run file")
     else:
-        if os.path.exists(out) and not args.overwrite:
-            raise ValueError(f"{out!r} exists: pass --overwrite to replace it or --resume "
-                             "to continue it")
-        config = load_config(args.config) if args.config else config_from_mapping(DEFAULT_SCENE)
-        patch = Patch(config)
-    f = patch.frequencies
-    print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
-          f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}, nu2 = {f.nu2:.6g}, "
-          f"{patch.t_end / patch.period:g} orbits -> {out}")
-    try:
-        patch.run(out, progress=not args.no_progress, overwrite=True)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: the last checkpoint in {out!r} is usable "
-              "(ringplug run --resume)", file=sys.stderr)
-        return 130
-    print(_summary_table(out))
+        checks.output_file(out, overwrite=args.overwrite, what="output")
+    with io.writer_lock(out):  # held from the checks to the last write
+        if args.resume:
+            patch = Patch.resume(out, orbits=args.orbits, t_end=args.t_end, config=config)
+        else:
+            if os.path.exists(out) and not args.overwrite:
+                raise FileExistsError(f"{out!r} exists: pass --overwrite to replace it or "
+                                      "--resume to continue it")
+            if args.orbits is not None:
+                config.orbits, config.t_end = args.orbits, None
+            elif args.t_end is not None:
+                config.t_end = args.t_end
+            patch = Patch(config, progress=not args.no_progress)
+        f = patch.frequencies
+        e = patch.estimate
+        _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
+               f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}, nu2 = {f.nu2:.6g}, "
+               f"{patch.t_end / patch.period:g} orbits (~{_duration(e['cpu_seconds'])}, "
+               f"~{e['memory'] / 1e6:.0f} MB) -> {out}"
+               + (f", resumed at t = {patch.sim.t:.6g} s" if args.resume else ""))
+        try:
+            patch.run(out, progress=not args.no_progress, overwrite=True)
+        except Interrupted as exc:
+            name = signal.Signals(exc.signum).name
+            print(f"ringplug run: {name}: stopped after writing a checkpoint at "
+                  f"t = {patch.sim.t:.9g} s to {out!r} (continue with ringplug run --resume "
+                  f"-o {out})", file=sys.stderr)
+            return 128 + exc.signum
+        except KeyboardInterrupt:
+            print(f"ringplug run: interrupted: the last checkpoint in {out!r} is usable "
+                  "(ringplug run --resume)", file=sys.stderr)
+            return 130
+    _print(_summary_table(out))
     return 0
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
 
 
 def _summary_table(path: str) -> str:
@@ -426,24 +598,33 @@ def _summary_table(path: str) -> str:
     lines = [f"{path}: ringplug {rec.attrs.get('ringplug_version')}, rebound "
              f"{rec.attrs.get('rebound_version')}, reboundx {rec.attrs.get('reboundx_version')}, "
              f"seed {rec.attrs.get('seed')}, complete = {bool(rec.attrs.get('complete'))}"]
+    if rec.attrs.get("error"):
+        lines.append(f"stopped by an error: {rec.attrs['error']}")
     t0 = s.get("t_steady")
     steady = s.get("steady")
-    since = f"from t = {t0:.6g} s" if steady else "not reached"
+    if not s:
+        lines.append("no summary yet (the run has not finished: ringplug run --resume)")
+        return "\n".join(lines)
+    since = f"from t = {t0:.6g} s" if steady and isinstance(t0, (int, float)) else "not reached"
     lines.append(f"steady state: {since}"
                  f" ({s.get('steady_reason', '')})")
     lines.append(f"{'quantity':<14} {'mean':>14} {'error':>12}  units")
     for k in rec.timeseries:
         if k == "t" or f"{k}_mean" not in s:
             continue
-        lines.append(f"{k:<14} {s[k + '_mean']:>14.6g} {s[k + '_err']:>12.3g}  "
-                     f"{rec.units.get(k, '')}")
+        mean, err = s[k + "_mean"], s.get(k + "_err")
+        if not isinstance(mean, (int, float)) or not isinstance(err, (int, float)):
+            continue
+        lines.append(f"{k:<14} {mean:>14.6g} {err:>12.3g}  {rec.units.get(k, '')}")
     return "\n".join(lines)
 
 
 def _add_show(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("show", help="print the steady-state summary of a run file")
+    p = sub.add_parser("show", help="print the steady-state summary of a run file",
+                       description="Print the steady-state summary of a run file, after "
+                                   "checking its checksums.")
     p.add_argument("output", help="HDF5 run file")
-    p.set_defaults(func=lambda a: print(_summary_table(a.output)) or 0)
+    p.set_defaults(func=lambda a: _print(_summary_table(a.output)) or 0)
 
 
 def _add_plot(sub: argparse._SubParsersAction) -> None:
@@ -452,10 +633,15 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--prefix", default=None, help="image file prefix (default: OUTPUT stem)")
 
     def run(a: argparse.Namespace) -> int:
+        from . import io
         from .plots import plot_run
 
-        for path in plot_run(a.output, a.prefix):
-            print(path)
+        io.read_run(a.output)  # one-line errors for a missing, foreign or damaged file
+        prefix = a.prefix or os.path.splitext(a.output)[0]
+        for suffix in ("-snapshot.png", "-timeseries.png"):
+            checks.output_file(prefix + suffix, overwrite=True, what="image")
+        for path in plot_run(a.output, prefix):
+            _print(path)
         return 0
 
     p.set_defaults(func=run)
@@ -468,22 +654,27 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         description=(
             "Run every combination of a sweep file's [grid] over its [base] configuration "
             "as Dask tasks, one HDF5 file per run, and gather summary.csv.  Completed "
-            "runs are skipped, interrupted ones resumed, failed ones retried."
+            "runs are skipped, interrupted ones resumed, failed ones retried.  Exits with "
+            "status 1 when any run failed (the table says which and why)."
         ),
     )
     p.add_argument("sweep", help="sweep TOML file")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    p.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    p.add_argument("--workers", type=_count("--workers", 1, 4096), default=None,
+                   help="local workers (default: cores)")
     p.add_argument("--no-progress", action="store_true")
 
     def run(a: argparse.Namespace) -> int:
         from .sweep import load_sweep, run_sweep
 
-        if a.workers is not None and a.workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {a.workers}")
-        print(run_sweep(load_sweep(a.sweep), scheduler=a.scheduler, n_workers=a.workers,
-                        progress=not a.no_progress))
-        return 0
+        spec = load_sweep(a.sweep)
+        checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
+        table = run_sweep(spec, scheduler=a.scheduler, n_workers=a.workers,
+                          progress=not a.no_progress)
+        _print(table)
+        from .sweep import failed_runs
+
+        return 1 if failed_runs(table) else 0
 
     p.set_defaults(func=run)
 
@@ -564,33 +755,94 @@ _SUBCOMMANDS.append(_add_crosscheck)
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``ringplug`` parser with every subcommand of `_SUBCOMMANDS` registered."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="ringplug",
         description="Local planetary-ring patches around non-spherical bodies (SI units).",
     )
     parser.add_argument("--version", action="version", version=f"ringplug {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for add in _SUBCOMMANDS:
         add(sub)
     return parser
 
 
+_STDOUT_CLOSED = False
+
+
+def _print(text: str) -> None:
+    """print to stdout, flushed; a reader that went away does not stop the work."""
+    global _STDOUT_CLOSED
+    if _STDOUT_CLOSED:
+        return
+    try:
+        print(text, flush=True)
+    except OSError as exc:
+        # Python flushes stdout again at exit; point it at /dev/null so that is silent.
+        _STDOUT_CLOSED = True
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        if not isinstance(exc, BrokenPipeError):  # /dev/full, a full disk: a real fault
+            raise OSError(exc.errno, f"cannot write to standard output: "
+                          f"{exc.strerror or exc}") from None
+
+
+def _show_warning(message: Any, category: type, filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    print(f"ringplug: warning: {_one_line(message)} ({category.__name__})", file=sys.stderr)
+
+
+def _error_text(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror
+        if exc.filename and str(exc.filename) not in text:
+            text = f"{exc.filename}: {text}"
+        return _one_line(text)
+    return _one_line(exc) or type(exc).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``ringplug`` with `argv` (default ``sys.argv[1:]``); returns the exit status.
 
-    Bad physical input (a ValueError from the library) is reported on stderr as
-    ``ringplug COMMAND: error: ...`` with status 2, like argparse's own errors.
+    Every failure is one line on stderr, ``ringplug COMMAND: error: ...``, and a
+    non-zero status: 2 for bad input (argparse's and the library's ValueError and
+    TypeError, files that are missing, foreign or damaged), 1 for faults while
+    working (a full disk, an unwritable directory, a run stopped by an error, a
+    sweep with a failed run), 128 + the signal for SIGINT/SIGTERM (after a
+    checkpoint), 141 when the reader of stdout went away (the work itself is done).
+    Set RINGPLUG_TRACEBACK=1 to get the Python traceback of an unexpected error.
     """
+    from .io import RunFileBusy, RunFileError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
-        parser.print_help(sys.stderr)
+        names = ", ".join(sub.__name__[len("_add_"):] for sub in _SUBCOMMANDS)
+        print(f"ringplug: error: a command is needed, one of {names} (see ringplug --help)",
+              file=sys.stderr)
         return 2
+    warnings.showwarning = _show_warning
+    prefix = f"ringplug {args.command}: error:"
     try:
-        return int(args.func(args))
-    except ValueError as exc:
-        print(f"ringplug {args.command}: error: {exc}", file=sys.stderr)
+        status = int(args.func(args))
+    except KeyboardInterrupt:
+        print(f"ringplug {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (RunFileError, ValueError, TypeError, FileNotFoundError, IsADirectoryError,
+            NotADirectoryError, FileExistsError) as exc:
+        print(f"{prefix} {_error_text(exc)}", file=sys.stderr)
         return 2
+    except (OSError, RunFileBusy, RuntimeError, MemoryError) as exc:
+        what = "out of memory: " if isinstance(exc, MemoryError) else ""
+        print(f"{prefix} {what}{_error_text(exc)}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: still one line, unless asked for the traceback
+        if os.environ.get("RINGPLUG_TRACEBACK"):
+            raise
+        print(f"{prefix} unexpected {type(exc).__name__}: {_error_text(exc)} (a bug: please "
+              "report it; RINGPLUG_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
+    return 141 if _STDOUT_CLOSED and status == 0 else status
 
 
 if __name__ == "__main__":

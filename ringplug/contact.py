@@ -32,13 +32,13 @@ import ctypes
 import math
 import warnings
 from dataclasses import dataclass
-from numbers import Real
 from typing import NamedTuple
 
 import numpy as np
 import rebound
 from scipy.optimize import brentq
 
+from . import checks
 from ._lib import lib, reboundx_lib
 from .hill import extras_for, record_effect, refuse_non_si_gravity
 
@@ -256,17 +256,8 @@ class ContactSums:
 
 
 # ------------------------------------------------------------------ checks ---
-def _real(name: str, value: object, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
-    return float(value)
-
-
-def _positive_finite(name: str, value: object, unit: str) -> float:
-    v = _real(name, value, unit)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be finite and > 0 {unit}, got {v!r}")
-    return v
+_real = checks.real
+_positive_finite = checks.positive
 
 
 def _particle_masses_radii(sim: rebound.Simulation) -> tuple[np.ndarray, np.ndarray]:

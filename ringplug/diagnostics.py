@@ -60,7 +60,6 @@ import math
 import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -68,6 +67,7 @@ import rebound
 from numpy.typing import ArrayLike, NDArray
 from scipy.constants import G as G_CODATA
 
+from . import checks
 from ._lib import lib
 from .body import Frequencies
 
@@ -144,13 +144,7 @@ def _c(a: NDArray[np.float64]) -> Any:
     return a.ctypes.data_as(_dp)
 
 
-def _positive(name: str, value: object, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be finite and > 0 {unit}, got {v}")
-    return v
+_positive = checks.positive
 
 
 # --------------------------------------------------------------------------- state

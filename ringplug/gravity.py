@@ -34,12 +34,13 @@ from __future__ import annotations
 
 import ctypes
 import math
-from numbers import Integral, Real
+from numbers import Integral
 
 import numpy as np
 import rebound
 from numpy.typing import ArrayLike, NDArray
 
+from . import checks
 from ._lib import lib
 from .hill import extras_for, record_effect, refuse_non_si_gravity
 
@@ -133,10 +134,7 @@ def _check_cutoff(cutoff: float, sides: tuple[float, float] | None) -> None:
         )
 
 
-def _real(name: str, value: object, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number ({unit}), got {type(value).__name__}")
-    return float(value)
+_real = checks.real
 
 
 def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int = 50,
@@ -196,10 +194,11 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
     if module != "cutoff":
         if cutoff is not None or softening != 0.0:
             raise ValueError(f"cutoff and softening belong to module='cutoff', not {module!r}")
-        if not (0.0 < opening_angle <= 1.5):
-            raise ValueError(f"opening_angle must be in (0, 1.5] rad, got {opening_angle}")
-        if len(ghost_boxes) != 2 or min(ghost_boxes) < 0:
-            raise ValueError(f"ghost_boxes must be two integers >= 0, got {ghost_boxes}")
+        opening_angle = checks.in_range("opening_angle", opening_angle, 0.0, 1.5,
+                                        lo_open=True, unit="rad")
+        if not isinstance(ghost_boxes, (tuple, list)) or len(ghost_boxes) != 2:
+            raise ValueError(f"ghost_boxes must be two integers >= 0, got {ghost_boxes!r}")
+        ghost_boxes = tuple(checks.integer("ghost_boxes", g, 0) for g in ghost_boxes)
     if sim.boundary == "shear" and sim.OMEGA < 0 and module == "tree" and max(ghost_boxes) > 0:
         raise ValueError(
             "tree gravity with shear ghost boxes is wrong in REBOUND 5.2 when the shear "

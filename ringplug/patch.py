@@ -8,11 +8,14 @@ Appendix C diagnostics, snapshots, checkpoints and one HDF5 file per run.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import json
 import math
 import os
-import sys
+import signal
 import tempfile
+import threading
 import warnings
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,12 +25,12 @@ import rebound
 import scipy.constants
 from scipy.spatial import cKDTree
 
-from . import io
+from . import checks, io
 from ._lib import reboundx  # loaded after ringplug's C library (see _lib.py)
 from .body import Frequencies
 from .hill import attach
 
-__all__ = ["Patch", "PatchConfig", "UNITS", "load_config"]
+__all__ = ["Interrupted", "Patch", "PatchConfig", "UNITS", "load_config"]
 
 UNITS = {  # of the time-series quantities (SI; t_v and w_r in particle radii)
     "t": "s", "M": "kg", "rp": "m", "c_x": "m/s", "c_y": "m/s", "c_z": "m/s",
@@ -45,6 +48,16 @@ G = scipy.constants.G
 
 SATURN_MASS = 5.68e26  # kg, reference study Table 1
 SATURN_DENSITY = 687.0  # kg/m^3
+
+
+# Fields that must be finite and > 0, with their units; those in _OPTIONAL may be None.
+_POSITIVE = (("mass", "kg"), ("density", "kg/m^3"), ("theta", ""), ("r_gc", "m"),
+             ("radius", "m"), ("particle_density", "kg/m^3"), ("tau0", ""), ("dt", "s"),
+             ("box_x", "m"), ("box_y", "m"), ("strip", "m"), ("z0", "m"), ("t_end", "s"),
+             ("orbits", ""), ("output_every", "s"), ("snapshot_every", "s"),
+             ("checkpoint_every", "s"), ("gravity_cutoff", "m"), ("t_contact", "s"))
+_OPTIONAL = {"box_x", "box_y", "strip", "z0", "t_end", "output_every", "snapshot_every",
+             "checkpoint_every", "gravity_cutoff", "t_contact"}
 
 
 @dataclass
@@ -161,45 +174,44 @@ class PatchConfig:
         self.validate()
 
     def validate(self) -> None:
-        """Raise ValueError naming the parameter, its value and the allowed range."""
-        def positive(name: str) -> None:
-            v = getattr(self, name)
-            if v is not None and (not isinstance(v, (int, float)) or not math.isfinite(v)
-                                  or v <= 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        """Check every field and normalise it (numpy scalars to Python numbers).
 
-        for name in ("mass", "density", "theta", "r_gc", "radius", "particle_density", "tau0",
-                     "dt", "box_x", "box_y", "strip", "z0", "t_end", "orbits", "output_every",
-                     "snapshot_every", "checkpoint_every", "opening_angle", "gravity_cutoff"):
-            positive(name)
-        if self.v_disp0 is not None and not (math.isfinite(self.v_disp0) and self.v_disp0 >= 0):
-            raise ValueError(f"v_disp0 must be finite and >= 0 m/s, got {self.v_disp0!r}")
-        if self.t_contact is not None:
-            positive("t_contact")
-        if self.N is not None and (not isinstance(self.N, int) or self.N < 1):
-            raise ValueError(f"N must be an integer >= 1, got {self.N!r}")
-        if self.box not in ("T1", "T2"):
-            raise ValueError(f"box must be 'T1' or 'T2', got {self.box!r}")
-        if self.gravity not in ("none", "tree", "basic", "cutoff"):
-            raise ValueError("gravity must be 'none', 'tree', 'basic' or 'cutoff', "
-                             f"got {self.gravity!r}")
-        if not isinstance(self.gravity_every, int) or self.gravity_every < 1:
-            raise ValueError(f"gravity_every must be an integer >= 1, got {self.gravity_every!r}")
-        if not isinstance(self.ghost_boxes, int) or self.ghost_boxes < 0:
-            raise ValueError(f"ghost_boxes must be an integer >= 0, got {self.ghost_boxes!r}")
-        if not (isinstance(self.eps_n, (int, float)) and 0 < self.eps_n <= 1):
-            raise ValueError(f"eps_n must be in (0, 1], got {self.eps_n!r}")
+        Raises
+        ------
+        TypeError
+            A field of the wrong kind (``True`` or a string for a number, a float for
+            an integer), naming it.
+        ValueError
+            A field outside its allowed range, naming it, its value and the range.
+        """
+        for name, unit in _POSITIVE:
+            v = getattr(self, name)
+            if v is not None or name not in _OPTIONAL:
+                setattr(self, name, checks.positive(name, v, unit))
+        if self.v_disp0 is not None:
+            self.v_disp0 = checks.nonnegative("v_disp0", self.v_disp0, "m/s")
+        self.opening_angle = checks.in_range("opening_angle", self.opening_angle, 0.0, 1.5,
+                                             lo_open=True, unit="rad")
+        if self.N is not None:
+            self.N = checks.integer("N", self.N, 1)
+        self.box = checks.one_of("box", self.box, ("T1", "T2"))
+        self.gravity = checks.one_of("gravity", self.gravity, ("none", "tree", "basic", "cutoff"))
+        self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1)
+        self.ghost_boxes = checks.integer("ghost_boxes", self.ghost_boxes, 0, 100)
+        self.eps_n = checks.in_range("eps_n", self.eps_n, 0.0, 1.0, lo_open=True)
+        if not isinstance(self.integrator, str):
+            raise TypeError(f"integrator must be a string, got {checks.describe(self.integrator)}")
         for name in ("frequencies", "scaled_frequencies"):
             v = getattr(self, name)
-            if v is not None and (len(v) != 3 or not all(math.isfinite(float(x)) for x in v)):
-                raise ValueError(f"{name} must be three finite numbers, got {v!r}")
+            if v is not None:
+                setattr(self, name, checks.finite_vector(name, v, 3))
         if self.frequencies is not None and self.scaled_frequencies is not None:
             raise ValueError("give frequencies or scaled_frequencies, not both")
         _config_body(self)  # the body keys: refused here, with their names, if unusable
-        if not isinstance(self.seed, int):
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        self.seed = checks.integer("seed", self.seed, 0, 2**63 - 1)
         if self.extra:
-            raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))}")
+            raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))} "
+                             "(see ringplug.PatchConfig for the allowed ones)")
 
     def to_dict(self) -> dict[str, Any]:
         """The configuration as a plain dict (None for unset optional keys)."""
@@ -214,7 +226,7 @@ class PatchConfig:
             if v is None:
                 continue
             if isinstance(v, str):
-                lines.append(f'{k} = "{v}"')
+                lines.append(f"{k} = {json.dumps(v)}")
             elif isinstance(v, bool):
                 lines.append(f"{k} = {'true' if v else 'false'}")
             elif isinstance(v, list):
@@ -233,8 +245,12 @@ def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
     Tables such as ``[body]``, ``[particles]``, ``[run]`` only group keys: their
     contents are merged into one flat set of keys.  Unknown keys are an error.
     """
+    if not isinstance(data, dict):
+        raise TypeError(f"a configuration must be a mapping of keys, got {checks.describe(data)}")
     flat: dict[str, Any] = {}
     for k, v in data.items():
+        if isinstance(v, dict) and k in _FIELDS:
+            raise TypeError(f"{k} must be a value, not a table ({checks.describe(v)})")
         if isinstance(v, dict):
             for k2, v2 in v.items():
                 if k2 in flat:
@@ -250,13 +266,16 @@ def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
 
 
 def load_config(path: str | os.PathLike) -> PatchConfig:
-    """Read a TOML configuration file into a `PatchConfig`."""
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
-    with open(path, "rb") as fh:
-        return config_from_mapping(tomllib.load(fh))
+    """Read a TOML configuration file into a `PatchConfig`.
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError, PermissionError
+        ``path`` is missing, a directory or unreadable.
+    ValueError, TypeError
+        Not TOML, or a key unknown, of the wrong kind or out of range.
+    """
+    return config_from_mapping(checks.load_toml(path, "configuration file"))
 
 
 def _config_body(c: PatchConfig) -> Any:
@@ -287,11 +306,17 @@ def _config_body(c: PatchConfig) -> Any:
 
 
 def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float, z0: float,
-                     rng: np.random.Generator, max_rounds: int = 200) -> np.ndarray:
+                     rng: np.random.Generator, max_rounds: int = 10_000,
+                     progress: bool = False) -> np.ndarray:
     """Random non-overlapping sphere centres, periodic in x and y (m).
 
-    Random sequential addition in batches: candidates that overlap an accepted
-    sphere (across the periodic faces) or each other are redrawn.
+    Random sequential addition in batches on a cell grid: the cells are smaller
+    than d/√3 (d = 2 ``radius``), so a cell holds at most one centre and a
+    candidate is compared with the centres of the few cells within d only.  A
+    batch's candidates that overlap an accepted sphere (across the periodic faces),
+    or an earlier candidate of the batch, are redrawn.  The work is O(n) (3e5
+    spheres in about a second); when the grid would be far larger than n (a very
+    thick or sparse layer) a k-d tree does the same job.
 
     Parameters
     ----------
@@ -307,7 +332,108 @@ def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float
         Half-thickness of the layer (m).
     rng : numpy.random.Generator
         Random generator (the run's seed).
+    max_rounds : int
+        Batches drawn before giving up.
+    progress : bool
+        Show a progress bar when placing takes longer than a second.
+
+    Raises
+    ------
+    ValueError
+        The spheres could not be placed (the layer is too full).
     """
+    from tqdm.auto import tqdm
+
+    d = 2.0 * radius
+    side = d / math.sqrt(3.0) * (1.0 - 1e-9)
+    nx, ny = max(1, math.ceil(lx / side)), max(1, math.ceil(ly / side))
+    nz = max(1, math.ceil(2.0 * z0 / side))
+    reach = (math.ceil(d / (lx / nx)), math.ceil(d / (ly / ny)), math.ceil(d / (2.0 * z0 / nz)))
+    if nx * ny * (nz + 2 * reach[2]) > max(64 * n, 1 << 22):
+        return _random_positions_kdtree(n, radius, lx, ly, x_range, z0, rng, max_rounds)
+    sx, sy, sz = lx / nx, ly / ny, 2.0 * z0 / nz
+    pad = reach[2]
+    grid = np.full((nx, ny, nz + 2 * pad), -1, dtype=np.int64)
+    # cell offsets whose cells can hold a centre closer than d to one in the middle cell
+    def gap2(o: tuple[int, int, int]) -> float:  # squared distance between the cells
+        return ((max(abs(o[0]) - 1, 0) * sx) ** 2 + (max(abs(o[1]) - 1, 0) * sy) ** 2
+                + (max(abs(o[2]) - 1, 0) * sz) ** 2)
+
+    # offsets of the cells that can hold a centre closer than d to one in the middle
+    # cell, nearest first (where a rejected candidate is most likely rejected)
+    offsets = sorted(((i, j, k) for i in range(-reach[0], reach[0] + 1)
+                      for j in range(-reach[1], reach[1] + 1)
+                      for k in range(-reach[2], reach[2] + 1)
+                      if (i, j, k) != (0, 0, 0)), key=lambda o: (gap2(o), o))
+    offsets = [o for o in offsets if gap2(o) < d * d]
+    acc = np.empty((n, 3))
+    n_acc = 0
+    rate = 1.0  # acceptance fraction of the last batch
+    bar = tqdm(total=n, desc="placing particles", unit="particle", delay=1.0,
+               disable=not progress, leave=False)
+    try:
+        for _ in range(max_rounds):
+            need = n - n_acc
+            if need == 0:
+                return acc
+            m = int(min(max(need / max(rate, 1e-3), 1024), 4 * n + 1024))
+            c = np.column_stack([rng.uniform(-x_range / 2, x_range / 2, m),
+                                 rng.uniform(-ly / 2, ly / 2, m),
+                                 rng.uniform(-z0, z0, m)])
+            ix = np.minimum((np.mod(c[:, 0], lx) / sx).astype(np.int64), nx - 1)
+            iy = np.minimum((np.mod(c[:, 1], ly) / sy).astype(np.int64), ny - 1)
+            iz = np.minimum(((c[:, 2] + z0) / sz).astype(np.int64), nz - 1) + pad
+            # a cell holds one centre: drop candidates in occupied cells, and all but the
+            # first candidate of a cell
+            flat = (ix * ny + iy) * grid.shape[2] + iz
+            free = grid.ravel()[flat] < 0
+            _, first = np.unique(flat[free], return_index=True)
+            keep = np.flatnonzero(free)[np.sort(first)]
+            c, ix, iy, iz = c[keep], ix[keep], iy[keep], iz[keep]
+            ids = n_acc + np.arange(len(c))
+            grid[ix, iy, iz] = ids
+            allp = np.concatenate([acc[:n_acc], c])
+            ok = np.ones(len(c), dtype=bool)
+            live = np.arange(len(c))  # candidates not yet rejected (compacted now and then)
+            lx_, ly_, lz_, lid = ix, iy, iz, ids
+            for i, j, k in offsets:
+                nb = grid[(lx_ + i) % nx, (ly_ + j) % ny, lz_ + k]
+                # accepted spheres and earlier candidates of this batch win
+                hit = (nb >= 0) & (nb < lid)
+                if not hit.any():
+                    continue
+                h = live[hit]
+                delta = c[h] - allp[nb[hit]]
+                delta[:, 0] -= lx * np.round(delta[:, 0] / lx)
+                delta[:, 1] -= ly * np.round(delta[:, 1] / ly)
+                ok[h[np.einsum("ij,ij->i", delta, delta) < d * d]] = False
+                still = ok[live]
+                if 4 * np.count_nonzero(~still) > len(live):
+                    live = live[still]
+                    if len(live) == 0:
+                        break
+                    lx_, ly_, lz_, lid = ix[live], iy[live], iz[live], ids[live]
+            good = np.flatnonzero(ok)[:need]
+            grid[ix, iy, iz] = -1
+            new = n_acc + np.arange(len(good))
+            grid[ix[good], iy[good], iz[good]] = new
+            acc[n_acc:n_acc + len(good)] = c[good]
+            n_acc += len(good)
+            rate = max(len(good) / m, 1e-6)
+            bar.update(len(good))
+    finally:
+        bar.close()
+    if n_acc == n:
+        return acc
+    raise ValueError(f"could not place {n} non-overlapping particles of radius {radius} m in "
+                     f"a {x_range} x {ly} x {2 * z0} m layer ({n_acc} placed): lower tau0/N "
+                     "or raise z0")
+
+
+def _random_positions_kdtree(n: int, radius: float, lx: float, ly: float, x_range: float,
+                             z0: float, rng: np.random.Generator,
+                             max_rounds: int) -> np.ndarray:
+    """`random_positions` for sparse layers, where a cell grid would be too large."""
     d = 2.0 * radius
     accepted = np.empty((0, 3))
     big = 4.0 * (z0 + d) + 1.0  # z is not periodic: a box far larger than the layer
@@ -333,6 +459,88 @@ def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float
     raise ValueError(f"could not place {n} non-overlapping particles of radius {radius} m in "
                      f"a {x_range} x {ly} x {2 * z0} m layer: lower tau0/N or raise z0")
 
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by SIGINT or SIGTERM after writing its checkpoint.
+
+    Attributes
+    ----------
+    signum : int
+        The signal (``signal.SIGINT`` or ``signal.SIGTERM``).
+    output : str or None
+        The run file holding the checkpoint.
+    """
+
+    def __init__(self, signum: int, output: str | None) -> None:
+        super().__init__(f"stopped by signal {signum}")
+        self.signum = signum
+        self.output = output
+
+
+class _StopSignals:
+    """While active (main thread only), SIGINT and SIGTERM set ``signum`` instead of
+    raising at an arbitrary point, so the run stops where its state is consistent.  A
+    second signal of the same kind falls back to the previous handler."""
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum:
+            old = self._old.get(signum)
+            signal.signal(signum, old if old is not None else signal.SIG_DFL)
+            signal.raise_signal(signum)
+            return
+        self.signum = signum
+
+    def __enter__(self) -> _StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, old in self._old.items():
+            signal.signal(s, old if old is not None else signal.SIG_DFL)
+        self._old.clear()
+
+
+# Resource guards (Patch._check_size).  Random sequential addition of spheres jams
+# at a volume fraction of ~0.38; close to it placing slows without bound.
+_MAX_FILL = 0.25
+_MAX_ROOT_BOXES = 10_000
+# Measured: RSS of a set-up patch per particle (REBOUND particle, contact grid and
+# memory, diagnostics work arrays), and the CPU time per particle-step of a
+# non-gravitating T1 run (benchmarks/BENCHMARKS.md: 1432 particles, 1e7 steps in
+# 8.8 minutes = 3.7e-8 s, rounded up for slower machines).
+_BYTES_PER_PARTICLE = 2000.0
+_SECONDS_PER_PARTICLE_STEP = 5.0e-8
+_WARN_CPU_SECONDS = 24 * 3600.0
+_MAX_CPU_SECONDS = 10 * 3.15e7
+
+
+def _available_memory() -> float:
+    """Memory available to a new process (bytes): MemAvailable, else physical memory."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def _gb(x: float) -> str:
+    return f"{x / 1e9:.3g} GB"
+
+
+# What Patch.resume lets a resumed run change: its length only.
+_RESUME_MAY_CHANGE = {"orbits", "t_end"}
 
 # Bookkeeping series that have no meaningful time average.
 _NOT_AVERAGED = {"t", "N", "M", "rp", "Omega", "impacts"}
@@ -363,15 +571,34 @@ class Patch:
     """
 
     def __init__(self, config: PatchConfig | None = None, *, _sim: rebound.Simulation | None = None,
-                 **overrides: Any) -> None:
+                 progress: bool = True, **overrides: Any) -> None:
         if config is None:
             config = config_from_mapping(overrides)
+        elif isinstance(config, dict):
+            config = config_from_mapping({**config, **overrides})
+        elif not isinstance(config, PatchConfig):
+            raise TypeError(f"config must be a PatchConfig or a dict, got "
+                            f"{checks.describe(config)}")
         elif overrides:
             config = config_from_mapping({**config.to_dict(), **overrides})
+        else:
+            config.validate()
         self.config = config
+        self._progress = progress
         self.frequencies = self._frequencies()
-        self.mass_particle = 4.0 / 3.0 * math.pi * config.radius**3 * config.particle_density
+        try:
+            self.mass_particle = (4.0 / 3.0 * math.pi * config.radius**3
+                                  * config.particle_density)
+        except OverflowError:
+            self.mass_particle = math.inf
+        if not (math.isfinite(self.mass_particle) and self.mass_particle > 0.0):
+            raise ValueError(f"radius = {config.radius:g} m and particle_density = "
+                             f"{config.particle_density:g} kg/m^3 give a particle mass of "
+                             f"{self.mass_particle:g} kg: not a finite number > 0")
         self.lx, self.ly = self._box_size()
+        if self.strip > self.lx:
+            raise ValueError(f"strip = {self.strip:g} m is wider than the box "
+                             f"(box_x = {self.lx:g} m): at most box_x")
         if config.gravity != "none" and 2.0 * self.gravity_cutoff > min(self.lx, self.ly):
             raise ValueError(
                 f"gravity_cutoff = {self.gravity_cutoff:g} m is larger than half the box "
@@ -379,6 +606,9 @@ class Patch:
                 "stress take each pair through its nearest periodic image only, so "
                 f"gravity_cutoff must be <= {0.5 * min(self.lx, self.ly):g} m")
         self.n_particles = self._n_particles()
+        self.estimate = self._estimate()
+        if _sim is None:
+            self._check_size()
         self.sim = _sim if _sim is not None else self._initial_simulation()
         self._attach_physics()
         self.history = io.RunRecord()
@@ -404,6 +634,9 @@ class Patch:
         if lx < ly or abs(lx / ly - round(lx / ly)) > 1e-9:
             raise ValueError(f"box_x ({lx} m) must be a whole multiple of box_y ({ly} m): "
                              "REBOUND's box is N_root_x square root boxes")
+        if lx / ly > _MAX_ROOT_BOXES:
+            raise ValueError(f"box_x / box_y = {lx / ly:.3g} root boxes; at most "
+                             f"{_MAX_ROOT_BOXES}")
         return lx, ly
 
     @property
@@ -426,6 +659,54 @@ class Patch:
             return c.N
         return max(1, round(c.tau0 * self.strip * self.ly / (math.pi * c.radius**2)))
 
+    def _estimate(self) -> dict[str, float]:
+        """Rough resources of the run: memory (bytes), CPU time (s), steps, layer fill."""
+        c = self.config
+        n = self.n_particles
+        z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
+        fill = n * (4.0 / 3.0) * math.pi * c.radius**3 / (self.strip * self.ly
+                                                            * 2.0 * (z0 + c.radius))
+        steps = self.t_end / c.dt
+        out_every = c.output_every if c.output_every is not None else 0.25 * self.period
+        snap_every = c.snapshot_every if c.snapshot_every is not None else 5.0 * self.period
+        n_out = self.t_end / max(out_every, c.dt) + 2
+        n_snap = self.t_end / max(snap_every, out_every, c.dt) + 2
+        memory = (n * (_BYTES_PER_PARTICLE + 48.0 * n_snap) + n_out * 8.0 * len(UNITS) * 2
+                  + 3.0e8)  # + the interpreter, numpy, REBOUND
+        cost = _SECONDS_PER_PARTICLE_STEP * (3.0 if c.gravity != "none" else 1.0)
+        return {"memory": memory, "cpu_seconds": n * steps * cost, "steps": steps,
+                "fill": fill, "output_every": max(out_every, c.dt)}
+
+    def _check_size(self) -> None:
+        """Refuse, with numbers, what cannot be placed, stored or finished."""
+        c, e, n = self.config, self.estimate, self.n_particles
+        z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
+        if e["fill"] > _MAX_FILL:
+            raise ValueError(
+                f"N = {n} particles of radius {c.radius:g} m would fill "
+                f"{100 * e['fill']:.3g} % of the {self.strip:g} x {self.ly:g} x "
+                f"{2 * (z0 + c.radius):g} m initial layer; random placement jams near 38 % "
+                f"and ringplug places at most {100 * _MAX_FILL:g} %: lower N or tau0, or "
+                "raise z0 or the box")
+        avail = _available_memory()
+        if e["memory"] > avail:
+            raise ValueError(
+                f"N = {n} particles for t_end = {self.t_end:.4g} s ({e['steps']:.3g} steps, "
+                f"one output every {e['output_every']:.4g} s) need about "
+                f"{_gb(e['memory'])} of memory (particles, contacts, snapshots, time "
+                f"series), more than the {_gb(avail)} available: lower N, tau0 or the "
+                "box, or raise snapshot_every/output_every")
+        if e["cpu_seconds"] > _MAX_CPU_SECONDS:
+            raise ValueError(
+                f"N = {n} particles for {e['steps']:.3g} steps (dt = {c.dt:g} s, t_end = "
+                f"{self.t_end:.4g} s) would take about {e['cpu_seconds'] / 3.15e7:.3g} "
+                "CPU years: lower N, orbits or t_end, or raise dt")
+        if e["cpu_seconds"] > _WARN_CPU_SECONDS or e["memory"] > 0.5 * avail:
+            warnings.warn(
+                f"this run is large: N = {n}, {e['steps']:.3g} steps, about "
+                f"{e['cpu_seconds'] / 3600:.3g} CPU hours and {_gb(e['memory'])} of memory "
+                f"({_gb(avail)} available)", ResourceWarning, stacklevel=3)
+
     @property
     def period(self) -> float:
         """Orbital period 2π/Ω (s)."""
@@ -436,7 +717,8 @@ class Patch:
         f = self.frequencies
         rng = np.random.default_rng(c.seed)
         z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
-        pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng)
+        pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng,
+                               progress=self._progress)
         sigma = c.v_disp0 if c.v_disp0 is not None else 2.0 * f.Omega * c.radius
         vel = rng.normal(0.0, sigma, pos.shape)
         # Centre of mass at the guiding centre: in z always; in x and y only where
@@ -457,9 +739,16 @@ class Patch:
         sim.boundary = "shear"
         sim.gravity = "none"
         sim.dt = c.dt
-        for p, v in zip(pos, vel, strict=True):
-            sim.add(m=self.mass_particle, r=c.radius, x=p[0], y=p[1], z=p[2],
-                    vx=v[0], vy=v[1], vz=v[2])
+        # Add blank particles, then set every field from arrays: sim.add per particle
+        # costs ~9 us in Python (9 s for a million), this ~1 us.
+        blank = rebound.Particle()
+        add = rebound.clibrebound.reb_simulation_add
+        for _ in range(len(pos)):
+            add(ctypes.byref(sim), blank)
+        n = len(pos)
+        sim.set_serialized_particle_data(
+            xyz=np.ascontiguousarray(pos), vxvyvz=np.ascontiguousarray(vel),
+            m=np.full(n, self.mass_particle), r=np.full(n, float(c.radius)))
         return sim
 
     def _attach_physics(self) -> None:
@@ -494,6 +783,11 @@ class Patch:
         k = c.gravity_every if c.gravity != "none" else 1
         return max(k, k * round(s / c.dt / k))
 
+    def _n_total(self) -> int:
+        """Steps of the whole run: t_end rounded to whole output intervals."""
+        n_out = self._steps(self.config.output_every, 0.25)
+        return n_out * max(1, round(self.t_end / self.config.dt / n_out))
+
     @property
     def t_end(self) -> float:
         """Run length (s)."""
@@ -505,10 +799,17 @@ class Patch:
             overwrite: bool = False) -> dict[str, Any]:
         """Run to ``t_end``, measuring, snapshotting and checkpointing on the way.
 
+        SIGINT (Ctrl-C) and SIGTERM (what batch schedulers send before a kill) stop
+        the run at the end of the current output interval, after a checkpoint is
+        written; the run then raises `Interrupted` (a KeyboardInterrupt).  Signals
+        are caught this way only when ``run`` is called from the main thread.
+
         Parameters
         ----------
         output : str or PathLike, optional
             HDF5 file of the run (see `ringplug.io`).  Without it nothing is written.
+            Its directory must exist; the file is locked against other writers for
+            the whole run.
         progress : bool
             Show a tqdm progress bar (orbits done, rate, ETA, T_g, impacts).
         overwrite : bool
@@ -519,22 +820,47 @@ class Patch:
         -------
         dict
             The steady-state summary (means and errors of every time-series quantity).
+
+        Raises
+        ------
+        FileExistsError, IsADirectoryError, FileNotFoundError, PermissionError
+            ``output`` exists (without ``overwrite``), is a directory, or its directory
+            is missing or not writable; checked before anything runs.
+        ringplug.io.RunFileBusy
+            Another process is writing ``output``.
+        OSError
+            A checkpoint could not be written (disk full ...); the previous one is intact.
+        Interrupted
+            SIGINT or SIGTERM arrived; the last checkpoint is in ``output``.
+        RuntimeError
+            The C code stopped the integration (see `_stopped_by_error`).
         """
+        self.config.validate()  # fields may have been changed since construction
+        if output is None:
+            return self._run(None, progress)
+        resuming = bool(self.history.timeseries)
+        out = checks.output_file(output, overwrite=overwrite or resuming, what="run file")
+        with io.writer_lock(out):
+            if os.path.exists(out) and not (overwrite or resuming):  # raced into existence
+                raise FileExistsError(f"{out!r} exists; pass overwrite=True (--overwrite) "
+                                      "or resume it (--resume)")
+            return self._run(out, progress)
+
+    def _run(self, output: str | None, progress: bool) -> dict[str, Any]:
         from tqdm.auto import tqdm
 
         from .diagnostics import block_average, steady_state
 
-        if output is not None and os.path.exists(output) and not overwrite \
-                and not self.history.timeseries:
-            raise FileExistsError(f"{os.fspath(output)!r} exists; pass overwrite=True "
-                                  "(--overwrite) or resume it (--resume)")
         c = self.config
         sim = self.sim
         n_out = self._steps(c.output_every, 0.25)
         # Snapshots and checkpoints fall on output times.
         n_snap = n_out * max(1, round(self._steps(c.snapshot_every, 5.0) / n_out))
         n_ckpt = n_out * max(1, round(self._steps(c.checkpoint_every, 5.0) / n_out))
-        n_total = n_out * max(1, round(self.t_end / c.dt / n_out))  # whole output intervals
+        n_total = self._n_total()
+        if n_total < sim.steps_done:
+            raise ValueError(f"the run ends at t_end = {self.t_end:.9g} s, before its "
+                             f"checkpoint at t = {sim.t:.9g} s: resume may only extend a run")
         ts = self.history.timeseries
         self.history.attrs.pop("error", None)  # of an earlier, resumed attempt
         if not ts:
@@ -549,29 +875,28 @@ class Patch:
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
                               "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
         bar.update(sim.steps_done * orbits)
+        stop = _StopSignals()
         try:
-            while sim.steps_done < n_total:
-                n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
-                try:
-                    sim.steps(n)
-                except Exception as e:  # an error reported by the C code (RuntimeError)
-                    raise self._stopped_by_error(output, e) from e
-                if sim._status > 0:  # an error REBOUND's Python layer did not raise
-                    raise self._stopped_by_error(
-                        output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
-                m = self.measure()
-                self._record(m)
-                if sim.steps_done % n_snap == 0:
-                    self._snapshot()
-                bar.update(n * orbits)
-                bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(self.contacts.impacts))
-                if output is not None and sim.steps_done % n_ckpt == 0:
-                    self.save(output)
-        except KeyboardInterrupt:
-            # Between two steps calls the state is consistent: save it, then stop.
-            if output is not None and sim.steps_done % self._gravity_k() == 0:
-                self.save(output)
-            raise
+            with stop:
+                while sim.steps_done < n_total:
+                    n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
+                    try:
+                        sim.steps(n)
+                    except Exception as e:  # an error reported by the C code (RuntimeError)
+                        raise self._stopped_by_error(output, e) from e
+                    if sim._status > 0:  # an error REBOUND's Python layer did not raise
+                        raise self._stopped_by_error(
+                            output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
+                    m = self.measure()
+                    self._record(m)
+                    if sim.steps_done % n_snap == 0:
+                        self._snapshot()
+                    bar.update(n * orbits)
+                    bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(self.contacts.impacts))
+                    if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
+                        self.save(output)
+                    if stop.signum:
+                        raise Interrupted(stop.signum, output)
         finally:
             bar.close()
         summary = self._summary(steady_state, block_average)
@@ -719,8 +1044,19 @@ class Patch:
                 rec.checkpoint["simulation"] = np.frombuffer(fh.read(), dtype=np.uint8)
         rec.checkpoint.update({f"contacts_{k}": v for k, v in self.contacts.get_state().items()})
         rec.checkpoint.update({f"streaming_{k}": v for k, v in self.streaming.get_state().items()})
+        try:
+            io.write_run(path, rec)
+        except (OSError, RuntimeError) as exc:  # h5py raises either for a failed write
+            if isinstance(exc, io.RunFileBusy):
+                raise
+            before = (f"the previous checkpoint (t = {self._checkpoint_t:.9g} s) in "
+                      f"{os.fspath(path)!r} is intact and resumes the run"
+                      if math.isfinite(self._checkpoint_t) else "nothing was written")
+            reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
+            raise OSError(getattr(exc, "errno", None),
+                          f"cannot write the checkpoint at t = {self.sim.t:.9g} s to "
+                          f"{os.fspath(path)!r}: {reason}; {before}") from exc
         self._checkpoint_t = self.sim.t
-        io.write_run(path, rec)
 
     def _provenance(self) -> dict[str, Any]:
         from . import __version__
@@ -730,30 +1066,105 @@ class Patch:
                 "config_toml": self.config.to_toml()}
 
     @classmethod
-    def resume(cls, path: str | os.PathLike) -> Patch:
+    def resume(cls, path: str | os.PathLike, *, orbits: float | None = None,
+               t_end: float | None = None, config: PatchConfig | None = None) -> Patch:
         """Rebuild a patch from its run file's last checkpoint.
 
         Continuing it with ``run(path)`` gives the same result, bit for bit on the
         same machine, as a run that was never stopped.
+
+        What a resumed run may change: only its length.  ``orbits`` or ``t_end``
+        (one of them) sets a new end, which must not lie before the checkpoint; a
+        complete run extended this way continues from its final state, bit for bit
+        like a run that was asked for the longer length from the start (the output,
+        snapshot and checkpoint cadences do not depend on the length).  Everything
+        else is the stored configuration: a ``config`` that differs from it in any
+        other key is refused, as is a file whose stored configuration or checkpoint
+        no longer matches its checksum (`ringplug.io`).
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The run file.
+        orbits, t_end : float, optional
+            New run length (orbital periods, or s); at most one of them.
+        config : PatchConfig, optional
+            The configuration the caller believes the run has (e.g. the CLI's CONFIG
+            file); checked against the stored one.
+
+        Raises
+        ------
+        FileNotFoundError, IsADirectoryError, PermissionError
+            ``path`` missing, a directory, or unreadable.
+        ringplug.io.RunFileError
+            Not a run file, truncated, damaged, edited, or without a usable checkpoint.
+        ValueError, TypeError
+            A ``config`` that differs from the stored one in other keys than the run
+            length, a bad ``orbits``/``t_end``, or an end before the checkpoint.
         """
+        if orbits is not None and t_end is not None:
+            raise ValueError("give orbits or t_end to extend a run, not both")
+        if orbits is not None:
+            orbits = checks.positive("orbits", orbits)
+        if t_end is not None:
+            t_end = checks.positive("t_end", t_end, "s")
         rec = io.read_run(path)
-        config = config_from_mapping({k: v for k, v in rec.config.items() if v is not None})
+        where = repr(os.fspath(path))
+        try:
+            stored = config_from_mapping({k: v for k, v in rec.config.items() if v is not None})
+        except (TypeError, ValueError) as exc:
+            raise io.RunFileError(f"{where} holds an unusable configuration: {exc}") from None
+        if config is not None:
+            if not isinstance(config, PatchConfig):
+                raise TypeError(f"config must be a PatchConfig, got {checks.describe(config)}")
+            a, b = stored.to_dict(), config.to_dict()
+            diff = [k for k in a if k not in _RESUME_MAY_CHANGE and a[k] != b[k]]
+            if diff:
+                what = ", ".join(f"{k} = {b[k]!r} (stored {a[k]!r})" for k in diff[:4])
+                raise ValueError(f"the configuration given differs from the one stored in "
+                                 f"{where}: {what}; a resumed run keeps its configuration, "
+                                 "only orbits or t_end may change")
+            if orbits is None and t_end is None:
+                stored.orbits, stored.t_end = config.orbits, config.t_end
+        if orbits is not None:
+            stored.orbits, stored.t_end = orbits, None
+        elif t_end is not None:
+            stored.t_end = t_end
+        blob = rec.checkpoint.get("simulation")
+        if blob is None or not isinstance(blob, np.ndarray) or blob.dtype != np.uint8 \
+                or blob.size == 0:
+            raise io.RunFileError(f"{where} has no checkpoint (/checkpoint/simulation "
+                                  "missing or empty): it cannot be resumed")
+        if "t" not in rec.timeseries or "impacts" not in rec.timeseries:
+            raise io.RunFileError(f"{where} has no time series (/timeseries/t): it cannot "
+                                  "be resumed")
         with tempfile.TemporaryDirectory() as d:
             p = os.path.join(d, "sim.bin")
             with open(p, "wb") as fh:
-                fh.write(rec.checkpoint["simulation"].tobytes())
+                fh.write(blob.tobytes())
             with warnings.catch_warnings():
                 # REBOUND reminds that function pointers are not saved: the Patch
                 # attaches the Hill terms, contacts and gravity again just below.
                 warnings.filterwarnings("ignore", "You have to reset function pointers")
-                sim = rebound.Simulation(p)
-        patch = cls(config, _sim=sim)
-        patch.contacts.set_state({k[len("contacts_"):]: v for k, v in rec.checkpoint.items()
-                                  if k.startswith("contacts_")})
-        streaming = {k[len("streaming_"):]: v for k, v in rec.checkpoint.items()
-                     if k.startswith("streaming_")}
-        if streaming:  # run files written before the flux was summed have none
-            patch.streaming.set_state(streaming)
+                try:
+                    sim = rebound.Simulation(p)
+                except Exception as exc:
+                    raise io.RunFileError(f"{where}: REBOUND cannot load its checkpoint "
+                                          f"({' '.join(str(exc).split())})") from None
+        if sim.N != (stored.N if stored.N is not None else sim.N):
+            raise io.RunFileError(f"{where}: its checkpoint holds {sim.N} particles, its "
+                                  f"configuration N = {stored.N}")
+        patch = cls(stored, _sim=sim)
+        try:
+            patch.contacts.set_state({k[len("contacts_"):]: v for k, v in rec.checkpoint.items()
+                                      if k.startswith("contacts_")})
+            streaming = {k[len("streaming_"):]: v for k, v in rec.checkpoint.items()
+                         if k.startswith("streaming_")}
+            if streaming:  # run files written before the flux was summed have none
+                patch.streaming.set_state(streaming)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise io.RunFileError(f"{where}: its checkpoint's contact or flux state is "
+                                  f"unusable ({' '.join(str(exc).split())})") from None
         n = int(np.searchsorted(rec.timeseries["t"], sim.t, side="right"))
         rec.timeseries = {k: v[:n] for k, v in rec.timeseries.items()}
         if "t" in rec.snapshots:
@@ -761,4 +1172,10 @@ class Patch:
             rec.snapshots = {k: v[:ns] for k, v in rec.snapshots.items()}
         patch.history = rec
         patch._checkpoint_t = sim.t
+        if patch._n_total() < sim.steps_done:
+            raise ValueError(f"the run would end at t_end = {patch.t_end:.9g} s "
+                             f"({patch.t_end / patch.period:.6g} orbits), before its "
+                             f"checkpoint at t = {sim.t:.9g} s "
+                             f"({sim.t / patch.period:.6g} orbits): a resumed run can only "
+                             "be extended")
         return patch

@@ -35,13 +35,17 @@ import csv
 import hashlib
 import itertools
 import json
+import logging
 import os
 import sys
-import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["SweepSpec", "load_sweep", "run_one", "run_sweep"]
+from . import checks
+
+__all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep"]
+
+_MAX_RUNS = 100_000
 
 
 @dataclass
@@ -68,13 +72,32 @@ class SweepSpec:
     def __post_init__(self) -> None:
         from .patch import config_from_mapping
 
-        if not isinstance(self.retries, int) or self.retries < 0:
-            raise ValueError(f"retries must be an integer >= 0, got {self.retries!r}")
+        self.retries = checks.integer("retries", self.retries, 0, 100)
+        if not isinstance(self.base, dict):
+            raise TypeError(f"base must be a table of configuration keys, got "
+                            f"{checks.describe(self.base)}")
+        if not isinstance(self.grid, dict):
+            raise TypeError(f"grid must be a table of key = [values], got "
+                            f"{checks.describe(self.grid)}")
+        if not isinstance(self.output_dir, (str, os.PathLike)) or not os.fspath(self.output_dir):
+            raise TypeError(f"output_dir must be a directory name, got "
+                            f"{checks.describe(self.output_dir)}")
+        self.output_dir = os.fspath(self.output_dir)
+        n = 1
         for k, v in self.grid.items():
             if not isinstance(v, list) or not v:
-                raise ValueError(f"grid.{k} must be a non-empty list, got {v!r}")
+                raise ValueError(f"grid.{k} must be a non-empty list, got {checks.describe(v)}")
+            n *= len(v)
+        if n > _MAX_RUNS:
+            raise ValueError(f"the grid has {n} combinations; at most {_MAX_RUNS} runs per "
+                             "sweep: split it")
         for run in self.runs():  # every combination must be a valid configuration
-            config_from_mapping(run)
+            try:
+                config_from_mapping(run)
+            except (TypeError, ValueError) as exc:
+                point = ", ".join(f"{k} = {run[k]!r}" for k in self.grid)
+                raise type(exc)(f"{exc}" + (f" (grid point {point})" if point else "")) \
+                    from None
 
     def runs(self) -> list[dict[str, Any]]:
         """The configuration of every run (base updated by one grid point)."""
@@ -92,18 +115,23 @@ class SweepSpec:
 
 
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
-    """Read a sweep TOML file; ``output_dir`` is taken relative to the file."""
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
+    """Read a sweep TOML file; ``output_dir`` is taken relative to the file.
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError, PermissionError
+        ``path`` missing, a directory or unreadable.
+    ValueError, TypeError
+        Not TOML, unknown keys, or a grid point that is not a valid configuration.
+    """
+    data = checks.load_toml(path, "sweep file")
     unknown = set(data) - {"base", "grid", "output_dir", "retries"}
     if unknown:
         raise ValueError(f"unknown sweep keys: {', '.join(sorted(unknown))} "
                          "(allowed: base, grid, output_dir, retries)")
     out = data.get("output_dir", os.path.splitext(os.path.basename(path))[0])
+    if not isinstance(out, str) or not out:
+        raise TypeError(f"output_dir must be a directory name, got {checks.describe(out)}")
     out = os.path.join(os.path.dirname(os.path.abspath(path)), out)
     return SweepSpec(base=data.get("base", {}), grid=data.get("grid", {}), output_dir=out,
                      retries=data.get("retries", 2))
@@ -122,9 +150,9 @@ def run_one(config: dict[str, Any], path: str) -> dict[str, Any]:
         rec = io.read_run(path)
         if rec.attrs.get("complete"):
             return dict(rec.summary)
-        patch = Patch.resume(path)
+        patch = Patch.resume(path, config=config_from_mapping(config))
     else:
-        patch = Patch(config_from_mapping(config))
+        patch = Patch(config_from_mapping(config), progress=False)
     return patch.run(path, progress=False, overwrite=True)
 
 
@@ -167,12 +195,17 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm.auto import tqdm
 
-    os.makedirs(spec.output_dir, exist_ok=True)
+    checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
+    if n_workers is not None:
+        n_workers = checks.integer("n_workers", n_workers, 1, 4096)
     runs = spec.runs()
     cluster = None
     if scheduler is None:
+        # silence_logs: a failed run is reported once, in one line and in the table,
+        # not again as a worker's logged traceback
         cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
+                               processes=True, dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -195,8 +228,10 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
                 row.update({k: v for k, v in summary.items()
                             if isinstance(v, (int, float, str, bool)) or v is None})
             except Exception as exc:  # reported in the table, the sweep goes on
-                row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
-                traceback.print_exception(exc, file=sys.stderr)
+                text = " ".join(str(exc).split())
+                row.update(status="failed", error=f"{type(exc).__name__}: {text}")
+                print(f"ringplug sweep: run {row['file']} failed: {row['error']}",
+                      file=sys.stderr)
             rows[i] = row
     finally:
         client.close()
@@ -209,3 +244,9 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         print(f"ringplug sweep: {failed} of {len(rows)} runs failed (see {table})",
               file=sys.stderr)
     return table
+
+
+def failed_runs(table: str | os.PathLike) -> list[str]:
+    """The files of the runs a sweep's ``summary.csv`` reports as not ``ok``."""
+    with open(table, newline="") as fh:
+        return [r.get("file", "") for r in csv.DictReader(fh) if r.get("status") != "ok"]
