@@ -815,7 +815,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .io import RunFileBusy, RunFileError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse's errors (status 2), --help and --version (0)
+        return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "func", None) is None:
         names = ", ".join(sub.__name__[len("_add_"):] for sub in _SUBCOMMANDS)
         print(f"ringplug: error: a command is needed, one of {names} (see ringplug --help)",

@@ -476,14 +476,19 @@ def test_cli_bad_input_is_one_line_and_changes_nothing(case, cli_results) -> Non
     _check_cli_result(case[0], case[3], cli_results[case[0]])
 
 
-# One case of each kind again, each in a fresh `python -m ringplug.cli` process.
-FRESH = ["run-config-missing", "run-dt=true", "run-N=100000000", "run-o-missing-dir",
-         "run-o-directory", "resume-random4096@0.5", "show-truncated", "plot-text",
-         "freq-mass-negative", "freq-radius-1e300", "freq-theta-range-huge",
-         "sweep-output-dir-readonly", "no-command", "run-resume-other-config"]
+# Cases again, each in a fresh `python -m ringplug.cli` process (~2 s each on a loaded
+# machine): a few by default, one of each kind in the slow set.
+FRESH = ["run-dt=true", "resume-random4096@0.5", "freq-mass-negative", "no-command"]
+FRESH_SLOW = ["run-config-missing", "run-N=100000000", "run-o-missing-dir",
+              "run-o-directory", "show-truncated", "plot-text", "freq-radius-1e300",
+              "freq-theta-range-huge", "sweep-output-dir-readonly", "run-resume-other-config",
+              "sweep-grid-bool", "plot-edit:config"]
 
 
-def test_cli_cases_in_fresh_processes(assets, tmp_path) -> None:
+@pytest.mark.parametrize("names", [
+    pytest.param(FRESH, id="sample"), pytest.param(FRESH_SLOW, id="all-kinds",
+                                                   marks=pytest.mark.slow)])
+def test_cli_cases_in_fresh_processes(names, assets, tmp_path) -> None:
     by_name = {c[0]: c for c in CLI_CASES}
 
     def one(name: str) -> tuple[str, dict]:
@@ -497,7 +502,7 @@ def test_cli_cases_in_fresh_processes(assets, tmp_path) -> None:
                       "before": before, "after": state(d)}
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        for name, r in pool.map(one, FRESH):
+        for name, r in pool.map(one, names):
             _check_cli_result(name, by_name[name][3], r)
 
 
