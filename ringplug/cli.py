@@ -186,20 +186,6 @@ def _theta_grid(spec: Sequence[str]) -> np.ndarray:
     return np.linspace(a, b, k)
 
 
-_SPHEROID_OPTIONS = ("mass", "density", "theta", "a_r", "a_z")
-
-
-def _base_body(args: argparse.Namespace) -> Spheroid | Multipole:
-    if args.body is not None:
-        given = [f"--{k.replace('_', '-')}" for k in _SPHEROID_OPTIONS
-                 if getattr(args, k) is not None]
-        if given:
-            raise ValueError(f"--body {args.body} is a complete body: drop {', '.join(given)}")
-        body = preset(args.body)
-        if isinstance(body, Multipole) and (args.theta_range is not None or args.plot):
-            raise ValueError(f"--theta-range and --plot vary a homogeneous spheroid's axis "
-                             f"ratio; --body {args.body} is given by its zonal harmonics")
-        return body
 # Cost of one table row (one body, one radius) measured on one core: ~0.6 ms with the
 # closed forms, ~3 ms by quadrature; rounded up.  Tables are refused beyond _MAX_SECONDS.
 _SECONDS_PER_ROW = {"closed": 1e-3, "quad": 5e-3}
@@ -217,7 +203,20 @@ def _check_table_size(n_bodies: int, n_radii: int, method: str, plot: bool) -> N
             f"a row); at most {_MAX_SECONDS:g} s are allowed: use fewer points")
 
 
-def _base_body(args: argparse.Namespace) -> Spheroid:
+_SPHEROID_OPTIONS = ("mass", "density", "theta", "a_r", "a_z")
+
+
+def _base_body(args: argparse.Namespace) -> Spheroid | Multipole:
+    if args.body is not None:
+        given = [f"--{k.replace('_', '-')}" for k in _SPHEROID_OPTIONS
+                 if getattr(args, k) is not None]
+        if given:
+            raise ValueError(f"--body {args.body} is a complete body: drop {', '.join(given)}")
+        body = preset(args.body)
+        if isinstance(body, Multipole) and (args.theta_range is not None or args.plot):
+            raise ValueError(f"--theta-range and --plot vary a homogeneous spheroid's axis "
+                             f"ratio; --body {args.body} is given by its zonal harmonics")
+        return body
     theta = args.theta
     if theta is None and args.theta_range is not None and args.a_r is None and args.a_z is None:
         theta = 1.0  # any member of the family will do; the rows use --theta-range
@@ -265,7 +264,7 @@ def _frequency_rows(bodies: Sequence[Spheroid | Multipole], args: argparse.Names
                 raise ValueError(
                     f"r = {float(ri):g} m is beyond what double precision resolves for this "
                     f"body (Omega^2 = {O2:g} s^-2): give a ring radius where Omega^2 > 0, "
-                    f"e.g. r <= {1e6 * body.effective_radius:g} m")
+                    f"e.g. r <= {1e6 * _body_scale(body):g} m")
             Om = math.sqrt(O2)
             kap = math.sqrt(k2) if k2 > 0.0 else math.nan
             nu = math.sqrt(n2) if n2 >= 0.0 else math.nan
@@ -290,6 +289,11 @@ def _frequency_rows(bodies: Sequence[Spheroid | Multipole], args: argparse.Names
                 "a_z": getattr(body, "a_z", None),
             })
     return rows
+
+
+def _body_scale(body: Any) -> float:
+    """A length of the body (m): a spheroid's effective radius, a multipole's R."""
+    return body.effective_radius if isinstance(body, Spheroid) else body.R
 
 
 def _format_table(rows: Sequence[dict[str, Any]], header: str) -> str:
@@ -702,18 +706,20 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default=None, metavar="DIR",
                    help="output directory (default: CONFIG stem + '-crosscheck', or "
                         "ringplug-crosscheck)")
-    p.add_argument("--seeds", type=int, default=1, metavar="K",
+    p.add_argument("--seeds", type=_count("--seeds", 1, 1000), default=1, metavar="K",
                    help="seeds seed .. seed+K-1, each run in both codes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="address of an existing Dask scheduler (default: a LocalCluster)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=_count("--workers", 1, 4096), default=None,
                    help="workers of the local cluster (default: min(2K, cores))")
-    p.add_argument("--impact-threshold", type=float, default=0.1, metavar="V",
+    p.add_argument("--impact-threshold", type=_number(checks.nonnegative, "--impact-threshold"),
+                   default=0.1, metavar="V",
                    help="normal approach speed (units of Omega rp) from which an impact "
                         "counts, in both codes (default 0.1)")
     p.add_argument("--collision", choices=("tree", "line", "linetree"), default="tree",
                    help="REBOUND's collision search (default tree)")
-    p.add_argument("--t-start", type=float, default=0.5, metavar="F",
+    p.add_argument("--t-start", type=_number(checks.in_range, "--t-start", lo=0.0, hi=1.0,
+                                                     hi_open=True), default=0.5, metavar="F",
                    help="averaging window: the run from this fraction on (default 0.5)")
 
     def run(a: argparse.Namespace) -> int:
@@ -727,6 +733,7 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
             out = (os.path.splitext(a.config)[0] + "-crosscheck") if a.config \
                 else "ringplug-crosscheck"
         config = load_config(a.config) if a.config else config_from_mapping(DEFAULT_SCENE)
+        checks.output_dir(os.path.dirname(os.path.abspath(out)), what="the directory of -o")
         if a.seeds < 1:
             raise ValueError(f"--seeds must be an integer >= 1, got {a.seeds}")
         if a.workers is not None and a.workers < 1:

@@ -391,6 +391,24 @@ CLI_CASES += [
      ["sweep", "bad.toml", "--workers", "-1"], ["--workers"]),
 ]
 
+# -- crosscheck
+CLI_CASES += [
+    ("crosscheck-config-missing", _nothing, ["crosscheck", "nope.toml"], ["does not exist"]),
+    ("crosscheck-seeds-zero", _good_copy(), ["crosscheck", "tiny.toml", "--seeds", "0"],
+     ["--seeds"]),
+    ("crosscheck-seeds-word", _good_copy(), ["crosscheck", "tiny.toml", "--seeds", "true"],
+     ["--seeds"]),
+    ("crosscheck-workers-zero", _good_copy(), ["crosscheck", "tiny.toml", "--workers", "0"],
+     ["--workers"]),
+    ("crosscheck-t-start", _good_copy(), ["crosscheck", "tiny.toml", "--t-start", "2"],
+     ["--t-start"]),
+    ("crosscheck-threshold", _good_copy(),
+     ["crosscheck", "tiny.toml", "--impact-threshold", "-1"], ["--impact-threshold"]),
+    ("crosscheck-o-missing-parent", _good_copy(), ["crosscheck", "tiny.toml", "-o", "no/dir"],
+     ["does not exist"]),
+    ("crosscheck-config-bool", _tiny_cfg(dt="true"), ["crosscheck", "bad.toml"], ["dt"]),
+]
+
 # -- the command line itself
 CLI_CASES += [
     ("no-command", _nothing, [], ["command"]),
