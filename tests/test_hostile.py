@@ -29,6 +29,7 @@ import h5py
 import numpy as np
 import pytest
 import rebound
+import scipy.constants
 
 import ringplug
 from ringplug import io, sweep
@@ -527,7 +528,8 @@ def test_cli_cases_in_fresh_processes(names, assets, tmp_path) -> None:
 # -------------------------------------------------------------- API cases ---
 def _sim_with_hill() -> rebound.Simulation:
     sim = rebound.Simulation()
-    sim.G = 6.674e-11
+    sim.G = scipy.constants.G
+    sim.gravity = "none"
     sim.root_size = 100.0
     sim.boundary = "shear"
     sim.add(m=1e3, r=1.0, x=1.0)
