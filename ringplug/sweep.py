@@ -3,14 +3,10 @@
 A sweep is a base configuration plus a grid: every combination of the grid's
 values is one run, written to its own HDF5 file (``ringplug.io``), and the
 steady-state summaries are gathered into one CSV table.  Runs are Dask tasks
-(``dask.distributed``): a `LocalCluster` on this machine by default, or any
-existing scheduler (``scheduler="tcp://host:8786"``), e.g. one started by
-``dask-jobqueue`` on Slurm/PBS::
-
-    from dask_jobqueue import SLURMCluster
-    cluster = SLURMCluster(cores=1, memory="2GB", walltime="04:00:00")
-    cluster.scale(jobs=20)
-    ringplug.sweep.run_sweep(spec, scheduler=cluster.scheduler_address)
+(``dask.distributed``): a `LocalCluster` on this machine by default, any existing
+scheduler (``scheduler="tcp://host:8786"``, e.g. one started with the ``dask
+scheduler`` and ``dask worker`` commands), or batch jobs that dask-jobqueue submits
+for the sweep file's ``[cluster]`` table (``ringplug.cluster``; docs/cluster.md).
 
 Resumable and idempotent: a run whose file is complete is not run again, a run
 whose file holds a checkpoint continues from it, every file is written to a
@@ -27,6 +23,9 @@ Sweep file (TOML)::
     [grid]                         # key = list of values; all combinations
     theta = [0.5, 1.0, 2.0]
     gravity = ["none", "tree"]
+    [cluster]                      # optional: batch jobs (ringplug.cluster)
+    kind = "slurm"
+    jobs = 6
 """
 
 from __future__ import annotations
@@ -42,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from . import checks
+from .cluster import ClusterSpec, cluster_spec, start_cluster
 
 __all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep"]
 
@@ -62,12 +62,15 @@ class SweepSpec:
         Directory of the run files and of ``summary.csv``.
     retries : int
         How often a failed run is retried before it is reported as failed (≥ 0).
+    cluster : ringplug.cluster.ClusterSpec, optional
+        A batch-queue cluster to run on (the sweep file's ``[cluster]`` table).
     """
 
     base: dict[str, Any] = field(default_factory=dict)
     grid: dict[str, list[Any]] = field(default_factory=dict)
     output_dir: str = "sweep"
     retries: int = 2
+    cluster: ClusterSpec | None = None
 
     def __post_init__(self) -> None:
         from .patch import config_from_mapping
@@ -125,16 +128,20 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
         Not TOML, unknown keys, or a grid point that is not a valid configuration.
     """
     data = checks.load_toml(path, "sweep file")
-    unknown = set(data) - {"base", "grid", "output_dir", "retries"}
+    unknown = set(data) - {"base", "grid", "output_dir", "retries", "cluster"}
     if unknown:
         raise ValueError(f"unknown sweep keys: {', '.join(sorted(unknown))} "
-                         "(allowed: base, grid, output_dir, retries)")
+                         "(allowed: base, grid, output_dir, retries, cluster)")
+    cluster = data.get("cluster")
+    if cluster is not None and not isinstance(cluster, dict):
+        raise TypeError(f"cluster must be a table, got {checks.describe(cluster)}")
     out = data.get("output_dir", os.path.splitext(os.path.basename(path))[0])
     if not isinstance(out, str) or not out:
         raise TypeError(f"output_dir must be a directory name, got {checks.describe(out)}")
     out = os.path.join(os.path.dirname(os.path.abspath(path)), out)
     return SweepSpec(base=data.get("base", {}), grid=data.get("grid", {}), output_dir=out,
-                     retries=data.get("retries", 2))
+                     retries=data.get("retries", 2),
+                     cluster=cluster_spec(cluster) if cluster is not None else None)
 
 
 def run_one(config: dict[str, Any], path: str) -> dict[str, Any]:
@@ -179,8 +186,9 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
     spec : SweepSpec
         The sweep.
     scheduler : str, optional
-        Address of an existing Dask scheduler; without it a `LocalCluster` with one
-        single-threaded worker process per core (or ``n_workers``) is started.
+        Address of an existing Dask scheduler; without it the batch-queue cluster of
+        ``spec.cluster`` is started, or else a `LocalCluster` with one
+        single-threaded worker process per core (or ``n_workers``).
     n_workers : int, optional
         Workers of the local cluster (default: the number of cores).
     progress : bool
@@ -200,7 +208,10 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         n_workers = checks.integer("n_workers", n_workers, 1, 4096)
     runs = spec.runs()
     cluster = None
-    if scheduler is None:
+    if scheduler is None and spec.cluster is not None:
+        cluster = start_cluster(spec.cluster)
+        client = Client(cluster)
+    elif scheduler is None:
         # silence_logs: a failed run is reported once, in one line and in the table,
         # not again as a worker's logged traceback
         cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,

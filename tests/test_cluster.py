@@ -51,3 +51,20 @@ def test_pbs_table_becomes_a_pbs_cluster() -> None:
 def test_bad_cluster_tables_are_refused(table, match) -> None:
     with pytest.raises(ValueError, match=match):
         cluster_spec(table)
+
+
+def test_sweep_file_cluster_table_is_read_and_checked(tmp_path) -> None:
+    from ringplug.sweep import load_sweep
+
+    path = tmp_path / "s.toml"
+    path.write_text('[base]\norbits = 1.0\n[grid]\ntheta = [0.5, 2.0]\n'
+                    '[cluster]\nkind = "slurm"\njobs = 4\nwalltime = "02:00:00"\n')
+    spec = load_sweep(path)
+    assert spec.cluster.kind == "slurm" and spec.cluster.jobs == 4
+    assert spec.cluster.options["walltime"] == "02:00:00"
+    path.write_text('[grid]\ntheta = [0.5]\n[cluster]\nkind = "slurm"\njobs = -1\n')
+    with pytest.raises(ValueError, match="cluster.jobs"):
+        load_sweep(path)
+    path.write_text('cluster = 3\n[grid]\ntheta = [0.5]\n')
+    with pytest.raises(TypeError, match="cluster must be a table"):
+        load_sweep(path)
