@@ -18,17 +18,61 @@ Absolute frequencies scale with √ρ; Chariklo's density is not in the paper, s
 ``--chariklo-density`` (default 1000 kg/m³, an assumption) only affects Ω, κ, ν, not
 the scaled values.
 
+Ring runs (``--run``): the frequencies alone do not say how much a ring changes.
+``--run`` simulates T1 patches, non-gravitating (NG) and self-gravitating (SG, the
+paper's cut-off gravity, 50 r_p, refreshed every 50 steps), with the same particles
+(r_p = 1 m, 900 kg/m³, ε = 0.1, the same τ and box) around
+
+* the Saturn-like body as the homogeneous spheroid θ = 0.7 and as the sphere θ = 1,
+  ring at 100,000 km;
+* Chariklo as its oblate spheroid, ring at 400 km (ζ = 8.94), and at the radius of the
+  paper's ζ = 11.05;
+* a spherical Chariklo of the same mass, ring at the same two radii (the assumption
+  the paper criticises, Sec. 6.1).
+
+In a local patch the body enters only through Ω, κ, ν.  Every run therefore uses the
+same step and contact duration *per orbit* (dt = P/12908, the paper's 2.5 s at the
+spherical Saturn-like body; t_contact = P/1000), so that in the paper's units (r_p Ω,
+orbits) two bodies differ only by κ/Ω, ν/Ω and, with self-gravity, by the Roche
+parameter r_h = (πGρ_p/(3(4Ω² − κ²)))^{1/3} (1 at the Roche radius of eq. C.7).  A
+non-gravitating ring around the spherical Chariklo is then the same dynamical system
+as one around the spherical Saturn: the script reports that ratio as a control.
+
+Default size: a 100 × 100 r_p T1 box at τ = 0.25 (N = 796), 30 orbits per run, 12
+runs, about 5 minutes of CPU in total.  τ = 0.25 instead of Table 2's 0.05 because a
+dilute non-gravitating ring cools with an e-folding of ~9 orbits at τ = 0.05 and would
+not reach a steady state in a few minutes; the impact rate, and with it the
+relaxation, grows with τ.  ``--full``: Table 2's T1 (300 × 300 r_p, τ0 = 0.05,
+N = 1432) for the paper's 2.5e7 s (775 orbits) per body.  Each run's steady state is
+detected (`ringplug.diagnostics.steady_state`); a run without one is reported so.
+
+Writes into ``--out`` (default ``repro-chariklo``): chariklo-runs.md/.csv (T_g, c_x,
+t_v, ω_c, Q and r_h per body and gravity, in the paper's units and SI, with errors),
+chariklo-ratios.md/.csv (oblate/spherical Chariklo and the other pairs, with the
+propagated error and |ratio − 1|/σ), chariklo-runs.png and chariklo-snapshots.png.
+
 Run:  python examples/saturn_vs_chariklo.py [--chariklo-zeta paper] [--plot fig15.png]
+      python examples/saturn_vs_chariklo.py --run [--full] [--out DIR] [--scheduler ADDR]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
 
-import numpy as np
+# _repro lies beside this script; put it on the path also when run through runpy.
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _repro as rp  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.constants import G  # noqa: E402
 
-from ringplug import Spheroid, frequency_squares_over_beta
+from ringplug import Frequencies, Spheroid, frequency_squares_over_beta, io  # noqa: E402
+from ringplug.sweep import SweepSpec, run_sweep  # noqa: E402
 
 SATURN_MASS = 5.68e26  # kg
 SATURN_DENSITY = 687.0  # kg/m^3
@@ -56,6 +100,358 @@ def describe(name: str, body: Spheroid, r: float) -> str:
             f"{s.kappa:7.4f} {s.Omega:7.4f} {s.nu:7.4f} {body.roche_radius(900.0) / 1e3:9.1f}")
 
 
+# -- ring runs (--run) ---------------------------------------------------------
+
+PARTICLE = {"radius": 1.0, "particle_density": 900.0, "eps_n": 0.1}  # m, kg/m^3, -
+STEPS_PER_ORBIT = 32270.287802354644 / 2.5  # the paper's dt = 2.5 s at the spherical Saturn
+FULL = {"box": 300.0, "tau": 0.05, "orbits": 2.5e7 / 32270.287802354644}  # Table 2, T1
+DEFAULT = {"box": 100.0, "tau": 0.25, "orbits": 30.0}
+QUANTITIES = ("T_g", "c_x", "t_v", "omega_c", "Q")
+GRAVITY = {"none": "NG", "cutoff": "SG"}
+
+
+@dataclass(frozen=True)
+class Case:
+    """One body with its ring radius: a label, the spheroid and r (m)."""
+
+    key: str
+    label: str
+    body: Spheroid
+    r: float
+
+    @property
+    def freqs(self) -> Frequencies:
+        return self.body.frequencies(self.r)
+
+
+def roche_parameter(f: Frequencies, particle_density: float) -> dict[str, float]:
+    """r_h of a pair of touching particles: its Hill radius over their separation 2 r_p.
+
+    Two accepted definitions, both reported:
+
+    * ``r_h`` (tidal): the Hill radius from the radial tidal term of the Hill equations,
+      R_H³ = 2Gm/(4Ω² − κ²), so r_h = (πGρ_p/(3(4Ω² − κ²)))^{1/3}; r_h = 1 exactly at
+      the Roche radius of the paper's eq. (C.7) (`Spheroid.roche_radius`).
+    * ``r_h_kepler``: the usual r_h = (πGρ_p/(9Ω²))^{1/3} of ring simulations
+      (0.82 at 100,000 km from Saturn), which assumes 4Ω² − κ² = 3Ω².
+    """
+    tidal = 4.0 * f.Omega**2 - f.kappa**2
+    return {"r_h": (math.pi * G * particle_density / (3.0 * tidal)) ** (1.0 / 3.0),
+            "r_h_kepler": (math.pi * G * particle_density / (9.0 * f.Omega**2)) ** (1.0 / 3.0)}
+
+
+def cases(chariklo_density: float) -> list[Case]:
+    """The bodies of the ring runs (module docstring)."""
+    saturn = Spheroid(mass=SATURN_MASS, density=SATURN_DENSITY, theta=1.0)
+    chariklo = Spheroid(a_r=CHARIKLO_A_R, theta=1.0 - CHARIKLO_OBLATENESS,
+                        density=chariklo_density)
+    sphere = chariklo.equivalent_sphere()
+    r11 = chariklo.effective_radius * math.sqrt(PAPER_ZETA_CHARIKLO)
+    return [
+        Case("saturn-sphere", "Saturn-like, θ = 1", saturn, SATURN_RING),
+        Case("saturn-0.7", "Saturn-like, θ = 0.7", saturn.with_theta(0.7), SATURN_RING),
+        Case("chariklo", "Chariklo, oblate, 400 km", chariklo, CHARIKLO_RING),
+        Case("chariklo-sphere", "Chariklo, sphere, 400 km", sphere, CHARIKLO_RING),
+        Case("chariklo-z11", f"Chariklo, oblate, ζ = 11.05 ({r11 / 1e3:.0f} km)", chariklo, r11),
+        Case("chariklo-sphere-z11", f"Chariklo, sphere, {r11 / 1e3:.0f} km", sphere, r11),
+    ]
+
+
+#: Pairs (numerator, denominator, what the ratio tells) of the ratio table.
+PAIRS = (
+    ("chariklo", "chariklo-sphere", "Chariklo's shape at 400 km (the paper's argument)"),
+    ("chariklo-z11", "chariklo-sphere-z11", "Chariklo's shape at the paper's ζ = 11.05"),
+    ("saturn-0.7", "saturn-sphere", "a Saturn-sized body's shape, θ = 0.7 (ζ = 2.95)"),
+    ("chariklo-sphere", "saturn-sphere", "spherical Chariklo vs spherical Saturn "
+     "(NG: the same dynamics, a control)"),
+)
+
+
+def run_config(case: Case, index: int, args: argparse.Namespace) -> dict[str, Any]:
+    """The sweep base of one body: the shared particles, the body, dt = P/12908.
+
+    Each body gets its own seed (``--seed`` + ``index``): the runs of different bodies
+    are independent realisations, so the error of a ratio is that of independent
+    means (with one seed the initial state in r_p and r_p Ω would be the same for
+    every body, and two spherical bodies would start on the same trajectory).
+    """
+    size = FULL if args.full else DEFAULT
+    period = case.freqs.period
+    orbits = args.orbits if args.orbits is not None else size["orbits"]
+    box = (args.box if args.box is not None else size["box"]) * PARTICLE["radius"]
+    base = {**PARTICLE, "mass": case.body.mass, "density": case.body.density,
+            "theta": case.body.theta, "r_gc": case.r, "box": "T1", "box_x": box, "box_y": box,
+            "gravity_every": 50, "dt": period / STEPS_PER_ORBIT, "orbits": orbits,
+            "output_every": args.output_every * period,
+            "snapshot_every": min(5.0, orbits) * period, "seed": args.seed + index}
+    if args.N is not None:
+        base["N"] = args.N
+    else:
+        base["tau0"] = args.tau if args.tau is not None else size["tau"]
+    return base
+
+
+def run_all(specs: dict[str, SweepSpec], args: argparse.Namespace) -> dict[str, Any]:
+    """Run every body's sweep (a grid over gravity) on one Dask cluster; return timing.
+
+    One `ringplug.sweep.run_sweep` per body, one after the other, against the same
+    scheduler (a `LocalCluster` started here unless ``--scheduler`` is given), so the
+    cluster starts once.  The bodies cannot share one grid: each has its own step.
+    Worker CPU time is read from the workers before and after.
+    """
+    from dask.distributed import Client, LocalCluster
+
+    cluster = None
+    address = args.scheduler
+    if address is None:
+        cluster = LocalCluster(n_workers=args.workers or os.cpu_count() or 1,
+                               threads_per_worker=1, processes=True, dashboard_address=None)
+        address = cluster.scheduler_address
+    try:
+        with Client(address) as client:
+            cpu0 = sum(client.run(time.process_time).values())
+            t0 = time.time()
+            tables = {}
+            for k, spec in specs.items():
+                tables[k] = run_sweep(spec, scheduler=address, progress=False)
+                print(f"  {k}: done after {time.time() - t0:.0f} s", flush=True)
+            wall = time.time() - t0
+            cpu1 = sum(client.run(time.process_time).values())
+            n_workers = len(client.scheduler_info()["workers"])
+    finally:
+        if cluster is not None:
+            cluster.close()
+    return {"tables": tables, "wall": wall, "cpu": cpu1 - cpu0, "workers": n_workers}
+
+
+def ratio(a: float, ea: float, b: float, eb: float) -> tuple[float, float]:
+    """a/b and its 1-σ error from independent errors of a and b."""
+    r = a / b
+    return r, abs(r) * math.hypot(ea / a, eb / b)
+
+
+def pm(v: float, e: float) -> str:
+    """'v ± e' with the error's two significant digits deciding the decimals."""
+    if not (math.isfinite(v) and math.isfinite(e)):
+        return f"{v:.4g}" if math.isfinite(v) else "nan"
+    if e <= 0:
+        return f"{v:.4g} ± 0"
+    exp = int(math.floor(math.log10(abs(v)))) if v != 0 else 0
+    if abs(exp) >= 4:
+        scale = 10.0**exp
+        d = max(0, 1 - int(math.floor(math.log10(e / scale))))
+        return f"({v / scale:.{d}f} ± {e / scale:.{d}f})e{exp}"
+    d = max(0, 1 - int(math.floor(math.log10(e))))
+    return f"{v:.{d}f} ± {e:.{d}f}"
+
+
+def collect(case: Case, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per gravity: the run's steadiness and every quantity in paper units and SI."""
+    f = case.freqs
+    rp_ = PARTICLE["radius"]
+    scale = {"T_g": (rp_ * f.Omega) ** 2, "c_x": rp_ * f.Omega, "t_v": 1.0,
+             "omega_c": 1.0 / f.period, "Q": 1.0}
+    out = {}
+    for r in rows:
+        g = r["gravity"]
+        d: dict[str, Any] = {"status": r.get("status"), "file": r.get("file"),
+                             "steady": str(r.get("steady")) == "True",
+                             "t_steady": r.get("t_steady", math.nan),
+                             "reason": r.get("steady_reason", r.get("error", ""))}
+        d["N"] = d["orbits"] = math.nan
+        if d["status"] == "ok":
+            ts = io.read_run(d["file"]).timeseries
+            d["N"] = float(ts["N"][-1])
+            d["orbits"] = float(ts["t"][-1]) / f.period
+        for q in QUANTITIES + ("overlapping",):
+            m = r.get(f"{q}_mean", math.nan)
+            e = r.get(f"{q}_err", math.nan)
+            d[q] = (m if isinstance(m, float) else math.nan,
+                    e if isinstance(e, float) else math.nan)
+        for q in QUANTITIES:
+            m, e = d[q]
+            d[q + "*"] = (m / scale[q], e / scale[q])
+        out[g] = d
+    return out
+
+
+def run_rings(args: argparse.Namespace) -> None:
+    """The ring runs, their table, ratios and figures (``--run``)."""
+    out = args.out
+    os.makedirs(out, exist_ok=True)
+    cs = cases(args.chariklo_density)
+    specs = {}
+    for i, c in enumerate(cs):
+        base = run_config(c, i, args)
+        specs[c.key] = SweepSpec(base=base, grid={"gravity": ["none", "cutoff"]},
+                                 output_dir=os.path.join(out, "runs", c.key), retries=1)
+    n_runs = sum(len(s.runs()) for s in specs.values())
+    size = "full (Table 2)" if args.full else "default"
+    print(f"\nRing runs ({size} size): {n_runs} runs on Dask ...")
+    timing = run_all(specs, args)
+    print(f"{n_runs} runs in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s of worker CPU "
+          f"on {timing['workers']} workers")
+    res = {c.key: collect(c, rp.read_table(timing["tables"][c.key])) for c in cs}
+    first = rp.read_table(timing["tables"][cs[0].key])[0]
+    cfg = io.read_run(first["file"]).config
+    n_part = res[cs[0].key]["none"]["N"]
+    orbits = cfg["orbits"]
+    meta = (f"T1 box {cfg['box_x']:g} x {cfg['box_y']:g} r_p, N = {n_part:g}, "
+            f"r_p = {PARTICLE['radius']:g} m, ρ_p = {PARTICLE['particle_density']:g} kg/m³, "
+            f"ε = {PARTICLE['eps_n']}, {orbits:g} orbits per run, dt = P/{STEPS_PER_ORBIT:.0f}, "
+            f"SG = cut-off gravity {50:g} r_p every 50 steps; {n_runs} runs in "
+            f"{timing['wall']:.0f} s wall, {timing['cpu']:.0f} s worker CPU")
+    write_runs_table(os.path.join(out, "chariklo-runs"), cs, res, meta)
+    write_ratio_table(os.path.join(out, "chariklo-ratios"), cs, res, meta)
+    plot_runs(os.path.join(out, "chariklo-runs.png"), cs, res, timing["tables"])
+    plot_snapshots(os.path.join(out, "chariklo-snapshots.png"), cs, res)
+
+
+def write_runs_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
+    """chariklo-runs.md/.csv: one row per body and gravity."""
+    header = ["body", "gravity", "r_km", "zeta", "Omega_1/s", "kappa/Omega", "nu/Omega", "r_h",
+              "r_h_kepler", "steady", "t_steady_orbits"]
+    for q in QUANTITIES:
+        header += [f"{q}_paper", f"{q}_paper_err", f"{q}_SI", f"{q}_SI_err"]
+    header += ["contacts_per_particle", "orbits_run", "steady_reason"]
+    rows, md = [], []
+    for c in cs:
+        f = c.freqs
+        rh = roche_parameter(f, PARTICLE["particle_density"])
+        for g, lab in GRAVITY.items():
+            d = res[c.key].get(g)
+            if d is None:
+                continue
+            ts = d["t_steady"] / f.period if d["steady"] else math.nan
+            row = [c.label, lab, c.r / 1e3, float(c.body.zeta(c.r)), f.Omega, f.kappa / f.Omega,
+                   f.nu / f.Omega, rh["r_h"], rh["r_h_kepler"],
+                   "yes" if d["steady"] else "no", ts]
+            for q in QUANTITIES:
+                row += [*d[q + "*"], *d[q]]
+            contacts = d["overlapping"][0] / d["N"]
+            row += [contacts, d["orbits"], d["reason"]]
+            rows.append(row)
+            steady = f"yes, from {ts:.1f}" if d["steady"] else "**no**"
+            rhs = f"{rh['r_h']:.3f} ({rh['r_h_kepler']:.3f})"
+            md.append([c.label, lab, f"{c.r / 1e3:.1f}", f"{row[3]:.2f}", f"{f.Omega:.4e}",
+                       f"{row[5]:.4f}", f"{row[6]:.4f}", rhs,
+                       steady, pm(*d["T_g*"]), pm(*d["T_g"]), pm(*d["c_x*"]), pm(*d["c_x"]),
+                       pm(*d["t_v*"]), pm(*d["omega_c*"]), pm(*d["omega_c"]), pm(*d["Q"]),
+                       f"{contacts:.3f}"])
+    rp.write_table(stem, header, rows)  # the .csv (and a raw .md, replaced below)
+    mdh = ["body", "grav.", "r (km)", "ζ", "Ω (1/s)", "κ/Ω", "ν/Ω", "r_h (Kepler)",
+           "steady (orbit)", "T_g/(r_pΩ)²", "T_g (m²/s²)", "c_x/(r_pΩ)", "c_x (m/s)",
+           "t_v (r_p)", "ω_c (per orbit)", "ω_c (1/s)", "Q", "contacts/particle"]
+    with open(stem + ".md", "w") as fh:
+        fh.write(meta + "\n\n")
+        fh.write("| " + " | ".join(mdh) + " |\n|" + "---|" * len(mdh) + "\n")
+        for r in md:
+            fh.write("| " + " | ".join(r) + " |\n")
+    print(open(stem + ".md").read())
+
+
+def write_ratio_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
+    """chariklo-ratios.md/.csv: the ratio of each pair, in paper units, with its error."""
+    header = ["pair", "gravity", "quantity", "ratio_paper", "ratio_err", "n_sigma",
+              "ratio_SI", "both_steady", "verdict"]
+    rows = []
+    for num, den, what in PAIRS:
+        for g, lab in GRAVITY.items():
+            a, b = res[num].get(g), res[den].get(g)
+            if a is None or b is None:
+                continue
+            steady = a["steady"] and b["steady"]
+            for q in QUANTITIES:
+                r, e = ratio(*a[q + "*"], *b[q + "*"])
+                rsi = a[q][0] / b[q][0]
+                ns = abs(r - 1.0) / e if e > 0 else math.nan
+                if not math.isfinite(ns):
+                    verdict = "no number"
+                elif ns <= 2.0:
+                    verdict = "same within 2σ"
+                else:
+                    verdict = f"differs ({ns:.1f}σ)"
+                if not steady:
+                    verdict += " (not both steady)"
+                rows.append([what, lab, q, r, e, ns, rsi, "yes" if steady else "no", verdict])
+    rp.write_table(stem, header, rows)
+    with open(stem + ".md", "w") as fh:
+        fh.write(meta + "\n\nRatios in the paper's units (each body's own r_p Ω and orbit); "
+                 "the SI ratio adds the bodies' ratio of Ω (T_g: Ω², c_x: Ω, ω_c: Ω).\n\n")
+        h = ["pair", "grav.", "quantity", "ratio (paper units)", "|ratio − 1|/σ", "ratio (SI)",
+             "verdict"]
+        fh.write("| " + " | ".join(h) + " |\n|" + "---|" * len(h) + "\n")
+        for r in rows:
+            fh.write(f"| {r[0]} | {r[1]} | {r[2]} | {pm(r[3], r[4])} | {r[5]:.1f} | "
+                     f"{r[6]:.4f} | {r[8]} |\n")
+    print(open(stem + ".md").read())
+
+
+def plot_runs(path: str, cs: list[Case], res: dict, tables: dict[str, str]) -> None:
+    """Five panels of the steady quantities per body (paper units), one of T_g(t)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
+    ylab = {"T_g": "T_g / (r_p Ω)²", "c_x": "c_x / (r_p Ω)", "t_v": "t_v (r_p)",
+            "omega_c": "ω_c (impacts per particle per orbit)", "Q": "Toomre Q"}
+    x = np.arange(len(cs))
+    for ax, q in zip(axes.flat, QUANTITIES, strict=False):
+        for j, (g, lab) in enumerate(GRAVITY.items()):
+            m = np.array([res[c.key].get(g, {}).get(q + "*", (math.nan,) * 2)[0] for c in cs])
+            e = np.array([res[c.key].get(g, {}).get(q + "*", (math.nan,) * 2)[1] for c in cs])
+            st = np.array([res[c.key].get(g, {}).get("steady", False) for c in cs])
+            xs = x + (j - 0.5) * 0.2
+            ax.errorbar(xs, m, yerr=e, fmt="o" if g == "none" else "s", color=f"C{j}",
+                        ms=5, capsize=3, label=lab, mfc="none")
+            ax.plot(xs[st], m[st], "o" if g == "none" else "s", color=f"C{j}", ms=5)
+        ax.set_xticks(x)
+        ax.set_xticklabels([c.label.replace(", ", "\n", 1) for c in cs], fontsize=6.5)
+        ax.set_ylabel(ylab[q])
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8, title="filled: steady", title_fontsize=7)
+    ax = axes.flat[5]
+    for i, c in enumerate(cs):
+        for g in GRAVITY:
+            d = res[c.key].get(g)
+            if d is None or d.get("status") != "ok":
+                continue
+            ts = io.read_run(d["file"]).timeseries
+            f = c.freqs
+            t = np.asarray(ts["t"]) / f.period
+            ax.plot(t, np.asarray(ts["T_g"]) / (PARTICLE["radius"] * f.Omega) ** 2,
+                    color=f"C{i}", ls="-" if g == "none" else "--", lw=0.8,
+                    label=f"{c.key} {GRAVITY[g]}")
+            if d["steady"]:
+                ax.axvline(d["t_steady"] / f.period, color=f"C{i}", lw=0.5, ls=":")
+    ax.set_yscale("log")
+    ax.set_xlabel("t (orbits)")
+    ax.set_ylabel("T_g / (r_p Ω)²")
+    ax.set_title("T_g(t); dotted: start of the steady window", fontsize=8)
+    ax.legend(fontsize=5, ncol=2)
+    fig.suptitle("Same ring particles around Saturn-like and Chariklo bodies "
+                 "(open: run not steady)", fontsize=10)
+    rp.save(fig, path)
+
+
+def plot_snapshots(path: str, cs: list[Case], res: dict) -> None:
+    """The last face-on snapshot of every run (self-gravity: aggregates at r_h > 1.2)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(cs), figsize=(2.3 * len(cs), 5), squeeze=False)
+    for i, c in enumerate(cs):
+        for j, g in enumerate(GRAVITY):
+            ax = axes[j, i]
+            d = res[c.key].get(g)
+            if d is None or d.get("status") != "ok":
+                ax.set_axis_off()
+                continue
+            rh = roche_parameter(c.freqs, PARTICLE["particle_density"])["r_h"]
+            rp.snapshot_panel(ax, None, d["file"],
+                              f"{c.key} {GRAVITY[g]}\nr_h = {rh:.2f}")
+            ax.set_xlabel("x (r_p)")
+    rp.save(fig, path)
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--chariklo-zeta", choices=("geometry", "paper"), default="geometry",
@@ -66,7 +462,35 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--theta-range", nargs=3, type=float, default=(0.4, 5.0, 47),
                    metavar=("START", "STOP", "N"), help="theta grid (default 0.4 5 47)")
     p.add_argument("--plot", metavar="FILE", help="write the Figure 15 analogue to FILE")
+    r = p.add_argument_group("ring runs")
+    r.add_argument("--run", action="store_true", help="also run the ring patches (Dask)")
+    r.add_argument("--full", action="store_true",
+                   help="Table 2's T1 size and the paper's 2.5e7 s (hours per run here)")
+    r.add_argument("--out", default="repro-chariklo", help="output directory")
+    r.add_argument("--scheduler", default=None,
+                   help="address of an existing Dask scheduler (default: a LocalCluster)")
+    r.add_argument("--workers", type=int, default=None,
+                   help="LocalCluster workers (default: the number of cores)")
+    r.add_argument("--orbits", type=float, default=None,
+                   help="orbits per run (default 30; --full 775)")
+    r.add_argument("--N", type=int, default=None, help="particles per run (overrides --tau)")
+    r.add_argument("--tau", type=float, default=None,
+                   help="initial optical depth (default 0.25; --full 0.05)")
+    r.add_argument("--box", type=float, default=None,
+                   help="T1 box side in particle radii (default 100; --full 300)")
+    r.add_argument("--output-every", type=float, default=0.25, metavar="ORBITS",
+                   help="time-series cadence in orbits (default 0.25)")
+    r.add_argument("--seed", type=int, default=1, help="seed of the initial conditions")
     args = p.parse_args(argv)
+    for name in ("orbits", "tau", "box", "output_every"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            p.error(f"--{name.replace('_', '-')} must be a finite number > 0, got {v}")
+    if args.N is not None and args.N < 1:
+        p.error(f"--N must be an integer >= 1, got {args.N}")
+    if not (math.isfinite(args.chariklo_density) and args.chariklo_density > 0):
+        p.error(f"--chariklo-density must be a finite number > 0 kg/m^3, "
+                f"got {args.chariklo_density}")
 
     chariklo = Spheroid(a_r=CHARIKLO_A_R, theta=1.0 - CHARIKLO_OBLATENESS,
                         density=args.chariklo_density)
@@ -143,6 +567,9 @@ def main(argv: list[str] | None = None) -> None:
         ax.legend(fontsize=8)
         fig.savefig(args.plot, dpi=120)
         print(f"wrote {args.plot}")
+
+    if args.run:
+        run_rings(args)
 
 
 if __name__ == "__main__":

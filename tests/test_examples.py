@@ -1,0 +1,148 @@
+"""The example reproductions run end to end: examples/saturn_vs_chariklo.py --run.
+
+The ring runs are tiny here (50 particles, one orbit per run, 12 runs on a real Dask
+LocalCluster of two workers: ~12 s of CPU, 35-45 s wall on the loaded 2-core
+machine).  What is checked: the script writes its tables and figures with a row for
+every body and gravity; the numbers in them are the runs' own (paper units and SI
+consistent, ratios the ratios of the table); the bodies are set up as the docstring
+says (the same step and contact duration per orbit; r_h from the Roche radius of
+eq. C.7).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ringplug import Spheroid, io
+
+pytest.importorskip("dask.distributed")
+
+SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "saturn_vs_chariklo.py"
+BODIES = ["Saturn-like, θ = 1", "Saturn-like, θ = 0.7", "Chariklo, oblate, 400 km",
+          "Chariklo, sphere, 400 km", "Chariklo, oblate, ζ = 11.05 (445 km)",
+          "Chariklo, sphere, 445 km"]
+QUANTITIES = ("T_g", "c_x", "t_v", "omega_c", "Q")
+
+
+def read(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("chariklo")
+    # output every 1/16 orbit: a one-orbit run then has enough samples for means.
+    cmd = [sys.executable, str(SCRIPT), "--theta-range", "0.4", "5", "3", "--run",
+           "--orbits", "1", "--N", "50", "--output-every", "0.0625", "--workers", "2",
+           "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    return out
+
+
+def test_tables_and_figures_have_every_body_and_gravity(tiny_run: Path) -> None:
+    rows = read(tiny_run / "chariklo-runs.csv")
+    assert [(r["body"], r["gravity"]) for r in rows] == [
+        (b, g) for b in BODIES for g in ("NG", "SG")]
+    for r in rows:
+        # every run says whether it found a steady state, and from when or why not
+        assert r["steady"] in ("yes", "no")
+        if r["steady"] == "yes":
+            assert 0 <= float(r["t_steady_orbits"]) < 1
+        else:
+            assert r["steady_reason"].startswith("not steady")
+        for q in QUANTITIES:
+            assert math.isfinite(float(r[f"{q}_paper"])) and float(r[f"{q}_paper_err"]) >= 0
+        assert float(r["orbits_run"]) == pytest.approx(1.0, abs=0.01)  # whole gravity refreshes
+    md = (tiny_run / "chariklo-runs.md").read_text()
+    assert all(b in md for b in BODIES) and "N = 50" in md
+    for name in ("chariklo-runs.png", "chariklo-snapshots.png"):
+        assert (tiny_run / name).stat().st_size > 20_000  # a drawn figure, not an empty canvas
+
+
+def test_paper_units_and_si_are_the_same_numbers(tiny_run: Path) -> None:
+    # T_g/(r_p Omega)^2, c_x/(r_p Omega), omega_c * period: r_p = 1 m.
+    for r in read(tiny_run / "chariklo-runs.csv"):
+        om = float(r["Omega_1/s"])
+        for q, scale in (("T_g", om**2), ("c_x", om), ("omega_c", om / (2 * math.pi)),
+                         ("t_v", 1.0), ("Q", 1.0)):
+            assert float(r[f"{q}_paper"]) * scale == pytest.approx(float(r[f"{q}_SI"]),
+                                                                   rel=2e-3)  # 4 digits
+
+
+def test_ratios_are_those_of_the_run_table(tiny_run: Path) -> None:
+    runs = {(r["body"], r["gravity"]): r for r in read(tiny_run / "chariklo-runs.csv")}
+    ratios = read(tiny_run / "chariklo-ratios.csv")
+    assert len(ratios) == 4 * 2 * len(QUANTITIES)
+    shape = [r for r in ratios if r["pair"].startswith("Chariklo's shape at 400 km")]
+    assert {(r["gravity"], r["quantity"]) for r in shape} == {
+        (g, q) for g in ("NG", "SG") for q in QUANTITIES}
+    for r in shape:
+        a = runs[("Chariklo, oblate, 400 km", r["gravity"])]
+        b = runs[("Chariklo, sphere, 400 km", r["gravity"])]
+        q = r["quantity"]
+        va, vb = float(a[f"{q}_paper"]), float(b[f"{q}_paper"])
+        ea, eb = float(a[f"{q}_paper_err"]), float(b[f"{q}_paper_err"])
+        want = va / vb
+        err = want * math.hypot(ea / va, eb / vb)
+        assert float(r["ratio_paper"]) == pytest.approx(want, rel=2e-3)
+        assert float(r["ratio_err"]) == pytest.approx(err, rel=5e-3)
+        assert float(r["n_sigma"]) == pytest.approx(abs(want - 1) / err, rel=1e-2, abs=0.01)
+        steady = a["steady"] == "yes" and b["steady"] == "yes"
+        assert r["verdict"].endswith("(not both steady)") == (not steady)
+
+
+def test_bodies_share_steps_per_orbit_and_r_h_follows_the_roche_radius(tiny_run: Path) -> None:
+    files = sorted((tiny_run / "runs").glob("*/*.h5"))
+    assert len(files) == 12
+    steps_per_orbit = set()
+    for f in files:
+        c = io.read_run(f).config
+        body = Spheroid(mass=c["mass"], density=c["density"], theta=c["theta"])
+        steps_per_orbit.add(round(body.frequencies(c["r_gc"]).period / c["dt"], 6))
+    # dt = P/12908 for every body, so contacts span the same steps (t_contact = P/1000)
+    assert steps_per_orbit == {round(32270.287802354644 / 2.5, 6)}
+    rows = read(tiny_run / "chariklo-runs.csv")
+    chariklo = Spheroid(a_r=144.9e3, theta=0.787, density=1000.0)
+    saturn = Spheroid(mass=5.68e26, density=687.0, theta=1.0)
+    for r in rows:
+        # For a sphere r_h = r/r_Roche exactly (eq. C.7 with a_z = a_r); for the
+        # spheroid at its ring r_h is above 1 only outside r_Roche.
+        body = {"Saturn-like, θ = 1": saturn, "Chariklo, sphere, 400 km":
+                chariklo.equivalent_sphere()}.get(r["body"])
+        if body is not None:
+            r_roche = body.roche_radius(900.0)
+            assert float(r["r_h"]) == pytest.approx(float(r["r_km"]) * 1e3 / r_roche, rel=1e-3)
+            assert float(r["r_h_kepler"]) == pytest.approx(float(r["r_h"]), rel=1e-3)
+    oblate = next(r for r in rows if r["body"] == "Chariklo, oblate, 400 km")
+    assert float(oblate["r_h"]) > 1.0 and 400e3 > chariklo.roche_radius(900.0)
+
+
+def test_bad_run_size_is_refused_in_one_line() -> None:
+    res = subprocess.run([sys.executable, str(SCRIPT), "--run", "--orbits", "-1"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert "--orbits must be a finite number > 0, got -1" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_tidal_r_h_is_one_at_the_roche_radius_of_an_oblate_body() -> None:
+    # eq. C.7 defines r_Roche by 4 Omega^2 - kappa^2 = pi G rho_p / 3: the tidal r_h
+    # must be 1 there to round-off, and the Kepler one (3 Omega^2) must not.
+    import runpy
+
+    ns = runpy.run_path(str(SCRIPT), run_name="saturn_vs_chariklo")
+    chariklo = Spheroid(a_r=144.9e3, theta=0.787, density=1000.0)
+    r_roche = chariklo.roche_radius(900.0)
+    rh = ns["roche_parameter"](chariklo.frequencies(r_roche), 900.0)
+    assert rh["r_h"] == pytest.approx(1.0, rel=1e-9)
+    assert abs(rh["r_h_kepler"] - 1.0) > 1e-3
