@@ -28,7 +28,9 @@ paper's cut-off gravity, 50 r_p, refreshed every 50 steps), with the same partic
 * Chariklo as its oblate spheroid, ring at 400 km (ζ = 8.94), and at the radius of the
   paper's ζ = 11.05;
 * a spherical Chariklo of the same mass, ring at the same two radii (the assumption
-  the paper criticises, Sec. 6.1).
+  the paper criticises, Sec. 6.1);
+* the real, centrally condensed Saturn from its zonal harmonics J2–J12 (ringplug's
+  ``preset = "saturn"``: Iess et al. 2019, Jacobson et al. 2006), ring at 100,000 km.
 
 In a local patch the body enters only through Ω, κ, ν.  Every run therefore uses the
 same step and contact duration *per orbit* (dt = P/12908, the paper's 2.5 s at the
@@ -38,7 +40,7 @@ parameter r_h = (πGρ_p/(3(4Ω² − κ²)))^{1/3} (1 at the Roche radius of eq
 non-gravitating ring around the spherical Chariklo is then the same dynamical system
 as one around the spherical Saturn: the script reports that ratio as a control.
 
-Default size: a 100 × 100 r_p T1 box at τ = 0.25 (N = 796), 30 orbits per run, 12
+Default size: a 100 × 100 r_p T1 box at τ = 0.25 (N = 796), 45 orbits per run, 14
 runs, about 5 minutes of CPU in total.  τ = 0.25 instead of Table 2's 0.05 because a
 dilute non-gravitating ring cools with an e-folding of ~9 orbits at τ = 0.05 and would
 not reach a steady state in a few minutes; the impact rate, and with it the
@@ -71,7 +73,14 @@ import _repro as rp  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.constants import G  # noqa: E402
 
-from ringplug import Frequencies, Spheroid, frequency_squares_over_beta, io  # noqa: E402
+from ringplug import (  # noqa: E402
+    Frequencies,
+    Multipole,
+    Spheroid,
+    frequency_squares_over_beta,
+    io,
+    preset,
+)
 from ringplug.sweep import SweepSpec, run_sweep  # noqa: E402
 
 SATURN_MASS = 5.68e26  # kg
@@ -105,7 +114,7 @@ def describe(name: str, body: Spheroid, r: float) -> str:
 PARTICLE = {"radius": 1.0, "particle_density": 900.0, "eps_n": 0.1}  # m, kg/m^3, -
 STEPS_PER_ORBIT = 32270.287802354644 / 2.5  # the paper's dt = 2.5 s at the spherical Saturn
 FULL = {"box": 300.0, "tau": 0.05, "orbits": 2.5e7 / 32270.287802354644}  # Table 2, T1
-DEFAULT = {"box": 100.0, "tau": 0.25, "orbits": 30.0}
+DEFAULT = {"box": 100.0, "tau": 0.25, "orbits": 45.0}
 QUANTITIES = ("T_g", "c_x", "t_v", "omega_c", "Q")
 GRAVITY = {"none": "NG", "cutoff": "SG"}
 
@@ -116,12 +125,20 @@ class Case:
 
     key: str
     label: str
-    body: Spheroid
+    body: Spheroid | Multipole
     r: float
+    short: str  # the figures' tick label
 
     @property
     def freqs(self) -> Frequencies:
         return self.body.frequencies(self.r)
+
+    @property
+    def keys(self) -> dict[str, Any]:
+        """The body's `ringplug.PatchConfig` keys."""
+        if isinstance(self.body, Multipole):
+            return {"preset": self.body.name}
+        return {"mass": self.body.mass, "density": self.body.density, "theta": self.body.theta}
 
 
 def roche_parameter(f: Frequencies, particle_density: float) -> dict[str, float]:
@@ -148,12 +165,19 @@ def cases(chariklo_density: float) -> list[Case]:
     sphere = chariklo.equivalent_sphere()
     r11 = chariklo.effective_radius * math.sqrt(PAPER_ZETA_CHARIKLO)
     return [
-        Case("saturn-sphere", "Saturn-like, θ = 1", saturn, SATURN_RING),
-        Case("saturn-0.7", "Saturn-like, θ = 0.7", saturn.with_theta(0.7), SATURN_RING),
-        Case("chariklo", "Chariklo, oblate, 400 km", chariklo, CHARIKLO_RING),
-        Case("chariklo-sphere", "Chariklo, sphere, 400 km", sphere, CHARIKLO_RING),
-        Case("chariklo-z11", f"Chariklo, oblate, ζ = 11.05 ({r11 / 1e3:.0f} km)", chariklo, r11),
-        Case("chariklo-sphere-z11", f"Chariklo, sphere, {r11 / 1e3:.0f} km", sphere, r11),
+        Case("saturn-sphere", "Saturn-like, θ = 1", saturn, SATURN_RING, "Saturn\nθ = 1"),
+        Case("saturn-0.7", "Saturn-like, θ = 0.7", saturn.with_theta(0.7), SATURN_RING,
+             "Saturn\nθ = 0.7"),
+        Case("saturn-real", "Saturn, J2–J12 (Cassini)", preset("saturn"), SATURN_RING,
+             "Saturn\nJ2–J12"),
+        Case("chariklo", "Chariklo, oblate, 400 km", chariklo, CHARIKLO_RING,
+             "Chariklo\noblate\n400 km"),
+        Case("chariklo-sphere", "Chariklo, sphere, 400 km", sphere, CHARIKLO_RING,
+             "Chariklo\nsphere\n400 km"),
+        Case("chariklo-z11", f"Chariklo, oblate, ζ = 11.05 ({r11 / 1e3:.0f} km)", chariklo, r11,
+             f"Chariklo\noblate\n{r11 / 1e3:.0f} km"),
+        Case("chariklo-sphere-z11", f"Chariklo, sphere, {r11 / 1e3:.0f} km", sphere, r11,
+             f"Chariklo\nsphere\n{r11 / 1e3:.0f} km"),
     ]
 
 
@@ -162,6 +186,8 @@ PAIRS = (
     ("chariklo", "chariklo-sphere", "Chariklo's shape at 400 km (the paper's argument)"),
     ("chariklo-z11", "chariklo-sphere-z11", "Chariklo's shape at the paper's ζ = 11.05"),
     ("saturn-0.7", "saturn-sphere", "a Saturn-sized body's shape, θ = 0.7 (ζ = 2.95)"),
+    ("saturn-real", "saturn-sphere", "real Saturn (J2–J12) vs the sphere of its GM "
+     "(Saturn's own shape at 100,000 km)"),
     ("chariklo-sphere", "saturn-sphere", "spherical Chariklo vs spherical Saturn "
      "(NG: the same dynamics, a control)"),
 )
@@ -179,8 +205,7 @@ def run_config(case: Case, index: int, args: argparse.Namespace) -> dict[str, An
     period = case.freqs.period
     orbits = args.orbits if args.orbits is not None else size["orbits"]
     box = (args.box if args.box is not None else size["box"]) * PARTICLE["radius"]
-    base = {**PARTICLE, "mass": case.body.mass, "density": case.body.density,
-            "theta": case.body.theta, "r_gc": case.r, "box": "T1", "box_x": box, "box_y": box,
+    base = {**PARTICLE, **case.keys, "r_gc": case.r, "box": "T1", "box_x": box, "box_y": box,
             "gravity_every": 50, "dt": period / STEPS_PER_ORBIT, "orbits": orbits,
             "output_every": args.output_every * period,
             "snapshot_every": min(5.0, orbits) * period, "seed": args.seed + index}
@@ -391,7 +416,7 @@ def plot_runs(path: str, cs: list[Case], res: dict, tables: dict[str, str]) -> N
     """Five panels of the steady quantities per body (paper units), one of T_g(t)."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
     ylab = {"T_g": "T_g / (r_p Ω)²", "c_x": "c_x / (r_p Ω)", "t_v": "t_v (r_p)",
             "omega_c": "ω_c (impacts per particle per orbit)", "Q": "Toomre Q"}
     x = np.arange(len(cs))
@@ -405,7 +430,7 @@ def plot_runs(path: str, cs: list[Case], res: dict, tables: dict[str, str]) -> N
                         ms=5, capsize=3, label=lab, mfc="none")
             ax.plot(xs[st], m[st], "o" if g == "none" else "s", color=f"C{j}", ms=5)
         ax.set_xticks(x)
-        ax.set_xticklabels([c.label.replace(", ", "\n", 1) for c in cs], fontsize=6.5)
+        ax.set_xticklabels([c.short for c in cs], fontsize=6.5)
         ax.set_ylabel(ylab[q])
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=8, title="filled: steady", title_fontsize=7)
@@ -472,7 +497,7 @@ def main(argv: list[str] | None = None) -> None:
     r.add_argument("--workers", type=int, default=None,
                    help="LocalCluster workers (default: the number of cores)")
     r.add_argument("--orbits", type=float, default=None,
-                   help="orbits per run (default 30; --full 775)")
+                   help="orbits per run (default 45; --full 775)")
     r.add_argument("--N", type=int, default=None, help="particles per run (overrides --tau)")
     r.add_argument("--tau", type=float, default=None,
                    help="initial optical depth (default 0.25; --full 0.05)")

@@ -1,6 +1,6 @@
 """The example reproductions run end to end: examples/saturn_vs_chariklo.py --run.
 
-The ring runs are tiny here (50 particles, one orbit per run, 12 runs on a real Dask
+The ring runs are tiny here (50 particles, one orbit per run, 14 runs on a real Dask
 LocalCluster of two workers: ~12 s of CPU, 35-45 s wall on the loaded 2-core
 machine).  What is checked: the script writes its tables and figures with a row for
 every body and gravity; the numbers in them are the runs' own (paper units and SI
@@ -20,14 +20,14 @@ from pathlib import Path
 
 import pytest
 
-from ringplug import Spheroid, io
+from ringplug import Patch, Spheroid
 
 pytest.importorskip("dask.distributed")
 
 SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "saturn_vs_chariklo.py"
-BODIES = ["Saturn-like, θ = 1", "Saturn-like, θ = 0.7", "Chariklo, oblate, 400 km",
-          "Chariklo, sphere, 400 km", "Chariklo, oblate, ζ = 11.05 (445 km)",
-          "Chariklo, sphere, 445 km"]
+BODIES = ["Saturn-like, θ = 1", "Saturn-like, θ = 0.7", "Saturn, J2–J12 (Cassini)",
+          "Chariklo, oblate, 400 km", "Chariklo, sphere, 400 km",
+          "Chariklo, oblate, ζ = 11.05 (445 km)", "Chariklo, sphere, 445 km"]
 QUANTITIES = ("T_g", "c_x", "t_v", "omega_c", "Q")
 
 
@@ -82,7 +82,7 @@ def test_paper_units_and_si_are_the_same_numbers(tiny_run: Path) -> None:
 def test_ratios_are_those_of_the_run_table(tiny_run: Path) -> None:
     runs = {(r["body"], r["gravity"]): r for r in read(tiny_run / "chariklo-runs.csv")}
     ratios = read(tiny_run / "chariklo-ratios.csv")
-    assert len(ratios) == 4 * 2 * len(QUANTITIES)
+    assert len(ratios) == 5 * 2 * len(QUANTITIES)
     shape = [r for r in ratios if r["pair"].startswith("Chariklo's shape at 400 km")]
     assert {(r["gravity"], r["quantity"]) for r in shape} == {
         (g, q) for g in ("NG", "SG") for q in QUANTITIES}
@@ -103,12 +103,11 @@ def test_ratios_are_those_of_the_run_table(tiny_run: Path) -> None:
 
 def test_bodies_share_steps_per_orbit_and_r_h_follows_the_roche_radius(tiny_run: Path) -> None:
     files = sorted((tiny_run / "runs").glob("*/*.h5"))
-    assert len(files) == 12
+    assert len(files) == 2 * len(BODIES)
     steps_per_orbit = set()
     for f in files:
-        c = io.read_run(f).config
-        body = Spheroid(mass=c["mass"], density=c["density"], theta=c["theta"])
-        steps_per_orbit.add(round(body.frequencies(c["r_gc"]).period / c["dt"], 6))
+        patch = Patch.resume(f)  # the body as the run file's configuration gives it
+        steps_per_orbit.add(round(patch.period / patch.config.dt, 6))
     # dt = P/12908 for every body, so contacts span the same steps (t_contact = P/1000)
     assert steps_per_orbit == {round(32270.287802354644 / 2.5, 6)}
     rows = read(tiny_run / "chariklo-runs.csv")
