@@ -43,10 +43,10 @@ as one around the spherical Saturn: the script reports that ratio as a control.
 Default size: a 100 × 100 r_p T1 box at τ = 0.25 (N = 796), 45 orbits per run, 14
 runs: 742 s of worker CPU (25 min wall on 2 workers of a shared 2-core machine).
 At 30 orbits most runs are not yet flagged steady (their averaging windows hold
-fewer than the 8 independent blocks the detector asks for).  τ = 0.25 instead of Table 2's 0.05 because a
-dilute non-gravitating ring cools with an e-folding of ~9 orbits at τ = 0.05 and would
-not reach a steady state in a few minutes; the impact rate, and with it the
-relaxation, grows with τ.  ``--full``: Table 2's T1 (300 × 300 r_p, τ0 = 0.05,
+fewer than the 8 independent blocks the detector asks for).  τ = 0.25 instead of
+Table 2's 0.05 because a dilute non-gravitating ring cools with an e-folding of ~9
+orbits at τ = 0.05 and would not reach a steady state in a few minutes; the impact
+rate, and with it the relaxation, grows with τ.  ``--full``: Table 2's T1 (300 × 300 r_p, τ0 = 0.05,
 N = 1432) for the paper's 2.5e7 s (775 orbits) per body.  Each run's steady state is
 detected (`ringplug.diagnostics.steady_state`); a run without one is reported so.
 
