@@ -252,7 +252,9 @@ def run_all(specs: dict[str, SweepSpec], args: argparse.Namespace) -> dict[str, 
 
 
 def ratio(a: float, ea: float, b: float, eb: float) -> tuple[float, float]:
-    """a/b and its 1-σ error from independent errors of a and b."""
+    """a/b and its 1-σ error from independent errors of a and b (NaN if a or b is 0)."""
+    if not (a and b):  # e.g. no impact at all in a very short run
+        return math.nan, math.nan
     r = a / b
     return r, abs(r) * math.hypot(ea / a, eb / b)
 
@@ -390,8 +392,8 @@ def write_ratio_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
             steady = a["steady"] and b["steady"]
             for q in QUANTITIES:
                 r, e = ratio(*a[q + "*"], *b[q + "*"])
-                rsi = a[q][0] / b[q][0]
-                ns = abs(r - 1.0) / e if e > 0 else math.nan
+                rsi = a[q][0] / b[q][0] if b[q][0] else math.nan
+                ns = abs(r - 1.0) / e if e > 0 else math.nan  # NaN > 0 is False
                 if not math.isfinite(ns):
                     verdict = "no number"
                 elif ns <= 2.0:

@@ -92,6 +92,9 @@ def test_ratios_are_those_of_the_run_table(tiny_run: Path) -> None:
         q = r["quantity"]
         va, vb = float(a[f"{q}_paper"]), float(b[f"{q}_paper"])
         ea, eb = float(a[f"{q}_paper_err"]), float(b[f"{q}_paper_err"])
+        if va == 0 or vb == 0:  # e.g. no impact in one of the one-orbit runs
+            assert math.isnan(float(r["ratio_paper"])) and r["verdict"].startswith("no number")
+            continue
         want = va / vb
         err = want * math.hypot(ea / va, eb / vb)
         assert float(r["ratio_paper"]) == pytest.approx(want, rel=2e-3)
