@@ -149,6 +149,8 @@ def input_file(path: str | os.PathLike, what: str = "file") -> str:
         raise FileNotFoundError(errno.ENOENT, f"{what} {p!r} does not exist")
     if os.path.isdir(p):
         raise IsADirectoryError(errno.EISDIR, f"{what} {p!r} is a directory, not a file")
+    if not os.path.isfile(p):  # a FIFO or a device would block or never end
+        raise OSError(errno.EINVAL, f"{what} {p!r} is not a regular file")
     if not os.access(p, os.R_OK):
         raise PermissionError(errno.EACCES, f"{what} {p!r} is not readable")
     return p

@@ -549,6 +549,8 @@ def _run_run(args: argparse.Namespace) -> int:
         checks.input_file(out, "--resume: run file")
     else:
         checks.output_file(out, overwrite=args.overwrite, what="output")
+    if args.config and os.path.exists(out) and os.path.samefile(args.config, out):
+        raise ValueError(f"the output {out!r} is the configuration file: choose another -o")
     with io.writer_lock(out):  # held from the checks to the last write
         if args.resume:
             patch = Patch.resume(out, orbits=args.orbits, t_end=args.t_end, config=config)

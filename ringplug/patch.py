@@ -196,7 +196,7 @@ class PatchConfig:
             self.N = checks.integer("N", self.N, 1)
         self.box = checks.one_of("box", self.box, ("T1", "T2"))
         self.gravity = checks.one_of("gravity", self.gravity, ("none", "tree", "basic", "cutoff"))
-        self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1)
+        self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1, 10**9)
         self.ghost_boxes = checks.integer("ghost_boxes", self.ghost_boxes, 0, 100)
         self.eps_n = checks.in_range("eps_n", self.eps_n, 0.0, 1.0, lo_open=True)
         if not isinstance(self.integrator, str):
@@ -605,6 +605,14 @@ class Patch:
                 f"({self.lx:g} x {self.ly:g} m): the cut-off gravity and the gravitational "
                 "stress take each pair through its nearest periodic image only, so "
                 f"gravity_cutoff must be <= {0.5 * min(self.lx, self.ly):g} m")
+        if config.dt > self.t_end:
+            raise ValueError(f"dt = {config.dt:g} s is longer than the run (t_end = "
+                             f"{self.t_end:.6g} s): at most t_end")
+        if config.output_every is not None and config.output_every > self.t_end:
+            # the run is whole output intervals: a longer interval would silently
+            # lengthen it to one interval
+            raise ValueError(f"output_every = {config.output_every:g} s is longer than the "
+                             f"run (t_end = {self.t_end:.6g} s): at most t_end")
         self.n_particles = self._n_particles()
         self.estimate = self._estimate()
         if _sim is None:

@@ -167,7 +167,7 @@ def _write_table(path: str, rows: list[dict[str, Any]]) -> None:
     keys: list[str] = []
     for row in rows:
         keys += [k for k in row if k not in keys]
-    tmp = path + ".tmp"
+    tmp = f"{path}.{os.getpid()}.tmp"  # two sweeps gathering at once do not share it
     with open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, restval="")
         w.writeheader()

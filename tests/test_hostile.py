@@ -53,6 +53,8 @@ def state(directory: Path) -> dict[str, tuple[int, str]]:
         rel = str(p.relative_to(directory))
         if p.is_dir():
             out[rel] = (0, "dir")
+        elif not p.is_file():  # a FIFO: reading it would block
+            out[rel] = (0, "special")
         else:
             out[rel] = (p.stat().st_size, hashlib.sha256(p.read_bytes()).hexdigest())
     return out
@@ -233,6 +235,8 @@ BAD_VALUES = [  # key = TOML value, words
     ("box_x", "true", "box_x"), ("box_x", "5e6", "root boxes"), ("nonsense", "1", "unknown"),
     ("tau0", "5.0", "fill"), ("N", "100000000", "fill"), ("N", "300000", "fill"),
     ("dt", "1e-300", "CPU years"), ("t_end", "1e300", "t_end"),
+    ("gravity_every", "1000000000000", "gravity_every"), ("N", "100000000000000000000", "fill"),
+    ("output_every", "1e9", "output_every"), ("dt", "1e6", "longer than the run"),
 ]
 
 CLI_CASES: list[tuple[str, object, list[str], list[str]]] = []
@@ -250,6 +254,12 @@ CLI_CASES += [
      ["run", "bad.toml", "-o", "o.h5"], ["TOML"]),
     ("run-config-key-twice", _cfg("[body]\ntheta = 1.0\n[run]\ntheta = 2.0\n"),
      ["run", "bad.toml", "-o", "o.h5"], ["theta", "twice"]),
+    ("run-config-fifo", lambda d, a: os.mkfifo(d / "c.toml"), ["run", "c.toml", "-o", "o.h5"],
+     ["not a regular file"]),
+    ("run-config-dev-null", _nothing, ["run", "/dev/null", "-o", "o.h5"],
+     ["not a regular file"]),
+    ("run-output-is-the-config", _good_copy(),
+     ["run", "tiny.toml", "-o", "tiny.toml", "--overwrite"], ["configuration file"]),
     ("run-config-nested-table", _cfg("[body]\n[body.inner]\ntheta = 1.0\n"),
      ["run", "bad.toml", "-o", "o.h5"], ["inner"]),
 ]
