@@ -17,6 +17,7 @@ integer, ``np.float32`` as a real).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import os
@@ -29,7 +30,8 @@ import numpy as np
 
 __all__ = [
     "real", "finite", "positive", "nonnegative", "in_range", "integer", "one_of",
-    "finite_vector", "input_file", "output_file", "output_dir", "load_toml", "describe",
+    "finite_vector", "input_file", "output_file", "output_dir", "creatable_dir", "load_toml",
+    "describe",
 ]
 
 
@@ -174,6 +176,39 @@ def output_dir(path: str | os.PathLike, what: str = "output directory",
     if not os.access(d, os.W_OK | os.X_OK):
         raise PermissionError(errno.EACCES, f"{what} is not writable")
     return d
+
+
+def creatable_dir(path: str | os.PathLike, what: str = "output directory") -> str:
+    """A directory that exists and is writable, or could be made (its nearest existing
+    ancestor is a writable directory); nothing is created."""
+    d = os.path.abspath(os.fspath(path) or ".")
+    if os.path.exists(d):
+        return output_dir(d, what=f"{what} {os.fspath(path)!r}", quote=False)
+    parent = d
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise NotADirectoryError(errno.ENOTDIR, f"{what} {os.fspath(path)!r} cannot be made: "
+                                 f"{parent!r} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(errno.EACCES, f"{what} {os.fspath(path)!r} cannot be made: "
+                              f"{parent!r} is not writable")
+    # access() does not see read-only file systems (or /proc) for root: try it, undo it
+    made = []
+    try:
+        p = d
+        while not os.path.exists(p):
+            made.append(p)
+            p = os.path.dirname(p)
+        os.makedirs(d)
+    except OSError as exc:
+        raise type(exc)(exc.errno, f"{what} {os.fspath(path)!r} cannot be made: "
+                        f"{exc.strerror}") from None
+    finally:
+        for p in made:
+            with contextlib.suppress(OSError):
+                os.rmdir(p)
+    return os.fspath(path)
 
 
 def output_file(path: str | os.PathLike, *, overwrite: bool = False,

@@ -554,6 +554,10 @@ def _run_run(args: argparse.Namespace) -> int:
     with io.writer_lock(out):  # held from the checks to the last write
         if args.resume:
             patch = Patch.resume(out, orbits=args.orbits, t_end=args.t_end, config=config)
+            if patch.history.attrs.get("complete") and patch.sim.steps_done == patch._n_total():
+                _print(f"ringplug run: {out} is complete (extend it with --orbits or --t-end)")
+                _print(_summary_table(out))
+                return 0  # nothing to do: the file is left as it is
         else:
             if os.path.exists(out) and not args.overwrite:
                 raise FileExistsError(f"{out!r} exists: pass --overwrite to replace it or "
@@ -653,6 +657,10 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+# A LocalCluster starts one process per worker: beyond a few per core that is a mistake.
+_MAX_WORKERS = max(8, 4 * (os.cpu_count() or 1))
+
+
 def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sweep",
@@ -666,15 +674,15 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("sweep", help="sweep TOML file")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    p.add_argument("--workers", type=_count("--workers", 1, 4096), default=None,
-                   help="local workers (default: cores)")
+    p.add_argument("--workers", type=_count("--workers", 1, _MAX_WORKERS), default=None,
+                   help=f"local workers (default: cores; at most {_MAX_WORKERS}, four per core)")
     p.add_argument("--no-progress", action="store_true")
 
     def run(a: argparse.Namespace) -> int:
         from .sweep import load_sweep, run_sweep
 
         spec = load_sweep(a.sweep)
-        checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
+        checks.creatable_dir(spec.output_dir, what="sweep output_dir")
         table = run_sweep(spec, scheduler=a.scheduler, n_workers=a.workers,
                           progress=not a.no_progress)
         _print(table)

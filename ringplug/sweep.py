@@ -203,7 +203,7 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm.auto import tqdm
 
-    checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
+    checks.creatable_dir(spec.output_dir, what="sweep output_dir")
     if n_workers is not None:
         n_workers = checks.integer("n_workers", n_workers, 1, 4096)
     runs = spec.runs()
@@ -222,6 +222,8 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         client = Client(scheduler)
     rows: dict[int, dict[str, Any]] = {}
     try:
+        # made once a scheduler answers: a sweep that cannot start leaves nothing behind
+        checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
         futures = {}
         for i, config in enumerate(runs):
             path = os.path.join(spec.output_dir, spec.run_name(config) + ".h5")

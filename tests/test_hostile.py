@@ -362,6 +362,12 @@ CLI_CASES += [
     ("freq-method-bad", _nothing, F + ["--radius", "1e8", "--method", "magic"], ["method"]),
     ("freq-theta-zero", _nothing, ["frequencies", "--mass", "5.68e26", "--density", "687",
                                    "--theta", "0", "--radius", "1e8"], ["theta"]),
+    ("freq-body-unknown", _nothing, ["frequencies", "--body", "nope", "--radius", "1e8"],
+     ["invalid choice"]),
+    ("freq-body-and-theta", _nothing, ["frequencies", "--body", "saturn", "--theta", "0.7",
+                                       "--radius", "1e8"], ["--theta"]),
+    ("freq-particle-density-zero", _nothing, F + ["--radius", "1e8", "--particle-density", "0"],
+     ["particle_density"]),
     ("freq-no-body", _nothing, ["frequencies", "--radius", "1e8"], ["mass"]),
 ]
 
@@ -398,6 +404,10 @@ CLI_CASES += [
      ["sweep", "bad.toml", "--workers", "0"], ["--workers"]),
     ("sweep-workers-word", _cfg("[grid]\ntheta = [1.0]\n"),
      ["sweep", "bad.toml", "--workers", "two"], ["--workers"]),
+    ("sweep-workers-thousands", _cfg("[grid]\ntheta = [1.0]\n"),
+     ["sweep", "bad.toml", "--workers", "5000"], ["--workers"]),
+    ("sweep-scheduler-garbage", _cfg("[grid]\ntheta = [1.0]\n"),
+     ["sweep", "bad.toml", "--scheduler", "garbage"], ["address"]),
     ("sweep-workers-negative", _cfg("[grid]\ntheta = [1.0]\n"),
      ["sweep", "bad.toml", "--workers", "-1"], ["--workers"]),
 ]
@@ -867,6 +877,17 @@ def test_uninterrupted_extension_through_resume_is_bit_identical(tmp_path, asset
     ref = tmp_path / "ref.h5"
     Patch(**{**TINY, "orbits": 1.0}, progress=False).run(ref, progress=False)
     _same_run(out, ref)
+
+
+def test_resuming_a_complete_run_changes_nothing(tmp_path, assets) -> None:
+    out = tmp_path / "run.h5"
+    shutil.copy(assets / "good.h5", out)
+    before = state(tmp_path)
+    r = subprocess.run(PY + ["run", "-o", str(out), "--resume", "--no-progress"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert "is complete" in r.stdout
+    assert state(tmp_path) == before
 
 
 def test_placing_particles_is_fast_and_never_overlaps() -> None:
