@@ -2,10 +2,12 @@
 
 Layout (readable with plain h5py or xarray, no ringplug needed)::
 
-    /                     attrs: format = "ringplug-run", format_version = 1,
+    /                     attrs: format = "ringplug-run", format_version = 2,
                                  ringplug_version, rebound_version, reboundx_version,
                                  seed, config_toml (the full configuration as TOML),
-                                 complete (1 once the run reached t_end), written (UTC)
+                                 complete (1 once the run reached t_end), written (UTC),
+                                 error (why the run stopped, if it did), sha256,
+                                 sha256_config, sha256_checkpoint (see Integrity)
     /config               attrs: every configuration key (SI units)
     /timeseries/<name>    1-D float64, one entry per output time; /timeseries/t (s)
                           first.  Each dataset has a "units" attribute; those with
@@ -23,6 +25,9 @@ Layout (readable with plain h5py or xarray, no ringplug needed)::
                              the bytes to a file; ringplug must be imported first so
                              its integrators are registered)
     /checkpoint/<name>       arrays of ringplug's own state (contact history, ...)
+
+Resume (`ringplug.Patch.resume`) continues from /checkpoint with the stored
+configuration; only the run length (orbits or t_end) may change, to extend the run.
 
 Integrity (format_version 2).  Every dataset carries HDF5's Fletcher-32 checksum
 filter, so plain h5py reading a damaged chunk fails instead of returning wrong

@@ -608,11 +608,11 @@ class Patch:
         if config.dt > self.t_end:
             raise ValueError(f"dt = {config.dt:g} s is longer than the run (t_end = "
                              f"{self.t_end:.6g} s): at most t_end")
-        if config.output_every is not None and config.output_every > self.t_end:
-            # the run is whole output intervals: a longer interval would silently
-            # lengthen it to one interval
-            raise ValueError(f"output_every = {config.output_every:g} s is longer than the "
-                             f"run (t_end = {self.t_end:.6g} s): at most t_end")
+        if config.output_every is not None and config.output_every > 2.0 * self.t_end:
+            # the run is t_end rounded to whole output intervals: beyond 2 t_end the
+            # rounding would silently lengthen it by more than half an interval
+            raise ValueError(f"output_every = {config.output_every:g} s is much longer than "
+                             f"the run (t_end = {self.t_end:.6g} s): at most 2 t_end")
         self.n_particles = self._n_particles()
         self.estimate = self._estimate()
         if _sim is None:

@@ -650,6 +650,34 @@ def test_api_bad_input_raises_the_documented_exception(case, tmp_path, assets) -
     assert state(assets) == before
 
 
+def test_random_damage_is_refused_or_touches_no_content(assets, tmp_path) -> None:
+    """Bytes overwritten anywhere: the file is refused, or the bytes were unused (HDF5
+    leaves zero-filled slack in its metadata blocks) and every value reads back as
+    written.  Never silently different numbers."""
+    good = io.read_run(assets / "good.h5")
+    size = (assets / "good.h5").stat().st_size
+    rng = np.random.default_rng(2026)
+    refused = 0
+    for _ in range(40):
+        bad = tmp_path / "bad.h5"
+        shutil.copy(assets / "good.h5", bad)
+        n = int(rng.choice([1, 16, 4096]))
+        corrupt(bad, int(rng.integers(0, size - n)),
+                rng.integers(0, 256, n, dtype=np.uint8).tobytes())
+        try:
+            rec = io.read_run(bad)
+        except io.RunFileError:
+            refused += 1
+            continue
+        assert repr(rec.config) == repr(good.config)  # repr: NaN == NaN
+        assert repr(rec.summary) == repr(good.summary)
+        for part in ("timeseries", "snapshots", "checkpoint"):
+            a, b = getattr(good, part), getattr(rec, part)
+            assert a.keys() == b.keys()
+            assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in a), part
+    assert refused >= 10  # most damage hits content (measured: about half of 60 trials)
+
+
 def test_numpy_scalars_are_accepted_where_python_numbers_are() -> None:
     c = PatchConfig(N=np.int64(30), seed=np.int32(3), dt=np.float32(2.5), eps_n=np.float64(0.5),
                     gravity_every=np.int16(10), frequencies=np.array([2e-4, 1.9e-4, 2.1e-4]))
