@@ -30,7 +30,7 @@ from ._lib import reboundx  # loaded after ringplug's C library (see _lib.py)
 from .body import Frequencies
 from .hill import attach
 
-__all__ = ["Interrupted", "Patch", "PatchConfig", "UNITS", "load_config"]
+__all__ = ["Interrupted", "Patch", "PatchConfig", "SizeWarning", "UNITS", "load_config"]
 
 UNITS = {  # of the time-series quantities (SI; t_v and w_r in particle radii)
     "t": "s", "M": "kg", "rp": "m", "c_x": "m/s", "c_y": "m/s", "c_z": "m/s",
@@ -520,6 +520,12 @@ _WARN_CPU_SECONDS = 24 * 3600.0
 _MAX_CPU_SECONDS = 10 * 3.15e7
 
 
+class SizeWarning(UserWarning):
+    """A run estimated to need more than a CPU day or half the available memory.
+
+    (Not a ResourceWarning: Python hides those by default.)"""
+
+
 def _available_memory() -> float:
     """Memory available to a new process (bytes): MemAvailable, else physical memory."""
     try:
@@ -713,7 +719,7 @@ class Patch:
             warnings.warn(
                 f"this run is large: N = {n}, {e['steps']:.3g} steps, about "
                 f"{e['cpu_seconds'] / 3600:.3g} CPU hours and {_gb(e['memory'])} of memory "
-                f"({_gb(avail)} available)", ResourceWarning, stacklevel=3)
+                f"({_gb(avail)} available)", SizeWarning, stacklevel=3)
 
     @property
     def period(self) -> float:

@@ -26,9 +26,13 @@ _TIMESERIES = [("c_x", "c_x (m/s)"), ("c_z", "c_z (m/s)"), ("T_g", "T_g (m²/s²
 
 def _save(fig: plt.Figure, path: str) -> None:
     tmp = path + ".tmp" + os.path.splitext(path)[1]
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    finally:  # a failed write (full disk) leaves no partial image
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
 
 
 def plot_snapshot(rec: io.RunRecord, path: str, index: int = -1) -> None:

@@ -918,6 +918,13 @@ def test_resuming_a_complete_run_changes_nothing(tmp_path, assets) -> None:
     assert state(tmp_path) == before
 
 
+def test_a_large_run_warns_with_numbers() -> None:
+    # 4e4 particles for 1e4 orbits: ~1.3e8 steps, estimated above a CPU day
+    with pytest.warns(ringplug.patch.SizeWarning, match="CPU hours"):
+        p = Patch(N=40_000, box_x=2000.0, box_y=2000.0, orbits=1e4, progress=False)
+    assert p.estimate["cpu_seconds"] > 86400
+
+
 def test_placing_particles_is_fast_and_never_overlaps() -> None:
     """The cell grid places 3e5 spheres in a 3000 x 3000 m T1-like box in seconds
     (CPU time; the pairwise-rejection version took minutes)."""
