@@ -93,7 +93,8 @@ struct rp_contacts {
     double* ref;                     /* 4 per particle: wrapped x, y, z and radius */
     double t_build;
     double range_build;
-    double skin_build;
+    double skin_build;               /* the skin the list was built with */
+    double skin_param_build;         /* params.skin at that build */
     struct rp_box box_build;
     int need_build;
 };
@@ -157,8 +158,7 @@ static int rp_box_same(const struct rp_box* a, const struct rp_box* b){
  * over from the old list if it was built for the same particles.  Returns 0,
  * or -1 after reporting an error. */
 static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
-                             const struct rp_box* box, size_t N, double rmax){
-    const double skin = s->pub.params.skin;
+                             const struct rp_box* box, size_t N, double rmax, double skin){
     const double range = 2.*rmax + skin;
     size_t np = 0;
     const int err = rp_grid_pairs(&s->grid, box, s->body, N, range, skin,
@@ -244,6 +244,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     s->t_build = r->t;
     s->range_build = range;
     s->skin_build = skin;
+    s->skin_param_build = s->pub.params.skin;
     s->box_build = *box;
     s->need_build = 0;
     s->pub.counters.builds++;
@@ -252,7 +253,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
 
 /* 1 if some pair outside the list may now touch (see the head comment). */
 static int rp_contacts_list_stale(const struct reb_simulation* r, const struct rp_contacts* s,
-                                  const struct rp_box* box, size_t N){
+                                  const struct rp_box* box, size_t N, double margin){
     const double Psi_dt = box->Psi*(r->t - s->t_build);
     double u2max = 0.;
     int radius_changed = 0;
@@ -268,7 +269,7 @@ static int rp_contacts_list_stale(const struct reb_simulation* r, const struct r
     }
     if (radius_changed) return 1;
     const double umax = sqrt(u2max);
-    return 2.*umax + fabs(Psi_dt)*(s->range_build + 2.*umax) >= s->skin_build;
+    return 2.*umax + fabs(Psi_dt)*(s->range_build + 2.*umax) + margin >= s->skin_build;
 }
 
 /* Report the first invalid particle. */
@@ -303,6 +304,121 @@ static void rp_report_particle(struct reb_simulation* r, const struct reb_partic
     rp_fail(r, "ringplug contacts: a particle has a radius or mass of 1e300 or more.");
 }
 
+/* 1 if the simulation's integrator is ringplug's ghill (the only one that
+ * calls the exact pair operator). */
+static int rp_is_ghill(const struct reb_simulation* r){
+    const char* name = r->integrator.name;
+    return name != NULL && strcmp(name, "ghill") == 0;
+}
+
+/* The step check at a sampled evaluation: refuse a step shorter than
+ * min_steps per contact (a contact spanning ~1 step gains energy with the
+ * explicit force), warn once below 10 (FORCE scheme only; the effective law
+ * of ringplug/contact.py measures what the step does).  Returns -1 if refused. */
+static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_params* prm, int exact){
+    if (!prm->check_dt || !(prm->t_contact > 0.)) return 0;
+    const double dt = fabs(r->dt);
+    if (prm->min_steps > 0. && prm->min_steps*dt > prm->t_contact){
+        char msg[512];
+        snprintf(msg, sizeof msg,
+                 "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
+                 "in %.3g steps; at least %g are needed: shorten sim.dt (at most %g s) or "
+                 "lengthen t_contact.", dt, prm->t_contact, prm->t_contact/dt, prm->min_steps,
+                 prm->t_contact/prm->min_steps);
+        rp_fail(r, msg);
+        return -1;
+    }
+    if (!exact && !prm->dt_warned && 10.*dt > prm->t_contact){
+        char msg[512];
+        snprintf(msg, sizeof msg,
+                 "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
+                 "in only %.3g steps (fewer than 10): restitution and overlaps will be off.",
+                 dt, prm->t_contact, prm->t_contact/dt);
+        reb_simulation_warning(r, msg);
+        prm->dt_warned = 1;
+    }
+    return 0;
+}
+
+/* Wrapped, checked copies of the particles and an up-to-date Verlet list.
+ * `window` > 0 (s): the list must also hold every pair that may touch within
+ * +-window/2 of now in free flight (the exact operator's window).  Returns 0,
+ * or -1 after reporting an error. */
+static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
+                               const struct reb_particle* ps, size_t N, struct rp_box* box,
+                               double window){
+    struct rp_contact_params* const prm = &s->pub.params;
+    if (N >= UINT32_MAX){
+        rp_fail(r, "ringplug contacts: more than 2^32 - 2 particles.");
+        return -1;
+    }
+    if (rp_box_of_simulation(r, box)){
+        rp_fail(r, "ringplug contacts: unsupported boundary or a box with a non-finite or "
+                   "non-positive size (root_size, N_root_x/y/z) or shear rate (OMEGA).");
+        return -1;
+    }
+    if (!(isfinite(prm->skin) && prm->skin >= 0.)){
+        rp_fail(r, "ringplug contacts: the skin must be finite and >= 0 m.");
+        return -1;
+    }
+    if (rp_reserve_particles(s, N ? N : 1)){
+        rp_fail(r, "ringplug contacts: out of memory.");
+        return -1;
+    }
+    /* Wrapped copies; all checks folded into one flag so the loop stays lean. */
+    double rmax = 0., v2max = 0.;
+    int ok = 1;
+    const double Psi = box->Psi;
+    for (size_t i = 0; i < N; i++){
+        const struct reb_particle* p = &ps[i];
+        struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
+        ok &= (fabs(b.x) < 1e15) & (fabs(b.y) < 1e15) & (fabs(b.z) < 1e15)   /* false for NaN */
+            & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
+            & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
+        rp_box_wrap(box, &b);
+        rmax = b.r > rmax ? b.r : rmax;
+        if (window > 0.){
+            /* speed relative to the shear flow: bounds every pair's approach speed */
+            const double wy = b.vy - Psi*b.x;
+            const double v2 = b.vx*b.vx + wy*wy + b.vz*b.vz;
+            v2max = v2 > v2max ? v2 : v2max;
+        }
+        s->body[i] = b;
+    }
+    if (!ok){
+        rp_report_particle(r, ps, N);
+        return -1;
+    }
+    /* Reach the window needs beyond touching: the relative speed of a pair within
+     * range is below 2 v_max + |Psi| range; twice that, because the contacts of
+     * the step itself change velocities. */
+    double margin = 0.;
+    if (window > 0.){
+        const double range = 2.*rmax + prm->skin;
+        margin = (2.*sqrt(v2max) + fabs(Psi)*range)*window;
+        if (!isfinite(margin)) margin = 0.;
+    }
+    const double skin = prm->skin > 2.*margin ? prm->skin : 2.*margin;
+    int build = s->need_build || N != s->N_list || prm->skin == 0. || prm->skin != s->skin_param_build
+                || !rp_box_same(box, &s->box_build);
+    if (!build) build = rp_contacts_list_stale(r, s, box, N, margin);
+    if (build && rp_contacts_build(r, s, box, N, rmax, skin)) return -1;
+    return 0;
+}
+
+/* Report a pair overlapping by more than the smaller radius. */
+static void rp_report_pass_through(struct reb_simulation* r, struct rp_contacts* s, size_t i,
+                                   uint32_t j, double delta, double rmin, double max_rel){
+    char msg[512];
+    snprintf(msg, sizeof msg,
+             "ringplug contacts: particles %zu and %u overlap by %g m, more than the "
+             "smaller radius %g m, at t = %.9g s: they are passing through each other. "
+             "The contact is too soft for these impact speeds (shorten t_contact or "
+             "raise k) or the step is too long.", i, j, delta, rmin, r->t);
+    s->pub.counters.max_overlap = max_rel;
+    rp_fail(r, msg);
+}
+
 static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force* const force,
                                struct reb_particle* const ps, const int N_in){
     struct rp_contacts* s = rp_force_state(r, force);
@@ -313,60 +429,13 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     struct rp_contact_params* const prm = &s->pub.params;
     struct rp_contact_counters* const cnt = &s->pub.counters;
     cnt->evaluations++;
+    /* Under ghill the EXACT scheme acts through rp_contacts_operator instead. */
+    if (prm->scheme == RP_CONTACT_SCHEME_EXACT && rp_is_ghill(r)) return;
     const size_t N = N_in > 0 ? (size_t)N_in : 0;
-    if (N >= UINT32_MAX){
-        rp_fail(r, "ringplug contacts: more than 2^32 - 2 particles.");
-        return;
-    }
     struct rp_box box;
-    if (rp_box_of_simulation(r, &box)){
-        rp_fail(r, "ringplug contacts: unsupported boundary or a box with a non-finite or "
-                   "non-positive size (root_size, N_root_x/y/z) or shear rate (OMEGA).");
-        return;
-    }
-    if (!(isfinite(prm->skin) && prm->skin >= 0.)){
-        rp_fail(r, "ringplug contacts: the skin must be finite and >= 0 m.");
-        return;
-    }
-    if (rp_reserve_particles(s, N ? N : 1)){
-        rp_fail(r, "ringplug contacts: out of memory.");
-        return;
-    }
+    if (rp_contacts_prepare(r, s, ps, N, &box, 0.)) return;
     const int sample = !cnt->have_sampled || r->steps_done != cnt->last_step;
-
-    /* Wrapped copies; all checks folded into one flag so the loop stays lean. */
-    double rmax = 0.;
-    int ok = 1;
-    for (size_t i = 0; i < N; i++){
-        const struct reb_particle* p = &ps[i];
-        struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
-        ok &= (fabs(b.x) < 1e15) & (fabs(b.y) < 1e15) & (fabs(b.z) < 1e15)   /* false for NaN */
-            & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
-            & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
-        rp_box_wrap(&box, &b);
-        rmax = b.r > rmax ? b.r : rmax;
-        s->body[i] = b;
-    }
-    if (!ok){
-        rp_report_particle(r, ps, N);
-        return;
-    }
-
-    int build = s->need_build || N != s->N_list || prm->skin == 0. || prm->skin != s->skin_build
-                || !rp_box_same(&box, &s->box_build);
-    if (!build) build = rp_contacts_list_stale(r, s, &box, N);
-    if (build && rp_contacts_build(r, s, &box, N, rmax)) return;
-
-    if (sample && prm->check_dt && !prm->dt_warned && prm->t_contact > 0.
-        && 10.*fabs(r->dt) > prm->t_contact){
-        char msg[512];
-        snprintf(msg, sizeof msg,
-                 "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
-                 "in only %.3g steps (fewer than 10): restitution and overlaps will be off.",
-                 fabs(r->dt), prm->t_contact, prm->t_contact/fabs(r->dt));
-        reb_simulation_warning(r, msg);
-        prm->dt_warned = 1;
-    }
+    if (sample && rp_contacts_check_dt(r, prm, 0)) return;
 
     /* The pair loop. */
     double* const acc = s->acc;
@@ -403,14 +472,7 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
             const double rel = delta/rmin;
             max_rel = rel > max_rel ? rel : max_rel;
             if (!(delta <= rmin)){
-                char msg[512];
-                snprintf(msg, sizeof msg,
-                         "ringplug contacts: particles %zu and %u overlap by %g m, more than the "
-                         "smaller radius %g m, at t = %.9g s: they are passing through each other. "
-                         "The contact is too soft for these impact speeds (shorten t_contact or "
-                         "raise k) or the step is too long.", i, j, delta, rmin, r->t);
-                cnt->max_overlap = max_rel;
-                rp_fail(r, msg);
+                rp_report_pass_through(r, s, i, j, delta, rmin, max_rel);
                 return;
             }
             /* n points from j' to i. */
@@ -428,6 +490,7 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
                 overlapping++;
                 if (!flag[p] && count_impacts && -vn >= vmin) impacts++;
                 flag[p] = 1;
+                if (F > 0.) cnt->contact_time += fabs(r->dt);
                 const double zj = bi.z + dz, xj = bi.x + dx;
                 if (bi.z*zj < 0.) Fz += bi.z > 0. ? fz : -fz;
                 if (bi.x*xj < 0.) Fx += bi.x > 0. ? fx : -fx;
@@ -462,6 +525,295 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     }
 }
 
+/* ------------------------------------------------- exact pair operator --- */
+/*
+ * The normal relative motion of an isolated pair under the clipped law is
+ * piecewise linear and solvable in closed form.  With the overlap d, its rate
+ * u = d' = -vn, omega = sqrt(k/m*) and a = c/(2 m*) (= zeta omega):
+ *   free flight     d(t) = d + u t, until d = 0 with u > 0 (touch);
+ *   in contact      d'' + 2a d' + omega^2 d = 0 while f = omega^2 d + 2a u > 0
+ *                   (f = F/m*, the clipped force), a damped oscillator
+ *                   (under-, critically or overdamped; eps = 0.1 is overdamped);
+ *   contact ends    at the first zero of f, which obeys the same linear ODE, so
+ *                   the zero has a closed form (atan2 or atanh, no iteration);
+ *   free flight     again, separating (a clipped contact cannot re-engage).
+ * P(h) is this flow over a time h.  ghill applies
+ *   C = F(-h/2) o P(h) o F(-h/2)
+ * (F: free relative flight) between its two half drifts, which for an isolated
+ * pair compose to F(h/2) C F(h/2) = P(h): the impact is exact at any step,
+ * whatever the touch phase.  C is split at the mid-step as
+ *   C = [F(-h/2) P(h/2)] o [P(h/2) F(-h/2)]
+ * and the pairs are swept in list order for the first factor and in reverse
+ * order for the second, a symmetric composition for particles with several
+ * contacts (exact again for an isolated pair).  The normal n is the pair's
+ * direction at mid-step, kept for the step (its rotation over a step is
+ * second order in the tangential displacement); positions and velocities
+ * change along n only, by m_j/M and -m_i/M of the pair's change, so momentum
+ * and the centre of mass are kept.
+ */
+#define RP_PI 3.14159265358979323846
+
+struct rp_osc {
+    double w2, a, wd;   /* omega^2, damping rate, |omega^2 - a^2|^(1/2) */
+    double slow;        /* overdamped: the slow decay rate a - wd (no cancellation) */
+    int regime;         /* -1 underdamped, 0 critical, +1 overdamped */
+};
+
+static struct rp_osc rp_osc_make(double w, double a){
+    struct rp_osc o = {.w2 = w*w, .a = a, .wd = 0., .slow = 0., .regime = 0};
+    if (a < w){
+        o.regime = -1;
+        o.wd = sqrt((w - a)*(w + a));
+    }else if (a > w){
+        o.regime = 1;
+        o.wd = sqrt((a - w)*(a + w));
+        o.slow = o.w2/(a + o.wd);
+    }
+    return o;
+}
+
+/* e^{-a t} times (cos, sin/wd) of the oscillator (cosh, sinh/wd overdamped; 1, t critical). */
+static void rp_osc_ec_es(const struct rp_osc* o, double t, double* EC, double* ES){
+    if (o->regime < 0){
+        const double E = exp(-o->a*t);
+        *EC = E*cos(o->wd*t);
+        *ES = E*sin(o->wd*t)/o->wd;
+    }else if (o->regime > 0){
+        const double Ep = exp(-o->slow*t), x = 2.*o->wd*t;
+        *EC = 0.5*Ep*(1. + exp(-x));
+        *ES = -0.5*Ep*expm1(-x)/o->wd;
+    }else{
+        const double E = exp(-o->a*t);
+        *EC = E;
+        *ES = E*t;
+    }
+}
+
+static void rp_osc_evolve(const struct rp_osc* o, double t, double* d, double* u){
+    double EC, ES;
+    rp_osc_ec_es(o, t, &EC, &ES);
+    const double d0 = *d, u0 = *u;
+    *d = d0*(EC + o->a*ES) + u0*ES;
+    *u = u0*(EC - o->a*ES) - d0*o->w2*ES;
+}
+
+/* Time from (d, u) in contact to the first zero of f = omega^2 d + 2a u (inf if none). */
+static double rp_osc_end(const struct rp_osc* o, double d, double u){
+    const double f0 = o->w2*d + 2.*o->a*u;
+    const double g0 = o->w2*u - 2.*o->a*(o->w2*d + 2.*o->a*u);   /* f'(0) */
+    const double B = f0*o->a + g0;   /* f(t) e^{at} = f0 C + B S */
+    if (o->regime < 0){
+        return (atan2(B/o->wd, f0) + 0.5*RP_PI)/o->wd;
+    }else if (o->regime > 0){
+        const double Bw = B/o->wd;
+        if (!(Bw < -f0)) return INFINITY;
+        return atanh(-f0/Bw)/o->wd;
+    }
+    return B < 0. ? -f0/B : INFINITY;
+}
+
+/* The flow P(h) of (d, u); returns the time spent in contact, sets *in_contact
+ * to whether the pair is in contact at the end. */
+static double rp_pair_flow(const struct rp_osc* o, double h, double* d, double* u, int* in_contact){
+    double t = 0., tc = 0.;
+    *in_contact = 0;
+    const double f = o->w2*(*d) + 2.*o->a*(*u);
+    int contact = *d >= 0. && (f > 0. || (f == 0. && *u > 0.));
+    if (!contact){
+        if (*d < 0. && *u > 0. && -(*d) < (*u)*h){
+            t = -(*d)/(*u);            /* touch */
+            *d = 0.;
+            contact = 1;
+        }else{
+            *d += (*u)*h;
+            return 0.;
+        }
+    }
+    const double rest = h - t;
+    const double te = rp_osc_end(o, *d, *u);
+    if (te >= rest){
+        rp_osc_evolve(o, rest, d, u);
+        *in_contact = 1;
+        return rest;
+    }
+    rp_osc_evolve(o, te, d, u);
+    tc = te;
+    *d += (*u)*(rest - te);
+    return tc;
+}
+
+struct rp_op_sums {
+    uint64_t impacts, in_contact;
+    double contact_time, max_rel;
+    double Fz, Fx, W[9];
+};
+
+/* One half of the operator on list pair p = (i, j): half 0 is P(h/2) F(-h/2),
+ * half 1 is F(-h/2) P(h/2).  Returns -1 on a pass-through error. */
+static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const struct rp_box* box,
+                      struct reb_particle* ps, size_t i, uint32_t p, int half, double h,
+                      const struct rp_osc* osc_cal, int count_impacts, struct rp_op_sums* acc){
+    struct rp_contact_params* const prm = &s->pub.params;
+    struct rp_body* const bi = &s->body[i];
+    const uint32_t j = s->col[p];
+    struct rp_body* const bj = &s->body[j];
+    double dx, dy, dz, dvy;
+    rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
+    const double R = bi->r + bj->r;
+    const double d2 = dx*dx + dy*dy + dz*dz;
+    const double hh = 0.5*h;
+    /* Cheap rejection: no touch within this half in free flight (the gap is at
+     * least |u| h/2 away, bounded by the speeds, tested exactly below). */
+    const double gap = sqrt(d2) - R;
+    if (gap > 0.){
+        const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
+        if (gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh){
+            if (half == 1) s->flag[p] = 0;
+            return 0;
+        }
+    }
+    const double dist = gap + R;
+    if (!(dist > 0.)){
+        rp_fail(r, "ringplug contacts: two particles at the same position.");
+        return -1;
+    }
+    const double inv_d = 1./dist;
+    const double nx = -dx*inv_d, ny = -dy*inv_d, nz = -dz*inv_d;   /* from j' to i */
+    const double vn = (bi->vx - bj->vx)*nx + (bi->vy - bj->vy - dvy)*ny + (bi->vz - bj->vz)*nz;
+    const double dm = -gap, um = -vn;
+    const double M = bi->m + bj->m, mstar = bi->m*bj->m/M;
+    struct rp_osc osc_fix;
+    const struct rp_osc* osc = osc_cal;
+    if (osc == NULL){
+        osc_fix = rp_osc_make(sqrt(prm->k/mstar), 0.5*prm->c/mstar);
+        osc = &osc_fix;
+    }
+    double d, u;
+    int in_contact;
+    double tc;
+    if (half == 0){
+        d = dm - um*hh;
+        u = um;
+        tc = rp_pair_flow(osc, hh, &d, &u, &in_contact);
+    }else{
+        d = dm;
+        u = um;
+        tc = rp_pair_flow(osc, hh, &d, &u, &in_contact);
+        d -= u*hh;
+    }
+    uint8_t* const flag = &s->flag[p];
+    if (half == 1){
+        if (in_contact) acc->in_contact++;
+    }
+    if (!(tc > 0.)){
+        if (half == 1) *flag = 0;
+        return 0;
+    }
+    /* A contact that starts in this step is an impact (approach speed um). */
+    if (!(*flag & 1) && !(*flag & 2) && count_impacts && um >= prm->min_impact_speed) acc->impacts++;
+    if (half == 0) *flag |= 2;
+    else *flag = (uint8_t)in_contact;
+    acc->contact_time += tc;
+    const double dd = d - dm, du = u - um;
+    const double wi = bj->m/M, wj = bi->m/M;
+    const double pxi = -wi*dd, pxj = wj*dd, vvi = -wi*du, vvj = wj*du;
+    bi->x += pxi*nx; bi->y += pxi*ny; bi->z += pxi*nz;
+    bj->x += pxj*nx; bj->y += pxj*ny; bj->z += pxj*nz;
+    bi->vx += vvi*nx; bi->vy += vvi*ny; bi->vz += vvi*nz;
+    bj->vx += vvj*nx; bj->vy += vvj*ny; bj->vz += vvj*nz;
+    struct reb_particle* const pi = &ps[i];
+    struct reb_particle* const pj = &ps[j];
+    pi->x += pxi*nx; pi->y += pxi*ny; pi->z += pxi*nz;
+    pj->x += pxj*nx; pj->y += pxj*ny; pj->z += pxj*nz;
+    pi->vx += vvi*nx; pi->vy += vvi*ny; pi->vz += vvi*nz;
+    pj->vx += vvj*nx; pj->vy += vvj*ny; pj->vz += vvj*nz;
+    /* Overlap check at the mid-step and the window's end. */
+    const double rmin = bi->r < bj->r ? bi->r : bj->r;
+    const double dmax = half == 0 ? (d > dm ? d : dm) : d + u*hh;
+    const double rel = (dmax > d ? dmax : d)/rmin;
+    acc->max_rel = rel > acc->max_rel ? rel : acc->max_rel;
+    if (!(dmax <= rmin && d <= rmin)){
+        rp_report_pass_through(r, s, i, j, dmax > d ? dmax : d, rmin, acc->max_rel);
+        return -1;
+    }
+    /* The step-averaged force on i of this half, for the pressure sums. */
+    const double F = -mstar*du/h;
+    const double fx = F*nx, fy = F*ny, fz = F*nz;
+    const double zj = bi->z + dz, xj = bi->x + dx;
+    if (bi->z*zj < 0.) acc->Fz += bi->z > 0. ? fz : -fz;
+    if (bi->x*xj < 0.) acc->Fx += bi->x > 0. ? fx : -fx;
+    const double dn[3] = {dist*nx, dist*ny, dist*nz};
+    const double f[3] = {fx, fy, fz};
+    for (int a = 0; a < 3; a++){
+        for (int c = 0; c < 3; c++) acc->W[3*a + c] += dn[a]*f[c];
+    }
+    return 0;
+}
+
+/* The first EXACT-scheme contact state of the simulation, or NULL. */
+static struct rp_contacts* rp_contacts_exact_state(struct reb_simulation* r){
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL) return NULL;
+    for (const struct rebx_node* nd = rebx->additional_forces; nd; nd = nd->next){
+        struct rebx_force* f = nd->object;
+        if (f == NULL || f->update_accelerations != rp_contacts_update) continue;
+        struct rp_contacts* s = rp_force_state(r, f);
+        if (s && s->pub.params.scheme == RP_CONTACT_SCHEME_EXACT) return s;
+    }
+    return NULL;
+}
+
+int rp_contacts_operator_pending(struct reb_simulation* r){
+    return rp_contacts_exact_state(r) != NULL;
+}
+
+void rp_contacts_operator(struct reb_simulation* r, double dt){
+    struct rp_contacts* s = rp_contacts_exact_state(r);
+    if (s == NULL) return;
+    struct rp_contact_params* const prm = &s->pub.params;
+    struct rp_contact_counters* const cnt = &s->pub.counters;
+    const size_t N = r->N > 0 ? (size_t)r->N : 0;
+    struct reb_particle* const ps = r->particles;
+    const double h = fabs(dt);
+    struct rp_box box;
+    if (rp_contacts_check_dt(r, prm, 1)) return;
+    if (rp_contacts_prepare(r, s, ps, N, &box, h)) return;
+    if (!(h > 0.)) return;
+    struct rp_osc osc_cal;
+    const struct rp_osc* osc = NULL;
+    if (prm->omega0 > 0.){
+        osc_cal = rp_osc_make(prm->omega0, prm->zeta*prm->omega0);
+        osc = &osc_cal;
+    }
+    const int count_impacts = cnt->memory_valid;
+    struct rp_op_sums acc = {0};
+    acc.max_rel = cnt->max_overlap;
+    const uint32_t* const row = s->row;
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t p = row[i]; p < row[i + 1]; p++){
+            if (rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc)) return;
+        }
+    }
+    for (size_t i = N; i-- > 0;){
+        for (uint32_t p = row[i + 1]; p-- > row[i];){
+            if (rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc)) return;
+        }
+    }
+    cnt->max_overlap = acc.max_rel;
+    cnt->impacts += acc.impacts;
+    cnt->overlapping = acc.in_contact;
+    cnt->contact_time += acc.contact_time;
+    cnt->samples++;
+    cnt->last_step = r->steps_done;
+    cnt->have_sampled = 1;
+    cnt->memory_valid = 1;
+    struct rp_contact_sums* sums = &s->pub.sums;
+    sums->samples++;
+    sums->Fz_cross += acc.Fz;
+    sums->Fx_cross += acc.Fx;
+    for (int a = 0; a < 9; a++) sums->virial[a] += acc.W[a];
+}
+
 struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct rebx_force* force,
                                              const struct rp_contact_params* params){
     if (params == NULL) return NULL;
@@ -469,13 +821,14 @@ struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct re
     if (!(isfinite(q->omega0) && q->omega0 >= 0. && isfinite(q->zeta) && q->zeta >= 0.
           && isfinite(q->k) && q->k >= 0. && isfinite(q->c) && q->c >= 0.
           && isfinite(q->skin) && q->skin >= 0. && isfinite(q->min_impact_speed)
-          && q->min_impact_speed >= 0. && (q->omega0 > 0. || q->k > 0.))){
+          && q->min_impact_speed >= 0. && (q->omega0 > 0. || q->k > 0.)
+          && isfinite(q->min_steps) && q->min_steps >= 0.
+          && (q->scheme == RP_CONTACT_SCHEME_FORCE || q->scheme == RP_CONTACT_SCHEME_EXACT))){
         return NULL;
     }
     struct rp_contacts* s = calloc(1, sizeof(*s));
     if (s == NULL) return NULL;
-    s->pub.params = *params;
-    s->pub.params.dt_warned = 0;
+    s->pub.params = *params;   /* dt_warned as given: Python may have warned already */
     s->pub.head.free_state = rp_contacts_free;
     s->need_build = 1;
     if (rp_force_setup(rebx, force, &s->pub.head, rp_contacts_update, 1) != 0){

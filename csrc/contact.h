@@ -25,9 +25,19 @@ struct rp_contact_params {
     double t_contact;         /* duration of a head-on contact (s); for the step check */
     double min_impact_speed;  /* impacts slower than this (m/s) are not counted */
     double skin;              /* Verlet skin (m); 0: neighbour grid rebuilt every evaluation */
-    int32_t check_dt;         /* warn (once) if a step exceeds t_contact/10 */
-    int32_t dt_warned;
+    int32_t check_dt;         /* check the step against t_contact (fixed-step integrators) */
+    int32_t dt_warned;        /* the few-steps warning has been given */
+    double min_steps;         /* refuse a step with fewer steps per contact than this */
+    int32_t scheme;           /* RP_CONTACT_SCHEME_* */
+    int32_t reserved;
 };
+
+/* How the contact law enters a step.  FORCE: an acceleration, like any other
+ * force, for every integrator.  EXACT: under ghill, the exact pair-contact
+ * operator of contact.c between ghill's two half kicks (other integrators fall
+ * back to FORCE). */
+#define RP_CONTACT_SCHEME_FORCE 0
+#define RP_CONTACT_SCHEME_EXACT 1
 
 /* Counters, updated at every sampled evaluation (see contact.c). */
 struct rp_contact_counters {
@@ -40,6 +50,7 @@ struct rp_contact_counters {
     uint64_t last_step;       /* r->steps_done at the last sampled evaluation */
     int32_t have_sampled;     /* a sampled evaluation has happened */
     int32_t memory_valid;     /* the previous sample's contacts are known */
+    double contact_time;      /* sum over pairs and sampled steps of the time in contact (s) */
 };
 
 /* Sums over sampled evaluations since the last read (reset by Python). */
@@ -70,5 +81,13 @@ size_t rp_contacts_memory(const struct rp_contacts_public* s, uint32_t* out, siz
  * evaluation rebuilds the neighbour list.  Returns 0, or -1 (bad index or no
  * memory). */
 int rp_contacts_set_memory(struct rp_contacts_public* s, const uint32_t* pairs, size_t n, size_t N);
+
+/* The exact pair-contact operator, for ghill (hill.c).  Pending: 1 if the
+ * simulation has a contact force with the EXACT scheme (ghill then splits its
+ * kick in two halves around rp_contacts_operator).  Operator: apply it over the
+ * step dt centred on the current (mid-step) time; errors are reported through
+ * reb_simulation_error and r->status, as from the force. */
+int rp_contacts_operator_pending(struct reb_simulation* r);
+void rp_contacts_operator(struct reb_simulation* r, double dt);
 
 #endif

@@ -48,6 +48,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "ringplug.h"
+#include "contact.h"   /* the exact pair-contact operator hook of ghill */
 
 int rp_hill_invalid(const struct rp_hill* h){
     if (!(isfinite(h->Omega) && isfinite(h->kappa) && isfinite(h->nu2))) return 1;
@@ -275,11 +276,23 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     /* Forces see the mid-step time: ghost-box slips are computed from r->t. */
     r->t += 0.5*dt;
     reb_simulation_update_acceleration(r);
+    /* Contacts with the exact pair operator (contact.c) act between two half
+     * kicks of the other forces; without them the kick is the usual one. */
+    double kick = dt;
+    if (rp_contacts_operator_pending(r)){
+        kick = 0.5*dt;
+        for (size_t i = 0; i < N; i++){
+            ps[i].vx += ps[i].ax*kick;
+            ps[i].vy += ps[i].ay*kick;
+            ps[i].vz += ps[i].az*kick;
+        }
+        rp_contacts_operator(r, dt);
+    }
     int sane = 1;
     for (size_t i = 0; i < N; i++){
-        ps[i].vx += ps[i].ax*dt;
-        ps[i].vy += ps[i].ay*dt;
-        ps[i].vz += ps[i].az*dt;
+        ps[i].vx += ps[i].ax*kick;
+        ps[i].vy += ps[i].ay*kick;
+        ps[i].vz += ps[i].az*kick;
         rp_flow_apply(&f, &ps[i]);
         sane &= rp_particle_sane(&ps[i]);
     }

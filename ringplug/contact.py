@@ -40,15 +40,18 @@ from scipy.optimize import brentq
 
 from . import checks
 from ._lib import lib, reboundx_lib
-from .hill import extras_for, record_effect, refuse_non_si_gravity
+from .body import Frequencies
+from .hill import _write_record, attach, extras_for, record_effect, refuse_non_si_gravity
 
 __all__ = [
     "Contacts",
     "ContactSums",
+    "EffectiveLaw",
     "PairLaw",
     "add_contacts",
     "clipped_dashpot_impact",
     "damping_ratio_for_restitution",
+    "measure_effective_law",
 ]
 
 _FORCE_NAME = "ringplug_contacts"
@@ -57,12 +60,26 @@ _HILL_FORCE_NAME = "ringplug_hill"
 T_CONTACT_PER_ORBIT = 1.0e-3
 #: a contact should span at least this many steps (warning below)
 MIN_STEPS_PER_CONTACT = 10.0
-#: below this many steps per contact the explicit dashpot is near instability (refused)
+#: below this many steps per contact the explicit dashpot is near instability (refused,
+#: with the "force" scheme)
 HARD_MIN_STEPS_PER_CONTACT = 3.0
+#: the "exact" scheme (ghill's pair operator) refuses steps longer than a contact: it is
+#: exact for isolated impacts at any step, but several contacts of one particle within a
+#: step are only composed pairwise, which was measured down to ~3 steps per contact
+EXACT_MIN_STEPS_PER_CONTACT = 1.0
+#: add_contacts warns when the measured restitution or duration of an isolated impact
+#: at the chosen step is off by more than this (relative): in a tau = 0.25, eps = 0.5
+#: ring a 1 % error in eps is a ~6 % error in T_g
+EFFECTIVE_LAW_TOLERANCE = 0.01
+#: how contacts enter a step (see add_contacts)
+SCHEMES = ("auto", "exact", "force")
+_SCHEME_CODE = {"force": 0, "exact": 1}
 #: default Verlet skin, as a fraction of the largest particle radius (fastest of
 #: 0, 0.25, 0.5, 1, 1.5, 2 in benchmarks/bench_contacts.py at tau = 0.05 and 0.5)
 SKIN_PER_RADIUS = 1.0
 _ADAPTIVE_INTEGRATORS = ("ias15", "bs")
+#: Hill frequencies of the probe impacts of measure_effective_law (no Hill terms to speak of)
+_TINY_FREQUENCY = 1e-9
 #: IAS15's minimum step, as a fraction of t_contact, set by add_contacts if unset
 IAS15_MIN_DT_PER_CONTACT = 1.0e-3
 
@@ -73,7 +90,8 @@ class _CParams(ctypes.Structure):
                 ("k", ctypes.c_double), ("c", ctypes.c_double),
                 ("t_contact", ctypes.c_double), ("min_impact_speed", ctypes.c_double),
                 ("skin", ctypes.c_double), ("check_dt", ctypes.c_int32),
-                ("dt_warned", ctypes.c_int32)]
+                ("dt_warned", ctypes.c_int32), ("min_steps", ctypes.c_double),
+                ("scheme", ctypes.c_int32), ("reserved", ctypes.c_int32)]
 
 
 class _CCounters(ctypes.Structure):
@@ -81,7 +99,7 @@ class _CCounters(ctypes.Structure):
                 ("max_overlap", ctypes.c_double), ("evaluations", ctypes.c_uint64),
                 ("samples", ctypes.c_uint64), ("builds", ctypes.c_uint64),
                 ("last_step", ctypes.c_uint64), ("have_sampled", ctypes.c_int32),
-                ("memory_valid", ctypes.c_int32)]
+                ("memory_valid", ctypes.c_int32), ("contact_time", ctypes.c_double)]
 
 
 class _CSums(ctypes.Structure):
@@ -291,6 +309,133 @@ def _orbital_frequency(sim: rebound.Simulation) -> float | None:
     return _CHill.from_address(state + ctypes.sizeof(ctypes.c_void_p)).Omega
 
 
+# ---------------------------------------------------------- effective law ---
+class EffectiveLaw(NamedTuple):
+    """Restitution and duration of isolated head-on impacts as a step really gives them.
+
+    Measured by `measure_effective_law` on pairs whose touches fall at evenly spread
+    phases within a step (a finite step's error depends on that phase).
+
+    Attributes
+    ----------
+    integrator : str
+        REBOUND integrator name the impacts were integrated with.
+    scheme : str
+        ``"exact"`` (ghill's pair operator) or ``"force"``.
+    dt : float
+        Step (s).
+    phases : int
+        Number of touch phases (pairs) measured.
+    eps_mean, eps_spread : float
+        Mean and standard deviation over the phases of the restitution (outgoing
+        over incoming normal speed).
+    duration_mean, duration_spread : float
+        Mean and standard deviation of the contact duration (s): the time during
+        which the force acts (``"exact"``: from the closed-form flow; ``"force"``:
+        steps whose sampled force is non-zero times dt, unbiased over the phases).
+    eps_nominal, t_contact_nominal : float
+        The law's restitution and duration for a resolved contact (dt -> 0).
+    """
+
+    integrator: str
+    scheme: str
+    dt: float
+    phases: int
+    eps_mean: float
+    eps_spread: float
+    duration_mean: float
+    duration_spread: float
+    eps_nominal: float
+    t_contact_nominal: float
+
+    @property
+    def eps_error(self) -> float:
+        """Relative error of the mean restitution, eps_mean / eps_nominal - 1."""
+        return self.eps_mean / self.eps_nominal - 1.0
+
+    @property
+    def duration_error(self) -> float:
+        """Relative error of the mean duration, duration_mean / t_contact_nominal - 1."""
+        return self.duration_mean / self.t_contact_nominal - 1.0
+
+
+def measure_effective_law(integrator: str, dt: float, eps_n: float | None,
+                          t_contact: float | None, *, k: float | None = None,
+                          c: float | None = None, masses: tuple[float, float] = (1.0, 1.0),
+                          scheme: str = "auto", phases: int = 16) -> EffectiveLaw:
+    """Integrate isolated head-on impacts with a given integrator and step.
+
+    ``phases`` pairs (R = 1 m) approach head-on, far from each other, their touches
+    spread evenly over a step; no Hill terms (frequencies of 1e-9 rad/s for ghill
+    and ghill_rk4), no gravity.  The law is linear, so the result does not depend
+    on the impact speed.
+
+    Parameters
+    ----------
+    integrator : str
+        ``"ghill"``, ``"ghill_rk4"`` or a fixed-step REBOUND integrator (leapfrog, ...).
+    dt : float
+        Step (s), > 0.
+    eps_n, t_contact : float or None
+        The calibrated law (restitution, duration in s), as for `add_contacts`.
+    k, c : float, optional
+        A fixed law instead (N/m, kg/s), with ``masses`` (kg) the pair's masses.
+    scheme : str
+        ``"auto"``, ``"exact"`` or ``"force"``, as for `add_contacts`.
+    phases : int
+        Number of touch phases, >= 1.
+
+    Returns
+    -------
+    EffectiveLaw
+    """
+    dt = _positive_finite("dt", dt, "s")
+    if not isinstance(phases, int) or isinstance(phases, bool) or phases < 1:
+        raise ValueError(f"phases must be an integer >= 1, got {phases!r}")
+    m1, m2 = (float(x) for x in masses)
+    if k is not None:
+        ms = m1 * m2 / (m1 + m2)
+        zeta = float(c) / (2.0 * math.sqrt(float(k) * ms))
+        eps_nom, tau = clipped_dashpot_impact(zeta)
+        tc_nom = tau / math.sqrt(float(k) / ms)
+    else:
+        eps_nom, tc_nom = float(eps_n), float(t_contact)
+    # the law is linear: any speed; overlaps of ~1e-3 R (delta_max ~ v / omega0)
+    speed = 1e-3 / tc_nom
+    # touch within 3 steps; a lagged dashpot may stretch a contact: run 4 t_contact on
+    n_steps = int(math.ceil((3.0 * speed * dt + 4.0 * tc_nom) / dt)) + 2
+    eps = np.empty(phases)
+    duration = np.empty(phases)
+    used = scheme
+    for j in range(phases):
+        sim = rebound.Simulation()
+        sim.G = 6.67430e-11
+        sim.gravity = "none"
+        if integrator in ("ghill", "ghill_rk4"):
+            f = _TINY_FREQUENCY
+            attach(sim, Frequencies(f, f, f), "ghill" if integrator == "ghill" else "rk4")
+        else:
+            sim.integrator = integrator
+        sim.dt = dt
+        gap = speed * dt * (2.0 + j / phases)   # touches at evenly spread phases
+        sim.add(m=m1, r=1.0, x=-1.0 - gap / 2, vx=speed * m2 / (m1 + m2))
+        sim.add(m=m2, r=1.0, x=1.0 + gap / 2, vx=-speed * m1 / (m1 + m2))
+        if k is not None:
+            contacts = add_contacts(sim, None, k=k, c=c, scheme=scheme, _measure=False)
+        else:
+            contacts = add_contacts(sim, eps_n, t_contact=t_contact, scheme=scheme,
+                                    _measure=False)
+        used = contacts.scheme
+        sim.steps(n_steps)
+        if sim._status > 0:   # REBOUND's Python layer does not raise from steps()
+            raise RuntimeError(f"the probe impact failed at dt = {dt:g} s")
+        eps[j] = (sim.particles[1].vx - sim.particles[0].vx) / speed
+        duration[j] = contacts.contact_time
+    return EffectiveLaw(str(integrator), used, dt, phases, float(eps.mean()),
+                        float(eps.std()), float(duration.mean()), float(duration.std()),
+                        float(eps_nom), float(tc_nom))
+
+
 # ---------------------------------------------------------------- Contacts ---
 class Contacts:
     """Handle on the spring-dashpot contact force of a simulation.
@@ -324,11 +469,14 @@ class Contacts:
     calibrated : bool
         True for the calibrated law (same ε and t_contact for every pair), False
         for a fixed k and c.
+    effective : EffectiveLaw or None
+        Restitution and duration of isolated impacts at the step of set-up, as
+        measured by `add_contacts` (`effective_law` measures again).
     """
 
     def __init__(self, sim: rebound.Simulation, rebx: object, force: object, address: int,
                  eps_n: float, t_contact: float, zeta: float, calibrated: bool,
-                 mean_mass: float) -> None:
+                 mean_mass: float, light_pair: tuple[float, float] = (1.0, 1.0)) -> None:
         self.sim = sim
         self._rebx = rebx
         self._force = force
@@ -339,6 +487,11 @@ class Contacts:
         self.damping_ratio = zeta
         self.calibrated = calibrated
         self._mean_mass = mean_mass
+        self._light_pair = light_pair
+        self._record: dict | None = None
+        #: the `EffectiveLaw` measured by add_contacts at the step of set-up (None if
+        #: not measured: adaptive integrators, dt = 0)
+        self.effective: EffectiveLaw | None = None
 
     # -- the law -------------------------------------------------------------
     @property
@@ -406,6 +559,63 @@ class Contacts:
             raise ValueError(f"skin must be finite and >= 0 m, got {v!r}")
         self._c.params.skin = v
 
+    # -- the scheme and what the step does ----------------------------------
+    @property
+    def scheme(self) -> str:
+        """How the law enters a step: ``"exact"`` (ghill's pair operator) or ``"force"``.
+
+        Settable (``"auto"``: exact under ghill, force otherwise).  The exact scheme
+        acts only under ``ghill``; with any other integrator the force is used.
+        """
+        return "exact" if self._c.params.scheme == _SCHEME_CODE["exact"] else "force"
+
+    @scheme.setter
+    def scheme(self, value: str) -> None:
+        name = _resolve_scheme(self.sim, value)
+        p = self._c.params
+        p.scheme = _SCHEME_CODE[name]
+        p.min_steps = _min_steps(name)
+        if self._record is not None:   # what ringplug.restore re-creates
+            self._record["scheme"] = name
+            _write_record(self.sim)
+
+    def effective_law(self, dt: float | None = None, phases: int = 16) -> EffectiveLaw | None:
+        """Measure isolated head-on impacts with this simulation's integrator and step.
+
+        Parameters
+        ----------
+        dt : float, optional
+            Step (s); default ``sim.dt``.
+        phases : int
+            Touch phases measured (>= 1).
+
+        Returns
+        -------
+        EffectiveLaw or None
+            None for adaptive integrators (ias15, bs), whose step is not fixed.
+        """
+        name = str(self.sim.integrator)
+        if name in _ADAPTIVE_INTEGRATORS:
+            return None
+        step = abs(self.sim.dt) if dt is None else _positive_finite("dt", dt, "s")
+        if self.calibrated:
+            return measure_effective_law(name, step, self.eps_n, self.t_contact,
+                                         scheme=self.scheme, phases=phases)
+        p = self._c.params
+        return measure_effective_law(name, step, None, None, k=p.k, c=p.c,
+                                     masses=self._light_pair, scheme=self.scheme,
+                                     phases=phases)
+
+    @property
+    def contact_time(self) -> float:
+        """Sum over pairs and steps of the time spent in contact (s).
+
+        ``"exact"`` scheme: from the closed-form flow; ``"force"``: dt for every
+        sampled evaluation at which a pair's force is non-zero.  Its rate over
+        the number of impacts is the mean contact duration.
+        """
+        return float(self._c.counters.contact_time)
+
     # -- counters ------------------------------------------------------------
     @property
     def impacts(self) -> int:
@@ -458,8 +668,8 @@ class Contacts:
             "counters_u64": np.array([c.impacts, c.overlapping, c.evaluations, c.samples,
                                       c.builds, c.last_step, c.have_sampled, c.memory_valid,
                                       s.samples], dtype=np.uint64),
-            "counters_f64": np.array([c.max_overlap, s.Fz_cross, s.Fx_cross, *s.virial[:]],
-                                     dtype=float),
+            "counters_f64": np.array([c.max_overlap, s.Fz_cross, s.Fx_cross, *s.virial[:],
+                                      c.contact_time], dtype=float),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -470,13 +680,15 @@ class Contacts:
             f = np.asarray(state["counters_f64"], dtype=float)
         except KeyError as e:
             raise ValueError(f"contact state lacks {e.args[0]!r}") from None
-        if u.shape != (9,) or f.shape != (12,):
+        # 12 entries: a checkpoint written before contact_time existed
+        if u.shape != (9,) or f.shape not in ((12,), (13,)):
             raise ValueError("contact state arrays have the wrong shape")
         c, s = self._c.counters, self._c.sums
         (c.impacts, c.overlapping, c.evaluations, c.samples, c.builds, c.last_step,
          c.have_sampled, c.memory_valid, s.samples) = (int(x) for x in u)
         c.max_overlap, s.Fz_cross, s.Fx_cross = float(f[0]), float(f[1]), float(f[2])
-        s.virial[:] = [float(x) for x in f[3:]]
+        s.virial[:] = [float(x) for x in f[3:12]]
+        c.contact_time = float(f[12]) if f.shape == (13,) else 0.0
         if c.memory_valid:
             if lib.rp_contacts_set_memory(self._address, pairs.ctypes.data, len(pairs),
                                           self.sim.N) != 0:
@@ -484,13 +696,34 @@ class Contacts:
 
     def __repr__(self) -> str:
         return (f"<ringplug.Contacts eps_n={self.eps_n:.4g} t_contact={self.t_contact:.4g} s "
+                f"scheme={self.scheme!r} "
                 f"zeta={self.damping_ratio:.4g} impacts={self.impacts} "
                 f"overlapping={self.overlapping} max_overlap={self.max_overlap:.3g}>")
 
 
+def _resolve_scheme(sim: rebound.Simulation, scheme: object) -> str:
+    if not isinstance(scheme, str):
+        raise TypeError(f"scheme must be a str ({', '.join(SCHEMES)}), got "
+                        f"{type(scheme).__name__}")
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
+    ghill = str(sim.integrator) == "ghill"
+    if scheme == "auto":
+        return "exact" if ghill else "force"
+    if scheme == "exact" and not ghill:
+        raise ValueError(f"scheme 'exact' needs the ghill integrator, not {str(sim.integrator)!r}; "
+                         "use scheme='force' (or 'auto')")
+    return scheme
+
+
+def _min_steps(scheme: str) -> float:
+    return EXACT_MIN_STEPS_PER_CONTACT if scheme == "exact" else HARD_MIN_STEPS_PER_CONTACT
+
+
 def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float | None = None,
                  k: float | None = None, c: float | None = None,
-                 min_impact_speed: float = 0.0) -> Contacts:
+                 min_impact_speed: float = 0.0, scheme: str = "auto",
+                 _measure: bool = True) -> Contacts:
     """Add linear spring-dashpot contacts between all particles of ``sim``.
 
     The force is a velocity-dependent REBOUNDx force in C: it works with
@@ -530,6 +763,16 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     min_impact_speed : float
         Impacts with a smaller normal approach speed (m/s) are not counted (they
         still exert forces); 0 counts every new contact.
+    scheme : str
+        How the law enters a step.  ``"exact"``: under ``ghill``, an exact
+        pair-contact operator between its two half kicks (the closed-form flow of
+        each touching pair's normal motion under the clipped law, conjugated by free
+        flight), so an isolated impact has the calibrated restitution and duration
+        at any step and touch phase; pairs are composed in a symmetric order.
+        ``"force"``: the law as an acceleration, like any other force (the only
+        choice for other integrators; ghill's behaviour before the exact scheme).
+        ``"auto"`` (default): exact under ghill, force otherwise.  Settable later
+        (`Contacts.scheme`).
 
     Returns
     -------
@@ -541,19 +784,29 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     TypeError
         Arguments of the wrong type.
     ValueError
+        ``scheme`` unknown, or ``"exact"`` without ghill.
+    ValueError
         ``eps_n`` outside (0, 1]; ``t_contact`` negative, zero or not finite;
         ``k``/``c`` given with ``t_contact`` or ``eps_n``, or one without the other;
         particles with radius or mass ≤ 0 or not finite; ``sim.collision`` not
         ``"none"``; contacts already added; no default ``t_contact`` (no Hill
-        terms); a step longer than t_contact/3; a periodic box smaller than three
-        contact ranges (four along y in a shear box).
+        terms); a step longer than t_contact/3 (force scheme) or than t_contact
+        (exact scheme); a periodic box smaller than three contact ranges (four
+        along y in a shear box).  Raising ``sim.dt`` beyond these limits later
+        stops the integration with a REBOUND error instead.
 
     Notes
     -----
-    The calibration is exact for a resolved contact; a finite step adds an error
-    that depends on the integrator and on where in a step the touch falls (the
-    dashpot force jumps at touch).  Measured for isolated head-on impacts at
-    dt = 2.5 s, averaged over 16 touch phases (mean ± scatter of ε/ε_n − 1):
+    Effective law: with a fixed-step integrator, `add_contacts` integrates 16
+    isolated head-on impacts (touches spread over a step) with the simulation's
+    integrator, scheme and ``sim.dt`` and stores the measured restitution and
+    duration as `Contacts.effective`; it warns if either is off by more than
+    `EFFECTIVE_LAW_TOLERANCE` (1 %).  The exact scheme is exact there (to
+    round-off).  For the force scheme the calibration is exact for a resolved
+    contact only; a finite step adds an error that depends on the integrator and
+    on where in a step the touch falls (the dashpot force jumps at touch).
+    Measured for isolated head-on impacts with the force scheme at dt = 2.5 s,
+    averaged over 16 touch phases (mean ± scatter of ε/ε_n − 1):
 
     ==================  =============  =============  =============
     steps per contact   13 (default)   40             100
@@ -577,8 +830,10 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     Warns
     -----
     RuntimeWarning
-        If a step resolves a contact in fewer than 10 steps (also warned by the C
-        side, once, if ``sim.dt`` is later raised so).
+        If the measured restitution or duration at the step of set-up is off by
+        more than 1 %; with the force scheme, if a step resolves a contact in fewer
+        than 10 steps (also warned by the C side, once, if ``sim.dt`` is later
+        raised so).
     """
     if not isinstance(sim, rebound.Simulation):
         raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
@@ -616,6 +871,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
             tc = _real("t_contact", t_contact, "s")
             if not (math.isfinite(tc) and tc > 0.0):
                 raise ValueError(f"t_contact must be finite and > 0 s, got {tc!r}")
+    scheme_name = _resolve_scheme(sim, scheme)
     vmin = _real("min_impact_speed", min_impact_speed, "m/s")
     if not (math.isfinite(vmin) and vmin >= 0.0):
         raise ValueError(f"min_impact_speed must be finite and >= 0 m/s, got {vmin!r}")
@@ -642,11 +898,13 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         # ε and duration of the lightest pair: the shortest contact for the dt check
         light = np.sort(m)[:2] if m.size >= 2 else np.array([mean_mass, mean_mass])
         ms = light[0] * light[1] / (light[0] + light[1])
+        light_pair = (float(light[0]), float(light[1]))
         zeta = c_v / (2.0 * math.sqrt(k_v * ms))
         eps_v, tau = clipped_dashpot_impact(zeta)
         tc = tau / math.sqrt(k_v / ms)
         params = _CParams(omega0=0.0, zeta=zeta, k=k_v, c=c_v, t_contact=tc)
     else:
+        light_pair = (1.0, 1.0)
         eps_v = e
         if t_contact is None:
             Omega = _orbital_frequency(sim)
@@ -670,16 +928,18 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         # estimate sees the jump at any step size and would shrink dt to ~1e-30 s.
         sim.integrator.min_dt = IAS15_MIN_DT_PER_CONTACT * tc
     params.check_dt = 0 if adaptive else 1
+    params.scheme = _SCHEME_CODE[scheme_name]
+    params.min_steps = _min_steps(scheme_name)
     dt = abs(sim.dt)
     if not adaptive and dt > 0.0:
         steps = tc / dt
-        if steps < HARD_MIN_STEPS_PER_CONTACT:
+        if steps < params.min_steps:
             raise ValueError(
                 f"sim.dt = {dt:g} s resolves a contact of t_contact = {tc:g} s in {steps:.3g} "
-                f"steps; at least {HARD_MIN_STEPS_PER_CONTACT:g} are needed (10 or more "
-                "recommended): shorten the step or lengthen t_contact"
+                f"steps; at least {params.min_steps:g} are needed with the {scheme_name!r} "
+                "scheme: shorten the step or lengthen t_contact"
             )
-        if steps < MIN_STEPS_PER_CONTACT:
+        if scheme_name == "force" and steps < MIN_STEPS_PER_CONTACT:
             warnings.warn(
                 f"sim.dt = {dt:g} s resolves a contact of t_contact = {tc:g} s in only "
                 f"{steps:.3g} steps (fewer than {MIN_STEPS_PER_CONTACT:g}): restitution and "
@@ -705,8 +965,25 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     if not address:
         raise MemoryError("ringplug could not set up the contact force")
     rebx.add_force(force)
-    record_effect(sim, "contacts", {  # for ringplug.restore
+    record = {  # for ringplug.restore
         "eps_n": None if fixed else eps_v, "t_contact": None if fixed else tc,
         "k": k_v if fixed else None, "c": c_v if fixed else None,
-        "min_impact_speed": vmin, "skin": params.skin})
-    return Contacts(sim, rebx, force, address, eps_v, tc, zeta, not fixed, mean_mass)
+        "min_impact_speed": vmin, "skin": params.skin, "scheme": scheme_name}
+    if _measure:   # not for the probe impacts of measure_effective_law
+        record_effect(sim, "contacts", record)
+    contacts = Contacts(sim, rebx, force, address, eps_v, tc, zeta, not fixed, mean_mass,
+                        light_pair)
+    contacts._record = record if _measure else None
+    if _measure and not adaptive and dt > 0.0:
+        contacts.effective = eff = contacts.effective_law()
+        if eff is not None and (abs(eff.eps_error) > EFFECTIVE_LAW_TOLERANCE
+                                or abs(eff.duration_error) > EFFECTIVE_LAW_TOLERANCE):
+            warnings.warn(
+                f"at sim.dt = {dt:g} s the {eff.integrator!r} integrator ({eff.scheme!r} "
+                f"scheme) gives isolated impacts a restitution of {eff.eps_mean:.4g} "
+                f"(+-{eff.eps_spread:.2g} over touch phases; {eff.eps_error:+.1%}) and a "
+                f"duration of {eff.duration_mean:.4g} s ({eff.duration_error:+.1%}) instead "
+                f"of {eff.eps_nominal:.4g} and {eff.t_contact_nominal:.4g} s (tolerance "
+                f"{EFFECTIVE_LAW_TOLERANCE:.0%}): shorten the step, lengthen t_contact or use "
+                "ghill's exact scheme", RuntimeWarning, stacklevel=2)
+    return contacts
