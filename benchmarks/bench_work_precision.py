@@ -13,13 +13,13 @@ epicycles
     of its tolerance epsilon).  REBOUND's ``leapfrog`` + the Hill force, which
     blew up here (errors up to 4.7e106 m), is refused by `ringplug.attach`.
 impacts
-    16 isolated head-on pairs (R = 1 m ice spheres, 1 cm/s, eps_n = 0.1,
-    t_contact = 32.3 s, frequencies 1e-9 rad/s so that only the contact acts),
-    their touch falling at 16 evenly spread phases within a step.  Restitution
-    (outgoing over incoming normal speed) and contact duration (kicks with a
-    contact force x dt: an unbiased estimate over the phases) against steps per
-    contact, for ``ghill`` and ``rk4``; with the cost of a step of each on the T1
-    patch, the cost ratio at equal impact accuracy.
+    16 isolated head-on pairs (t_contact = 32.3 s, no Hill terms to speak of),
+    their touch falling at 16 evenly spread phases within a step
+    (ringplug.contact.measure_effective_law).  Restitution and contact duration
+    against steps per contact for ghill's exact contact scheme, ghill's force
+    scheme and rk4, and at 13 steps per contact for eps = 0.1, 0.5, 0.9; with the
+    cost of a step of each on the T1 patch, the cost ratio at equal impact
+    accuracy.
 patches
     The paper's T1 patch, non-gravitating and self-gravitating (the cut-off
     gravity of its Appendix A), spun up once with ghill at dt = 2.5 s and then
@@ -32,6 +32,13 @@ patches
     1 %, or within the combined statistical error (2 sigma).  The target "at equal
     accuracy ghill costs at most a quarter of rk4" compares the CPU time per orbit
     of each integrator's cheapest accurate dt.
+rings
+    The contact-accuracy comparison of two rings (``--ring A``: tau = 0.25,
+    eps = 0.5 in a 100 m box; ``B``: the paper's T1, tau = 0.05, eps = 0.1;
+    ``C``: tau = 0.5 with cut-off self-gravity) over ``--replicas`` spin-ups:
+    box-RMS c_x and T_g of ghill (exact and force schemes) and rk4 at several
+    dt against rk4 at 0.625 s; one ring per process (``--json``), tabulated by
+    ``rings-report --ring-json a.json b.json``.
 replicas
     The non-gravitating dt scan over ``--replicas`` independent spin-ups (seeds
     1..R), errors from the replica-to-replica scatter: the honest version of the
@@ -204,121 +211,122 @@ T_CONTACT = 32.3        # s, P/1000 of Saturn at 100,000 km (add_contacts' defau
 EPS_N = 0.1
 
 
-def impact_run(integrator: str, steps_per_contact: float, n_pairs: int = 16) -> dict:
+def impact_run(integrator: str, steps_per_contact: float, eps_n: float = EPS_N,
+               scheme: str = "force") -> dict:
+    """16 touch phases of an isolated head-on impact (ringplug.contact's probe)."""
+    from ringplug.contact import measure_effective_law
+
     dt = T_CONTACT / steps_per_contact
-    mass = 4 / 3 * math.pi * 900.0
-    sim = rebound.Simulation()
-    sim.G = G
-    sim.gravity = "none"
-    # the pair spacing keeps pairs out of each other's reach
-    for j in range(n_pairs):
-        gap = IMPACT_SPEED * dt * (2.0 + j / n_pairs)   # touch at evenly spread phases
-        y = 10.0 * j
-        sim.add(m=mass, r=1.0, x=-1.0 - gap / 2, y=y, vx=IMPACT_SPEED / 2)
-        sim.add(m=mass, r=1.0, x=1.0 + gap / 2, y=y, vx=-IMPACT_SPEED / 2)
-    tiny = ringplug.Frequencies(1e-9, 1e-9, 1e-9)   # no Hill terms to speak of
-    ringplug.attach(sim, tiny, integrator)
-    sim.dt = dt
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)   # few steps per contact: intended
-        contacts = ringplug.add_contacts(sim, EPS_N, t_contact=T_CONTACT)
-    n_steps = int(math.ceil((3.0 * IMPACT_SPEED * dt + 4.0 * T_CONTACT) / dt))
-    kicks = np.zeros(n_pairs)
     with Timer() as t:
-        for _ in range(n_steps):
-            sim.steps(1)
-            for j in range(n_pairs):
-                kicks[j] += sim.particles[2 * j].ax != 0.0
-    v = np.empty((sim.N, 3))
-    sim.serialize_particle_data(vxvyvz=v)
-    v_rel = v[1::2, 0] - v[0::2, 0]
-    eps = v_rel / IMPACT_SPEED
-    duration = kicks * dt
-    return {"steps_per_contact": steps_per_contact, "dt": dt, "eps_mean": float(eps.mean()),
-            "eps_spread": float(eps.std()), "dur_mean": float(duration.mean()),
-            "dur_spread": float(duration.std()), "impacts": contacts.impacts,
-            "max_overlap": contacts.max_overlap, "cpu_per_impact": t.cpu / n_pairs}
+        e = measure_effective_law(integrator, dt, eps_n, T_CONTACT, scheme=scheme)
+    return {"steps_per_contact": steps_per_contact, "dt": dt, "eps_n": eps_n,
+            "eps_mean": e.eps_mean, "eps_spread": e.eps_spread, "dur_mean": e.duration_mean,
+            "dur_spread": e.duration_spread, "cpu_per_impact": t.cpu / e.phases}
+
+
+#: the integrators and contact schemes compared on isolated impacts
+IMPACT_SCHEMES = (("ghill", "exact"), ("ghill", "force"), ("ghill_rk4", "force"))
+
+
+def _scheme_label(integ: str, scheme: str) -> str:
+    return {"ghill_rk4": "rk4"}.get(integ, integ) + f" ({scheme})"
 
 
 def run_impacts(args: argparse.Namespace) -> None:
-    spc = [3.0, 4.0, 5.0, 6.5, 8.0, 10.0, 12.9, 20.0, 30.0, 50.0, 100.0, 300.0]
+    spc = [1.1, 2.0, 3.0, 4.0, 5.0, 6.5, 8.0, 10.0, 12.92, 20.0, 30.0, 50.0, 100.0, 300.0]
     if args.quick:
-        spc = [3.0, 5.0, 10.0, 30.0, 100.0]
+        spc = [3.0, 5.0, 12.92, 30.0, 100.0]
     results = {}
-    for integ in ("ghill", "rk4"):
+    for integ, scheme in IMPACT_SCHEMES:
         rows = []
         for s in spc:
-            r = impact_run(integ, s)
+            if scheme == "force" and s < 3.0:
+                continue            # refused: below 3 steps per contact
+            r = impact_run(integ, s, EPS_N, scheme)
             rows.append(r)
-            print(f"impacts {integ:6s} steps/contact {s:6.1f}: eps {r['eps_mean']:.5f} "
-                  f"(+-{r['eps_spread']:.1e} over phases), duration {r['dur_mean']:.3f} s "
-                  f"(+-{r['dur_spread']:.2f}), impacts {r['impacts']}", flush=True)
-        results[integ] = rows
+            print(f"impacts {integ:9s} {scheme:5s} steps/contact {s:6.2f}: eps {r['eps_mean']:.6f} "
+                  f"(+-{r['eps_spread']:.1e} over phases), duration {r['dur_mean']:.4f} s "
+                  f"(+-{r['dur_spread']:.2f})", flush=True)
+        results[(integ, scheme)] = rows
+    # the targets: 13 steps per contact (dt = 2.5 s), eps = 0.1, 0.5, 0.9
+    at_paper = []
+    for eps in (0.1, 0.5, 0.9):
+        for integ, scheme in IMPACT_SCHEMES:
+            at_paper.append(impact_run(integ, 12.92, eps, scheme) | {"integ": integ,
+                                                                       "scheme": scheme})
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for integ, rows in results.items():
+    for (integ, scheme), rows in results.items():
         s = [r["steps_per_contact"] for r in rows]
-        axes[0].loglog(s, [max(abs(r["eps_mean"] / EPS_N - 1), 1e-7) for r in rows], "o-",
-                       label=integ)
-        axes[1].loglog(s, [max(abs(r["dur_mean"] / T_CONTACT - 1), 1e-7) for r in rows], "o-",
-                       label=integ)
+        lab = _scheme_label(integ, scheme)
+        axes[0].loglog(s, [max(abs(r["eps_mean"] / EPS_N - 1), 1e-12) for r in rows], "o-",
+                       label=lab)
+        axes[1].loglog(s, [max(abs(r["dur_mean"] / T_CONTACT - 1), 1e-12) for r in rows], "o-",
+                       label=lab)
     axes[0].set_ylabel("|eps / eps_n - 1| (mean over 16 phases)")
     axes[1].set_ylabel("|duration / t_contact - 1| (mean over 16 phases)")
     for ax in axes:
         ax.set_xlabel("steps per contact, t_contact / dt")
-        ax.axvline(12.9, color="0.7", ls=":", label="paper: dt = 2.5 s")
-        ax.legend()
+        ax.axvline(12.92, color="0.7", ls=":", label="paper: dt = 2.5 s")
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(HERE, "work_precision_impacts.png"), dpi=110)
     plt.close(fig)
+    ratio = step_cost_ratios()
     lines = [
-        "16 isolated head-on pairs of R = 1 m ice spheres at 1 cm/s, eps_n = 0.1 (clipped "
-        "linear spring-dashpot, damping ratio 1.243), t_contact = 32.3 s, Hill frequencies "
-        "1e-9 rad/s (only the contact acts), touches at 16 evenly spread phases of a step; "
-        "restitution = outgoing / incoming relative speed, duration = (kicks with a contact "
-        f"force) x dt, both averaged over the phases (spread = their standard deviation). "
+        "16 isolated head-on pairs (R = 1 m, masses equal; the law is linear so the speed "
+        "does not matter), t_contact = 32.3 s, no Hill terms, touches at 16 evenly spread "
+        "phases of a step (`ringplug.contact.measure_effective_law`, what `add_contacts` runs "
+        "at set-up); restitution = outgoing / incoming relative speed, duration = time in "
+        "contact (exact scheme: from the closed-form flow; force scheme: sampled steps with "
+        "a non-zero force x dt), mean over the phases (spread = their standard deviation). "
         f"{machine()}.", "",
-        "| integrator | steps per contact | dt (s) | eps (spread) | eps error | duration (s) "
-        "(spread) | duration error | largest overlap / R |",
-        "|---|---|---|---|---|---|---|---|"]
-    for integ, rows in results.items():
+        "**Targets at 13 steps per contact (dt = 2.5 s)**: eps and duration within 1 % for "
+        "eps = 0.1, 0.5, 0.9.", "",
+        "| integrator (scheme) | eps_n | eps (spread over phases) | eps error | duration (s) "
+        "(spread) | duration error | within 1 % |",
+        "|---|---|---|---|---|---|---|"]
+    for r in at_paper:
+        ee, de = r["eps_mean"] / r["eps_n"] - 1, r["dur_mean"] / T_CONTACT - 1
+        lines.append(f"| {_scheme_label(r['integ'], r['scheme'])} | {r['eps_n']:g} | "
+                     f"{r['eps_mean']:.6f} ({r['eps_spread']:.1e}) | {ee:+.2e} | "
+                     f"{r['dur_mean']:.4f} ({r['dur_spread']:.2f}) | {de:+.2e} | "
+                     f"{'yes' if abs(ee) <= 0.01 and abs(de) <= 0.01 else 'no'} |")
+    lines += ["", f"Against steps per contact, eps_n = {EPS_N} (the force scheme is refused "
+              "below 3 steps per contact, the exact one below 1):", "",
+              "| integrator (scheme) | steps per contact | dt (s) | eps (spread) | eps error | "
+              "duration (s) (spread) | duration error |", "|---|---|---|---|---|---|---|"]
+    for (integ, scheme), rows in results.items():
         for r in rows:
             lines.append(
-                f"| {integ} | {r['steps_per_contact']:g} | {r['dt']:.3g} | {r['eps_mean']:.4f} "
-                f"({r['eps_spread']:.1e}) | {r['eps_mean'] / EPS_N - 1:+.2%} | "
-                f"{r['dur_mean']:.2f} ({r['dur_spread']:.2f}) | "
-                f"{r['dur_mean'] / T_CONTACT - 1:+.2%} | {r['max_overlap']:.2e} |")
-    # Equal accuracy: the fewest steps per contact from which on (every finer setting
-    # too) both errors stay within a tolerance, and what a step costs on a T1 patch.
-    ratio = step_cost_ratio()
-    lines += ["", f"Cost of a step on the T1 patch (N = 1432, dt = 2.5 s, contacts, no gravity): "
-              f"ghill / rk4 = {ratio:.3f} (CPU, best of 3 x 2000 steps, alternating).", "",
-              "| tolerance on eps and duration | ghill: steps per contact | rk4: steps per "
-              "contact | ghill cost / rk4 cost at equal accuracy | <= 1/4 |",
-              "|---|---|---|---|---|"]
-    for tol in (0.01, 0.02, 0.05, 0.10, 0.20):
-        need = {integ: steps_needed(rows, tol) for integ, rows in results.items()}
-        if None in need.values():
-            lines.append(f"| {tol:.0%} | {need['ghill'] or '> ' + str(max(spc))} | "
-                         f"{need['rk4'] or '> ' + str(max(spc))} | - | - |")
-            continue
-        rel = need["ghill"] / need["rk4"] * ratio
-        lines.append(f"| {tol:.0%} | {need['ghill']:g} | {need['rk4']:g} | {rel:.2f} | "
-                     f"{'met' if rel <= 0.25 else 'not met'} |")
-    from ringplug.contact import clipped_dashpot_impact, damping_ratio_for_restitution
-
-    zeta = damping_ratio_for_restitution(EPS_N)
-    omega0 = clipped_dashpot_impact(zeta)[1] / T_CONTACT
-    lines += ["", "ghill's kick takes the dashpot force -c v_n with the velocity at the start of "
-              "the kick (the drifted velocity, half a kick behind the mid-step): a first-order "
-              "error in the damping, which for the paper's overdamped dashpot (damping ratio "
-              f"{zeta:.3f}, c dt / m* = {2 * zeta * omega0 * 2.5:.2f} at dt = 2.5 s) shortens "
-              "contacts and lowers the restitution. RK4 re-evaluates the force at its stages "
-              "and stays within ~2 % from 5-10 steps per contact.", "",
+                f"| {_scheme_label(integ, scheme)} | {r['steps_per_contact']:g} | {r['dt']:.3g} "
+                f"| {r['eps_mean']:.6f} ({r['eps_spread']:.1e}) | {r['eps_mean'] / EPS_N - 1:+.2e} "
+                f"| {r['dur_mean']:.3f} ({r['dur_spread']:.2f}) | "
+                f"{r['dur_mean'] / T_CONTACT - 1:+.2e} |")
+    lines += ["", "Cost of a step on the T1 patch (N = 1432, dt = 2.5 s, contacts, no gravity; "
+              "CPU, best of 3 x 2000 steps, alternating): " + ", ".join(
+                  f"{k} {v:.3f}" for k, v in ratio.items()) + " (relative to rk4).", "",
+              "| tolerance on eps and duration | " + " | ".join(
+                  f"{_scheme_label(*k)}: steps per contact" for k in IMPACT_SCHEMES)
+              + " | ghill exact cost / rk4 cost at equal accuracy |",
+              "|---|" + "---|" * len(IMPACT_SCHEMES) + "---|"]
+    for tol in (0.001, 0.01, 0.02, 0.05, 0.10):
+        need = {k: steps_needed(results[k], tol) for k in IMPACT_SCHEMES}
+        cells = [f"{need[k]:g}" if need[k] else f"> {max(spc):g}" for k in IMPACT_SCHEMES]
+        g, k4 = need[("ghill", "exact")], need[("ghill_rk4", "force")]
+        rel = (f"{g / k4 * ratio['ghill exact']:.2f}" if g and k4 else "-")
+        lines.append(f"| {tol:.1%} | " + " | ".join(cells) + f" | {rel} |")
+    lines += ["", "The force scheme's ghill kick takes the dashpot force -c v_n with the "
+              "velocity half a kick behind the mid-step: a first-order error in the damping "
+              "that lowers the restitution and shortens contacts (worst for the paper's "
+              "overdamped eps = 0.1). The exact scheme follows each touching pair's normal "
+              "motion in closed form (free flight, damped oscillator, the clipped force's "
+              "zero, free flight), conjugated by free flight around ghill's half drifts: an "
+              "isolated impact is exact (round-off) at any step and touch phase.", "",
               "![impacts](work_precision_impacts.png)"]
     write_section("Work-precision: binary impacts (bench_work_precision.py)", "\n".join(lines))
 
@@ -334,20 +342,24 @@ def steps_needed(rows: list[dict], tol: float) -> float | None:
     return ok
 
 
-def step_cost_ratio(steps: int = 2000, repeats: int = 3) -> float:
-    """CPU time of a ghill step over that of an rk4 step on the T1 patch."""
+def step_cost_ratios(steps: int = 2000, repeats: int = 3) -> dict[str, float]:
+    """CPU time of a step on the T1 patch, relative to an rk4 step."""
     sims = {}
-    for integ in ("ghill", "rk4"):
-        p = ringplug.Patch(box="T1", tau0=0.05, integrator=integ, seed=1)
+    for name, integ, scheme in (("ghill exact", "ghill", "exact"),
+                                ("ghill force", "ghill", "force"), ("rk4", "rk4", "force")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            p = ringplug.Patch(box="T1", tau0=0.05, integrator=integ, contact_scheme=scheme,
+                               seed=1)
         p.sim.steps(200)
-        sims[integ] = p.sim
+        sims[name] = p.sim
     best = {k: math.inf for k in sims}
     for _ in range(repeats):
         for k, sim in sims.items():
             with Timer() as t:
                 sim.steps(steps)
             best[k] = min(best[k], t.cpu)
-    return best["ghill"] / best["rk4"]
+    return {k: best[k] / best["rk4"] for k in sims}
 
 
 # --------------------------------------------------------------- patches ---
@@ -698,16 +710,183 @@ def plot_patches(ng_rows: list[dict], ev_rows: list[dict], dt_rows: list[dict]) 
     plt.close(fig)
 
 
+# ----------------------------------------------------------------- rings ---
+#: the rings of the contact-accuracy comparison: (label, PatchConfig keys, spin-up orbits)
+RINGS = {
+    "A": ("tau = 0.25, eps = 0.5 (100 m box)",
+          {"box_x": 100.0, "box_y": 100.0, "tau0": 0.25, "eps_n": 0.5}, 20),
+    "B": ("tau = 0.05, eps = 0.1 (paper T1)", {"box": "T1", "tau0": 0.05, "eps_n": 0.1}, 60),
+    "C": ("tau = 0.5, eps = 0.1, cut-off self-gravity (60 m box)",
+          {"box_x": 60.0, "box_y": 60.0, "tau0": 0.5, "eps_n": 0.1, "gravity": "cutoff",
+           "gravity_cutoff": 30.0}, 15),
+}
+#: the settings of each branch, cheapest first: (integrator, contact scheme, dt); the last
+#: ones are the references (rk4 at 0.625 s where affordable, else ghill exact at 0.625 s)
+RING_SETTINGS = [("ghill", "exact", 10.0), ("ghill", "exact", 5.0), ("ghill", "exact", 2.5),
+                 ("ghill", "force", 2.5), ("rk4", "force", 2.5), ("ghill", "exact", 0.625),
+                 ("rk4", "force", 0.625)]
+
+
+def box_rms(sim: rebound.Simulation, Psi: float) -> tuple[float, float, float]:
+    """Box-RMS velocity dispersions about the mean shear flow (m/s)."""
+    xyz = np.empty((sim.N, 3))
+    v = np.empty((sim.N, 3))
+    sim.serialize_particle_data(xyz=xyz, vxvyvz=v)
+    v[:, 1] -= Psi * xyz[:, 0]
+    c = v.std(axis=0)
+    return float(c[0]), float(c[1]), float(c[2])
+
+
+def ring_branch(cfg: dict, blob: bytes, integrator: str, scheme: str, dt: float,
+                orbits: float, skip: float) -> dict:
+    """``orbits`` from a spun-up state (bytes of a saved simulation); box-RMS c_x, T_g
+    sampled every 1/8 orbit after the first ``skip`` orbits."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile(suffix=".bin") as f:
+        f.write(blob)
+        f.flush()
+        sim = _load(f.name)
+    sim.dt = dt
+    every = cfg.get("gravity_every", 50)
+    c = {**cfg, "dt": dt, "integrator": integrator, "contact_scheme": scheme}
+    if "gravity" in cfg:   # the same refresh interval in time as 50 steps of 2.5 s
+        c["gravity_every"] = max(1, round(every * 2.5 / dt))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # few steps per contact: intended
+        p = ringplug.Patch(ringplug.PatchConfig(**c, orbits=orbits), _sim=sim)
+    P = p.period
+    n_out = int(round(orbits * 8))
+    steps = int(round(P / 8 / dt))
+    if "gravity" in cfg:
+        steps = max(c["gravity_every"], steps // c["gravity_every"] * c["gravity_every"])
+    cx, tg = [], []
+    imp0 = p.contacts.impacts
+    t_skip = sim.t + skip * P
+    with Timer() as t:
+        for _ in range(n_out):
+            sim.steps(steps)
+            if sim._status > 0:
+                raise RuntimeError(f"branch {integrator} {scheme} {dt} failed")
+            if sim.t >= t_skip:
+                x, y, z = box_rms(sim, p.frequencies.Psi)
+                cx.append(x)
+                tg.append((x * x + y * y + z * z) / 3.0)
+    span = n_out * steps * dt
+    return {"integrator": integrator, "scheme": scheme, "dt": dt, "cx": float(np.mean(cx)),
+            "Tg": float(np.mean(tg)), "cpu_per_orbit": t.cpu / (span / P),
+            "impact_rate": (p.contacts.impacts - imp0) / span / sim.N,
+            "max_overlap": p.contacts.max_overlap,
+            "eps_effective": p.contacts.effective.eps_mean if p.contacts.effective else None}
+
+
+def run_rings(args: argparse.Namespace) -> None:
+    import json
+
+    label, ring_cfg, spin_orbits = RINGS[args.ring]
+    orbits, skip = (4, 1) if args.quick else (args.ring_orbits, 4)
+    if args.quick:
+        spin_orbits = 3
+    out = {"ring": args.ring, "label": label, "orbits": orbits, "skip": skip,
+           "spin_orbits": spin_orbits, "replicas": []}
+    settings = RING_SETTINGS if args.with_rk4_reference else RING_SETTINGS[:-1]
+    for seed in range(1, args.replicas + 1):
+        import tempfile
+
+        p = ringplug.Patch(**ring_cfg, dt=2.5, integrator="ghill", seed=seed,
+                           orbits=spin_orbits)
+        with Timer() as t:
+            p.sim.integrate(p.sim.t + spin_orbits * p.period, exact_finish_time=0)
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "spun-up.bin")   # a new file: save_to_file appends
+            p.sim.save_to_file(path)
+            blob = open(path, "rb").read()
+        print(f"ring {args.ring} seed {seed}: N = {p.sim.N}, spin-up {spin_orbits} orbits "
+              f"cpu {t.cpu:.0f} s", flush=True)
+        rows = []
+        for integ, scheme, dt in settings:
+            r = ring_branch({**ring_cfg, **({"gravity_every": 50} if "gravity" in ring_cfg
+                                            else {})}, blob, integ, scheme, dt, orbits, skip)
+            rows.append(r)
+            print(f"  {integ:5s} {scheme:5s} dt {dt:6.3f}: c_x {r['cx']:.5g} T_g {r['Tg']:.5g} "
+                  f"impacts/particle/s {r['impact_rate']:.4g} cpu/orbit "
+                  f"{r['cpu_per_orbit']:.2f}", flush=True)
+            # written after every branch: a partial run still reports what it measured
+            done = out["replicas"] + [{"seed": seed, "N": p.sim.N, "rows": rows}]
+            with open(args.json, "w") as fh:
+                json.dump({**out, "replicas": done, "machine": machine()}, fh, indent=1)
+        out["replicas"].append({"seed": seed, "N": p.sim.N, "rows": rows})
+
+
+def rings_report(args: argparse.Namespace) -> None:
+    """The BENCHMARKS.md section from the JSON files of run_rings."""
+    import json
+
+    lines = []
+    for path in args.ring_json:
+        res = json.load(open(path))
+        # replicas whose every setting finished
+        n_set = max(len(rep["rows"]) for rep in res["replicas"])
+        reps = [rep for rep in res["replicas"] if len(rep["rows"]) == n_set]
+        R = len(reps)
+        keys = [(r["integrator"], r["scheme"], r["dt"]) for r in reps[0]["rows"]]
+        stats = {}
+        for k in keys:
+            vals = {q: np.array([next(r[q] for r in rep["rows"]
+                                      if (r["integrator"], r["scheme"], r["dt"]) == k)
+                                 for rep in reps]) for q in ("cx", "Tg", "cpu_per_orbit",
+                                                             "impact_rate")}
+            stats[k] = {q: (float(v.mean()), float(v.std(ddof=1) / math.sqrt(R)) if R > 1
+                            else math.nan) for q, v in vals.items()}
+        ref_key = ("rk4", "force", 0.625) if ("rk4", "force", 0.625) in stats else (
+            "ghill", "exact", 0.625)
+        ref = stats[ref_key]
+        lines += [f"**Ring {res['ring']}: {res['label']}**, N = {reps[0]['N']}, {R} replicas "
+                  f"(seeds 1..{R}: spin-up {res['spin_orbits']} orbits with ghill exact at "
+                  f"2.5 s, then {res['orbits']} orbits per setting from the same state, the "
+                  f"first {res['skip']} not averaged); box-RMS c_x and T_g sampled every 1/8 "
+                  "orbit; mean of the replica means +- their standard error. Reference: "
+                  f"{ref_key[0]} ({ref_key[1]}) at 0.625 s. {res.get('machine', '')}", "",
+                  "| integrator | scheme | dt (s) | c_x (m/s) | dev. (sigma) | T_g (m^2/s^2) "
+                  "| dev. (sigma) | impacts per particle per s | CPU s/orbit | within 1 sigma |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for k in keys:
+            s = stats[k]
+            cells, ok = [], True
+            for q in ("cx", "Tg"):
+                m, e = s[q]
+                mr, er = ref[q]
+                sig = math.hypot(e, er)
+                dev = (m - mr) / sig if k != ref_key else 0.0
+                ok &= abs(dev) <= 1.0
+                cells.append(f"{m:.4g} +- {e:.2g} | {m / mr - 1:+.1%} ({dev:+.1f})")
+            lines.append(f"| {k[0]} | {k[1]} | {k[2]:g} | " + " | ".join(cells)
+                         + f" | {s['impact_rate'][0]:.4g} | {s['cpu_per_orbit'][0]:.2f} | "
+                         + ("ref." if k == ref_key else ("yes" if ok else "no")) + " |")
+        lines.append("")
+    write_section("Contact accuracy: rings at the paper's step (bench_work_precision.py)",
+                  "\n".join(lines))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     size = ap.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="smoke run, a few minutes")
     size.add_argument("--full", action="store_true", help="longer patch runs (hours)")
     ap.add_argument("--parts", nargs="+", default=["epicycles", "impacts", "patches"],
-                    choices=["epicycles", "impacts", "patches", "replicas"],
+                    choices=["epicycles", "impacts", "patches", "replicas", "rings",
+                             "rings-report"],
                     help="'replicas' (not run by default): the non-gravitating dt scan over "
                          "--replicas independent spin-ups")
     ap.add_argument("--replicas", type=int, default=3)
+    ap.add_argument("--ring", choices=sorted(RINGS), default="A",
+                    help="'rings': which ring (one per process, to run them in parallel)")
+    ap.add_argument("--ring-orbits", type=float, default=30.0)
+    ap.add_argument("--with-rk4-reference", action="store_true",
+                    help="'rings': also rk4 at 0.625 s (the most expensive branch)")
+    ap.add_argument("--json", default="rings.json", help="'rings': where to write the results")
+    ap.add_argument("--ring-json", nargs="+", default=[],
+                    help="'rings-report': the JSON files to tabulate")
     args = ap.parse_args()
     if "epicycles" in args.parts:
         run_epicycles(args)
@@ -717,6 +896,10 @@ def main() -> None:
         run_patches(args)
     if "replicas" in args.parts:
         run_replicas(args)
+    if "rings" in args.parts:
+        run_rings(args)
+    if "rings-report" in args.parts:
+        rings_report(args)
 
 
 if __name__ == "__main__":

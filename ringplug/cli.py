@@ -618,6 +618,10 @@ def _summary_table(path: str) -> str:
     since = f"from t = {t0:.6g} s" if steady and isinstance(t0, (int, float)) else "not reached"
     lines.append(f"steady state: {since}"
                  f" ({s.get('steady_reason', '')})")
+    if "eps_effective" in s:   # what the step does to isolated impacts (add_contacts)
+        lines.append(f"contacts: {s.get('contact_scheme')} scheme; isolated impacts at this dt: "
+                     f"eps = {s['eps_effective']:.6g} (+-{s['eps_effective_spread']:.2g} over "
+                     f"touch phases), duration {s['t_contact_effective']:.6g} s")
     lines.append(f"{'quantity':<14} {'mean':>14} {'error':>12}  units")
     for k in rec.timeseries:
         if k == "t" or f"{k}_mean" not in s:

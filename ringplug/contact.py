@@ -71,6 +71,10 @@ EXACT_MIN_STEPS_PER_CONTACT = 1.0
 #: at the chosen step is off by more than this (relative): in a tau = 0.25, eps = 0.5
 #: ring a 1 % error in eps is a ~6 % error in T_g
 EFFECTIVE_LAW_TOLERANCE = 0.01
+#: add_contacts measures the effective law only up to this many steps per contact (the
+#: probe's cost grows with it; the force scheme's error there is below 0.1 %: ghill -0.5 %
+#: and rk4 +0.05 % at 300 steps, first order in dt for ghill)
+EFFECTIVE_LAW_MAX_STEPS = 2000.0
 #: how contacts enter a step (see add_contacts)
 SCHEMES = ("auto", "exact", "force")
 _SCHEME_CODE = {"force": 0, "exact": 1}
@@ -420,11 +424,13 @@ def measure_effective_law(integrator: str, dt: float, eps_n: float | None,
         gap = speed * dt * (2.0 + j / phases)   # touches at evenly spread phases
         sim.add(m=m1, r=1.0, x=-1.0 - gap / 2, vx=speed * m2 / (m1 + m2))
         sim.add(m=m2, r=1.0, x=1.0 + gap / 2, vx=-speed * m1 / (m1 + m2))
-        if k is not None:
-            contacts = add_contacts(sim, None, k=k, c=c, scheme=scheme, _measure=False)
-        else:
-            contacts = add_contacts(sim, eps_n, t_contact=t_contact, scheme=scheme,
-                                    _measure=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)   # few steps: what is measured
+            if k is not None:
+                contacts = add_contacts(sim, None, k=k, c=c, scheme=scheme, _measure=False)
+            else:
+                contacts = add_contacts(sim, eps_n, t_contact=t_contact, scheme=scheme,
+                                        _measure=False)
         used = contacts.scheme
         sim.steps(n_steps)
         if sim._status > 0:   # REBOUND's Python layer does not raise from steps()
@@ -801,8 +807,9 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     isolated head-on impacts (touches spread over a step) with the simulation's
     integrator, scheme and ``sim.dt`` and stores the measured restitution and
     duration as `Contacts.effective`; it warns if either is off by more than
-    `EFFECTIVE_LAW_TOLERANCE` (1 %).  The exact scheme is exact there (to
-    round-off).  For the force scheme the calibration is exact for a resolved
+    `EFFECTIVE_LAW_TOLERANCE` (1 %); not measured (``effective`` None) above
+    2000 steps per contact, where every scheme is within 0.1 %.  The exact scheme
+    is exact there (to round-off).  For the force scheme the calibration is exact for a resolved
     contact only; a finite step adds an error that depends on the integrator and
     on where in a step the touch falls (the dashpot force jumps at touch).
     Measured for isolated head-on impacts with the force scheme at dt = 2.5 s,
@@ -974,7 +981,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     contacts = Contacts(sim, rebx, force, address, eps_v, tc, zeta, not fixed, mean_mass,
                         light_pair)
     contacts._record = record if _measure else None
-    if _measure and not adaptive and dt > 0.0:
+    if _measure and not adaptive and dt > 0.0 and tc / dt <= EFFECTIVE_LAW_MAX_STEPS:
         contacts.effective = eff = contacts.effective_law()
         if eff is not None and (abs(eff.eps_error) > EFFECTIVE_LAW_TOLERANCE
                                 or abs(eff.duration_error) > EFFECTIVE_LAW_TOLERANCE):

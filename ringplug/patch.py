@@ -118,6 +118,10 @@ class PatchConfig:
     eps_n, t_contact : float, float or None
         Normal restitution coefficient and contact duration (s; None: the contact
         module's default).
+    contact_scheme : str
+        How contacts enter a step (`ringplug.add_contacts`): "auto" (default: the
+        exact pair-contact operator under ghill, the force otherwise), "exact" or
+        "force" (ghill's scheme before the exact operator existed).
     integrator : str
         "ghill" (default), "rk4", or a REBOUND integrator name.
     dt : float
@@ -160,6 +164,7 @@ class PatchConfig:
     ghost_boxes: int = 2
     eps_n: float = 0.1
     t_contact: float | None = None
+    contact_scheme: str = "auto"
     integrator: str = "ghill"
     dt: float = 2.5
     t_end: float | None = None
@@ -195,6 +200,8 @@ class PatchConfig:
         if self.N is not None:
             self.N = checks.integer("N", self.N, 1)
         self.box = checks.one_of("box", self.box, ("T1", "T2"))
+        self.contact_scheme = checks.one_of("contact_scheme", self.contact_scheme,
+                                            ("auto", "exact", "force"))
         self.gravity = checks.one_of("gravity", self.gravity, ("none", "tree", "basic", "cutoff"))
         self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1, 10**9)
         self.ghost_boxes = checks.integer("ghost_boxes", self.ghost_boxes, 0, 100)
@@ -772,7 +779,8 @@ class Patch:
         self.hill = attach(sim, self.frequencies, c.integrator)
         from .contact import add_contacts
 
-        self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact)
+        self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact,
+                                     scheme=c.contact_scheme)
         from .streaming import add_streaming_flux
 
         self.streaming = add_streaming_flux(sim)
@@ -1041,6 +1049,12 @@ class Patch:
         from .diagnostics import DEFINITIONS
 
         summary.update({f"{k}_definition": v for k, v in DEFINITIONS.items() if k in ts})
+        # What the step does to isolated impacts (measured by add_contacts).
+        eff = self.contacts.effective
+        summary["contact_scheme"] = self.contacts.scheme
+        summary["eps_effective"] = eff.eps_mean if eff else math.nan
+        summary["eps_effective_spread"] = eff.eps_spread if eff else math.nan
+        summary["t_contact_effective"] = eff.duration_mean if eff else math.nan
         self.history.summary = summary
         return summary
 

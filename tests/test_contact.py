@@ -278,6 +278,227 @@ def test_momentum_is_conserved_to_round_off_with_hundreds_of_contacts():
     assert np.abs(m @ v1 - p0).max() < 1e-14 * scale
 
 
+# ------------------------------------------ 2b. ghill's exact pair operator ---
+TINY = ringplug.Frequencies(1e-9, 1e-9, 1e-9)     # no Hill terms to speak of
+
+
+def clipped_reference(eps: float, t_contact: float, gap: float, speed: float,
+                      t_end: float) -> tuple[float, float]:
+    """Separation minus R1 + R2 (m) and relative velocity (m/s) at t_end of a head-on
+    impact under the clipped law, from scipy's DOP853 (independent of contact.c)."""
+    from scipy.integrate import solve_ivp
+
+    zeta = damping_ratio_for_restitution(eps)
+    w = clipped_dashpot_impact(zeta)[1] / t_contact
+    a = zeta * w
+    t_touch = gap / speed
+
+    def rhs(_t, y):            # y = (overlap, its rate)
+        return [y[1], -w * w * y[0] - 2.0 * a * y[1]]
+
+    def force_zero(_t, y):
+        return w * w * y[0] + 2.0 * a * y[1]
+    force_zero.terminal, force_zero.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, 10.0 * t_contact), [0.0, speed], method="DOP853",
+                    events=force_zero, rtol=1e-13, atol=1e-18)
+    t_c = sol.t_events[0][0]
+    d_end, u_end = sol.y_events[0][0]
+    assert t_touch + t_c < t_end
+    d = d_end + u_end * (t_end - t_touch - t_c)
+    return -d, -u_end
+
+
+@pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
+@pytest.mark.parametrize("steps_per_contact", [1.1, 3.2, 12.9, 200.0])
+def test_exact_scheme_follows_the_clipped_law_at_any_step(eps, steps_per_contact):
+    t_c, speed = 32.3, 0.01
+    dt = t_c / steps_per_contact
+    m1, m2 = sphere_mass(1.0), sphere_mass(1.3)
+    sim = plain_sim(dt)
+    ringplug.attach(sim, TINY)                    # ghill, boundary none
+    gap = 1.37 * speed * dt                       # touch inside a step
+    x1, x2 = -1.0 - gap / 2, 1.3 + gap / 2
+    com = (m1 * x1 + m2 * x2) / (m1 + m2)       # at x = 0: no net tidal force
+    sim.add(m=m1, r=1.0, x=x1 - com, vx=speed * m2 / (m1 + m2))
+    sim.add(m=m2, r=1.3, x=x2 - com, vx=-speed * m1 / (m1 + m2))
+    contacts = ringplug.add_contacts(sim, eps, t_contact=t_c)
+    assert contacts.scheme == "exact"
+    n = int(math.ceil((gap / speed + 3.0 * t_c) / dt))
+    w_prev = -speed
+    for _ in range(n):
+        sim.steps(1)
+        w = sim.particles[1].vx - sim.particles[0].vx
+        # the clipped law never attracts: the relative velocity only grows
+        assert w >= w_prev - 1e-15
+        w_prev = w
+    ref_s, ref_w = clipped_reference(eps, t_c, gap, speed, sim.t)
+    s = sim.particles[1].x - sim.particles[0].x - 2.3
+    # Exact flow at any step: what is left is round-off of positions ~1 m over a few
+    # hundred steps (measured ~1e-12 m) and of the closed-form flow (~1e-10 relative,
+    # the calibration's brentq tolerance), far inside these bounds.
+    assert w == pytest.approx(ref_w, rel=1e-8)
+    assert s == pytest.approx(ref_s, abs=1e-9)
+    assert contacts.impacts == 1
+    assert contacts.contact_time == pytest.approx(t_c, rel=1e-8)
+    # momentum: each pair change is applied with m_j/M and -m_i/M (round-off of a
+    # few hundred updates of velocities ~1e-2 m/s)
+    p = m1 * sim.particles[0].vx + m2 * sim.particles[1].vx
+    assert abs(p) < 1e-14 * m1 * speed
+
+
+def test_effective_law_of_each_scheme_is_measured_at_set_up():
+    # ghill, the paper's step and default contact: exact scheme exact (round-off),
+    # the force scheme the lagged dashpot (eps -12 %, BENCHMARKS.md) and warned about
+    sim = shear_sim(KEPLER, 40.0, dt=2.5)
+    sim.add(m=1.0, r=1.0)
+    eff = ringplug.add_contacts(sim, 0.1).effective
+    assert eff.scheme == "exact" and eff.phases == 16
+    assert abs(eff.eps_error) < 1e-8 and eff.eps_spread < 1e-8
+    assert abs(eff.duration_error) < 1e-8
+    sim = shear_sim(KEPLER, 40.0, dt=2.5)
+    sim.add(m=1.0, r=1.0)
+    with pytest.warns(RuntimeWarning, match=r"restitution of 0\.08.*\(tolerance 1%\)"):
+        forced = ringplug.add_contacts(sim, 0.1, scheme="force")
+    assert forced.scheme == "force"
+    assert -0.2 < forced.effective.eps_error < -0.05
+    assert forced.effective.eps_spread > 1e-3          # depends on the touch phase
+    # the scheme can be switched later, and "exact" needs ghill
+    forced.scheme = "exact"
+    assert abs(forced.effective_law().eps_error) < 1e-8
+    with pytest.raises(ValueError, match="scheme 'exact' needs the ghill integrator"):
+        ringplug.add_contacts(two_particle_sim(), 0.5, t_contact=10.0, scheme="exact")
+    with pytest.raises(ValueError, match="scheme must be one of"):
+        ringplug.add_contacts(two_particle_sim(), 0.5, t_contact=10.0, scheme="implicit")
+
+
+@pytest.mark.parametrize(("integrator", "scheme", "dt", "need"),
+                         [("leapfrog", "force", 4.0, 3), ("ghill", "exact", 12.0, 1)])
+def test_raising_dt_beyond_the_contact_limit_refuses_the_step(integrator, scheme, dt, need):
+    # add_contacts refuses such a step up front; raised later, the C side refuses it
+    # (with the explicit force it used to warn only, and an impact gained energy)
+    sim = plain_sim(0.5)
+    if integrator == "ghill":
+        ringplug.attach(sim, TINY)
+        sim.dt = 0.5
+    sim.add(m=1.0, r=1.0, x=-1.01, vx=0.01)
+    sim.add(m=1.0, r=1.0, x=1.01, vx=-0.01)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    assert contacts.scheme == scheme
+    sim.dt = dt
+    with pytest.raises(RuntimeError, match=f"in {10.0 / dt:.3g} steps; at least {need} are "
+                                           "needed: shorten sim.dt"):
+        sim.steps(1)
+    assert sim._status > 0
+
+
+def test_few_steps_warning_is_given_once():
+    sim = plain_sim(2.0)                # 5 steps per contact: warned by add_contacts ...
+    sim.add(m=1.0, r=1.0, x=-1.01, vx=0.01)
+    sim.add(m=1.0, r=1.0, x=1.01, vx=-0.01)
+    with pytest.warns(RuntimeWarning, match="fewer than 10"):
+        ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    import warnings
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        sim.steps(20)                   # ... and not again by the C side
+    assert not [w for w in seen if "fewer than 10" in str(w.message)]
+
+
+def test_exact_scheme_keeps_the_centre_of_mass_invariants_with_hundreds_of_contacts():
+    # ghill in a shear box: u = <vx> and w = <vy - Psi x> start at zero and stay there
+    # up to round-off, since every pair change is equal and opposite
+    rng = np.random.default_rng(4)
+    n, spacing = 8, 2.04
+    L = n * spacing
+    sim = shear_sim(KEPLER, L, dt=2.5)
+    grid = (np.arange(n) + 0.5) * spacing - L / 2
+    m0 = sphere_mass(1.0)
+    for x in grid:
+        for y in grid:
+            for z in grid:
+                v = rng.normal(0.0, 0.01, 3)
+                sim.add(m=m0 * rng.uniform(0.5, 2.0), r=rng.uniform(0.95, 1.0), x=x, y=y,
+                        z=z, vx=v[0], vy=KEPLER.Psi * x + v[1], vz=v[2])
+    m = np.array([p.m for p in sim.particles])
+    xyz, v = positions_velocities(sim)
+    w = v.copy()
+    w[:, 1] -= KEPLER.Psi * xyz[:, 0]
+    mean = m @ w / m.sum()
+    for p in sim.particles:
+        p.vx -= mean[0]
+        p.vy -= mean[1]
+        p.vz -= mean[2]
+    contacts = ringplug.add_contacts(sim, 0.5)
+    assert contacts.scheme == "exact"
+    most = 0
+    for _ in range(20):
+        sim.steps(10)
+        most = max(most, contacts.overlapping)
+    xyz, v = positions_velocities(sim)
+    w = v.copy()
+    w[:, 1] -= KEPLER.Psi * xyz[:, 0]
+    assert most >= 100 and contacts.impacts >= 200
+    scale = m @ np.abs(w).sum(axis=1) / m.sum()
+    # round-off of ~500 particles' sums over 200 steps (seen ~1e-16 scale); the mean
+    # vz is not an invariant (nu^2 z pulls the centre of mass to z = 0)
+    assert np.abs(m @ w[:, :2] / m.sum()).max() < 1e-13 * scale
+
+
+def cradle(integrator: str, dt: float, eps: float) -> np.ndarray:
+    """Final velocities (over the impact speed) of a sphere hitting a touching pair."""
+    sim = plain_sim(dt)
+    ringplug.attach(sim, TINY, integrator)
+    sim.dt = dt
+    m = sphere_mass(1.0)
+    sim.add(m=m, r=1.0, x=-2.05, vx=0.01)
+    sim.add(m=m, r=1.0, x=0.0)
+    sim.add(m=m, r=1.0, x=2.0)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # rk4's effective law, warned
+        ringplug.add_contacts(sim, eps, t_contact=32.3)
+    sim.integrate(270.0, exact_finish_time=0)
+    return np.array([p.vx for p in sim.particles]) / 0.01
+
+
+@pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
+def test_simultaneous_contacts_compose_to_second_order(eps):
+    # Two contacts of the middle sphere at once: the pairwise, symmetrically ordered
+    # operator is not exact here, but second order.  Measured against rk4 at 1600 steps
+    # per contact: max |dv| / v = 3e-4 - 1e-3 at dt = 2.5 s (rk4 at 2.5 s: 1.3e-3 -
+    # 3.4e-3), 2e-5 - 6e-5 at 0.625 s; bounds at about twice those.
+    ref = cradle("rk4", 0.02, eps)
+    assert np.abs(cradle("ghill", 2.5, eps) - ref).max() < 2e-3
+    assert np.abs(cradle("ghill", 0.625, eps) - ref).max() < 1.2e-4
+
+
+@pytest.mark.filterwarnings("ignore:You have to reset function pointers")
+def test_exact_scheme_checkpoint_resumes_bit_for_bit(tmp_path):
+    rng = np.random.default_rng(5)
+    sim = shear_sim(KEPLER, 20.4, dt=2.5)
+    for x in np.arange(-9.18, 10.0, 2.04):
+        for y in np.arange(-9.18, 10.0, 2.04):
+            v = rng.normal(0, 0.01, 3)
+            sim.add(m=sphere_mass(1.0), r=1.0, x=x, y=y, vx=v[0],
+                    vy=KEPLER.Psi * x + v[1], vz=v[2])
+    contacts = ringplug.add_contacts(sim, 0.3)
+    sim.steps(57)
+    path = str(tmp_path / "sim.bin")
+    sim.save_to_file(path)
+    state = contacts.get_state()
+    assert len(state["pairs"]) > 0
+    sim.steps(100)
+    again = rebound.Simulation(path)             # ghill and its frequencies reload
+    resumed = ringplug.add_contacts(again, 0.3)
+    resumed.set_state(state)
+    again.steps(100)
+    a, va = positions_velocities(sim)
+    b, vb = positions_velocities(again)
+    assert np.array_equal(a, b) and np.array_equal(va, vb)
+    assert resumed.impacts == contacts.impacts
+    assert resumed.contact_time == contacts.contact_time
+
+
 # ------------------------------------------------------------- 3. x faces ---
 def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float) -> tuple[np.ndarray, int]:
     """Two particles about to collide, particle 1 at radial position x1.

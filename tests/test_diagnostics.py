@@ -572,7 +572,9 @@ def test_collisional_pressure_of_a_real_contact_straddling_the_midplane() -> Non
     for z in (0.9, -0.9):
         sim.add(m=M_P, r=1.0, x=0.0, y=0.0, z=z, vy=0.0)
     ringplug.attach(sim, KEPLER)
-    contacts = ringplug.add_contacts(sim, 0.5, t_contact=400.0)
+    # the force scheme samples the force at mid-step (the exact scheme sums the
+    # step-averaged force, whose dashpot part responds within the step: 1.7e-3 here)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=400.0, scheme="force")
     sim.dt = 1.0  # 400 steps per contact: the overlap hardly changes in one step
     sim.steps(1)
     acc = contacts.read_accumulators()

@@ -119,21 +119,26 @@ def test_step_near_the_contact_limit_stays_bounded() -> None:
 
 
 def test_step_below_three_per_contact_is_refused_at_set_up() -> None:
+    # the explicit force: 3 steps per contact at least; the exact operator: 1
     with pytest.raises(ValueError, match="at least 3 are needed"):
-        Patch(**small(dt=T_CONTACT / 2.5))
+        Patch(**small(dt=T_CONTACT / 2.5, contact_scheme="force"))
+    with pytest.raises(ValueError, match="at least 1 are needed"):
+        Patch(**small(dt=T_CONTACT / 0.9))
 
 
-def test_step_beyond_the_contact_limit_stops_with_a_clear_error_and_a_saved_state(tmp_path):
-    # Raising dt after set-up (C warns once, it does not refuse): at 1.5 steps per
-    # contact the explicit dashpot is unstable and particles pass through each other
-    # within ~1e3 steps; contact.c stops the run at the first overlap beyond a radius.
+@pytest.mark.parametrize(("scheme", "steps", "need"), [("force", 1.5, 3), ("exact", 0.8, 1)])
+def test_step_beyond_the_contact_limit_stops_with_a_clear_error_and_a_saved_state(
+        tmp_path, scheme, steps, need):
+    # Raising dt after set-up beyond what add_contacts accepts: the C side refuses the
+    # step (before it, 1.5 steps per contact with the explicit force only warned, and an
+    # impact gained energy: restitution 3.8 for eps_n = 0.5).
     out = tmp_path / "beyond.h5"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        p = Patch(**small(tau0=0.5, t_end=2e4 * T_CONTACT / 1.5,
-                          output_every=500 * T_CONTACT / 1.5))
-        p.config.dt = p.sim.dt = T_CONTACT / 1.5
-        with pytest.raises(RuntimeError, match="passing through each other") as err:
+        p = Patch(**small(tau0=0.5, t_end=2e4 * T_CONTACT / steps,
+                          output_every=500 * T_CONTACT / steps, contact_scheme=scheme))
+        p.config.dt = p.sim.dt = T_CONTACT / steps
+        with pytest.raises(RuntimeError, match=f"in {steps:g} steps; at least {need} are") as err:
             p.run(out, progress=False)
     msg = str(err.value)
     assert "resumes the run" in msg and ".failed.bin" in msg
@@ -142,7 +147,7 @@ def test_step_beyond_the_contact_limit_stops_with_a_clear_error_and_a_saved_stat
         failed = rebound.Simulation(str(out) + ".failed.bin")
     assert failed.N == p.sim.N
     with h5py.File(out) as f:
-        assert "passing through" in f.attrs["error"]
+        assert "shorten sim.dt" in f.attrs["error"]
         assert f.attrs["complete"] == 0
     # The last checkpoint is a finite state.  (Patch.resume would refuse it: the
     # saved simulation carries the raised dt, which add_contacts rejects.)
