@@ -32,6 +32,13 @@
  * by (i, j) and non-overlapping pairs add nothing, so the accelerations do
  * not depend on when the list was built (a resumed run is bit-identical).
  *
+ * Schemes (params.scheme).  FORCE: the law above as an acceleration, for any
+ * integrator.  EXACT: under ghill the force adds nothing; ghill calls
+ * rp_contacts_operator between two half kicks of the other forces, which
+ * advances every touching pair's normal motion in closed form (see "exact pair
+ * operator" below); under any other integrator EXACT falls back to FORCE.
+ * Steps shorter than t_contact/min_steps are refused (REBOUND error) in both.
+ *
  * Sampling.  Counters and sums are taken once per step, at the first force
  * evaluation of each step (r->steps_done differs from the last sample): the
  * only evaluation of ghill, leapfrog, sei, ...; the first, unperturbed stage
@@ -44,6 +51,14 @@
  * as ongoing contacts, not impacts.  A pair that starts too slowly to count is
  * still remembered as overlapping, so it is not counted later in the same
  * contact.
+ *
+ * With the EXACT scheme the operator samples every step: a pair is an impact
+ * when it comes into contact within the step and was not in contact at the end
+ * of the previous one, approaching at >= min_impact_speed before the touch (the
+ * free-flight speed, not one already slowed by the dashpot); "overlapping"
+ * counts pairs in contact at the end of the step; the sums use each pair's
+ * step-averaged force (its impulse over dt); contact_time adds the exact time
+ * each pair spent in contact (FORCE: dt per sampled evaluation with a force).
  *
  * Sums (struct rp_contact_sums), over samples since the last read:
  *   Fz_cross  sum over overlapping pairs whose centres (i and j') lie on

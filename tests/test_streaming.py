@@ -56,7 +56,8 @@ def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossi
     box = Box.from_sim(sim)
     sim.steps(5000)  # past the first cooling
     p.streaming.read_accumulators()
-    q_samples, t_samples, n_samples = [], 0.0, 0
+    q_samples, t_samples, n_samples, kinetic = [], 0.0, 0, []
+    A_z = box.Lx * box.Ly
     for _ in range(3000):
         sim.steps(9)
         before = particle_state(sim)
@@ -67,9 +68,10 @@ def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossi
         q_samples.extend(after.m[crossed] * np.abs(0.5 * (before.vz + after.vz))[crossed])
         t_samples += after.t - before.t
         n_samples += int(np.count_nonzero(crossed))
+        n0 = np.count_nonzero(np.abs(after.z) < 0.5) / (A_z * 1.0)
+        kinetic.append(after.m.mean() * n0 * np.mean(after.vz**2))
     summed = p.streaming.read_accumulators()
     state = particle_state(sim)
-    A_z = box.Lx * box.Ly
     assert summed.steps == 30_000 and summed.time == pytest.approx(30_000 * sim.dt, rel=1e-15)
     p_sum = summed.pressures(state, box)["p_z_str"]
     assert p_sum == pytest.approx(summed.q_z / (summed.time * A_z), rel=1e-15)
@@ -80,9 +82,10 @@ def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossi
     assert abs(p_sum - p_sampled) < 3.0 * err_sampled
     # and the sums' own statistical error is ~3x smaller
     assert err_sampled / p_sampled > 2.5 / math.sqrt(summed.n_cross_z)
-    # the expectation: the kinetic pressure at the plane (snapshot of n(0): loose)
-    n0 = np.count_nonzero(np.abs(state.z) < 0.5) / (A_z * 1.0)
-    assert p_sum == pytest.approx(state.m.mean() * n0 * np.mean(state.vz**2), rel=0.25)
+    # the expectation: the kinetic pressure at the plane m n(0) <v_z^2>, averaged over
+    # the sampled states (a single snapshot of n(0) scattered by ~25 %); loose, since
+    # <v_z^2> at the plane is not the box mean
+    assert p_sum == pytest.approx(np.mean(kinetic), rel=0.25)
 
 
 def test_passages_through_periodic_faces_are_not_crossings() -> None:

@@ -44,14 +44,15 @@ def test_sweep_runs_every_grid_point_and_gathers_one_table(tmp_path) -> None:
 
 
 def test_failing_run_is_retried_then_reported_and_the_others_finish(tmp_path) -> None:
-    # A contact duration of 5 s with dt = 2.5 s (2 steps per contact) is refused when
-    # the run starts (ringplug.contact refuses fewer than 3 steps per contact).
-    spec = SweepSpec(base=BASE, grid={"t_contact": [None, 5.0]}, retries=1,
+    # A contact duration of 2 s with dt = 2.5 s (0.8 steps per contact) is refused when
+    # the run starts (ringplug.contact refuses fewer than 1 step per contact with
+    # ghill's exact scheme, 3 with the force).
+    spec = SweepSpec(base=BASE, grid={"t_contact": [None, 2.0]}, retries=1,
                      output_dir=str(tmp_path / "out"))
     got = rows(run_sweep(spec, n_workers=2, progress=False))
     by = {r["t_contact"]: r for r in got}
     assert by[""]["status"] == "ok"
-    assert by["5.0"]["status"] == "failed" and "t_contact" in by["5.0"]["error"]
+    assert by["2.0"]["status"] == "failed" and "t_contact" in by["2.0"]["error"]
 
 
 def test_killed_worker_loses_no_finished_result(tmp_path) -> None:
