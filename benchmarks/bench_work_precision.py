@@ -790,7 +790,7 @@ def run_rings(args: argparse.Namespace) -> None:
     out = {"ring": args.ring, "label": label, "orbits": orbits, "skip": skip,
            "spin_orbits": spin_orbits, "replicas": []}
     settings = RING_SETTINGS if args.with_rk4_reference else RING_SETTINGS[:-1]
-    for seed in range(1, args.replicas + 1):
+    for seed in range(args.first_seed, args.first_seed + args.replicas):
         import tempfile
 
         p = ringplug.Patch(**ring_cfg, dt=2.5, integrator="ghill", seed=seed,
@@ -823,8 +823,14 @@ def rings_report(args: argparse.Namespace) -> None:
     import json
 
     lines = []
-    for path in args.ring_json:
+    by_ring: dict[str, dict] = {}
+    for path in args.ring_json:   # several files of one ring (other seeds) are merged
         res = json.load(open(path))
+        if res["ring"] in by_ring:
+            by_ring[res["ring"]]["replicas"] += res["replicas"]
+        else:
+            by_ring[res["ring"]] = res
+    for res in by_ring.values():
         # replicas whose every setting finished
         n_set = max(len(rep["rows"]) for rep in res["replicas"])
         reps = [rep for rep in res["replicas"] if len(rep["rows"]) == n_set]
@@ -838,6 +844,10 @@ def rings_report(args: argparse.Namespace) -> None:
                                                              "impact_rate")}
             stats[k] = {q: (float(v.mean()), float(v.std(ddof=1) / math.sqrt(R)) if R > 1
                             else math.nan) for q, v in vals.items()}
+        # The scatter of one replica's mean, pooled over the settings (they differ by
+        # less than it): a steadier estimate than each setting's own R values give.
+        pooled = {q: math.sqrt(float(np.mean([stats[k][q][1] ** 2 for k in keys]))) for q in
+                  ("cx", "Tg")}
         ref_key = ("rk4", "force", 0.625) if ("rk4", "force", 0.625) in stats else (
             "ghill", "exact", 0.625)
         ref = stats[ref_key]
@@ -845,7 +855,11 @@ def rings_report(args: argparse.Namespace) -> None:
                   f"(seeds 1..{R}: spin-up {res['spin_orbits']} orbits with ghill exact at "
                   f"2.5 s, then {res['orbits']} orbits per setting from the same state, the "
                   f"first {res['skip']} not averaged); box-RMS c_x and T_g sampled every 1/8 "
-                  "orbit; mean of the replica means +- their standard error. Reference: "
+                  "orbit; mean of the replica means +- their standard error; dev. = "
+                  "deviation from the reference in units of the standard error of a "
+                  "difference, sqrt(2) x the replica scatter pooled over the settings "
+                  f"(c_x {pooled['cx'] / ref['cx'][0]:.1%}, T_g {pooled['Tg'] / ref['Tg'][0]:.1%} "
+                  "of the reference). Reference: "
                   f"{ref_key[0]} ({ref_key[1]}) at 0.625 s. {res.get('machine', '')}", "",
                   "| integrator | scheme | dt (s) | c_x (m/s) | dev. (sigma) | T_g (m^2/s^2) "
                   "| dev. (sigma) | impacts per particle per s | CPU s/orbit | within 1 sigma |",
@@ -856,7 +870,7 @@ def rings_report(args: argparse.Namespace) -> None:
             for q in ("cx", "Tg"):
                 m, e = s[q]
                 mr, er = ref[q]
-                sig = math.hypot(e, er)
+                sig = math.sqrt(2.0) * pooled[q]   # of a difference of two settings
                 dev = (m - mr) / sig if k != ref_key else 0.0
                 ok &= abs(dev) <= 1.0
                 cells.append(f"{m:.4g} +- {e:.2g} | {m / mr - 1:+.1%} ({dev:+.1f})")
@@ -882,6 +896,8 @@ def main() -> None:
     ap.add_argument("--ring", choices=sorted(RINGS), default="A",
                     help="'rings': which ring (one per process, to run them in parallel)")
     ap.add_argument("--ring-orbits", type=float, default=30.0)
+    ap.add_argument("--first-seed", type=int, default=1,
+                    help="'rings': seeds first-seed .. first-seed + replicas - 1")
     ap.add_argument("--with-rk4-reference", action="store_true",
                     help="'rings': also rk4 at 0.625 s (the most expensive branch)")
     ap.add_argument("--json", default="rings.json", help="'rings': where to write the results")
