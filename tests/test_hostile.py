@@ -883,9 +883,9 @@ def test_failed_run_makes_the_sweep_exit_non_zero(tmp_path) -> None:
     pytest.importorskip("dask.distributed")
     s = tmp_path / "s.toml"
     base = "\n".join(f"{k} = {v!r}" for k, v in TINY.items())
-    # t_contact = 5 s with dt = 2.5 s is refused when the run starts (< 3 steps a contact)
+    # t_contact = 2 s with dt = 2.5 s is refused when the run starts (< 1 step a contact)
     s.write_text(f'output_dir = "out"\nretries = 0\n[base]\n{base}\n'
-                 "[grid]\nt_contact = [5.0, 20.0]\n")
+                 "[grid]\nt_contact = [2.0, 20.0]\n")
     r = subprocess.run(PY + ["sweep", str(s), "--workers", "1", "--no-progress"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 1, r.stderr
