@@ -585,3 +585,26 @@ def test_collisional_pressure_of_a_real_contact_straddling_the_midplane() -> Non
     assert got["p_z_coll"] == pytest.approx(k * 0.2 / (60.0 * 60.0), rel=1e-3)
     assert got["Pi_coll_zz"] == pytest.approx(k * 0.2 * 1.8 / 3600.0, rel=1e-3)
     assert got["p_z_coll"] > 0  # the halves push each other apart
+
+
+def test_patch_summary_and_run_file_carry_both_definitions_labelled(tmp_path) -> None:
+    import h5py
+
+    from ringplug.patch import Patch
+
+    # 51 particles, 16 outputs: enough for the summary's block averages.
+    p = Patch(box_x=40.0, box_y=40.0, tau0=0.1, orbits=1.0, output_every=2000.0, seed=4)
+    summary = p.run(tmp_path / "r.h5", progress=False)
+    for k in ("c_x", "c_x_box", "T_g", "T_g_box", "Q", "Q_box", "t_v", "t_v_centred",
+              "omega_c", "omega_c_both"):
+        assert math.isfinite(summary[f"{k}_mean"]), k
+        assert summary[f"{k}_definition"] == DEFINITIONS[k]
+    # each impact for both partners is exactly twice each impact once, sample by sample
+    ts = p.history.timeseries
+    np.testing.assert_array_equal(ts["omega_c_both"][1:], 2 * ts["omega_c"][1:])
+    with h5py.File(tmp_path / "r.h5", "r") as f:
+        assert f["timeseries/c_x_box"].attrs["definition"] == DEFINITIONS["c_x_box"]
+        assert f["timeseries/c_x"].attrs["definition"] == DEFINITIONS["c_x"]
+        assert f["timeseries/t_v_centred"].attrs["units"] == "rp"
+        assert f["summary"].attrs["omega_c_both_definition"] == DEFINITIONS["omega_c_both"]
+        assert "definition" not in f["timeseries/tau"].attrs  # one accepted definition
