@@ -225,3 +225,12 @@ def test_every_compared_quantity_has_a_definition_and_an_allowance() -> None:
     for q in QUANTITIES:
         assert q in DEFINITIONS and 0 < SYSTEMATIC[q] < 0.2
     assert callable(ringplug.crosscheck)  # the Python entry point
+
+
+def test_a_t2_box_runs_as_it_is() -> None:
+    # A T2 patch (a strip in a 10:1 box) is representable: N_root_x = 10 root boxes.
+    p = Patch(box="T2", box_x=400.0, box_y=40.0, strip=40.0, tau0=0.1, seed=2)
+    assert unsupported(p.config) == []
+    sim = stock_rebound(p).sim
+    assert (sim.N_root_x, sim.N_root_y, sim.root_size) == (10, 1, 40.0)
+    assert sim.N == p.sim.N
