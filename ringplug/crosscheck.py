@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 import rebound
 
+from .body import Frequencies
 from .diagnostics import (
     DEFINITIONS,
     Box,
@@ -111,7 +112,7 @@ _STOCK_GRAVITY = {"tree": "tree", "basic": "basic", "cutoff": "tree"}
 # ------------------------------------------------------------------ the scene
 
 
-def _frequencies(cfg: PatchConfig) -> Any:
+def _frequencies(cfg: PatchConfig) -> Frequencies:
     # The Patch's own rule for the body's frequencies, without placing particles.
     holder = object.__new__(Patch)
     holder.config = cfg
