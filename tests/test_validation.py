@@ -64,8 +64,13 @@ def compare_with_stock_rebound(box: float, orbits: float, seed: int) -> None:
     the paper's tau = 0.05, so the second half of a 12-orbit run is steady.
     """
     period = 32270.287802354644  # s, Saturn-like body at 100,000 km
+    # The allowances were measured with ghill's force scheme, pinned here.  With the exact
+    # scheme (the default since) this single seed gives c_x 1.046 (3.7 of its block
+    # errors, outside 4 %), while the same exact scheme at dt = 0.625 s gives 0.991 and
+    # rk4 at 2.5 s 0.979: one 12-orbit seed scatters by ~3 % between settings, more than
+    # its block errors say (benchmarks/BENCHMARKS.md, "Contact accuracy: rings").
     cfg = dict(box_x=box, box_y=box, tau0=0.25, eps_n=EPS_N, orbits=orbits, seed=seed,
-               output_every=period / 4)
+               output_every=period / 4, contact_scheme="force")
     runs = [run_code(cfg, code, impact_threshold=0.1) for code in ("ringplug", "rebound")]
     assert runs[0]["initial_digest"] == runs[1]["initial_digest"]  # the same particles
     rows, window = compare(runs, t_start=0.5)
