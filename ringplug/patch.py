@@ -1138,15 +1138,22 @@ class Patch:
             t_end = checks.positive("t_end", t_end, "s")
         rec = io.read_run(path)
         where = repr(os.fspath(path))
+        stored_keys = {k: v for k, v in rec.config.items() if v is not None}
+        # Files written before contact schemes existed ran the force scheme; "auto" now
+        # means the exact pair operator under ghill, so keep what the run was doing.
+        legacy_scheme = "contact_scheme" not in stored_keys
+        if legacy_scheme:
+            stored_keys["contact_scheme"] = "force"
         try:
-            stored = config_from_mapping({k: v for k, v in rec.config.items() if v is not None})
+            stored = config_from_mapping(stored_keys)
         except (TypeError, ValueError) as exc:
             raise io.RunFileError(f"{where} holds an unusable configuration: {exc}") from None
         if config is not None:
             if not isinstance(config, PatchConfig):
                 raise TypeError(f"config must be a PatchConfig, got {checks.describe(config)}")
             a, b = stored.to_dict(), config.to_dict()
-            diff = [k for k in a if k not in _RESUME_MAY_CHANGE and a[k] != b[k]]
+            diff = [k for k in a if k not in _RESUME_MAY_CHANGE and a[k] != b[k]
+                    and not (legacy_scheme and k == "contact_scheme")]
             if diff:
                 what = ", ".join(f"{k} = {b[k]!r} (stored {a[k]!r})" for k in diff[:4])
                 raise ValueError(f"the configuration given differs from the one stored in "

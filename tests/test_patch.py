@@ -164,3 +164,34 @@ def test_ctrl_c_leaves_a_usable_checkpoint_that_resumes(tmp_path) -> None:
     p.config.orbits = t_saved / p.period + 0.5
     p.run(out, progress=False)
     assert io.read_run(out).attrs["complete"] == 1
+
+
+def _make_legacy(path) -> None:
+    # What a format_version 1 file (written before contact schemes) holds: no
+    # contact_scheme key, no digests.
+    import h5py
+
+    with h5py.File(path, "r+") as f:
+        del f["config"].attrs["contact_scheme"]
+        toml = f.attrs["config_toml"]
+        toml = toml.decode() if isinstance(toml, bytes) else toml
+        f.attrs["config_toml"] = "\n".join(line for line in toml.splitlines()
+                                           if not line.startswith("contact_scheme"))
+        for name in ("sha256", "sha256_config", "sha256_checkpoint"):
+            if name in f.attrs:
+                del f.attrs[name]
+        f.attrs["format_version"] = 1
+
+
+def test_file_from_before_contact_schemes_resumes_with_the_force_scheme(tmp_path) -> None:
+    full = tmp_path / "full.h5"
+    Patch(**{**SMALL, "contact_scheme": "force"}).run(full, progress=False)
+    part = tmp_path / "part.h5"
+    Patch(**{**SMALL, "contact_scheme": "force", "orbits": 1.0}).run(part, progress=False)
+    _make_legacy(part)
+    resumed = Patch.resume(part, orbits=2.0)
+    assert resumed.config.contact_scheme == "force"
+    resumed.run(part, progress=False)
+    a, b = io.read_run(full), io.read_run(part)
+    for q in ("x", "vy"):
+        assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
