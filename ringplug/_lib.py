@@ -25,9 +25,19 @@ def _find_library() -> str:
     here = os.path.dirname(os.path.abspath(__file__))
     candidates = sorted(glob.glob(os.path.join(here, "_libringplug*.so")))
     if not candidates:
+        if os.path.exists(os.path.join(os.path.dirname(here), "csrc")):
+            # The bare source tree, found first because Python looks in the current
+            # directory (the repository root) before the installed package.
+            raise ImportError(
+                f"this is ringplug's source tree ({here}), imported because the current "
+                "directory is the repository root, and it has no compiled library: run "
+                "Python from another directory to use the installed ringplug, or build "
+                "the library here with 'pip install -e .'"
+            )
         raise ImportError(
             f"ringplug's C library (_libringplug*.so) is missing from {here}; "
-            "install the package with 'pip install .' (or 'pip install -e .')."
+            "reinstall the package ('pip install --force-reinstall --no-deps .' from the "
+            "source tree)."
         )
     return candidates[0]
 

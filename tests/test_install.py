@@ -83,3 +83,16 @@ def test_library_finds_rebound_relative_to_itself():
 
 def test_version_has_one_source():
     assert ringplug.__version__ == importlib.metadata.version("ringplug")
+
+
+def test_importing_the_uncompiled_source_tree_says_what_happened(tmp_path) -> None:
+    # A user who installed with 'pip install .' and runs Python from the clone imports
+    # the bare source tree: the error must say so, not ask for an install.
+    tree = tmp_path / "clone"
+    shutil.copytree(os.path.join(ROOT, "ringplug"), tree / "ringplug",
+                    ignore=shutil.ignore_patterns("*.so", "__pycache__"))
+    (tree / "csrc").mkdir()
+    res = subprocess.run([sys.executable, "-c", "import ringplug"], cwd=tree,
+                         capture_output=True, text=True)
+    assert res.returncode != 0
+    assert "source tree" in res.stderr and "another directory" in res.stderr
