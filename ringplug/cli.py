@@ -103,11 +103,11 @@ _COLUMNS = (
     ("theta", "theta", "{:>9.5g}"),
     ("r", "r [m]", "{:>13.6e}"),
     ("zeta", "zeta", "{:>10.5g}"),
-    ("Omega", "Omega [1/s]", "{:>13.6e}"),
-    ("kappa", "kappa [1/s]", "{:>13.6e}"),
-    ("nu", "nu [1/s]", "{:>13.6e}"),
-    ("xi", "xi [1/s^2]", "{:>13.5e}"),
-    ("Psi", "Psi [1/s]", "{:>13.5e}"),
+    ("Omega", "Omega [rad/s]", "{:>13.6e}"),
+    ("kappa", "kappa [rad/s]", "{:>13.6e}"),
+    ("nu", "nu [rad/s]", "{:>13.6e}"),
+    ("xi", "xi [rad^2/s^2]", "{:>13.5e}"),
+    ("Psi", "Psi [rad/s]", "{:>13.5e}"),
     ("laplace_residual", "Laplace res.", "{:>12.2e}"),
 )
 
@@ -298,9 +298,14 @@ def _body_scale(body: Any) -> float:
 
 def _format_table(rows: Sequence[dict[str, Any]], header: str) -> str:
     lines = [f"# {header}"]
-    lines.append(" ".join(f"{h:>{len(fmt.format(0.0))}}" for _, h, fmt in _COLUMNS))
+    # theta exists for spheroids only: no column of NaN for a multipole
+    columns = [c for c in _COLUMNS
+               if c[0] != "theta" or any(math.isfinite(row["theta"]) for row in rows)]
+    widths = [max(len(h), len(fmt.format(0.0))) for _, h, fmt in columns]
+    lines.append(" ".join(h.rjust(w) for (_, h, _), w in zip(columns, widths, strict=True)))
     for row in rows:
-        lines.append(" ".join(fmt.format(row[k]) for k, _, fmt in _COLUMNS))
+        lines.append(" ".join(fmt.format(row[k]).rjust(w)
+                              for (k, _, fmt), w in zip(columns, widths, strict=True)))
     if any(row["kappa2"] <= 0.0 for row in rows):
         lines.append("# kappa = nan: kappa^2 <= 0 there, circular orbits are radially "
                      "unstable (no shearing sheet)")

@@ -411,7 +411,8 @@ def test_cli_frequencies_body_saturn_matches_the_library_and_cites_its_source(ca
     rc = main(["frequencies", "--body", "saturn", "--zeta", "2.95"])
     out = capsys.readouterr().out
     assert rc == 0 and "Multipole('saturn'" in out.splitlines()[0]
-    assert float(out.splitlines()[2].split()[1]) == pytest.approx(58232e3 * math.sqrt(2.95))
+    # no theta column for a multipole: r is the first column
+    assert float(out.splitlines()[2].split()[0]) == pytest.approx(58232e3 * math.sqrt(2.95))
 
 
 def test_cli_frequencies_body_chariklo_is_the_papers_spheroid(capsys):
