@@ -434,6 +434,25 @@ static void rp_report_pass_through(struct reb_simulation* r, struct rp_contacts*
     rp_fail(r, msg);
 }
 
+/* What a sampled evaluation (force scheme) or step (exact scheme) adds to the
+ * counters and the pressure sums; both schemes record through here. */
+static void rp_record_sample(const struct reb_simulation* r, struct rp_contacts* s,
+                             uint64_t impacts, uint64_t overlapping, double Fz, double Fx,
+                             const double W[9]){
+    struct rp_contact_counters* const cnt = &s->pub.counters;
+    cnt->impacts += impacts;
+    cnt->overlapping = overlapping;
+    cnt->samples++;
+    cnt->last_step = r->steps_done;
+    cnt->have_sampled = 1;
+    cnt->memory_valid = 1;
+    struct rp_contact_sums* const sums = &s->pub.sums;
+    sums->samples++;
+    sums->Fz_cross += Fz;
+    sums->Fx_cross += Fx;
+    for (int a = 0; a < 9; a++) sums->virial[a] += W[a];
+}
+
 static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force* const force,
                                struct reb_particle* const ps, const int N_in){
     struct rp_contacts* s = rp_force_state(r, force);
@@ -525,19 +544,7 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
         ps[i].ay += acc[3*i + 1];
         ps[i].az += acc[3*i + 2];
     }
-    if (sample){
-        cnt->impacts += impacts;
-        cnt->overlapping = overlapping;
-        cnt->samples++;
-        cnt->last_step = r->steps_done;
-        cnt->have_sampled = 1;
-        cnt->memory_valid = 1;
-        struct rp_contact_sums* sums = &s->pub.sums;
-        sums->samples++;
-        sums->Fz_cross += Fz;
-        sums->Fx_cross += Fx;
-        for (int a = 0; a < 9; a++) sums->virial[a] += W[a];
-    }
+    if (sample) rp_record_sample(r, s, impacts, overlapping, Fz, Fx, W);
 }
 
 /* ------------------------------------------------- exact pair operator --- */
@@ -815,18 +822,8 @@ void rp_contacts_operator(struct reb_simulation* r, double dt){
         }
     }
     cnt->max_overlap = acc.max_rel;
-    cnt->impacts += acc.impacts;
-    cnt->overlapping = acc.in_contact;
     cnt->contact_time += acc.contact_time;
-    cnt->samples++;
-    cnt->last_step = r->steps_done;
-    cnt->have_sampled = 1;
-    cnt->memory_valid = 1;
-    struct rp_contact_sums* sums = &s->pub.sums;
-    sums->samples++;
-    sums->Fz_cross += acc.Fz;
-    sums->Fx_cross += acc.Fx;
-    for (int a = 0; a < 9; a++) sums->virial[a] += acc.W[a];
+    rp_record_sample(r, s, acc.impacts, acc.in_contact, acc.Fz, acc.Fx, acc.W);
 }
 
 struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct rebx_force* force,
