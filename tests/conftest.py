@@ -25,8 +25,13 @@ _SOURCE_PACKAGE = os.path.join(_ROOT, "ringplug")
 if not glob.glob(os.path.join(_SOURCE_PACKAGE, "_libringplug*.so")):
     sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _ROOT]
 
+import ringplug  # noqa: E402,F401
+
 _SCRATCH = tempfile.mkdtemp(prefix="ringplug-tests-")
-os.chdir(_SCRATCH)
 atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
 
-import ringplug  # noqa: E402,F401
+
+def pytest_sessionstart(session) -> None:
+    # After pytest has resolved its test paths (relative to the repository root), before
+    # any test runs.
+    os.chdir(_SCRATCH)
