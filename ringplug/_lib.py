@@ -83,8 +83,9 @@ def loaded_librebound_files(maps: str) -> list[str]:
 
 
 def _check_one_librebound() -> None:
-    # reboundx imported before ringplug, from a wheel built for another venv, binds to
-    # that venv's librebound: two copies of REBOUND's globals in one process.
+    # Two copies of REBOUND's globals in one process: either reboundx was imported before
+    # ringplug from a wheel built for another venv, or this ringplug is a source tree
+    # whose library was built in place (an editable install) for another venv.
     try:
         with open("/proc/self/maps") as fh:
             files = loaded_librebound_files(fh.read())
@@ -92,9 +93,12 @@ def _check_one_librebound() -> None:
         return  # not Linux: nothing to read, the dynamic linker differs anyway
     if len(files) > 1:
         raise ImportError(
-            f"two copies of librebound are loaded ({', '.join(files)}): reboundx was "
-            "imported before ringplug and bound to another environment's librebound. "
-            f"Import ringplug first, or rebuild reboundx for this venv: {_REINSTALL_REBOUNDX}"
+            f"two copies of librebound are loaded ({', '.join(files)}). Either reboundx "
+            "was imported before ringplug and bound to another environment's librebound "
+            f"(import ringplug first, or rebuild reboundx for this venv: "
+            f"{_REINSTALL_REBOUNDX}), or the ringplug imported here ({_find_library()}) "
+            "was built in place for another environment (run Python outside the source "
+            "tree, or rebuild it here with 'pip install -e .')"
         )
 
 
