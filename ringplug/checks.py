@@ -53,6 +53,12 @@ def _is_bool(value: object) -> bool:
     return isinstance(value, (bool, np.bool_))
 
 
+def instance(name: str, value: object, cls: type | tuple[type, ...], what: str) -> None:
+    """Raise TypeError ``<name> must be <what>, got <type>`` unless ``value`` is a ``cls``."""
+    if not isinstance(value, cls):
+        raise TypeError(f"{name} must be {what}, got {type(value).__name__}")
+
+
 def real(name: str, value: object, unit: str = "") -> float:
     """A real number (not a bool) as a float; may be infinite or NaN."""
     if _is_bool(value) or not isinstance(value, Real):

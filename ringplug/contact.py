@@ -842,8 +842,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         than 10 steps (also warned by the C side, once, if ``sim.dt`` is later
         raised so).
     """
-    if not isinstance(sim, rebound.Simulation):
-        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     refuse_non_si_gravity(sim, "add_contacts", sim.gravity != "none")
     if sim.collision != "none":
         raise ValueError(

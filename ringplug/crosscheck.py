@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 import rebound
 
+from . import checks
 from .body import Frequencies
 from .diagnostics import (
     DEFINITIONS,
@@ -231,8 +232,7 @@ def stock_rebound(patch: Patch, *, min_impact_speed: float = 0.0,
     ValueError
         If the scene is refused (`unsupported`) or an argument is out of range.
     """
-    if not isinstance(patch, Patch):
-        raise TypeError(f"patch must be a ringplug.Patch, got {type(patch).__name__}")
+    checks.instance("patch", patch, Patch, "a ringplug.Patch")
     _check_scene(patch.config)
     if collision not in ("tree", "line", "linetree"):
         raise ValueError(f"collision must be 'tree', 'line' or 'linetree', got {collision!r}")

@@ -222,8 +222,7 @@ def particle_state(sim: rebound.Simulation) -> ParticleState:
 
     Uses ``sim.serialize_particle_data`` (one C copy, C-contiguous buffers).
     """
-    if not isinstance(sim, rebound.Simulation):
-        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     n = sim.N
     xyz = np.empty((n, 3), dtype=np.float64)
     v = np.empty((n, 3), dtype=np.float64)
@@ -286,12 +285,9 @@ def _width(ring_width: str | float, state: ParticleState, box: Box) -> float:
 
 
 def _check_inputs(state: ParticleState, box: Box, freqs: Frequencies) -> None:
-    if not isinstance(state, ParticleState):
-        raise TypeError(f"state must be a ParticleState, got {type(state).__name__}")
-    if not isinstance(box, Box):
-        raise TypeError(f"box must be a ringplug.diagnostics.Box, got {type(box).__name__}")
-    if not isinstance(freqs, Frequencies):
-        raise TypeError(f"freqs must be a ringplug.Frequencies, got {type(freqs).__name__}")
+    checks.instance("state", state, ParticleState, "a ParticleState")
+    checks.instance("box", box, Box, "a ringplug.diagnostics.Box")
+    checks.instance("freqs", freqs, Frequencies, "a ringplug.Frequencies")
 
 
 def _check_radius(name: str, radius: float, box: Box) -> None:
@@ -395,8 +391,7 @@ def box_dispersion(state: ParticleState, Psi: float) -> tuple[NDArray[np.float64
     mean : ndarray, shape (3,)
         The box means of x', y' - Psi x, z' (m/s) the dispersions are taken about.
     """
-    if not isinstance(state, ParticleState):
-        raise TypeError(f"state must be a ParticleState, got {type(state).__name__}")
+    checks.instance("state", state, ParticleState, "a ParticleState")
     o = _box_moments(state, float(Psi))
     return np.sqrt(o[3:6]), o[0:3].copy()
 
@@ -416,8 +411,7 @@ def vertical_thickness(state: ParticleState) -> tuple[float, float]:
     t_v, t_v_centred : float
         Both in rp.
     """
-    if not isinstance(state, ParticleState):
-        raise TypeError(f"state must be a ParticleState, got {type(state).__name__}")
+    checks.instance("state", state, ParticleState, "a ParticleState")
     o = _box_moments(state, 0.0)
     rp = state.rp
     return math.sqrt(12.0 * o[7]) / rp, math.sqrt(12.0 * o[8]) / rp

@@ -45,6 +45,7 @@ from typing import Any
 import rebound
 import scipy.constants
 
+from . import checks
 from ._lib import (
     lib,
     reboundx,  # loaded after ringplug's C library (see _lib.py)
@@ -180,8 +181,7 @@ class HillTerms:
 
     @frequencies.setter
     def frequencies(self, freqs: Frequencies) -> None:
-        if not isinstance(freqs, Frequencies):
-            raise TypeError(f"freqs must be a ringplug.Frequencies, got {type(freqs).__name__}")
+        checks.instance("freqs", freqs, Frequencies, "a ringplug.Frequencies")
         c = self._c()
         c.Omega, c.kappa, c.nu2 = freqs.Omega, freqs.kappa, freqs.nu2
         self.sim.OMEGA = -2.0 * freqs.Psi / 3.0
@@ -324,14 +324,10 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     force and attaches anew.  On a simulation reloaded from a file, prefer
     `ringplug.restore`, which also re-attaches contacts and gravity.
     """
-    if not isinstance(sim, rebound.Simulation):
-        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
-    if not isinstance(freqs, Frequencies):
-        raise TypeError(f"freqs must be a ringplug.Frequencies, got {type(freqs).__name__}")
-    if not isinstance(integrator, str):
-        raise TypeError(f"integrator must be a str, got {type(integrator).__name__}")
-    if not isinstance(rebound_gravity, bool):
-        raise TypeError(f"rebound_gravity must be a bool, got {type(rebound_gravity).__name__}")
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
+    checks.instance("freqs", freqs, Frequencies, "a ringplug.Frequencies")
+    checks.instance("integrator", integrator, str, "a str")
+    checks.instance("rebound_gravity", rebound_gravity, bool, "a bool")
     if sim.boundary not in _ALLOWED_BOUNDARIES:
         raise ValueError(
             f"sim.boundary is {sim.boundary!r}; the Hill equations need one of "

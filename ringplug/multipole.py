@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 from scipy.constants import G
 
+from . import checks
 from .body import Frequencies, FrequencySquares, Spheroid, _positive, _positive_array
 
 __all__ = ["Multipole", "PRESETS", "Preset", "preset"]
@@ -446,8 +447,7 @@ def preset(name: str) -> Multipole | Spheroid:
     ValueError
         For an unknown name (the message lists the known ones).
     """
-    if not isinstance(name, str):
-        raise TypeError(f"preset must be a str, got {type(name).__name__}")
+    checks.instance("preset", name, str, "a str")
     try:
         return PRESETS[name.lower()].body
     except KeyError:

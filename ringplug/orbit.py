@@ -35,6 +35,7 @@ import rebound
 from scipy import optimize
 from scipy.constants import G
 
+from . import checks
 from ._lib import lib
 from .body import Spheroid, _positive
 from .hill import extras_for
@@ -86,8 +87,7 @@ def add_body_force(sim: rebound.Simulation, body: Multipole | Spheroid) -> BodyF
     TypeError
         If `body` is neither.
     """
-    if not isinstance(sim, rebound.Simulation):
-        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     rebx = extras_for(sim)
     force = rebx.create_force(_FORCE_NAME)
     if isinstance(body, Multipole):

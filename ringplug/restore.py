@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import rebound
 
+from . import checks
 from ._lib import lib
 from .body import Frequencies
 from .hill import HillTerms, _live_guard, attach, read_record
@@ -79,8 +80,7 @@ def restore(sim: rebound.Simulation) -> Restored:
         hand), the simulation has no ringplug record or a damaged one, or
         ringplug's effects are already attached.
     """
-    if not isinstance(sim, rebound.Simulation):
-        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     name = str(sim.integrator)
     if not lib.rp_integrator_hill(ctypes.addressof(sim)):
         raise ValueError(

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import rebound
 
+from . import checks
 from ._lib import lib
 from .diagnostics import Box, ParticleState, _width
 from .hill import extras_for, record_effect
@@ -180,8 +181,7 @@ def add_streaming_flux(sim: rebound.Simulation) -> Streaming:
     ValueError
         The flux is already summed for this simulation.
     """
-    if not isinstance(sim, rebound.Simulation):
-        raise TypeError(f"sim must be a rebound.Simulation, got {type(sim).__name__}")
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     rebx = extras_for(sim)
     try:
         rebx.get_operator(_END_NAME)
