@@ -90,6 +90,7 @@ __all__ = [
     "spreading_rate",
     "steady_state",
     "streaming_pressure",
+    "summarize",
     "vertical_thickness",
 ]
 
@@ -688,7 +689,8 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
              previous: ParticleState | None = None,
              contacts: ContactAccumulators | Mapping[str, Any] | Any | None = None,
              self_gravity: bool = False,
-             gravity_cutoff: float | None = None) -> dict[str, float]:
+             gravity_cutoff: float | None = None,
+             streaming: Any | None = None) -> dict[str, float]:
     r"""The ring's state at one time: every diagnostic of Appendix C that one state gives.
 
     Parameters
@@ -715,11 +717,16 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     self_gravity : bool
         Also compute the gravitational stress (`gravitational_stress`) within
         ``gravity_cutoff`` (m, default 50 rp); NaN otherwise.
+    streaming : StreamingSums, optional
+        The streaming flux summed at every step since the last read
+        (``Streaming.read_accumulators()``, `ringplug.streaming`): gives ``p_z_str``,
+        ``p_x_str`` (its time averages, in place of ``previous``'s two-state estimate)
+        and the keys ``n_cross_z``, ``n_cross_x`` (crossings it counted).
 
     Returns
     -------
     dict[str, float]
-        Exactly the keys `SNAPSHOT_KEYS`:
+        The keys `SNAPSHOT_KEYS` (and ``n_cross_z``, ``n_cross_x`` with ``streaming``):
 
         ``t`` (s), ``N``, ``M`` (kg), ``rp`` (m, mean radius);
         ``c_x``, ``c_y``, ``c_z`` (m/s): eq. C.1, the mean over particles of the
@@ -801,6 +808,8 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
                 "(dt << 1/nu)", stacklevel=2)
         sp = streaming_pressure(previous, state, box, ring_width=ring_width)
         out["p_z_str"], out["p_x_str"] = sp["p_z_str"], sp["p_x_str"]
+    if streaming is not None:
+        out.update(streaming.pressures(state, box, ring_width=ring_width))
     if contacts is not None:
         col = collisional(contacts, state, box, freqs, ring_width=ring_width)
         for k in ("p_z_coll", "p_x_coll", "nu_coll"):
@@ -1179,3 +1188,63 @@ def steady_state(t: ArrayLike, series: ArrayLike, *, n_sigma: float = 2.0,
     _, ba, b, be = last
     return SteadyState(False, math.nan, -1, ba.mean, ba.error, ba.n_blocks, b, be,
                        "not steady: " + reason)
+
+
+# ------------------------------------------------------------------ summary ---
+NOT_AVERAGED = frozenset({"t", "N", "M", "rp", "Omega", "impacts"})
+"""Time-series keys without a meaningful time average (bookkeeping)."""
+
+STEADY_MIN_OUTPUTS = 16
+"""Outputs `steady_state` needs to test a series for trends."""
+
+
+def summarize(timeseries: Mapping[str, ArrayLike], *, tested: str = "T_g") -> dict[str, Any]:
+    """Steady-state means and errors of a run's time series.
+
+    The steady window is `steady_state` of the ``tested`` series.  Without a steady
+    state (or with fewer than `STEADY_MIN_OUTPUTS` outputs) the means are of the last
+    half of the outputs, and ``steady`` is False, ``t_steady`` NaN and
+    ``steady_reason`` says why.  Every series except the bookkeeping ones
+    (`NOT_AVERAGED`) gets ``<name>_mean`` and ``<name>_err`` (`block_average` of its
+    finite values in the window: 1-sigma, correlation-corrected; NaN with fewer than
+    4 finite values), and those of `DEFINITIONS` ``<name>_definition``.
+
+    Parameters
+    ----------
+    timeseries : mapping of str to array_like
+        Equal-length series, ``"t"`` (s) and ``tested`` among them.
+    tested : str
+        The series whose stationarity defines the window (default T_g).
+
+    Returns
+    -------
+    dict
+        ``t_steady`` (s), ``steady`` (bool), ``steady_reason`` (str),
+        ``steady_tested`` (the key tested), ``steady_window_outputs`` (outputs
+        averaged) and the means, errors and definitions above.
+    """
+    t = np.asarray(timeseries["t"], dtype=np.float64)
+    if len(t) >= STEADY_MIN_OUTPUTS:
+        ss = steady_state(t, timeseries[tested])
+        steady, t0, reason = bool(ss.steady), ss.t_start, ss.reason
+    else:
+        steady, t0 = False, math.nan
+        reason = f"only {len(t)} outputs, {STEADY_MIN_OUTPUTS} needed"
+    t0 = t0 if steady else math.nan
+    sel = t >= t0 if steady else np.arange(len(t)) >= len(t) // 2
+    summary: dict[str, Any] = {"t_steady": t0, "steady": steady, "steady_reason": reason,
+                               "steady_tested": tested,
+                               "steady_window_outputs": int(np.count_nonzero(sel))}
+    for k, v in timeseries.items():
+        if k in NOT_AVERAGED:
+            continue
+        x = np.asarray(v)[sel]
+        x = x[np.isfinite(x)]
+        if len(x) >= 4:
+            mean, err = block_average(x)
+        else:
+            mean, err = math.nan, math.nan
+        summary[f"{k}_mean"] = mean
+        summary[f"{k}_err"] = err
+    summary.update({f"{k}_definition": v for k, v in DEFINITIONS.items() if k in timeseries})
+    return summary

@@ -1,517 +1,54 @@
-"""A ring patch: configuration, T1/T2 initial conditions, and the run driver.
+"""A ring patch: the simulation and its handles, set up from a `PatchConfig`.
 
 `Patch` holds a real ``rebound.Simulation`` (``patch.sim``) evolving under the
-generalised Hill equations with spring-dashpot contacts and optional
-self-gravity, and runs it with a progress bar, a time series of the paper's
-Appendix C diagnostics, snapshots, checkpoints and one HDF5 file per run.
+generalised Hill equations with spring-dashpot contacts and optional self-gravity,
+with handles on each (``hill``, ``contacts``, ``gravity``, ``streaming``).  The
+pieces around it live in their own modules:
+
+`ringplug.config`
+    `PatchConfig` and its TOML loader.
+`ringplug.placement`
+    the T1/T2 initial positions.
+`ringplug.recorder`
+    the schema of every recorded quantity (units, long names) and the growable
+    arrays of the time series and snapshots (``patch.history``).
+`ringplug.runner`
+    the run loop (`Patch.run`): outputs, snapshots, checkpoints, Ctrl-C/SIGTERM,
+    errors of the C code.
+`ringplug.diagnostics.summarize`
+    the steady-state summary.
+`ringplug.io`
+    the HDF5 run file, which is also the checkpoint.
 """
 
 from __future__ import annotations
 
 import ctypes
-import dataclasses
-import json
 import math
 import os
-import signal
 import tempfile
-import threading
 import warnings
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import rebound
 import scipy.constants
-from scipy.spatial import cKDTree
 
 from . import checks, io
-from ._lib import reboundx  # loaded after ringplug's C library (see _lib.py)
+from ._lib import reboundx  # noqa: F401  (loaded after ringplug's C library: see _lib.py)
 from .body import Frequencies
+from .config import PatchConfig, config_body, config_from_mapping, load_config
+from .diagnostics import Box, impact_frequency, particle_state, snapshot
 from .hill import attach
+from .placement import random_positions
+from .recorder import QUANTITIES, Recorder
+from .runner import Interrupted, run_patch, save_patch
 
-__all__ = ["Interrupted", "Patch", "PatchConfig", "SizeWarning", "UNITS", "load_config"]
+__all__ = ["Interrupted", "Patch", "PatchConfig", "SizeWarning", "UNITS", "config_from_mapping",
+           "load_config", "random_positions"]
 
-UNITS = {  # of the time-series quantities (SI; t_v and w_r in particle radii)
-    "t": "s", "M": "kg", "rp": "m", "c_x": "m/s", "c_y": "m/s", "c_z": "m/s",
-    "T_g": "m^2/s^2", "sigma": "kg/m^2", "t_v": "rp", "w_r": "rp", "n_s": "1/m^3",
-    "u": "m/s", "w": "m/s", "nu_trans": "m^2/s", "nu_coll": "m^2/s", "nu_grav": "m^2/s",
-    "Pi_str_xy": "N/m", "p_z_str": "Pa", "p_x_str": "Pa", "p_z_coll": "Pa", "p_x_coll": "Pa",
-    "p_z": "Pa", "p_x": "Pa", "p_z_grav": "Pa", "p_x_grav": "Pa", "omega_c": "1/s",
-    "n_cross_z": "1", "n_cross_x": "1",
-    "max_overlap": "min(Ri,Rj)", "Omega": "rad/s",
-    "c_x_box": "m/s", "c_y_box": "m/s", "c_z_box": "m/s", "T_g_box": "m^2/s^2",
-    "t_v_centred": "rp", "omega_c_both": "1/s",
-}
-
-G = scipy.constants.G
-
-SATURN_MASS = 5.68e26  # kg, reference study Table 1
-SATURN_DENSITY = 687.0  # kg/m^3
-
-
-# Fields that must be finite and > 0, with their units; those in _OPTIONAL may be None.
-_POSITIVE = (("mass", "kg"), ("density", "kg/m^3"), ("theta", ""), ("r_gc", "m"),
-             ("radius", "m"), ("particle_density", "kg/m^3"), ("tau0", ""), ("dt", "s"),
-             ("box_x", "m"), ("box_y", "m"), ("strip", "m"), ("z0", "m"), ("t_end", "s"),
-             ("orbits", ""), ("output_every", "s"), ("snapshot_every", "s"),
-             ("checkpoint_every", "s"), ("gravity_cutoff", "m"), ("t_contact", "s"))
-_OPTIONAL = {"box_x", "box_y", "strip", "z0", "t_end", "output_every", "snapshot_every",
-             "checkpoint_every", "gravity_cutoff", "t_contact"}
-
-
-@dataclass
-class PatchConfig:
-    """Everything that defines a ring-patch run (SI units; defaults: the paper's Tables 1–2).
-
-    Central body (one of three ways):
-        ``mass``, ``density``, ``theta`` — a homogeneous spheroid of fixed volume whose
-        axis ratio θ = a_z/a_r varies (the paper's Saturn family); or
-        ``frequencies`` = [Ω, κ, ν] in rad/s given directly; or
-        ``scaled_frequencies`` = [κ*, Ω*, ν*] relative to the spherical body of the
-        same mass at ``r_gc`` (paper eq. 13); or
-        ``preset`` = a named body of `ringplug.PRESETS` ("saturn": Cassini's zonal
-        harmonics); or ``GM``, ``R``, ``J`` = [J2, J4, ...] (a `ringplug.Multipole`).
-        ``scaled_frequencies`` may go with a preset or a multipole (then relative to
-        its point mass).
-    Attributes
-    ----------
-    mass, density : float
-        Body mass (kg) and density (kg/m³).
-    theta : float
-        Axis ratio a_z/a_r (> 0; < 1 oblate, > 1 prolate).
-    r_gc : float
-        Distance of the patch's guiding centre from the body's centre (m).
-    frequencies, scaled_frequencies : list of 3 floats or None
-        See above.
-    preset : str or None
-        Name of a body in `ringplug.PRESETS`.
-    GM, R, J : float, float, list of float, or None
-        Gravitational parameter (m³/s²), reference radius (m) and even zonal harmonics
-        J2, J4, ... (dimensionless) of a `ringplug.Multipole` body.
-    radius, particle_density : float
-        Particle radius (m) and internal density (kg/m³).
-    N, tau0 : int or None, float
-        Number of particles, or the initial optical depth of the filled region
-        (used when ``N`` is None): N = τ0 · area / (π r²).
-    box : {"T1", "T2"}
-        T1: a 300 × 300 r box filled with particles; T2: a 3000 × 300 r box whose
-        particles start in the central 300 r strip.
-    box_x, box_y, strip : float or None
-        Overrides of the box size and the T2 strip width (m).
-    z0 : float or None
-        Half-thickness of the initial layer (m); default 5 r.
-    v_disp0 : float or None
-        Initial velocity dispersion per component (m/s); default 2 Ω r.
-    gravity : {"none", "tree", "basic", "cutoff"}
-        Self-gravity: none, REBOUND's tree with shear ghost boxes, direct sums, or the
-        paper's pairwise cut-off gravity (`ringplug.gravity`; also for Ψ > 0, where
-        REBOUND's tree ghost boxes are wrong).
-    gravity_every : int
-        Steps between self-gravity refreshes (paper: 50).
-    gravity_cutoff : float or None
-        Cut-off radius (m) of ``gravity = "cutoff"``, and of the gravitational stress
-        measured with any self-gravity; default 50 ``radius`` (the paper).  At most half
-        of either box side.
-    opening_angle, ghost_boxes : float, int
-        Tree opening angle (rad) and ghost boxes per side.
-    eps_n, t_contact : float, float or None
-        Normal restitution coefficient and contact duration (s; None: the contact
-        module's default).
-    contact_scheme : str
-        How contacts enter a step (`ringplug.add_contacts`): "auto" (default: the
-        exact pair-contact operator under ghill, the force otherwise), "exact" or
-        "force" (ghill's scheme before the exact operator existed).
-    integrator : str
-        "ghill" (default), "rk4", or a REBOUND integrator name.
-    dt : float
-        Time step (s).
-    t_end : float or None
-        Run length (s); default ``orbits`` orbital periods.
-    orbits : float
-        Run length in orbital periods when ``t_end`` is None.
-    output_every, snapshot_every, checkpoint_every : float or None
-        Cadences (s) of the time series, snapshots and checkpoints; defaults: 1/4 orbit,
-        5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval.
-    seed : int
-        Seed of the initial conditions.
-    """
-
-    mass: float = SATURN_MASS
-    density: float = SATURN_DENSITY
-    theta: float = 1.0
-    r_gc: float = 1.0e8
-    frequencies: list[float] | None = None
-    scaled_frequencies: list[float] | None = None
-    preset: str | None = None
-    GM: float | None = None
-    R: float | None = None
-    J: list[float] | None = None
-    radius: float = 1.0
-    particle_density: float = 900.0
-    N: int | None = None
-    tau0: float = 0.05
-    box: str = "T1"
-    box_x: float | None = None
-    box_y: float | None = None
-    strip: float | None = None
-    z0: float | None = None
-    v_disp0: float | None = None
-    gravity: str = "none"
-    gravity_every: int = 50
-    gravity_cutoff: float | None = None
-    opening_angle: float = 0.5
-    ghost_boxes: int = 2
-    eps_n: float = 0.1
-    t_contact: float | None = None
-    contact_scheme: str = "auto"
-    integrator: str = "ghill"
-    dt: float = 2.5
-    t_end: float | None = None
-    orbits: float = 20.0
-    output_every: float | None = None
-    snapshot_every: float | None = None
-    checkpoint_every: float | None = None
-    seed: int = 0
-    extra: dict[str, Any] = field(default_factory=dict, repr=False)
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self) -> None:
-        """Check every field and normalise it (numpy scalars to Python numbers).
-
-        Raises
-        ------
-        TypeError
-            A field of the wrong kind (``True`` or a string for a number, a float for
-            an integer), naming it.
-        ValueError
-            A field outside its allowed range, naming it, its value and the range.
-        """
-        for name, unit in _POSITIVE:
-            v = getattr(self, name)
-            if v is not None or name not in _OPTIONAL:
-                setattr(self, name, checks.positive(name, v, unit))
-        if self.v_disp0 is not None:
-            self.v_disp0 = checks.nonnegative("v_disp0", self.v_disp0, "m/s")
-        self.opening_angle = checks.in_range("opening_angle", self.opening_angle, 0.0, 1.5,
-                                             lo_open=True, unit="rad")
-        if self.N is not None:
-            self.N = checks.integer("N", self.N, 1)
-        self.box = checks.one_of("box", self.box, ("T1", "T2"))
-        self.contact_scheme = checks.one_of("contact_scheme", self.contact_scheme,
-                                            ("auto", "exact", "force"))
-        self.gravity = checks.one_of("gravity", self.gravity, ("none", "tree", "basic", "cutoff"))
-        self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1, 10**9)
-        self.ghost_boxes = checks.integer("ghost_boxes", self.ghost_boxes, 0, 100)
-        self.eps_n = checks.in_range("eps_n", self.eps_n, 0.0, 1.0, lo_open=True)
-        if not isinstance(self.integrator, str):
-            raise TypeError(f"integrator must be a string, got {checks.describe(self.integrator)}")
-        for name in ("frequencies", "scaled_frequencies"):
-            v = getattr(self, name)
-            if v is not None:
-                setattr(self, name, checks.finite_vector(name, v, 3))
-        if self.frequencies is not None and self.scaled_frequencies is not None:
-            raise ValueError("give frequencies or scaled_frequencies, not both")
-        _config_body(self)  # the body keys: refused here, with their names, if unusable
-        self.seed = checks.integer("seed", self.seed, 0, 2**63 - 1)
-        if self.extra:
-            raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))} "
-                             "(see ringplug.PatchConfig for the allowed ones)")
-
-    def to_dict(self) -> dict[str, Any]:
-        """The configuration as a plain dict (None for unset optional keys)."""
-        d = dataclasses.asdict(self)
-        d.pop("extra")
-        return d
-
-    def to_toml(self) -> str:
-        """The configuration as TOML text (unset optional keys are omitted)."""
-        lines = []
-        for k, v in self.to_dict().items():
-            if v is None:
-                continue
-            if isinstance(v, str):
-                lines.append(f"{k} = {json.dumps(v)}")
-            elif isinstance(v, bool):
-                lines.append(f"{k} = {'true' if v else 'false'}")
-            elif isinstance(v, list):
-                lines.append(f"{k} = [{', '.join(repr(float(x)) for x in v)}]")
-            else:
-                lines.append(f"{k} = {v!r}")
-        return "\n".join(lines) + "\n"
-
-
-_FIELDS = {f.name for f in dataclasses.fields(PatchConfig)} - {"extra"}
-
-
-def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
-    """Build a `PatchConfig` from a (possibly sectioned) mapping.
-
-    Tables such as ``[body]``, ``[particles]``, ``[run]`` only group keys: their
-    contents are merged into one flat set of keys.  Unknown keys are an error.
-    """
-    if not isinstance(data, dict):
-        raise TypeError(f"a configuration must be a mapping of keys, got {checks.describe(data)}")
-    flat: dict[str, Any] = {}
-    for k, v in data.items():
-        if isinstance(v, dict) and k in _FIELDS:
-            raise TypeError(f"{k} must be a value, not a table ({checks.describe(v)})")
-        if isinstance(v, dict):
-            for k2, v2 in v.items():
-                if k2 in flat:
-                    raise ValueError(f"configuration key {k2!r} given twice")
-                flat[k2] = v2
-        else:
-            if k in flat:
-                raise ValueError(f"configuration key {k!r} given twice")
-            flat[k] = v
-    known = {k: v for k, v in flat.items() if k in _FIELDS}
-    extra = {k: v for k, v in flat.items() if k not in _FIELDS}
-    return PatchConfig(**known, extra=extra)
-
-
-def load_config(path: str | os.PathLike) -> PatchConfig:
-    """Read a TOML configuration file into a `PatchConfig`.
-
-    Raises
-    ------
-    FileNotFoundError, IsADirectoryError, PermissionError
-        ``path`` is missing, a directory or unreadable.
-    ValueError, TypeError
-        Not TOML, or a key unknown, of the wrong kind or out of range.
-    """
-    return config_from_mapping(checks.load_toml(path, "configuration file"))
-
-
-def _config_body(c: PatchConfig) -> Any:
-    """The central body the config's keys describe (None for ``frequencies``)."""
-    from .body import Spheroid
-    from .multipole import Multipole, preset
-
-    multipole = {k: getattr(c, k) for k in ("GM", "R", "J") if getattr(c, k) is not None}
-    if c.preset is None and not multipole:
-        return None if c.frequencies is not None else Spheroid(
-            mass=c.mass, density=c.density, theta=c.theta)
-    what = f"preset = {c.preset!r}" if c.preset is not None else "GM, R, J"
-    clash = [k for k in ("mass", "density", "theta")
-             if getattr(c, k) != PatchConfig.__dataclass_fields__[k].default]
-    clash += ["frequencies"] if c.frequencies is not None else []
-    clash += list(multipole) if c.preset is not None else []
-    if clash:
-        raise ValueError(f"{what} defines the central body: drop {', '.join(clash)}")
-    if c.preset is None and ("GM" not in multipole or "R" not in multipole):
-        raise ValueError("a multipole body needs GM (m^3/s^2) and R (m), and optionally "
-                         f"J = [J2, J4, ...]; got only {', '.join(multipole)}")
-    try:
-        if c.preset is not None:
-            return preset(c.preset)
-        return Multipole(GM=c.GM, R=c.R, J=c.J if c.J is not None else ())
-    except TypeError as exc:  # a configuration file's wrong type is a bad value
-        raise ValueError(str(exc)) from None
-
-
-def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float, z0: float,
-                     rng: np.random.Generator, max_rounds: int = 10_000,
-                     progress: bool = False) -> np.ndarray:
-    """Random non-overlapping sphere centres, periodic in x and y (m).
-
-    Random sequential addition in batches on a cell grid: the cells are smaller
-    than d/√3 (d = 2 ``radius``), so a cell holds at most one centre and a
-    candidate is compared with the centres of the few cells within d only.  A
-    batch's candidates that overlap an accepted sphere (across the periodic faces),
-    or an earlier candidate of the batch, are redrawn.  The work is O(n) (3e5
-    spheres in about a second); when the grid would be far larger than n (a very
-    thick or sparse layer) a k-d tree does the same job.
-
-    Parameters
-    ----------
-    n : int
-        Number of spheres.
-    radius : float
-        Sphere radius (m).
-    lx, ly : float
-        Periodic box lengths (m).
-    x_range : float
-        Width of the central strip in x to fill (m), ≤ lx.
-    z0 : float
-        Half-thickness of the layer (m).
-    rng : numpy.random.Generator
-        Random generator (the run's seed).
-    max_rounds : int
-        Batches drawn before giving up.
-    progress : bool
-        Show a progress bar when placing takes longer than a second.
-
-    Raises
-    ------
-    ValueError
-        The spheres could not be placed (the layer is too full).
-    """
-    from tqdm.auto import tqdm
-
-    d = 2.0 * radius
-    side = d / math.sqrt(3.0) * (1.0 - 1e-9)
-    nx, ny = max(1, math.ceil(lx / side)), max(1, math.ceil(ly / side))
-    nz = max(1, math.ceil(2.0 * z0 / side))
-    reach = (math.ceil(d / (lx / nx)), math.ceil(d / (ly / ny)), math.ceil(d / (2.0 * z0 / nz)))
-    if nx * ny * (nz + 2 * reach[2]) > max(64 * n, 1 << 22):
-        return _random_positions_kdtree(n, radius, lx, ly, x_range, z0, rng, max_rounds)
-    sx, sy, sz = lx / nx, ly / ny, 2.0 * z0 / nz
-    pad = reach[2]
-    grid = np.full((nx, ny, nz + 2 * pad), -1, dtype=np.int64)
-    # cell offsets whose cells can hold a centre closer than d to one in the middle cell
-    def gap2(o: tuple[int, int, int]) -> float:  # squared distance between the cells
-        return ((max(abs(o[0]) - 1, 0) * sx) ** 2 + (max(abs(o[1]) - 1, 0) * sy) ** 2
-                + (max(abs(o[2]) - 1, 0) * sz) ** 2)
-
-    # offsets of the cells that can hold a centre closer than d to one in the middle
-    # cell, nearest first (where a rejected candidate is most likely rejected)
-    offsets = sorted(((i, j, k) for i in range(-reach[0], reach[0] + 1)
-                      for j in range(-reach[1], reach[1] + 1)
-                      for k in range(-reach[2], reach[2] + 1)
-                      if (i, j, k) != (0, 0, 0)), key=lambda o: (gap2(o), o))
-    offsets = [o for o in offsets if gap2(o) < d * d]
-    acc = np.empty((n, 3))
-    n_acc = 0
-    rate = 1.0  # acceptance fraction of the last batch
-    bar = tqdm(total=n, desc="placing particles", unit="particle", delay=1.0,
-               disable=not progress, leave=False)
-    try:
-        for _ in range(max_rounds):
-            need = n - n_acc
-            if need == 0:
-                return acc
-            m = int(min(max(need / max(rate, 1e-3), 1024), 4 * n + 1024))
-            c = np.column_stack([rng.uniform(-x_range / 2, x_range / 2, m),
-                                 rng.uniform(-ly / 2, ly / 2, m),
-                                 rng.uniform(-z0, z0, m)])
-            ix = np.minimum((np.mod(c[:, 0], lx) / sx).astype(np.int64), nx - 1)
-            iy = np.minimum((np.mod(c[:, 1], ly) / sy).astype(np.int64), ny - 1)
-            iz = np.minimum(((c[:, 2] + z0) / sz).astype(np.int64), nz - 1) + pad
-            # a cell holds one centre: drop candidates in occupied cells, and all but the
-            # first candidate of a cell
-            flat = (ix * ny + iy) * grid.shape[2] + iz
-            free = grid.ravel()[flat] < 0
-            _, first = np.unique(flat[free], return_index=True)
-            keep = np.flatnonzero(free)[np.sort(first)]
-            c, ix, iy, iz = c[keep], ix[keep], iy[keep], iz[keep]
-            ids = n_acc + np.arange(len(c))
-            grid[ix, iy, iz] = ids
-            allp = np.concatenate([acc[:n_acc], c])
-            ok = np.ones(len(c), dtype=bool)
-            live = np.arange(len(c))  # candidates not yet rejected (compacted now and then)
-            lx_, ly_, lz_, lid = ix, iy, iz, ids
-            for i, j, k in offsets:
-                nb = grid[(lx_ + i) % nx, (ly_ + j) % ny, lz_ + k]
-                # accepted spheres and earlier candidates of this batch win
-                hit = (nb >= 0) & (nb < lid)
-                if not hit.any():
-                    continue
-                h = live[hit]
-                delta = c[h] - allp[nb[hit]]
-                delta[:, 0] -= lx * np.round(delta[:, 0] / lx)
-                delta[:, 1] -= ly * np.round(delta[:, 1] / ly)
-                ok[h[np.einsum("ij,ij->i", delta, delta) < d * d]] = False
-                still = ok[live]
-                if 4 * np.count_nonzero(~still) > len(live):
-                    live = live[still]
-                    if len(live) == 0:
-                        break
-                    lx_, ly_, lz_, lid = ix[live], iy[live], iz[live], ids[live]
-            good = np.flatnonzero(ok)[:need]
-            grid[ix, iy, iz] = -1
-            new = n_acc + np.arange(len(good))
-            grid[ix[good], iy[good], iz[good]] = new
-            acc[n_acc:n_acc + len(good)] = c[good]
-            n_acc += len(good)
-            rate = max(len(good) / m, 1e-6)
-            bar.update(len(good))
-    finally:
-        bar.close()
-    if n_acc == n:
-        return acc
-    raise ValueError(f"could not place {n} non-overlapping particles of radius {radius} m in "
-                     f"a {x_range} x {ly} x {2 * z0} m layer ({n_acc} placed): lower tau0/N "
-                     "or raise z0")
-
-
-def _random_positions_kdtree(n: int, radius: float, lx: float, ly: float, x_range: float,
-                             z0: float, rng: np.random.Generator,
-                             max_rounds: int) -> np.ndarray:
-    """`random_positions` for sparse layers, where a cell grid would be too large."""
-    d = 2.0 * radius
-    accepted = np.empty((0, 3))
-    big = 4.0 * (z0 + d) + 1.0  # z is not periodic: a box far larger than the layer
-    for _ in range(max_rounds):
-        need = n - len(accepted)
-        if need == 0:
-            return accepted
-        c = np.column_stack([rng.uniform(-x_range / 2, x_range / 2, need),
-                             rng.uniform(-ly / 2, ly / 2, need),
-                             rng.uniform(-z0, z0, need)])
-        wrapped = np.column_stack([c[:, 0] % lx, c[:, 1] % ly, c[:, 2] + big / 2])
-        ok = np.ones(need, dtype=bool)
-        if len(accepted):
-            acc_w = np.column_stack([accepted[:, 0] % lx, accepted[:, 1] % ly,
-                                     accepted[:, 2] + big / 2])
-            tree = cKDTree(acc_w, boxsize=(lx, ly, big))
-            dist, _ = tree.query(wrapped, k=1, distance_upper_bound=d)
-            ok &= ~np.isfinite(dist)
-        pairs = cKDTree(wrapped, boxsize=(lx, ly, big)).query_pairs(d, output_type="ndarray")
-        if len(pairs):
-            ok[pairs.max(axis=1)] = False
-        accepted = np.vstack([accepted, c[ok]])
-    raise ValueError(f"could not place {n} non-overlapping particles of radius {radius} m in "
-                     f"a {x_range} x {ly} x {2 * z0} m layer: lower tau0/N or raise z0")
-
-
-class Interrupted(KeyboardInterrupt):
-    """A run stopped by SIGINT or SIGTERM after writing its checkpoint.
-
-    Attributes
-    ----------
-    signum : int
-        The signal (``signal.SIGINT`` or ``signal.SIGTERM``).
-    output : str or None
-        The run file holding the checkpoint.
-    """
-
-    def __init__(self, signum: int, output: str | None) -> None:
-        super().__init__(f"stopped by signal {signum}")
-        self.signum = signum
-        self.output = output
-
-
-class _StopSignals:
-    """While active (main thread only), SIGINT and SIGTERM set ``signum`` instead of
-    raising at an arbitrary point, so the run stops where its state is consistent.  A
-    second signal of the same kind falls back to the previous handler."""
-
-    def __init__(self) -> None:
-        self.signum = 0
-        self._old: dict[int, Any] = {}
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self.signum:
-            old = self._old.get(signum)
-            signal.signal(signum, old if old is not None else signal.SIG_DFL)
-            signal.raise_signal(signum)
-            return
-        self.signum = signum
-
-    def __enter__(self) -> _StopSignals:
-        if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                self._old[s] = signal.signal(s, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for s, old in self._old.items():
-            signal.signal(s, old if old is not None else signal.SIG_DFL)
-        self._old.clear()
-
+UNITS = {k: q.units for k, q in QUANTITIES.items()}
+"""Units of the time-series quantities (`ringplug.recorder.QUANTITIES` has long names too)."""
 
 # Resource guards (Patch._check_size).  Random sequential addition of spheres jams
 # at a volume fraction of ~0.38; close to it placing slows without bound.
@@ -555,8 +92,23 @@ def _gb(x: float) -> str:
 # What Patch.resume lets a resumed run change: its length only.
 _RESUME_MAY_CHANGE = {"orbits", "t_end"}
 
-# Bookkeeping series that have no meaningful time average.
-_NOT_AVERAGED = {"t", "N", "M", "rp", "Omega", "impacts"}
+# What Patch.resume lets a resumed run change: its length only.
+_RESUME_MAY_CHANGE = {"orbits", "t_end"}
+
+
+def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
+    if config is None:
+        return config_from_mapping(overrides)
+    if isinstance(config, dict):
+        return config_from_mapping({**config, **overrides})
+    if not isinstance(config, PatchConfig):
+        raise TypeError(f"config must be a PatchConfig or a dict, got "
+                        f"{checks.describe(config)}")
+    if overrides:
+        return config_from_mapping({**config.to_dict(), **overrides})
+    config.validate()
+    return config
+
 
 
 class Patch:
@@ -564,8 +116,10 @@ class Patch:
 
     Parameters
     ----------
-    config : PatchConfig, optional
+    config : PatchConfig or dict, optional
         The configuration; keyword arguments override its fields (or build one).
+    progress : bool
+        Show a progress bar while placing many particles.
     **overrides
         Any `PatchConfig` field.
 
@@ -573,7 +127,7 @@ class Patch:
     ----------
     config : PatchConfig
     frequencies : Frequencies
-        Ω, κ, ν at the guiding centre.
+        Ω, κ, ν at the guiding centre, read from the Hill terms (``hill``).
     body : Spheroid, Multipole or None
         The central body (None when ``frequencies`` are given directly).
     sim : rebound.Simulation
@@ -581,24 +135,27 @@ class Patch:
     hill, contacts, gravity, streaming
         Handles on the Hill terms, the contact force, the self-gravity (or None) and
         the per-step streaming-flux sums.
+    history : ringplug.recorder.Recorder
+        What the run recorded (time series, snapshots, summary).
     """
 
-    def __init__(self, config: PatchConfig | None = None, *, _sim: rebound.Simulation | None = None,
-                 progress: bool = True, **overrides: Any) -> None:
-        if config is None:
-            config = config_from_mapping(overrides)
-        elif isinstance(config, dict):
-            config = config_from_mapping({**config, **overrides})
-        elif not isinstance(config, PatchConfig):
-            raise TypeError(f"config must be a PatchConfig or a dict, got "
-                            f"{checks.describe(config)}")
-        elif overrides:
-            config = config_from_mapping({**config.to_dict(), **overrides})
-        else:
-            config.validate()
+    def __init__(self, config: PatchConfig | dict | None = None, *, progress: bool = True,
+                 **overrides: Any) -> None:
+        self._setup(_as_config(config, overrides), None, progress)
+
+    @classmethod
+    def _from_checkpoint(cls, config: PatchConfig, sim: rebound.Simulation) -> Patch:
+        """A patch around a simulation restored from a checkpoint (`resume`)."""
+        patch = cls.__new__(cls)
+        patch._setup(config, sim, False)
+        return patch
+
+    def _setup(self, config: PatchConfig, sim: rebound.Simulation | None,
+               progress: bool) -> None:
         self.config = config
         self._progress = progress
-        self.frequencies = self._frequencies()
+        self._freqs0 = self._body_frequencies()
+        self._period = self._freqs0.period
         try:
             self.mass_particle = (4.0 / 3.0 * math.pi * config.radius**3
                                   * config.particle_density)
@@ -628,17 +185,22 @@ class Patch:
                              f"the run (t_end = {self.t_end:.6g} s): at most 2 t_end")
         self.n_particles = self._n_particles()
         self.estimate = self._estimate()
-        if _sim is None:
+        if sim is None:
             self._check_size()
-        self.sim = _sim if _sim is not None else self._initial_simulation()
+            sim = self._initial_simulation()
+        self.sim = sim
         self._attach_physics()
-        self.history = io.RunRecord()
+        del self._freqs0  # from now on the Hill terms hold the frequencies
+        self.history = Recorder()
         self._checkpoint_t = math.nan  # time of the checkpoint last written (s)
+        # time (s) and impact count of the last measurement: omega_c is measured from it
+        self._last_measure: tuple[float, int] | None = None
 
     # -- set-up -----------------------------------------------------------
-    def _frequencies(self) -> Frequencies:
+    def _body_frequencies(self) -> Frequencies:
+        """Ω, κ, ν of the configuration (before the Hill terms hold them)."""
         c = self.config
-        self.body = _config_body(c)  # None when frequencies are given directly
+        self.body = config_body(c)  # None when frequencies are given directly
         if c.frequencies is not None:
             return Frequencies(*map(float, c.frequencies))
         body = self.body
@@ -692,7 +254,7 @@ class Patch:
         snap_every = c.snapshot_every if c.snapshot_every is not None else 5.0 * self.period
         n_out = self.t_end / max(out_every, c.dt) + 2
         n_snap = self.t_end / max(snap_every, out_every, c.dt) + 2
-        memory = (n * (_BYTES_PER_PARTICLE + 48.0 * n_snap) + n_out * 8.0 * len(UNITS) * 2
+        memory = (n * (_BYTES_PER_PARTICLE + 68.0 * n_snap) + n_out * 8.0 * len(UNITS) * 2
                   + 3.0e8)  # + the interpreter, numpy, REBOUND
         cost = _SECONDS_PER_PARTICLE_STEP * (3.0 if c.gravity != "none" else 1.0)
         return {"memory": memory, "cpu_seconds": n * steps * cost, "steps": steps,
@@ -731,11 +293,16 @@ class Patch:
     @property
     def period(self) -> float:
         """Orbital period 2π/Ω (s)."""
-        return self.frequencies.period
+        return self._period
+
+    @property
+    def frequencies(self) -> Frequencies:
+        """Ω, κ, ν at the guiding centre: those the Hill terms use (`HillTerms.frequencies`)."""
+        return self.hill.frequencies
 
     def _initial_simulation(self) -> rebound.Simulation:
         c = self.config
-        f = self.frequencies
+        f = self._freqs0
         rng = np.random.default_rng(c.seed)
         z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
         pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng,
@@ -752,7 +319,7 @@ class Patch:
         vel[:, 1] -= vel[:, 1].mean()  # w = mean(vy - Psi x) = 0 once the shear is added
         vel[:, 1] += f.Psi * pos[:, 0]
         sim = rebound.Simulation()
-        sim.G = G
+        sim.G = scipy.constants.G
         sim.root_size = self.ly
         sim.N_root_x = round(self.lx / self.ly)
         sim.N_root_y = 1
@@ -776,7 +343,7 @@ class Patch:
         c = self.config
         sim = self.sim
         sim.exact_finish_time = 0
-        self.hill = attach(sim, self.frequencies, c.integrator)
+        self.hill = attach(sim, self._freqs0, c.integrator)
         from .contact import add_contacts
 
         self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact,
@@ -841,7 +408,8 @@ class Patch:
         Returns
         -------
         dict
-            The steady-state summary (means and errors of every time-series quantity).
+            The steady-state summary (`ringplug.diagnostics.summarize`: means and
+            errors of every time-series quantity, the steady window and why).
 
         Raises
         ------
@@ -855,113 +423,18 @@ class Patch:
         Interrupted
             SIGINT or SIGTERM arrived; the last checkpoint is in ``output``.
         RuntimeError
-            The C code stopped the integration (see `_stopped_by_error`).
+            The C code stopped the integration (`ringplug.runner.stopped_by_error`).
         """
         self.config.validate()  # fields may have been changed since construction
         if output is None:
-            return self._run(None, progress)
-        resuming = bool(self.history.timeseries)
+            return run_patch(self, None, progress)
+        resuming = bool(self.history.n_outputs)
         out = checks.output_file(output, overwrite=overwrite or resuming, what="run file")
         with io.writer_lock(out):
             if os.path.exists(out) and not (overwrite or resuming):  # raced into existence
                 raise FileExistsError(f"{out!r} exists; pass overwrite=True (--overwrite) "
                                       "or resume it (--resume)")
-            return self._run(out, progress)
-
-    def _run(self, output: str | None, progress: bool) -> dict[str, Any]:
-        from tqdm.auto import tqdm
-
-        from .diagnostics import block_average, steady_state
-
-        c = self.config
-        sim = self.sim
-        n_out = self._steps(c.output_every, 0.25)
-        # Snapshots and checkpoints fall on output times.
-        n_snap = n_out * max(1, round(self._steps(c.snapshot_every, 5.0) / n_out))
-        n_ckpt = n_out * max(1, round(self._steps(c.checkpoint_every, 5.0) / n_out))
-        n_total = self._n_total()
-        if n_total < sim.steps_done:
-            raise ValueError(f"the run ends at t_end = {self.t_end:.9g} s, before its "
-                             f"checkpoint at t = {sim.t:.9g} s: resume may only extend a run")
-        ts = self.history.timeseries
-        self.history.attrs.pop("error", None)  # of an earlier, resumed attempt
-        if not ts:
-            self._record(self.measure())
-            self._snapshot()
-            if output is not None:
-                # A resumable file from the first step on: an error or a kill before the
-                # first checkpoint still leaves a state to resume from.
-                self.save(output)
-        orbits = c.dt / self.period  # per step
-        bar = tqdm(total=n_total * orbits, unit="orbit", disable=not progress, dynamic_ncols=True,
-                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
-                              "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
-        bar.update(sim.steps_done * orbits)
-        stop = _StopSignals()
-        try:
-            with stop:
-                while sim.steps_done < n_total:
-                    n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
-                    try:
-                        sim.steps(n)
-                    except Exception as e:  # an error reported by the C code (RuntimeError)
-                        raise self._stopped_by_error(output, e) from e
-                    if sim._status > 0:  # an error REBOUND's Python layer did not raise
-                        raise self._stopped_by_error(
-                            output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
-                    m = self.measure()
-                    self._record(m)
-                    if sim.steps_done % n_snap == 0:
-                        self._snapshot()
-                    bar.update(n * orbits)
-                    bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(self.contacts.impacts))
-                    if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
-                        self.save(output)
-                    if stop.signum:
-                        raise Interrupted(stop.signum, output)
-        finally:
-            bar.close()
-        summary = self._summary(steady_state, block_average)
-        if output is not None:
-            self.save(output, complete=True)
-        return summary
-
-    def _stopped_by_error(self, output: str | os.PathLike | None,
-                          err: Exception) -> RuntimeError:
-        """Save what an error leaves and say where it is.
-
-        The C code stops the integration at a non-finite or runaway particle, an overlap
-        larger than a radius, an unusable box, ... (`ringplug.attach`, `add_contacts`).
-        The run file keeps its last checkpoint (resumable with `Patch.resume`) and gets
-        the time series measured so far and the error (root attribute ``error``); the
-        simulation as the error left it goes to ``<output>.failed.bin`` (load it with
-        ``rebound.Simulation(path)`` after importing ringplug) for a post-mortem.
-        """
-        sim = self.sim
-        where = f"t = {sim.t:.9g} s (step {sim.steps_done})"
-        if output is None:
-            return RuntimeError(f"the run stopped with an error at {where}: {err} "
-                                "(no output file: nothing was saved)")
-        failed = os.fspath(output) + ".failed.bin"
-        notes = []
-        try:
-            sim.save_to_file(failed)
-            notes.append(f"the state at the error is in {failed!r}")
-        except Exception as e2:  # the state may be beyond saving
-            notes.append(f"the state at the error could not be saved ({e2})")
-        rec = self.history
-        rec.attrs["error"] = f"{where}: {err}"
-        if rec.checkpoint:
-            # time series so far, with the checkpoint of the last save (resume truncates
-            # the series to its time)
-            io.write_run(output, rec)
-            notes.append(f"the last checkpoint (t = {self._checkpoint_t:.9g} s) in "
-                         f"{os.fspath(output)!r} resumes the run (Patch.resume)")
-        return RuntimeError(f"the run stopped with an error at {where}: {err}; "
-                            + "; ".join(notes))
-
-    def _gravity_k(self) -> int:
-        return self.config.gravity_every if self.config.gravity != "none" else 1
+            return run_patch(self, out, progress)
 
     def measure(self) -> dict[str, float]:
         """The diagnostics of the current state (`ringplug.diagnostics.snapshot`) plus
@@ -971,127 +444,50 @@ class Patch:
         ``p_x_str``, eq. C.6) pressures are time averages over every step since the
         last measurement: the contact force's sums and the streaming flux summed
         at every step in C (`ringplug.streaming`), with ``n_cross_z``/``n_cross_x`` the
-        crossings they saw.  All are NaN at the first measurement (nothing summed).
+        crossings they saw; ``omega_c`` counts the impacts since then.  All are NaN at
+        the first measurement (nothing summed).  Each call starts a new interval.
         """
-        from .diagnostics import Box, impact_frequency, particle_state, snapshot
-
         sim = self.sim
         state = particle_state(sim)
         box = Box.from_sim(sim)
         ring_width = "box" if self.config.box == "T1" else "w_r"
         acc = self.contacts.read_accumulators()
+        flux = self.streaming.read_accumulators()
         d = snapshot(state, box, self.frequencies, G=sim.G,
                      contacts=acc if acc.samples else None, ring_width=ring_width,
                      self_gravity=self.gravity is not None,
-                     gravity_cutoff=self.gravity_cutoff)
-        flux = self.streaming.read_accumulators()
-        if flux.steps:
-            d.update(flux.pressures(state, box, ring_width=ring_width))
-        else:
+                     gravity_cutoff=self.gravity_cutoff,
+                     streaming=flux if flux.steps else None)
+        if not flux.steps:
             d.update({"n_cross_z": math.nan, "n_cross_x": math.nan})
-        d["p_z"] = d["p_z_coll"] + d["p_z_str"]
-        d["p_x"] = d["p_x_coll"] + d["p_x_str"]
         impacts = self.contacts.impacts
-        ts = self.history.timeseries
-        if len(ts.get("t", ())):
-            dt = sim.t - ts["t"][-1]
-            d["omega_c"] = impact_frequency(impacts - int(ts["impacts"][-1]), sim.N, dt)
-            d["omega_c_both"] = impact_frequency(impacts - int(ts["impacts"][-1]), sim.N, dt,
+        if self._last_measure is not None:
+            t0, n0 = self._last_measure
+            d["omega_c"] = impact_frequency(impacts - n0, sim.N, sim.t - t0)
+            d["omega_c_both"] = impact_frequency(impacts - n0, sim.N, sim.t - t0,
                                                  count="both")
         else:
             d["omega_c"] = d["omega_c_both"] = float("nan")
+        self._last_measure = (sim.t, int(impacts))
         d["impacts"] = float(impacts)
         d["overlapping"] = float(self.contacts.overlapping)
         d["max_overlap"] = float(self.contacts.max_overlap)
         d["Omega"] = self.frequencies.Omega
         return d
 
-    def _record(self, m: dict[str, float]) -> None:
-        ts = self.history.timeseries
-        for k, v in m.items():
-            ts[k] = np.append(ts.get(k, np.empty(0)), v)
-        self.history.units.update({k: UNITS.get(k, "") for k in m})
+    def _measure_state(self) -> dict[str, np.ndarray]:
+        """The baseline of the next measurement, for the checkpoint."""
+        t0, n0 = self._last_measure if self._last_measure is not None else (math.nan, 0)
+        return {"measure_t": np.array([t0]), "measure_impacts": np.array([n0], dtype=np.int64)}
 
-    def _snapshot(self) -> None:
-        from .diagnostics import particle_state
-
-        st = particle_state(self.sim)
-        snaps = self.history.snapshots
-        snaps["t"] = np.append(snaps.get("t", np.empty(0)), self.sim.t)
-        for q in ("x", "y", "z", "vx", "vy", "vz"):
-            row = np.asarray(getattr(st, q))[None, :]
-            snaps[q] = row if q not in snaps else np.vstack([snaps[q], row])
-
-    def _summary(self, steady_state, block_average) -> dict[str, Any]:
-        ts = self.history.timeseries
-        t = ts["t"]
-        if len(t) >= 16:  # what steady_state needs to test for trends
-            ss = steady_state(t, ts["T_g"])
-            steady, t0, reason = bool(ss.steady), ss.t_start, ss.reason
-        else:
-            steady, t0, reason = False, math.nan, f"only {len(t)} outputs, 16 needed"
-        t0 = t0 if steady else math.nan
-        summary: dict[str, Any] = {"t_steady": t0, "steady": steady, "steady_reason": reason}
-        # Without a steady state the last half is averaged, and the summary says so.
-        sel = t >= t0 if steady else np.arange(len(t)) >= len(t) // 2
-        for k, v in ts.items():
-            if k in _NOT_AVERAGED:
-                continue
-            x = np.asarray(v)[sel]
-            x = x[np.isfinite(x)]
-            if len(x) >= 4:
-                mean, err = block_average(x)
-            else:
-                mean, err = math.nan, math.nan
-            summary[f"{k}_mean"] = mean
-            summary[f"{k}_err"] = err
-        # Quantities with two accepted definitions carry both, each labelled.
-        from .diagnostics import DEFINITIONS
-
-        summary.update({f"{k}_definition": v for k, v in DEFINITIONS.items() if k in ts})
-        # What the step does to isolated impacts (measured by add_contacts).
-        eff = self.contacts.effective
-        summary["contact_scheme"] = self.contacts.scheme
-        summary["eps_effective"] = eff.eps_mean if eff else math.nan
-        summary["eps_effective_spread"] = eff.eps_spread if eff else math.nan
-        summary["t_contact_effective"] = eff.duration_mean if eff else math.nan
-        self.history.summary = summary
-        return summary
+    def _take_snapshot(self) -> None:
+        self.history.snapshot(particle_state(self.sim))
 
     # -- files ------------------------------------------------------------
     def save(self, path: str | os.PathLike, complete: bool = False) -> None:
-        """Write the run file (time series, snapshots, summary, checkpoint) atomically."""
-        rec = self.history
-        rec.attrs.update(self._provenance())
-        rec.attrs["complete"] = int(complete)
-        rec.config = self.config.to_dict()
-        with tempfile.TemporaryDirectory() as d:
-            p = os.path.join(d, "sim.bin")
-            self.sim.save_to_file(p)
-            with open(p, "rb") as fh:
-                rec.checkpoint["simulation"] = np.frombuffer(fh.read(), dtype=np.uint8)
-        rec.checkpoint.update({f"contacts_{k}": v for k, v in self.contacts.get_state().items()})
-        rec.checkpoint.update({f"streaming_{k}": v for k, v in self.streaming.get_state().items()})
-        try:
-            io.write_run(path, rec)
-        except (OSError, RuntimeError) as exc:  # h5py raises either for a failed write
-            if isinstance(exc, io.RunFileBusy):
-                raise
-            before = (f"the previous checkpoint (t = {self._checkpoint_t:.9g} s) in "
-                      f"{os.fspath(path)!r} is intact and resumes the run"
-                      if math.isfinite(self._checkpoint_t) else "nothing was written")
-            reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
-            raise OSError(getattr(exc, "errno", None),
-                          f"cannot write the checkpoint at t = {self.sim.t:.9g} s to "
-                          f"{os.fspath(path)!r}: {reason}; {before}") from exc
-        self._checkpoint_t = self.sim.t
-
-    def _provenance(self) -> dict[str, Any]:
-        from . import __version__
-
-        return {"ringplug_version": __version__, "rebound_version": rebound.__version__,
-                "reboundx_version": reboundx.__version__, "seed": self.config.seed,
-                "config_toml": self.config.to_toml()}
+        """Write the run file (time series, snapshots, summary, checkpoint); see
+        `ringplug.io` for what survives an interrupted write."""
+        save_patch(self, path, complete)
 
     @classmethod
     def resume(cls, path: str | os.PathLike, *, orbits: float | None = None,
@@ -1189,7 +585,7 @@ class Patch:
         if sim.N != (stored.N if stored.N is not None else sim.N):
             raise io.RunFileError(f"{where}: its checkpoint holds {sim.N} particles, its "
                                   f"configuration N = {stored.N}")
-        patch = cls(stored, _sim=sim)
+        patch = cls._from_checkpoint(stored, sim)
         try:
             patch.contacts.set_state({k[len("contacts_"):]: v for k, v in rec.checkpoint.items()
                                       if k.startswith("contacts_")})
@@ -1200,13 +596,19 @@ class Patch:
         except (KeyError, ValueError, TypeError) as exc:
             raise io.RunFileError(f"{where}: its checkpoint's contact or flux state is "
                                   f"unusable ({' '.join(str(exc).split())})") from None
-        n = int(np.searchsorted(rec.timeseries["t"], sim.t, side="right"))
-        rec.timeseries = {k: v[:n] for k, v in rec.timeseries.items()}
-        if "t" in rec.snapshots:
-            ns = int(np.searchsorted(rec.snapshots["t"], sim.t, side="right"))
-            rec.snapshots = {k: v[:ns] for k, v in rec.snapshots.items()}
-        patch.history = rec
+        st = particle_state(sim)  # legacy snapshots lack radii, masses and ids
+        fill = {"r": st.r, "m": st.m, "id": np.arange(st.n, dtype=np.int64)}
+        history = Recorder.from_arrays(rec.timeseries, rec.snapshots, sim.t, fill=fill)
+        history.attrs, history.config = rec.attrs, rec.config
+        history.checkpoint = rec.checkpoint
+        patch.history = history
         patch._checkpoint_t = sim.t
+        # the baseline of the impact frequency: the last measurement before the checkpoint
+        if "measure_t" in rec.checkpoint:
+            patch._last_measure = (float(rec.checkpoint["measure_t"][0]),
+                                   int(rec.checkpoint["measure_impacts"][0]))
+        else:  # files written before it was stored: the last output is that measurement
+            patch._last_measure = (history.last("t"), int(history.last("impacts")))
         if patch._n_total() < sim.steps_done:
             raise ValueError(f"the run would end at t_end = {patch.t_end:.9g} s "
                              f"({patch.t_end / patch.period:.6g} orbits), before its "

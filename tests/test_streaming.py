@@ -166,7 +166,7 @@ def test_resumed_run_keeps_the_streaming_sums_bit_identical(tmp_path) -> None:
 
 def test_unread_sums_survive_a_checkpoint(tmp_path) -> None:
     p = Patch(**SMALL)
-    p._record(p.measure())  # the t = 0 output, as run() records it
+    p.history.record(p.measure())  # the t = 0 output, as run() records it
     p.sim.steps(500)  # mid-interval: the sums are not zero
     before = p.streaming.peek()
     assert before.steps == 500 and before.n_cross_z > 0

@@ -1,0 +1,283 @@
+"""The configuration of a ring-patch run: `PatchConfig`, its TOML loader and the body it names.
+
+Every key is in SI units; `PatchConfig.validate` refuses a bad one with its name and
+allowed range.  `ringplug.patch.Patch` builds the simulation from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import checks
+
+__all__ = ["PatchConfig", "config_body", "config_from_mapping", "load_config"]
+
+SATURN_MASS = 5.68e26  # kg, reference study Table 1
+SATURN_DENSITY = 687.0  # kg/m^3
+
+
+# Fields that must be finite and > 0, with their units; those in _OPTIONAL may be None.
+_POSITIVE = (("mass", "kg"), ("density", "kg/m^3"), ("theta", ""), ("r_gc", "m"),
+             ("radius", "m"), ("particle_density", "kg/m^3"), ("tau0", ""), ("dt", "s"),
+             ("box_x", "m"), ("box_y", "m"), ("strip", "m"), ("z0", "m"), ("t_end", "s"),
+             ("orbits", ""), ("output_every", "s"), ("snapshot_every", "s"),
+             ("checkpoint_every", "s"), ("gravity_cutoff", "m"), ("t_contact", "s"))
+_OPTIONAL = {"box_x", "box_y", "strip", "z0", "t_end", "output_every", "snapshot_every",
+             "checkpoint_every", "gravity_cutoff", "t_contact"}
+
+
+@dataclass
+class PatchConfig:
+    """Everything that defines a ring-patch run (SI units; defaults: the paper's Tables 1–2).
+
+    Central body (one of three ways):
+        ``mass``, ``density``, ``theta`` — a homogeneous spheroid of fixed volume whose
+        axis ratio θ = a_z/a_r varies (the paper's Saturn family); or
+        ``frequencies`` = [Ω, κ, ν] in rad/s given directly; or
+        ``scaled_frequencies`` = [κ*, Ω*, ν*] relative to the spherical body of the
+        same mass at ``r_gc`` (paper eq. 13); or
+        ``preset`` = a named body of `ringplug.PRESETS` ("saturn": Cassini's zonal
+        harmonics); or ``GM``, ``R``, ``J`` = [J2, J4, ...] (a `ringplug.Multipole`).
+        ``scaled_frequencies`` may go with a preset or a multipole (then relative to
+        its point mass).
+    Attributes
+    ----------
+    mass, density : float
+        Body mass (kg) and density (kg/m³).
+    theta : float
+        Axis ratio a_z/a_r (> 0; < 1 oblate, > 1 prolate).
+    r_gc : float
+        Distance of the patch's guiding centre from the body's centre (m).
+    frequencies, scaled_frequencies : list of 3 floats or None
+        See above.
+    preset : str or None
+        Name of a body in `ringplug.PRESETS`.
+    GM, R, J : float, float, list of float, or None
+        Gravitational parameter (m³/s²), reference radius (m) and even zonal harmonics
+        J2, J4, ... (dimensionless) of a `ringplug.Multipole` body.
+    radius, particle_density : float
+        Particle radius (m) and internal density (kg/m³).
+    N, tau0 : int or None, float
+        Number of particles, or the initial optical depth of the filled region
+        (used when ``N`` is None): N = τ0 · area / (π r²).
+    box : {"T1", "T2"}
+        T1: a 300 × 300 r box filled with particles; T2: a 3000 × 300 r box whose
+        particles start in the central 300 r strip.
+    box_x, box_y, strip : float or None
+        Overrides of the box size and the T2 strip width (m).
+    z0 : float or None
+        Half-thickness of the initial layer (m); default 5 r.
+    v_disp0 : float or None
+        Initial velocity dispersion per component (m/s); default 2 Ω r.
+    gravity : {"none", "tree", "basic", "cutoff"}
+        Self-gravity: none, REBOUND's tree with shear ghost boxes, direct sums, or the
+        paper's pairwise cut-off gravity (`ringplug.gravity`; also for Ψ > 0, where
+        REBOUND's tree ghost boxes are wrong).
+    gravity_every : int
+        Steps between self-gravity refreshes (paper: 50).
+    gravity_cutoff : float or None
+        Cut-off radius (m) of ``gravity = "cutoff"``, and of the gravitational stress
+        measured with any self-gravity; default 50 ``radius`` (the paper).  At most half
+        of either box side.
+    opening_angle, ghost_boxes : float, int
+        Tree opening angle (rad) and ghost boxes per side.
+    eps_n, t_contact : float, float or None
+        Normal restitution coefficient and contact duration (s; None: the contact
+        module's default).
+    contact_scheme : str
+        How contacts enter a step (`ringplug.add_contacts`): "auto" (default: the
+        exact pair-contact operator under ghill, the force otherwise), "exact" or
+        "force" (ghill's scheme before the exact operator existed).
+    integrator : str
+        "ghill" (default), "rk4", or a REBOUND integrator name.
+    dt : float
+        Time step (s).
+    t_end : float or None
+        Run length (s); default ``orbits`` orbital periods.
+    orbits : float
+        Run length in orbital periods when ``t_end`` is None.
+    output_every, snapshot_every, checkpoint_every : float or None
+        Cadences (s) of the time series, snapshots and checkpoints; defaults: 1/4 orbit,
+        5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval.
+    seed : int
+        Seed of the initial conditions.
+    """
+
+    mass: float = SATURN_MASS
+    density: float = SATURN_DENSITY
+    theta: float = 1.0
+    r_gc: float = 1.0e8
+    frequencies: list[float] | None = None
+    scaled_frequencies: list[float] | None = None
+    preset: str | None = None
+    GM: float | None = None
+    R: float | None = None
+    J: list[float] | None = None
+    radius: float = 1.0
+    particle_density: float = 900.0
+    N: int | None = None
+    tau0: float = 0.05
+    box: str = "T1"
+    box_x: float | None = None
+    box_y: float | None = None
+    strip: float | None = None
+    z0: float | None = None
+    v_disp0: float | None = None
+    gravity: str = "none"
+    gravity_every: int = 50
+    gravity_cutoff: float | None = None
+    opening_angle: float = 0.5
+    ghost_boxes: int = 2
+    eps_n: float = 0.1
+    t_contact: float | None = None
+    contact_scheme: str = "auto"
+    integrator: str = "ghill"
+    dt: float = 2.5
+    t_end: float | None = None
+    orbits: float = 20.0
+    output_every: float | None = None
+    snapshot_every: float | None = None
+    checkpoint_every: float | None = None
+    seed: int = 0
+    extra: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Check every field and normalise it (numpy scalars to Python numbers).
+
+        Raises
+        ------
+        TypeError
+            A field of the wrong kind (``True`` or a string for a number, a float for
+            an integer), naming it.
+        ValueError
+            A field outside its allowed range, naming it, its value and the range.
+        """
+        for name, unit in _POSITIVE:
+            v = getattr(self, name)
+            if v is not None or name not in _OPTIONAL:
+                setattr(self, name, checks.positive(name, v, unit))
+        if self.v_disp0 is not None:
+            self.v_disp0 = checks.nonnegative("v_disp0", self.v_disp0, "m/s")
+        self.opening_angle = checks.in_range("opening_angle", self.opening_angle, 0.0, 1.5,
+                                             lo_open=True, unit="rad")
+        if self.N is not None:
+            self.N = checks.integer("N", self.N, 1)
+        self.box = checks.one_of("box", self.box, ("T1", "T2"))
+        self.contact_scheme = checks.one_of("contact_scheme", self.contact_scheme,
+                                            ("auto", "exact", "force"))
+        self.gravity = checks.one_of("gravity", self.gravity, ("none", "tree", "basic", "cutoff"))
+        self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1, 10**9)
+        self.ghost_boxes = checks.integer("ghost_boxes", self.ghost_boxes, 0, 100)
+        self.eps_n = checks.in_range("eps_n", self.eps_n, 0.0, 1.0, lo_open=True)
+        if not isinstance(self.integrator, str):
+            raise TypeError(f"integrator must be a string, got {checks.describe(self.integrator)}")
+        for name in ("frequencies", "scaled_frequencies"):
+            v = getattr(self, name)
+            if v is not None:
+                setattr(self, name, checks.finite_vector(name, v, 3))
+        if self.frequencies is not None and self.scaled_frequencies is not None:
+            raise ValueError("give frequencies or scaled_frequencies, not both")
+        config_body(self)  # the body keys: refused here, with their names, if unusable
+        self.seed = checks.integer("seed", self.seed, 0, 2**63 - 1)
+        if self.extra:
+            raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))} "
+                             "(see ringplug.PatchConfig for the allowed ones)")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as a plain dict (None for unset optional keys)."""
+        d = dataclasses.asdict(self)
+        d.pop("extra")
+        return d
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (unset optional keys are omitted)."""
+        lines = []
+        for k, v in self.to_dict().items():
+            if v is None:
+                continue
+            if isinstance(v, str):
+                lines.append(f"{k} = {json.dumps(v)}")
+            elif isinstance(v, bool):
+                lines.append(f"{k} = {'true' if v else 'false'}")
+            elif isinstance(v, list):
+                lines.append(f"{k} = [{', '.join(repr(float(x)) for x in v)}]")
+            else:
+                lines.append(f"{k} = {v!r}")
+        return "\n".join(lines) + "\n"
+
+
+_FIELDS = {f.name for f in dataclasses.fields(PatchConfig)} - {"extra"}
+
+
+def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
+    """Build a `PatchConfig` from a (possibly sectioned) mapping.
+
+    Tables such as ``[body]``, ``[particles]``, ``[run]`` only group keys: their
+    contents are merged into one flat set of keys.  Unknown keys are an error.
+    """
+    if not isinstance(data, dict):
+        raise TypeError(f"a configuration must be a mapping of keys, got {checks.describe(data)}")
+    flat: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, dict) and k in _FIELDS:
+            raise TypeError(f"{k} must be a value, not a table ({checks.describe(v)})")
+        if isinstance(v, dict):
+            for k2, v2 in v.items():
+                if k2 in flat:
+                    raise ValueError(f"configuration key {k2!r} given twice")
+                flat[k2] = v2
+        else:
+            if k in flat:
+                raise ValueError(f"configuration key {k!r} given twice")
+            flat[k] = v
+    known = {k: v for k, v in flat.items() if k in _FIELDS}
+    extra = {k: v for k, v in flat.items() if k not in _FIELDS}
+    return PatchConfig(**known, extra=extra)
+
+
+def load_config(path: str | os.PathLike) -> PatchConfig:
+    """Read a TOML configuration file into a `PatchConfig`.
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError, PermissionError
+        ``path`` is missing, a directory or unreadable.
+    ValueError, TypeError
+        Not TOML, or a key unknown, of the wrong kind or out of range.
+    """
+    return config_from_mapping(checks.load_toml(path, "configuration file"))
+
+
+def config_body(c: PatchConfig) -> Any:
+    """The central body the config's keys describe (None for ``frequencies``)."""
+    from .body import Spheroid
+    from .multipole import Multipole, preset
+
+    multipole = {k: getattr(c, k) for k in ("GM", "R", "J") if getattr(c, k) is not None}
+    if c.preset is None and not multipole:
+        return None if c.frequencies is not None else Spheroid(
+            mass=c.mass, density=c.density, theta=c.theta)
+    what = f"preset = {c.preset!r}" if c.preset is not None else "GM, R, J"
+    clash = [k for k in ("mass", "density", "theta")
+             if getattr(c, k) != PatchConfig.__dataclass_fields__[k].default]
+    clash += ["frequencies"] if c.frequencies is not None else []
+    clash += list(multipole) if c.preset is not None else []
+    if clash:
+        raise ValueError(f"{what} defines the central body: drop {', '.join(clash)}")
+    if c.preset is None and ("GM" not in multipole or "R" not in multipole):
+        raise ValueError("a multipole body needs GM (m^3/s^2) and R (m), and optionally "
+                         f"J = [J2, J4, ...]; got only {', '.join(multipole)}")
+    try:
+        if c.preset is not None:
+            return preset(c.preset)
+        return Multipole(GM=c.GM, R=c.R, J=c.J if c.J is not None else ())
+    except TypeError as exc:  # a configuration file's wrong type is a bad value
+        raise ValueError(str(exc)) from None
+

@@ -1,0 +1,224 @@
+"""The run loop of a `ringplug.Patch`: outputs, snapshots, checkpoints, errors, signals.
+
+`run_patch` advances a set-up patch to its end in whole output intervals, records an
+output after each (`Patch.measure`), a snapshot and a checkpoint on their cadences,
+and stops cleanly on SIGINT/SIGTERM (after a checkpoint) or on an error of the C code
+(after saving what the error leaves).  `save_patch` writes the checkpoint.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import tempfile
+import threading
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import rebound
+
+from . import io
+from ._lib import reboundx
+from .diagnostics import summarize
+
+if TYPE_CHECKING:
+    from .patch import Patch
+
+__all__ = ["Interrupted", "run_patch", "save_patch"]
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by SIGINT or SIGTERM after writing its checkpoint.
+
+    Attributes
+    ----------
+    signum : int
+        The signal (``signal.SIGINT`` or ``signal.SIGTERM``).
+    output : str or None
+        The run file holding the checkpoint.
+    """
+
+    def __init__(self, signum: int, output: str | None) -> None:
+        super().__init__(f"stopped by signal {signum}")
+        self.signum = signum
+        self.output = output
+
+
+class _StopSignals:
+    """While active (main thread only), SIGINT and SIGTERM set ``signum`` instead of
+    raising at an arbitrary point, so the run stops where its state is consistent.  A
+    second signal of the same kind falls back to the previous handler."""
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum:
+            old = self._old.get(signum)
+            signal.signal(signum, old if old is not None else signal.SIG_DFL)
+            signal.raise_signal(signum)
+            return
+        self.signum = signum
+
+    def __enter__(self) -> _StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, old in self._old.items():
+            signal.signal(s, old if old is not None else signal.SIG_DFL)
+        self._old.clear()
+
+
+def cadences(patch: Patch) -> tuple[int, int, int]:
+    """Steps between outputs, snapshots and checkpoints; snapshots and checkpoints fall
+    on output times."""
+    c = patch.config
+    n_out = patch._steps(c.output_every, 0.25)
+    n_snap = n_out * max(1, round(patch._steps(c.snapshot_every, 5.0) / n_out))
+    n_ckpt = n_out * max(1, round(patch._steps(c.checkpoint_every, 5.0) / n_out))
+    return n_out, n_snap, n_ckpt
+
+
+def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any]:
+    """The loop of `Patch.run` (``output`` already checked and locked)."""
+    from tqdm.auto import tqdm
+
+    sim = patch.sim
+    n_out, n_snap, n_ckpt = cadences(patch)
+    n_total = patch._n_total()
+    if n_total < sim.steps_done:
+        raise ValueError(f"the run ends at t_end = {patch.t_end:.9g} s, before its "
+                         f"checkpoint at t = {sim.t:.9g} s: resume may only extend a run")
+    rec = patch.history
+    rec.attrs.pop("error", None)  # of an earlier, resumed attempt
+    if not rec.n_outputs:
+        rec.record(patch.measure())
+        patch._take_snapshot()
+        if output is not None:
+            # A resumable file from the first step on: an error or a kill before the
+            # first checkpoint still leaves a state to resume from.
+            save_patch(patch, output)
+    orbits = patch.config.dt / patch.period  # per step
+    bar = tqdm(total=n_total * orbits, unit="orbit", disable=not progress, dynamic_ncols=True,
+               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
+                          "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
+    bar.update(sim.steps_done * orbits)
+    stop = _StopSignals()
+    try:
+        with stop:
+            while sim.steps_done < n_total:
+                n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
+                try:
+                    sim.steps(n)
+                except Exception as e:  # an error reported by the C code (RuntimeError)
+                    raise stopped_by_error(patch, output, e) from e
+                if sim._status > 0:  # an error REBOUND's Python layer did not raise
+                    raise stopped_by_error(
+                        patch, output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
+                m = patch.measure()
+                rec.record(m)
+                if sim.steps_done % n_snap == 0:
+                    patch._take_snapshot()
+                bar.update(n * orbits)
+                bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts))
+                if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
+                    save_patch(patch, output)
+                if stop.signum:
+                    raise Interrupted(stop.signum, output)
+    finally:
+        bar.close()
+    summary = patch_summary(patch)
+    if output is not None:
+        save_patch(patch, output, complete=True)
+    return summary
+
+
+def patch_summary(patch: Patch) -> dict[str, Any]:
+    """The run's steady-state summary (`ringplug.diagnostics.summarize`) and what the
+    step does to isolated impacts (measured by `ringplug.add_contacts`)."""
+    summary = summarize(patch.history.timeseries)
+    eff = patch.contacts.effective
+    summary["contact_scheme"] = patch.contacts.scheme
+    summary["eps_effective"] = eff.eps_mean if eff else math.nan
+    summary["eps_effective_spread"] = eff.eps_spread if eff else math.nan
+    summary["t_contact_effective"] = eff.duration_mean if eff else math.nan
+    patch.history.summary = summary
+    return summary
+
+
+def stopped_by_error(patch: Patch, output: str | os.PathLike | None,
+                     err: Exception) -> RuntimeError:
+    """Save what an error leaves and say where it is.
+
+    The C code stops the integration at a non-finite or runaway particle, an overlap
+    larger than a radius, an unusable box, ... (`ringplug.attach`, `add_contacts`).
+    The run file keeps its last checkpoint (resumable with `Patch.resume`) and gets
+    the time series measured so far and the error (root attribute ``error``); the
+    simulation as the error left it goes to ``<output>.failed.bin`` (load it with
+    ``rebound.Simulation(path)`` after importing ringplug) for a post-mortem.
+    """
+    sim = patch.sim
+    where = f"t = {sim.t:.9g} s (step {sim.steps_done})"
+    if output is None:
+        return RuntimeError(f"the run stopped with an error at {where}: {err} "
+                            "(no output file: nothing was saved)")
+    failed = os.fspath(output) + ".failed.bin"
+    notes = []
+    try:
+        sim.save_to_file(failed)
+        notes.append(f"the state at the error is in {failed!r}")
+    except Exception as e2:  # the state may be beyond saving
+        notes.append(f"the state at the error could not be saved ({e2})")
+    rec = patch.history
+    rec.attrs["error"] = f"{where}: {err}"
+    if rec.checkpoint:
+        # time series so far, with the checkpoint of the last save (resume truncates
+        # the series to its time)
+        io.write_run(output, rec)
+        notes.append(f"the last checkpoint (t = {patch._checkpoint_t:.9g} s) in "
+                     f"{os.fspath(output)!r} resumes the run (Patch.resume)")
+    return RuntimeError(f"the run stopped with an error at {where}: {err}; "
+                        + "; ".join(notes))
+
+
+def provenance(patch: Patch) -> dict[str, Any]:
+    """Versions, seed and configuration of the run (root attributes of its file)."""
+    from . import __version__
+
+    return {"ringplug_version": __version__, "rebound_version": rebound.__version__,
+            "reboundx_version": reboundx.__version__, "seed": patch.config.seed,
+            "config_toml": patch.config.to_toml()}
+
+
+def save_patch(patch: Patch, path: str | os.PathLike, complete: bool = False) -> None:
+    """`Patch.save`: write the run file with the checkpoint of the current state."""
+    rec = patch.history
+    rec.attrs.update(provenance(patch))
+    rec.attrs["complete"] = int(complete)
+    rec.config = patch.config.to_dict()
+    with tempfile.TemporaryDirectory() as d:
+        p = os.path.join(d, "sim.bin")
+        patch.sim.save_to_file(p)
+        with open(p, "rb") as fh:
+            rec.checkpoint["simulation"] = np.frombuffer(fh.read(), dtype=np.uint8)
+    rec.checkpoint.update({f"contacts_{k}": v for k, v in patch.contacts.get_state().items()})
+    rec.checkpoint.update({f"streaming_{k}": v for k, v in patch.streaming.get_state().items()})
+    rec.checkpoint.update(patch._measure_state())
+    try:
+        io.write_run(path, rec)
+    except (OSError, RuntimeError) as exc:  # h5py raises either for a failed write
+        if isinstance(exc, io.RunFileBusy):
+            raise
+        before = (f"the previous checkpoint (t = {patch._checkpoint_t:.9g} s) in "
+                  f"{os.fspath(path)!r} is intact and resumes the run"
+                  if math.isfinite(patch._checkpoint_t) else "nothing was written")
+        reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
+        raise OSError(getattr(exc, "errno", None),
+                      f"cannot write the checkpoint at t = {patch.sim.t:.9g} s to "
+                      f"{os.fspath(path)!r}: {reason}; {before}") from exc
+    patch._checkpoint_t = patch.sim.t
