@@ -17,6 +17,7 @@ struct size compiled in are checked at import (``ringplug/_lib.py``).
 import glob
 import os
 import sysconfig
+import tempfile
 from importlib import metadata, util
 
 from setuptools import Extension, setup
@@ -63,6 +64,33 @@ def _rebound_build_paths():
     }
 
 
+_OPENMP_TEST = """#include <omp.h>
+int main(void){
+    int n = 0;
+#pragma omp parallel reduction(+:n)
+    n += 1;
+    return n > 0 && omp_get_max_threads() > 0 ? 0 : 1;
+}
+"""
+
+
+def _openmp_flag(compiler) -> "str | None":
+    """The OpenMP flag the compiler accepts (compile and link a test), or None."""
+    for flag in ("-fopenmp",):
+        with tempfile.TemporaryDirectory() as tmp:
+            src = os.path.join(tmp, "omp_test.c")
+            with open(src, "w") as fh:
+                fh.write(_OPENMP_TEST)
+            try:
+                objs = compiler.compile([src], output_dir=tmp, extra_postargs=[flag])
+                compiler.link_executable(objs, "omp_test", output_dir=tmp, extra_postargs=[flag])
+            except Exception:  # CompileError, LinkError: no OpenMP with this compiler
+                continue
+        return flag
+    print("ringplug: the C compiler has no OpenMP; building the single-threaded core")
+    return None
+
+
 class build_ext(_build_ext):
     def finalize_options(self):
         super().finalize_options()
@@ -81,6 +109,19 @@ class build_ext(_build_ext):
                 ("RP_REBOUND_VERSION", '"' + found["rebound_version"] + '"'),
                 ("RP_REBOUNDX_VERSION", '"' + found["reboundx_version"] + '"'),
             ]
+
+    def build_extensions(self):
+        # OpenMP if the compiler has it (a test compile and link), else one thread:
+        # RP_OPENMP tells the C code, ringplug.openmp_info() tells the user.
+        # RINGPLUG_OPENMP=0 builds without it on purpose.
+        wanted = os.environ.get("RINGPLUG_OPENMP", "1") != "0"
+        flag = _openmp_flag(self.compiler) if wanted else None
+        for ext in self.extensions:
+            if flag:
+                ext.extra_compile_args.append(flag)
+                ext.extra_link_args.append(flag)
+                ext.define_macros.append(("RP_OPENMP", "1"))
+        super().build_extensions()
 
     def get_export_symbols(self, ext):
         return []  # a ctypes library, not a Python module: no PyInit_ symbol needed

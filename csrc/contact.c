@@ -112,6 +112,7 @@ struct rp_contacts {
     double skin_param_build;         /* params.skin at that build */
     struct rp_box box_build;
     int need_build;
+    int threads;                     /* thread setting (threads.h) */
 };
 
 static void rp_contacts_free(void* p){
@@ -545,6 +546,12 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
         ps[i].az += acc[3*i + 2];
     }
     if (sample) rp_record_sample(r, s, impacts, overlapping, Fz, Fx, W);
+}
+
+int* rp_contacts_threads_slot(struct reb_simulation* r, struct rebx_force* f){
+    if (f->update_accelerations != rp_contacts_update) return NULL;
+    struct rp_contacts* s = rp_force_state(r, f);
+    return s ? &s->threads : NULL;
 }
 
 /* ------------------------------------------------- exact pair operator --- */

@@ -19,15 +19,22 @@
  * outside the box (REBOUND wraps them only after a step) are put into the edge
  * cells, which stays exact because distances are always recomputed.
  *
+ * Threads: the default setting of threads.h (OMP_NUM_THREADS, else one).
+ * Each particle's own results are written by one thread; the sums over pairs
+ * are taken per fixed block of particles, then over the blocks in order, so
+ * any thread count gives the same bits.
+ *
  * Functions return 0, RP_DIAG_EBADARG for arguments out of range or
  * RP_DIAG_ENOMEM when memory runs out; outputs are then unspecified.
  */
 #include <math.h>
 #include <stdlib.h>
 #include "dgrid.h"
+#include "threads.h"
 
 #define RP_DIAG_EBADARG (-2)
 #define RP_DIAG_ENOMEM RP_DGRID_ENOMEM
+#define RP_DIAG_BLOCK 512   /* particles per block of the pair sums (fixed: see above) */
 
 int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double* z,
                            const double* v1, const double* v2, const double* v3,
@@ -78,6 +85,8 @@ int rp_diag_rve_dispersion(int n, const double* x, const double* y, const double
     const int err = rp_dgrid_build(&g, n, x, y, Lx, Ly, radius);
     if (err) return err;
     const double R2 = radius*radius;
+    const int nt = rp_threads_for(0, (size_t)n);
+    #pragma omp parallel for schedule(dynamic, 256) num_threads(nt) if(nt > 1)
     for (int k = 0; k < n; k++){
         double s1[3] = {0., 0., 0.}, s2[3] = {0., 0., 0.};
         int nk = 1;                              /* k itself: difference 0 */
@@ -177,39 +186,65 @@ int rp_diag_gravity_stress(int n, const double* x, const double* y, const double
     const int err = rp_dgrid_build(&g, n, x, y, Lx, Ly, cutoff);
     if (err) return err;
     const double R2 = cutoff*cutoff;
-    double W[9] = {0., 0., 0., 0., 0., 0., 0., 0., 0.};
-    double fz = 0., fx = 0.;
-    for (int k = 0; k < n; k++){
-        int sx[3];
-        const int ns = rp_diag_shifts(x[k], Lx, cutoff, sx);
-        for (int s = 0; s < ns; s++){
-            if (sx[s] < 0) continue;   /* that pair is visited from its +x partner */
-            const double qx = x[k] - sx[s]*Lx, qy = rp_dgrid_wrap_y(&g, y[k] - sx[s]*slip);
-            int cells[RP_DGRID_STENCIL];
-            const int nc = rp_dgrid_cells_near(&g, qx, qy, cells);
-            for (int ic = 0; ic < nc; ic++){
-                for (int p = g.start[cells[ic]]; p < g.start[cells[ic] + 1]; p++){
-                    const int j = g.order[p];
-                    if (sx[s] == 0 && j <= k) continue;
-                    const double d[3] = {qx - x[j], rp_dgrid_nearest_dy(&g, qy - y[j]),
-                                         z[k] - z[j]};
-                    const double r2 = d[0]*d[0] + d[1]*d[1] + d[2]*d[2];
-                    if (r2 >= R2 || !(r2 > 0.)) continue;
-                    const double f = -G*m[k]*m[j]/(r2*sqrt(r2));   /* force on k: f d */
-                    for (int a = 0; a < 3; a++){
-                        for (int b = 0; b < 3; b++) W[3*a + b] += d[a]*f*d[b];
-                    }
-                    /* on the upper (outer) member by the lower (inner) one */
-                    if (z[k] >= 0. && z[j] < 0.) fz += f*d[2];
-                    else if (z[j] >= 0. && z[k] < 0.) fz -= f*d[2];
-                    if (sx[s] == 0){
-                        if (x[k] >= 0. && x[j] < 0.) fx += f*d[0];
-                        else if (x[j] >= 0. && x[k] < 0.) fx -= f*d[0];
+    /* Sums per block of RP_DIAG_BLOCK particles (11 doubles each), then over
+     * the blocks in order. */
+    const int n_blocks = (n + RP_DIAG_BLOCK - 1)/RP_DIAG_BLOCK;
+    double* part = calloc((size_t)(n_blocks > 0 ? n_blocks : 1)*11, sizeof(double));
+    if (part == NULL){
+        rp_dgrid_free(&g);
+        return RP_DIAG_ENOMEM;
+    }
+    const int nt = rp_threads_for(0, (size_t)n);
+    #pragma omp parallel for schedule(dynamic, 1) num_threads(nt) if(nt > 1)
+    for (int blk = 0; blk < n_blocks; blk++){
+        double W[9] = {0., 0., 0., 0., 0., 0., 0., 0., 0.};
+        double fz = 0., fx = 0.;
+        const int k_end = n - blk*RP_DIAG_BLOCK < RP_DIAG_BLOCK ? n : (blk + 1)*RP_DIAG_BLOCK;
+        for (int k = blk*RP_DIAG_BLOCK; k < k_end; k++){
+            int sx[3];
+            const int ns = rp_diag_shifts(x[k], Lx, cutoff, sx);
+            for (int s = 0; s < ns; s++){
+                if (sx[s] < 0) continue;   /* that pair is visited from its +x partner */
+                const double qx = x[k] - sx[s]*Lx, qy = rp_dgrid_wrap_y(&g, y[k] - sx[s]*slip);
+                int cells[RP_DGRID_STENCIL];
+                const int nc = rp_dgrid_cells_near(&g, qx, qy, cells);
+                for (int ic = 0; ic < nc; ic++){
+                    for (int p = g.start[cells[ic]]; p < g.start[cells[ic] + 1]; p++){
+                        const int j = g.order[p];
+                        if (sx[s] == 0 && j <= k) continue;
+                        const double d[3] = {qx - x[j], rp_dgrid_nearest_dy(&g, qy - y[j]),
+                                             z[k] - z[j]};
+                        const double r2 = d[0]*d[0] + d[1]*d[1] + d[2]*d[2];
+                        if (r2 >= R2 || !(r2 > 0.)) continue;
+                        const double f = -G*m[k]*m[j]/(r2*sqrt(r2));   /* force on k: f d */
+                        for (int a = 0; a < 3; a++){
+                            for (int b = 0; b < 3; b++) W[3*a + b] += d[a]*f*d[b];
+                        }
+                        /* on the upper (outer) member by the lower (inner) one */
+                        if (z[k] >= 0. && z[j] < 0.) fz += f*d[2];
+                        else if (z[j] >= 0. && z[k] < 0.) fz -= f*d[2];
+                        if (sx[s] == 0){
+                            if (x[k] >= 0. && x[j] < 0.) fx += f*d[0];
+                            else if (x[j] >= 0. && x[k] < 0.) fx -= f*d[0];
+                        }
                     }
                 }
             }
         }
+        double* pb = part + 11*(size_t)blk;
+        for (int a = 0; a < 9; a++) pb[a] = W[a];
+        pb[9] = fz;
+        pb[10] = fx;
     }
+    double W[9] = {0., 0., 0., 0., 0., 0., 0., 0., 0.};
+    double fz = 0., fx = 0.;
+    for (int blk = 0; blk < n_blocks; blk++){
+        const double* pb = part + 11*(size_t)blk;
+        for (int a = 0; a < 9; a++) W[a] += pb[a];
+        fz += pb[9];
+        fx += pb[10];
+    }
+    free(part);
     for (int a = 0; a < 9; a++) virial[a] = W[a];
     *Fz_across_z0 = fz;
     *Fx_across_x0 = fx;

@@ -46,6 +46,7 @@
 #include "ringplug.h"
 #include "grid.h"
 #include "dgrid.h"
+#include "threads.h"
 
 /* ringplug's own module; REBOUND's REB_GRAVITY_* values are all >= 0. */
 #define RP_GRAVITY_CUTOFF (-1)
@@ -69,6 +70,7 @@ struct rp_gravity {
     double cutoff;           /* RP_GRAVITY_CUTOFF: cut-off radius (m) */
     double softening;        /* RP_GRAVITY_CUTOFF: Plummer softening length (m) */
     double* xyzm;            /* RP_GRAVITY_CUTOFF: 4 per particle, positions and masses */
+    int threads;             /* thread setting (threads.h) */
 };
 
 static void rp_gravity_free(void* p){
@@ -181,16 +183,61 @@ static int rp_cutoff_ranges(const struct rp_dgrid* g, double qx, double qy,
  * Returns 0, RP_CUTOFF_EBADARG (arguments out of range, non-finite positions)
  * or RP_CUTOFF_ENOMEM.  Cost O(n + pairs within the stencils).
  */
-int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, const double* z,
-                                    const double* m, int periodic, double Lx, double Ly,
-                                    double slip, double cutoff, double softening, double G,
-                                    double* acc){
+/* The queries of x columns [c0, c1) of the grid, pairs inside the box and
+ * through the y faces (each pair from its member in the lower cell). */
+static void rp_cutoff_columns(const struct rp_dgrid* g, int c0, int c1,
+                              const double* X, const double* Y, const double* Z,
+                              const double* M, double* AX, double* AY, double* AZ,
+                              double Lyp, double half_Ly, double R2, double eps2, double G){
+    int lo[RP_DGRID_STENCIL], hi[RP_DGRID_STENCIL];
+    for (int c = c0*g->ny; c < c1*g->ny; c++){
+        for (int a = g->start[c]; a < g->start[c + 1]; a++){
+            double ak[3] = {0., 0., 0.};
+            const int nr = rp_cutoff_ranges(g, X[a], Y[a], c, a, lo, hi);
+            for (int r = 0; r < nr; r++){
+                rp_cutoff_range(lo[r], hi[r], X, Y, Z, M, AX, AY, AZ, X[a], Y[a], Z[a], M[a],
+                                Lyp, half_Ly, R2, eps2, G, ak);
+            }
+            AX[a] += ak[0];
+            AY[a] += ak[1];
+            AZ[a] += ak[2];
+        }
+    }
+}
+
+/**
+ * The cut-off gravity of n point masses (see the head comment), as
+ * accelerations acc[3i + a] (m/s^2), overwritten.
+ *
+ * x, y, z (m), m (kg): the particles.  periodic: 1 for a (sheared) periodic
+ * box Lx x Ly (m) centred on 0 whose +x image is displaced by `slip` (m) in y,
+ * with Lx, Ly >= 2 cutoff; 0 for no images (Lx, Ly, slip unused).  Particles
+ * may lie outside the box: they are wrapped into it first (x into
+ * [-Lx/2, Lx/2) shifting y by the slip, y into [-Ly/2, Ly/2)), as REBOUND's
+ * boundary would.  cutoff (m) > 0, softening (m) >= 0, G (m^3 kg^-1 s^-2).
+ * threads: the thread setting (threads.h).  Returns 0, RP_CUTOFF_EBADARG
+ * (arguments out of range, non-finite positions) or RP_CUTOFF_ENOMEM.  Cost
+ * O(n + pairs within the stencils).
+ *
+ * Threads: a query writes to its partners, which lie in its own and the next
+ * two x columns of the grid.  Strips of two columns are therefore swept in
+ * two passes, even strips then odd ones, each strip by one thread in slot
+ * order: strips of one pass write disjoint particles, and every sum is taken
+ * in an order fixed by the grid alone, so any thread count gives the same
+ * bits.  The queries through the x faces follow in one serial pass.
+ */
+int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double* y,
+                                            const double* z, const double* m, int periodic,
+                                            double Lx, double Ly, double slip, double cutoff,
+                                            double softening, double G, double* acc,
+                                            int threads){
     if (n < 0 || !(cutoff > 0.) || !isfinite(cutoff) || !(softening >= 0.)
             || !isfinite(softening) || !isfinite(G)) return RP_CUTOFF_EBADARG;
     if (periodic && !(isfinite(Lx) && isfinite(Ly) && isfinite(slip)
                       && Lx >= 2.*cutoff && Ly >= 2.*cutoff)) return RP_CUTOFF_EBADARG;
     if (n == 0) return 0;
     const size_t N = (size_t)n;
+    const int nt = rp_threads_for(threads, N);
     double* w = malloc(9*N*sizeof(double));
     if (w == NULL) return RP_CUTOFF_ENOMEM;
     double *wx = w, *wy = w + N;                       /* wrapped, particle order */
@@ -198,16 +245,19 @@ int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, con
     double *AX = w + 6*N, *AY = w + 7*N, *AZ = w + 8*N;
     double xlo = INFINITY, xhi = -INFINITY, ylo = INFINITY, yhi = -INFINITY;
     const double invLx = periodic ? 1./Lx : 0., invLy = periodic ? 1./Ly : 0.;
+    int bad = 0;
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) \
+        reduction(min:xlo, ylo) reduction(max:xhi, yhi) reduction(|:bad)
     for (size_t i = 0; i < N; i++){
         double xi = x[i], yi = y[i];
         if (!(isfinite(xi) && isfinite(yi) && isfinite(z[i]) && isfinite(m[i]))){
-            free(w);
-            return RP_CUTOFF_EBADARG;
+            bad = 1;
+            xi = yi = 0.;
         }
         if (periodic){
             if (!(fabs(xi*invLx) < 1e15 && fabs(yi*invLy) < 1e15)){
-                free(w);
-                return RP_CUTOFF_EBADARG;
+                bad = 1;
+                xi = yi = 0.;
             }
             const double sx = rp_nearest(xi*invLx);
             xi -= sx*Lx;
@@ -221,6 +271,10 @@ int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, con
         if (yi < ylo) ylo = yi;
         if (yi > yhi) yhi = yi;
     }
+    if (bad){
+        free(w);
+        return RP_CUTOFF_EBADARG;
+    }
     /* x: the particles' own extent (a mostly empty box costs nothing);
      * y: the period, or the extent without images. */
     struct rp_dgrid g;
@@ -231,6 +285,7 @@ int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, con
         free(w);
         return RP_CUTOFF_ENOMEM;
     }
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t s = 0; s < N; s++){
         const int i = g.order[s];
         X[s] = wx[i]; Y[s] = wy[i]; Z[s] = z[i]; M[s] = m[i];
@@ -238,35 +293,41 @@ int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, con
     }
     const double R2 = cutoff*cutoff, eps2 = softening*softening;
     const double Lyp = periodic ? Ly : 0., half_Ly = periodic ? 0.5*Ly : INFINITY;
-    int lo[RP_DGRID_STENCIL], hi[RP_DGRID_STENCIL];
-    const int ncell = g.nx*g.ny;
-    for (int c = 0; c < ncell; c++){
-        for (int a = g.start[c]; a < g.start[c + 1]; a++){
-            double ak[3] = {0., 0., 0.};
-            /* Pairs inside the box (and through the y faces). */
-            int nr = rp_cutoff_ranges(&g, X[a], Y[a], c, a, lo, hi);
-            for (int r = 0; r < nr; r++){
-                rp_cutoff_range(lo[r], hi[r], X, Y, Z, M, AX, AY, AZ, X[a], Y[a], Z[a], M[a],
-                                Lyp, half_Ly, R2, eps2, G, ak);
-            }
-            /* Pairs through the x faces, visited from the member near the +x
-             * face only: its image in the -x copy of the box is at x - Lx,
-             * y - slip.  (Lx >= 2R: no pair is near through both copies.) */
-            if (periodic && X[a] > 0.5*Lx - cutoff){
+    /* Two columns per strip: a query reaches RP_DGRID_REACH = 2 columns on. */
+    const int n_strips = (g.nx + 1)/2;
+    const int snt = n_strips > 1 ? nt : 1;
+    for (int pass = 0; pass < 2; pass++){
+        #pragma omp parallel for schedule(dynamic, 1) num_threads(snt) if(snt > 1)
+        for (int k = pass; k < n_strips; k += 2){
+            const int c1 = 2*k + 2 < g.nx ? 2*k + 2 : g.nx;
+            rp_cutoff_columns(&g, 2*k, c1, X, Y, Z, M, AX, AY, AZ, Lyp, half_Ly, R2, eps2, G);
+        }
+    }
+    /* Pairs through the x faces, visited from the member near the +x face
+     * only: its image in the -x copy of the box is at x - Lx, y - slip.
+     * (Lx >= 2R: no pair is near through both copies.) */
+    if (periodic){
+        int lo[RP_DGRID_STENCIL], hi[RP_DGRID_STENCIL];
+        const int ncell = g.nx*g.ny;
+        for (int c = 0; c < ncell; c++){
+            for (int a = g.start[c]; a < g.start[c + 1]; a++){
+                if (!(X[a] > 0.5*Lx - cutoff)) continue;
+                double ak[3] = {0., 0., 0.};
                 const double qx = X[a] - Lx;
                 double qy = Y[a] - slip;
                 qy -= Ly*rp_nearest(qy*invLy);
-                nr = rp_cutoff_ranges(&g, qx, qy, -1, -1, lo, hi);
+                const int nr = rp_cutoff_ranges(&g, qx, qy, -1, -1, lo, hi);
                 for (int r = 0; r < nr; r++){
                     rp_cutoff_range(lo[r], hi[r], X, Y, Z, M, AX, AY, AZ, qx, qy, Z[a], M[a],
                                     Lyp, half_Ly, R2, eps2, G, ak);
                 }
+                AX[a] += ak[0];
+                AY[a] += ak[1];
+                AZ[a] += ak[2];
             }
-            AX[a] += ak[0];
-            AY[a] += ak[1];
-            AZ[a] += ak[2];
         }
     }
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t s = 0; s < N; s++){
         const size_t i = (size_t)g.order[s];
         acc[3*i] = AX[s];
@@ -276,6 +337,15 @@ int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, con
     rp_dgrid_free(&g);
     free(w);
     return 0;
+}
+
+/* The same with the default thread setting (OMP_NUM_THREADS, else one). */
+int rp_gravity_cutoff_accelerations(int n, const double* x, const double* y, const double* z,
+                                    const double* m, int periodic, double Lx, double Ly,
+                                    double slip, double cutoff, double softening, double G,
+                                    double* acc){
+    return rp_gravity_cutoff_accelerations_threads(n, x, y, z, m, periodic, Lx, Ly, slip,
+                                                   cutoff, softening, G, acc, 0);
 }
 
 /* ------------------------------------------------------------ refresh --- */
@@ -331,13 +401,15 @@ static int rp_gravity_refresh_cutoff(struct reb_simulation* r, struct rp_gravity
         return -1;
     }
     double* q = g->xyzm;
+    const int nt = rp_threads_for(g->threads, N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         q[i] = ps[i].x; q[N + i] = ps[i].y; q[2*N + i] = ps[i].z; q[3*N + i] = ps[i].m;
     }
-    const int err = rp_gravity_cutoff_accelerations((int)N, q, q + N, q + 2*N, q + 3*N,
-                                                    box.periodic_xy, box.Lx, box.Ly,
-                                                    box.sheared ? box.slip : 0., g->cutoff,
-                                                    g->softening, r->G, g->acc);
+    const int err = rp_gravity_cutoff_accelerations_threads((int)N, q, q + N, q + 2*N, q + 3*N,
+                                                            box.periodic_xy, box.Lx, box.Ly,
+                                                            box.sheared ? box.slip : 0., g->cutoff,
+                                                            g->softening, r->G, g->acc, g->threads);
     if (err == RP_CUTOFF_ENOMEM){
         reb_simulation_error(r, "ringplug: out of memory in the cut-off gravity.");
         return -1;
@@ -381,6 +453,8 @@ static void rp_gravity_update(struct reb_simulation* const r, struct rebx_force*
     }
     if (g->N_cache != N) return;   /* a failed refresh: nothing valid to add */
     const double* a = g->acc;
+    const int nt = rp_threads_for(g->threads, N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         ps[i].ax += a[3*i];
         ps[i].ay += a[3*i+1];
@@ -422,6 +496,12 @@ struct rp_gravity* rp_gravity_cutoff_setup(struct rebx_extras* rebx, struct rebx
     g->cutoff = cutoff;
     g->softening = softening;
     return g;
+}
+
+int* rp_gravity_threads_slot(struct reb_simulation* r, struct rebx_force* f){
+    if (f->update_accelerations != rp_gravity_update) return NULL;
+    struct rp_gravity* g = rp_force_state(r, f);
+    return g ? &g->threads : NULL;
 }
 
 int64_t rp_gravity_refreshes(const struct rp_gravity* g){

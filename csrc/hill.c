@@ -49,6 +49,7 @@
 #include <string.h>
 #include "ringplug.h"
 #include "contact.h"   /* the exact pair-contact operator hook of ghill */
+#include "threads.h"
 
 int rp_hill_invalid(const struct rp_hill* h){
     if (!(isfinite(h->Omega) && isfinite(h->kappa) && isfinite(h->nu2))) return 1;
@@ -184,6 +185,7 @@ struct rp_own_head {
     char* record;         /* record_size bytes, the last one NUL; or NULL */
     size_t record_size;   /* a byte array rather than REBOUND's string type, which
                              reloads a NULL string as a zero-byte allocation */
+    int threads;          /* thread setting (threads.h); 0 after a reload: the default */
 };
 
 static void rp_ghill_step(struct reb_simulation* r, void* state);
@@ -224,6 +226,11 @@ static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head
                             "ringplug.extras_for(sim) to reach the extras ringplug attached.");
     r->status = REB_STATUS_GENERIC_ERROR;
     return 1;
+}
+
+int* rp_integrator_threads_slot(struct reb_simulation* r){
+    struct rp_own_head* h = rp_own_state(r);
+    return h ? &h->threads : NULL;
 }
 
 const char* rp_integrator_record(struct reb_simulation* r){
@@ -270,6 +277,10 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     struct reb_particle* const ps = r->particles;
     const double dt = r->dt;
     const struct rp_flow f = rp_flow_make(&g->own.hill, 0.5*dt);
+    /* Each iteration touches its own particle only: any thread count gives
+     * the same bits. */
+    const int nt = rp_threads_for(g->own.threads, N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         rp_flow_apply(&f, &ps[i]);
     }
@@ -281,6 +292,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     double kick = dt;
     if (rp_contacts_operator_pending(r)){
         kick = 0.5*dt;
+        #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
         for (size_t i = 0; i < N; i++){
             ps[i].vx += ps[i].ax*kick;
             ps[i].vy += ps[i].ay*kick;
@@ -289,6 +301,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         rp_contacts_operator(r, dt);
     }
     int sane = 1;
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) reduction(&:sane)
     for (size_t i = 0; i < N; i++){
         ps[i].vx += ps[i].ax*kick;
         ps[i].vy += ps[i].ay*kick;
@@ -370,6 +383,8 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
     }
     double* const y0 = s->y0;
     double* const ks = s->ksum;
+    const int nt = rp_threads_for(s->own.threads, N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         double* y = y0 + 6*i;
         y[0] = ps[i].x;  y[1] = ps[i].y;  y[2] = ps[i].z;
@@ -385,6 +400,7 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
         reb_simulation_update_acceleration(r);
         const double w = weight[stage];
         const double h = c_next[stage]*dt;
+        #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
         for (size_t i = 0; i < N; i++){
             struct reb_particle* p = &ps[i];
             double hx, hy, hz;
@@ -406,6 +422,7 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
     r->t = (t0 + 0.5*dt) + 0.5*dt;   /* the same rounding as REBOUND's two half steps */
     r->dt_last_done = dt;
     int sane = 1;
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) reduction(&:sane)
     for (size_t i = 0; i < N; i++) sane &= rp_particle_sane(&ps[i]);
     if (!sane) rp_hill_report_blowup(r, "ghill_rk4");
 }

@@ -23,6 +23,7 @@ from .orbit import OrbitFrequencies, add_body_force, measure_orbit_frequencies
 from .patch import Patch, PatchConfig, load_config
 from .restore import Restored, restore
 from .streaming import Streaming, add_streaming_flux
+from .threads import openmp_info, set_threads
 
 __all__ = [
     "FIT_INTEGRATORS",
@@ -54,6 +55,8 @@ __all__ = [
     "frequency_squares_over_beta",
     "load_config",
     "measure_orbit_frequencies",
+    "openmp_info",
     "preset",
     "restore",
+    "set_threads",
 ]

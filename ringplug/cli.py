@@ -533,6 +533,9 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     length.add_argument("--t-end", type=_positive("t_end", "s"), default=None, metavar="S",
                         help="run length in s (overrides CONFIG; with --resume: the new end)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=_count("--threads", 0, 1024), default=None, metavar="N",
+                   help="threads of the C loops (overrides CONFIG; 0: OMP_NUM_THREADS, else 1; "
+                        "results do not depend on it)")
     p.set_defaults(func=_run_run)
 
 
@@ -550,6 +553,8 @@ def _run_run(args: argparse.Namespace) -> int:
         config = load_config(args.config)
     elif not args.resume:
         config = config_from_mapping(DEFAULT_SCENE)
+    if args.threads is not None and config is not None:
+        config.threads = args.threads
     if args.resume:
         checks.input_file(out, "--resume: run file")
     else:
@@ -559,6 +564,11 @@ def _run_run(args: argparse.Namespace) -> int:
     with io.writer_lock(out):  # held from the checks to the last write
         if args.resume:
             patch = Patch.resume(out, orbits=args.orbits, t_end=args.t_end, config=config)
+            if args.threads is not None:
+                from .threads import set_threads
+
+                patch.config.threads = args.threads
+                set_threads(patch.sim, args.threads)
             if patch.history.attrs.get("complete") and patch.sim.steps_done == patch._n_total():
                 _print(f"ringplug run: {out} is complete (extend it with --orbits or --t-end)")
                 _print(_summary_table(out))
@@ -785,7 +795,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ringplug",
         description="Local planetary-ring patches around non-spherical bodies (SI units).",
     )
-    parser.add_argument("--version", action="version", version=f"ringplug {__version__}")
+    from .threads import openmp_info
+
+    parser.add_argument("--version", action="version",
+                        version=f"ringplug {__version__}\n{openmp_info()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for add in _SUBCOMMANDS:
         add(sub)

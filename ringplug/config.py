@@ -105,6 +105,9 @@ class PatchConfig:
         5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval.
     seed : int
         Seed of the initial conditions.
+    threads : int
+        Threads of the C loops (`ringplug.set_threads`); 0: ``OMP_NUM_THREADS`` if set,
+        else 1.  Results do not depend on it; a resumed run may change it.
     """
 
     mass: float = SATURN_MASS
@@ -143,6 +146,7 @@ class PatchConfig:
     snapshot_every: float | None = None
     checkpoint_every: float | None = None
     seed: int = 0
+    threads: int = 0
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -186,6 +190,7 @@ class PatchConfig:
             raise ValueError("give frequencies or scaled_frequencies, not both")
         config_body(self)  # the body keys: refused here, with their names, if unusable
         self.seed = checks.integer("seed", self.seed, 0, 2**63 - 1)
+        self.threads = checks.integer("threads", self.threads, 0, 1024)
         if self.extra:
             raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))} "
                              "(see ringplug.PatchConfig for the allowed ones)")

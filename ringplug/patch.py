@@ -89,11 +89,9 @@ def _gb(x: float) -> str:
     return f"{x / 1e9:.3g} GB"
 
 
-# What Patch.resume lets a resumed run change: its length only.
-_RESUME_MAY_CHANGE = {"orbits", "t_end"}
-
-# What Patch.resume lets a resumed run change: its length only.
-_RESUME_MAY_CHANGE = {"orbits", "t_end"}
+# What Patch.resume lets a resumed run change: its length, and the thread count (which
+# does not change results).
+_RESUME_MAY_CHANGE = {"orbits", "t_end", "threads"}
 
 
 def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
@@ -363,6 +361,9 @@ class Patch:
                 self.gravity = add_self_gravity(sim, c.gravity, every=c.gravity_every,
                                                 opening_angle=c.opening_angle,
                                                 ghost_boxes=(g, g))
+        from .threads import set_threads
+
+        set_threads(sim, c.threads)
 
     # -- cadences ---------------------------------------------------------
     def _steps(self, seconds: float | None, default_orbits: float) -> int:
@@ -557,6 +558,7 @@ class Patch:
                                  "only orbits or t_end may change")
             if orbits is None and t_end is None:
                 stored.orbits, stored.t_end = config.orbits, config.t_end
+            stored.threads = config.threads
         if orbits is not None:
             stored.orbits, stored.t_end = orbits, None
         elif t_end is not None:

@@ -1,0 +1,49 @@
+/**
+ * threads.h: how many OpenMP threads a ringplug loop may use.
+ *
+ * Every state that runs a threaded loop (the integrators of hill.c, the
+ * contact and gravity forces) keeps its own thread setting, so two
+ * simulations in one process never share one; set from Python by
+ * ringplug.set_threads (rp_sim_set_threads, threads.c).  0 means "the
+ * default": OMP_NUM_THREADS if it is set, else 1 thread (a process that runs
+ * several simulations, a Dask worker, would otherwise start one thread per
+ * core in each).  Built without OpenMP (RP_OPENMP undefined) everything runs
+ * on one thread and the pragmas are ignored.
+ *
+ * Results do not depend on the thread count: loops either write only their
+ * own particle's data, or reduce with max/min/bitwise operations (exact in
+ * any order), or sum in a fixed order that does not depend on the threads
+ * (chunks of fixed size, or a serial pass in particle order).
+ */
+#ifndef RP_THREADS_H
+#define RP_THREADS_H
+
+#include <stddef.h>
+
+#ifdef RP_OPENMP
+#include <omp.h>
+#endif
+
+/* Below this many items a loop runs on one thread: starting a team costs
+ * ~1-5 us, a particle a few ns. */
+#define RP_OMP_MIN 2048
+
+/* The thread count of a setting (0: the default above), at least 1. */
+int rp_threads_resolve(int setting);
+
+/* 1 if this library was built with OpenMP. */
+int rp_openmp_enabled(void);
+
+/* Threads a loop over n items should use under `setting`. */
+static inline int rp_threads_for(int setting, size_t n){
+#ifdef RP_OPENMP
+    if (n < RP_OMP_MIN) return 1;
+    return rp_threads_resolve(setting);
+#else
+    (void)setting;
+    (void)n;
+    return 1;
+#endif
+}
+
+#endif

@@ -1,0 +1,90 @@
+"""Threads of ringplug's C loops (OpenMP; C side: ``csrc/threads.c``).
+
+The drift and kick of ``ghill``/``ghill_rk4``, the contact search and forces, the
+cut-off gravity and the C diagnostics run their per-particle loops on OpenMP
+threads.  Each simulation keeps its own setting (`set_threads`); ``0`` (the
+default) means ``OMP_NUM_THREADS`` if it is set, else one thread, so that a
+process running several simulations (a Dask worker, a sweep) does not start one
+thread per core in each.  The diagnostics kernels, which take arrays rather
+than a simulation, always use that default.
+
+Results do not depend on the thread count: every loop either writes only its own
+particle's data or sums in an order fixed by the particles alone, so a run with
+4 threads gives the same bits as a run with 1 (tests/test_threads.py).
+
+Built without OpenMP (the compiler had none) everything runs on one thread;
+`openmp_info` says so.  A process forked from one that already ran threads
+(``multiprocessing`` with the fork start method) runs its loops on one thread:
+GNU libgomp's thread pool does not survive ``fork``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import warnings
+
+import rebound
+
+from . import checks
+from ._lib import lib
+
+__all__ = ["MAX_THREADS", "openmp_info", "set_threads", "threads_of"]
+
+MAX_THREADS = 1024
+"""Largest accepted thread setting."""
+
+lib.rp_sim_set_threads.restype = ctypes.c_int
+lib.rp_sim_set_threads.argtypes = [ctypes.c_void_p, ctypes.c_int]
+lib.rp_sim_threads.restype = ctypes.c_int
+lib.rp_sim_threads.argtypes = [ctypes.c_void_p]
+lib.rp_openmp_enabled.restype = ctypes.c_int
+lib.rp_openmp_enabled.argtypes = []
+lib.rp_threads_resolve.restype = ctypes.c_int
+lib.rp_threads_resolve.argtypes = [ctypes.c_int]
+
+
+def set_threads(sim: rebound.Simulation, threads: int | None) -> int:
+    """Set the number of threads of every ringplug effect attached to ``sim``.
+
+    Parameters
+    ----------
+    sim : rebound.Simulation
+        A simulation with ringplug's integrator and/or contact and gravity forces
+        already attached (effects attached later start with the default).
+    threads : int or None
+        Threads for the C loops, 1 to `MAX_THREADS`; ``0`` or ``None``: the default
+        (``OMP_NUM_THREADS`` if set, else 1).  Results are the same for any value.
+
+    Returns
+    -------
+    int
+        The number of threads the loops will use (1 without OpenMP).
+    """
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
+    n = 0 if threads is None else checks.integer("threads", threads, 0, MAX_THREADS)
+    if n > 1 and not lib.rp_openmp_enabled():
+        warnings.warn(openmp_info(), RuntimeWarning, stacklevel=2)
+    if lib.rp_sim_set_threads(ctypes.addressof(sim), n) < 0:
+        raise ValueError(f"threads must be in [0, {MAX_THREADS}], got {threads}")
+    return threads_of(sim)
+
+
+def threads_of(sim: rebound.Simulation) -> int:
+    """The number of threads ringplug's loops use for ``sim`` (1 without OpenMP)."""
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
+    return int(lib.rp_sim_threads(ctypes.addressof(sim)))
+
+
+def openmp_info() -> str:
+    """One line: whether the C core has OpenMP and the default thread count."""
+    if not lib.rp_openmp_enabled():
+        return ("ringplug C core built without OpenMP (none in the compiler, or "
+                "RINGPLUG_OPENMP=0 at build time): "
+                "every loop runs on one thread")
+    env = os.environ.get("OMP_NUM_THREADS")
+    default = int(lib.rp_threads_resolve(0))
+    where = f"OMP_NUM_THREADS={env}" if env else "OMP_NUM_THREADS unset"
+    return (f"ringplug C core built with OpenMP: default {default} thread(s) ({where}); "
+            f"{os.cpu_count()} cores; ringplug.set_threads or the 'threads' setting "
+            "chooses per simulation")
