@@ -142,9 +142,8 @@ static void rp_body_force_update(struct reb_simulation* const r, struct rebx_for
     for (int i = 0; i < N; i++){
         double a[3];
         if (rp_body_force_acceleration(s, ps[i].x, ps[i].y, ps[i].z, a) != 0){
-            reb_simulation_error(r, "ringplug: a particle entered the central body's "
-                                    "reference sphere (or its state is missing)");
-            r->status = REB_STATUS_GENERIC_ERROR;
+            rp_fail(r, "ringplug: a particle entered the central body's "
+                       "reference sphere (or its state is missing)");
             return;
         }
         ps[i].ax += a[0];

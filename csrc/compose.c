@@ -36,9 +36,6 @@
 #include <string.h>
 #include "ringplug.h"
 
-/* REBOUNDx exports this lookup but does not declare it in reboundx.h. */
-enum rebx_param_type rebx_get_type(struct rebx_extras* const rebx, const char* name);
-
 /* ------------------------------------------------------------ operators --- */
 
 static int rp_in_step_list(const struct rebx_node* n, const struct rebx_operator* op){
@@ -65,9 +62,8 @@ int rp_operators_adopt(struct reb_simulation* r){
          * progress; REBOUND's pre-timestep walk is over by now anyway. */
         if (!rebx_add_operator_step(rebx, op, 0.5, REBX_TIMING_PRE)
             || !rebx_add_operator_step(rebx, op, 0.5, REBX_TIMING_POST)){
-            reb_simulation_error(r, "ringplug: could not give a REBOUNDx operator its steps "
-                                    "under the ghill integrator (out of memory?).");
-            r->status = REB_STATUS_GENERIC_ERROR;
+            rp_fail(r, "ringplug: could not give a REBOUNDx operator its steps "
+                       "under the ghill integrator (out of memory?).");
             return -1;
         }
         op->step_function(r, op, 0.5*r->dt);
@@ -220,11 +216,8 @@ struct rp_guard* rp_guard_setup(struct rebx_extras* rebx, struct rebx_operator* 
             return NULL;
         }
     }
-    if (rebx_get_type(rebx, RP_PARAM_STATE) == REBX_TYPE_NONE){
-        rebx_register_param(rebx, RP_PARAM_STATE, REBX_TYPE_POINTER);
-    }
-    rebx_set_param_pointer(rebx, &start->ap, RP_PARAM_STATE, g);
-    rebx_set_param_pointer(rebx, &end->ap, RP_PARAM_STATE, g);
+    rp_state_param_set(rebx, &start->ap, g);
+    rp_state_param_set(rebx, &end->ap, g);
     start->operator_type = REBX_OPERATOR_RECORDER;
     end->operator_type = REBX_OPERATOR_RECORDER;
     start->step_function = rp_guard_start;

@@ -133,11 +133,6 @@ static void rp_contacts_free(void* p){
     free(s);
 }
 
-static void rp_fail(struct reb_simulation* r, const char* msg){
-    reb_simulation_error(r, msg);
-    r->status = REB_STATUS_GENERIC_ERROR;
-}
-
 /* Grow *p to hold n elements of `size` bytes; 0 on success. */
 static int rp_grow(void** p, size_t* cap, size_t n, size_t size){
     if (*cap >= n) return 0;
@@ -180,22 +175,18 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     const int err = rp_grid_pairs(&s->grid, box, s->body, N, range, skin,
                                   &s->pairs, &s->cap_pairs, &np);
     if (err){
-        char msg[512];
         if (err == RP_GRID_BOX_TOO_SMALL){
-            snprintf(msg, sizeof msg,
-                     "ringplug contacts: the periodic box (%g x %g x %g m) is too small for "
-                     "contacts of range %g m (2 x largest radius + skin): each side must be "
-                     "at least %g m (%g m along y in a shear box).",
-                     box->Lx, box->Ly, box->Lz, range, rp_grid_min_side(range, 0),
-                     rp_grid_min_side(range, 1));
+            rp_fail(r, "ringplug contacts: the periodic box (%g x %g x %g m) is too small for "
+                    "contacts of range %g m (2 x largest radius + skin): each side must be "
+                    "at least %g m (%g m along y in a shear box).",
+                    box->Lx, box->Ly, box->Lz, range, rp_grid_min_side(range, 0),
+                    rp_grid_min_side(range, 1));
         }else if (err == RP_GRID_TOO_FAR){
-            snprintf(msg, sizeof msg,
-                     "ringplug contacts: a particle is more than 1e18 contact cells (%g m) "
-                     "from the origin.", range);
+            rp_fail(r, "ringplug contacts: a particle is more than 1e18 contact cells (%g m) "
+                    "from the origin.", range);
         }else{
-            snprintf(msg, sizeof msg, "ringplug contacts: out of memory building the neighbour grid.");
+            rp_fail(r, "ringplug contacts: out of memory building the neighbour grid.");
         }
-        rp_fail(r, msg);
         return -1;
     }
     if (rp_grow((void**)&s->row_b, &s->cap_row_b, N + 1, sizeof(uint32_t))
@@ -290,30 +281,24 @@ static int rp_contacts_list_stale(const struct reb_simulation* r, const struct r
 
 /* Report the first invalid particle. */
 static void rp_report_particle(struct reb_simulation* r, const struct reb_particle* ps, size_t N){
-    char msg[512];
     for (size_t i = 0; i < N; i++){
         const struct reb_particle* p = &ps[i];
         if (!(isfinite(p->x) && isfinite(p->y) && isfinite(p->z)
               && isfinite(p->vx) && isfinite(p->vy) && isfinite(p->vz))){
-            snprintf(msg, sizeof msg,
-                     "ringplug contacts: particle %zu has a non-finite position or velocity "
-                     "(x = %g, y = %g, z = %g m; v = %g, %g, %g m/s) at t = %.9g s.",
-                     i, p->x, p->y, p->z, p->vx, p->vy, p->vz, r->t);
-            rp_fail(r, msg);
+            rp_fail(r, "ringplug contacts: particle %zu has a non-finite position or velocity "
+                    "(x = %g, y = %g, z = %g m; v = %g, %g, %g m/s) at t = %.9g s.",
+                    i, p->x, p->y, p->z, p->vx, p->vy, p->vz, r->t);
             return;
         }
         if (!(p->r > 0. && isfinite(p->r) && p->m > 0. && isfinite(p->m))){
-            snprintf(msg, sizeof msg,
-                     "ringplug contacts: particle %zu has radius %g m and mass %g kg; contacts "
-                     "need both finite and > 0.", i, p->r, p->m);
-            rp_fail(r, msg);
+            rp_fail(r, "ringplug contacts: particle %zu has radius %g m and mass %g kg; "
+                    "contacts need both finite and > 0.", i, p->r, p->m);
             return;
         }
-        if (!(fabs(p->x) < 1e15 && fabs(p->y) < 1e15 && fabs(p->z) < 1e15)){
-            snprintf(msg, sizeof msg,
-                     "ringplug contacts: particle %zu is more than 1e15 m from the origin "
-                     "(x = %g, y = %g, z = %g m) at t = %.9g s.", i, p->x, p->y, p->z, r->t);
-            rp_fail(r, msg);
+        if (!(fabs(p->x) < RP_POS_MAX && fabs(p->y) < RP_POS_MAX && fabs(p->z) < RP_POS_MAX)){
+            rp_fail(r, "ringplug contacts: particle %zu is more than %g m from the origin "
+                    "(x = %g, y = %g, z = %g m) at t = %.9g s.", i, RP_POS_MAX, p->x, p->y,
+                    p->z, r->t);
             return;
         }
     }
@@ -335,13 +320,10 @@ static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_para
     if (!prm->check_dt || !(prm->t_contact > 0.)) return 0;
     const double dt = fabs(r->dt);
     if (prm->min_steps > 0. && prm->min_steps*dt > prm->t_contact){
-        char msg[512];
-        snprintf(msg, sizeof msg,
-                 "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
-                 "in %.3g steps; at least %g are needed: shorten sim.dt (at most %g s) or "
-                 "lengthen t_contact.", dt, prm->t_contact, prm->t_contact/dt, prm->min_steps,
-                 prm->t_contact/prm->min_steps);
-        rp_fail(r, msg);
+        rp_fail(r, "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
+                "in %.3g steps; at least %g are needed: shorten sim.dt (at most %g s) or "
+                "lengthen t_contact.", dt, prm->t_contact, prm->t_contact/dt, prm->min_steps,
+                prm->t_contact/prm->min_steps);
         return -1;
     }
     if (!exact && !prm->dt_warned && 10.*dt > prm->t_contact){
@@ -388,7 +370,7 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     for (size_t i = 0; i < N; i++){
         const struct reb_particle* p = &ps[i];
         struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
-        ok &= (fabs(b.x) < 1e15) & (fabs(b.y) < 1e15) & (fabs(b.z) < 1e15)   /* false for NaN */
+        ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX) & (fabs(b.z) < RP_POS_MAX)   /* false for NaN */
             & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
             & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
         rp_box_wrap(box, &b);
@@ -425,14 +407,11 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
 /* Report a pair overlapping by more than the smaller radius. */
 static void rp_report_pass_through(struct reb_simulation* r, struct rp_contacts* s, size_t i,
                                    uint32_t j, double delta, double rmin, double max_rel){
-    char msg[512];
-    snprintf(msg, sizeof msg,
-             "ringplug contacts: particles %zu and %u overlap by %g m, more than the "
-             "smaller radius %g m, at t = %.9g s: they are passing through each other. "
-             "The contact is too soft for these impact speeds (shorten t_contact or "
-             "raise k) or the step is too long.", i, j, delta, rmin, r->t);
     s->pub.counters.max_overlap = max_rel;
-    rp_fail(r, msg);
+    rp_fail(r, "ringplug contacts: particles %zu and %u overlap by %g m, more than the "
+            "smaller radius %g m, at t = %.9g s: they are passing through each other. "
+            "The contact is too soft for these impact speeds (shorten t_contact or "
+            "raise k) or the step is too long.", i, j, delta, rmin, r->t);
 }
 
 /* What a sampled evaluation (force scheme) or step (exact scheme) adds to the

@@ -40,6 +40,7 @@
  *   softening (double, m, >= 0, RP_GRAVITY_CUTOFF only, default 0)
  * Counters: refreshes (number of gravity evaluations so far).
  */
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -50,6 +51,18 @@
 
 /* ringplug's own module; REBOUND's REB_GRAVITY_* values are all >= 0. */
 #define RP_GRAVITY_CUTOFF (-1)
+
+/* The module code of a gravity module name ("tree", "basic": REBOUND's
+ * REB_GRAVITY_TREE, REB_GRAVITY_BASIC from rebound.h; "cutoff":
+ * RP_GRAVITY_CUTOFF), or INT_MIN for another name.  Python takes the codes
+ * from here instead of repeating REBOUND's values. */
+int rp_gravity_module(const char* name){
+    if (name == NULL) return INT_MIN;
+    if (strcmp(name, "tree") == 0) return REB_GRAVITY_TREE;
+    if (strcmp(name, "basic") == 0) return REB_GRAVITY_BASIC;
+    if (strcmp(name, "cutoff") == 0) return RP_GRAVITY_CUTOFF;
+    return INT_MIN;
+}
 
 /* Status codes of rp_gravity_cutoff_accelerations. */
 #define RP_CUTOFF_ENOMEM (-1)
@@ -255,7 +268,9 @@ int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double
             xi = yi = 0.;
         }
         if (periodic){
-            if (!(fabs(xi*invLx) < 1e15 && fabs(yi*invLy) < 1e15)){
+            /* a runaway position, or one whose box index rp_nearest cannot cast */
+            if (!(fabs(xi) < RP_POS_MAX && fabs(yi) < RP_POS_MAX
+                  && fabs(xi*invLx) < RP_POS_MAX && fabs(yi*invLy) < RP_POS_MAX)){
                 bad = 1;
                 xi = yi = 0.;
             }
@@ -387,17 +402,17 @@ static int rp_gravity_refresh_cutoff(struct reb_simulation* r, struct rp_gravity
                                      const struct reb_particle* ps, size_t N){
     struct rp_box box;
     if (rp_box_of_simulation(r, &box) != 0){
-        reb_simulation_error(r, "ringplug: the cut-off gravity needs boundary 'none', 'open', "
-                                "'periodic' or 'shear' with a finite box.");
+        rp_fail(r, "ringplug: the cut-off gravity needs boundary 'none', 'open', "
+                   "'periodic' or 'shear' with a finite box.");
         return -1;
     }
     if (box.periodic_xy && !(box.Lx >= 2.*g->cutoff && box.Ly >= 2.*g->cutoff)){
-        reb_simulation_error(r, "ringplug: the gravity cut-off is larger than half the box "
-                                "(the minimum-image convention needs cutoff <= Lx/2, Ly/2).");
+        rp_fail(r, "ringplug: the gravity cut-off is larger than half the box "
+                   "(the minimum-image convention needs cutoff <= Lx/2, Ly/2).");
         return -1;
     }
     if (N > (size_t)INT32_MAX){
-        reb_simulation_error(r, "ringplug: too many particles for the cut-off gravity.");
+        rp_fail(r, "ringplug: too many particles for the cut-off gravity.");
         return -1;
     }
     double* q = g->xyzm;
@@ -411,12 +426,12 @@ static int rp_gravity_refresh_cutoff(struct reb_simulation* r, struct rp_gravity
                                                             box.sheared ? box.slip : 0., g->cutoff,
                                                             g->softening, r->G, g->acc, g->threads);
     if (err == RP_CUTOFF_ENOMEM){
-        reb_simulation_error(r, "ringplug: out of memory in the cut-off gravity.");
+        rp_fail(r, "ringplug: out of memory in the cut-off gravity.");
         return -1;
     }
     if (err){
-        reb_simulation_error(r, "ringplug: the cut-off gravity got a non-finite particle "
-                                "position or mass, or a non-finite G.");
+        rp_fail(r, "ringplug: the cut-off gravity got a non-finite or runaway particle "
+                   "position or a non-finite mass or G.");
         return -1;
     }
     return 0;
@@ -425,7 +440,7 @@ static int rp_gravity_refresh_cutoff(struct reb_simulation* r, struct rp_gravity
 static int rp_gravity_refresh(struct reb_simulation* r, struct rp_gravity* g,
                               struct reb_particle* ps, size_t N){
     if (rp_gravity_reserve(g, N) != 0){
-        reb_simulation_error(r, "ringplug: out of memory in the gravity cache.");
+        rp_fail(r, "ringplug: out of memory in the gravity cache.");
         return -1;
     }
     if (g->module == RP_GRAVITY_CUTOFF){
@@ -446,10 +461,7 @@ static void rp_gravity_update(struct reb_simulation* const r, struct rebx_force*
     if (g == NULL) return;
     const int due = (r->steps_done % g->every == 0) && g->refreshed_at != r->steps_done;
     if (due || g->N_cache != N || g->refreshed_at == RP_NEVER){
-        if (rp_gravity_refresh(r, g, ps, N) != 0){
-            r->status = REB_STATUS_GENERIC_ERROR;
-            return;
-        }
+        if (rp_gravity_refresh(r, g, ps, N) != 0) return;   /* reported by rp_fail */
     }
     if (g->N_cache != N) return;   /* a failed refresh: nothing valid to add */
     const double* a = g->acc;

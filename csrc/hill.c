@@ -118,31 +118,24 @@ static int rp_hill_step_refused(struct reb_simulation* r, const struct rp_hill* 
      * stops the integration: neither step nor report a second error. */
     if (r->status == REB_STATUS_GENERIC_ERROR) return 1;
     if (rp_hill_invalid(h)){
-        reb_simulation_error(r, "ringplug: the Hill integrator needs finite Omega > 0, kappa > 0 "
-                                "and nu2 (set them with ringplug.attach).");
-        r->status = REB_STATUS_GENERIC_ERROR;
+        rp_fail(r, "ringplug: the Hill integrator needs finite Omega > 0, kappa > 0 "
+                   "and nu2 (set them with ringplug.attach).");
         return 1;
     }
     if (r->N_var){
-        reb_simulation_error(r, "ringplug: variational particles are not supported by the Hill integrators.");
-        r->status = REB_STATUS_GENERIC_ERROR;
+        rp_fail(r, "ringplug: variational particles are not supported by the Hill integrators.");
         return 1;
     }
     return 0;
 }
 
-/* Positions beyond this (m) are a blown-up run: no ring patch is that large, and
- * REBOUND's shear/periodic wrap (a while loop subtracting the box side) would
- * take of order |x|/L iterations on them, for ever on an infinite coordinate. */
-#define RP_HILL_POS_MAX 1e15
-
-/* 1 if the particle's position is finite and |x| + |y| + |z| < RP_HILL_POS_MAX
+/* 1 if the particle's position is finite and |x| + |y| + |z| < RP_POS_MAX
  * (NaN compares false, so it fails too).  Checked after the last drift of a
  * step, which carries every velocity component into the position, so a
  * non-finite velocity fails here in the same step.  One sum and one compare:
  * checking each component separately cost 6 % of a whole contact step. */
 static inline int rp_particle_sane(const struct reb_particle* p){
-    return fabs(p->x) + fabs(p->y) + fabs(p->z) < RP_HILL_POS_MAX;
+    return fabs(p->x) + fabs(p->y) + fabs(p->z) < RP_POS_MAX;
 }
 
 /* After a step that produced a non-finite or runaway particle: report the first
@@ -157,13 +150,10 @@ static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrat
         struct reb_particle* p = &ps[i];
         if (rp_particle_sane(p)) continue;
         if (!reported){
-            char msg[512];
-            snprintf(msg, sizeof msg,
-                     "ringplug %s: particle %zu has a non-finite or runaway state after the "
-                     "step to t = %.9g s (x = %g, y = %g, z = %g m; v = %g, %g, %g m/s; "
-                     "|x| + |y| + |z| must stay below %g m): the integration is stopped.",
-                     integrator, i, r->t, p->x, p->y, p->z, p->vx, p->vy, p->vz, RP_HILL_POS_MAX);
-            reb_simulation_error(r, msg);
+            rp_fail(r, "ringplug %s: particle %zu has a non-finite or runaway state after the "
+                    "step to t = %.9g s (x = %g, y = %g, z = %g m; v = %g, %g, %g m/s; "
+                    "|x| + |y| + |z| must stay below %g m): the integration is stopped.",
+                    integrator, i, r->t, p->x, p->y, p->z, p->vx, p->vy, p->vz, RP_POS_MAX);
             reported = 1;
         }
         p->x = p->y = p->z = NAN;
@@ -220,11 +210,10 @@ int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void
  * of the first (contacts, gravity, the guard) would silently stop acting. */
 static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head* h){
     if (h->extras == NULL || r->extras == h->extras) return 0;
-    reb_simulation_error(r, "ringplug: the simulation's REBOUNDx extras were replaced after "
-                            "ringplug.attach (a second reboundx.Extras(sim)?), which drops "
-                            "ringplug's contacts, gravity and guard: the step is refused. Use "
-                            "ringplug.extras_for(sim) to reach the extras ringplug attached.");
-    r->status = REB_STATUS_GENERIC_ERROR;
+    rp_fail(r, "ringplug: the simulation's REBOUNDx extras were replaced after "
+               "ringplug.attach (a second reboundx.Extras(sim)?), which drops "
+               "ringplug's contacts, gravity and guard: the step is refused. Use "
+               "ringplug.extras_for(sim) to reach the extras ringplug attached.");
     return 1;
 }
 
@@ -375,8 +364,7 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
         if (y0) s->y0 = y0;
         if (ks) s->ksum = ks;
         if (!y0 || !ks){
-            reb_simulation_error(r, "ringplug: out of memory in ghill_rk4.");
-            r->status = REB_STATUS_GENERIC_ERROR;
+            rp_fail(r, "ringplug: out of memory in ghill_rk4.");
             return;
         }
         s->N_allocated = N;
@@ -462,8 +450,7 @@ static void rp_hill_force_update(struct reb_simulation* const r, struct rebx_for
                                  struct reb_particle* const ps, const int N){
     struct rp_hill_force* s = rp_force_state(r, force);
     if (s == NULL || rp_hill_invalid(&s->hill)){
-        reb_simulation_error(r, "ringplug: Hill force without valid frequencies.");
-        r->status = REB_STATUS_GENERIC_ERROR;
+        rp_fail(r, "ringplug: Hill force without valid frequencies.");
         return;
     }
     for (int i = 0; i < N; i++){
@@ -475,10 +462,10 @@ static void rp_hill_force_update(struct reb_simulation* const r, struct rebx_for
     }
 }
 
-/* Turn a REBOUNDx force into the Hill force.  Returns its frequencies, which
- * Python may change later, or NULL on failure. */
-struct rp_hill* rp_hill_force_setup(struct rebx_extras* rebx, struct rebx_force* force,
-                                    double Omega, double kappa, double nu2){
+/* Turn a REBOUNDx force into the Hill force.  Returns its state (its
+ * frequencies through rp_hill_force_hill), or NULL on failure. */
+struct rp_hill_force* rp_hill_force_setup(struct rebx_extras* rebx, struct rebx_force* force,
+                                          double Omega, double kappa, double nu2){
     struct rp_hill_force* s = calloc(1, sizeof(*s));
     if (s == NULL) return NULL;
     s->hill = (struct rp_hill){.Omega = Omega, .kappa = kappa, .nu2 = nu2};
@@ -486,7 +473,21 @@ struct rp_hill* rp_hill_force_setup(struct rebx_extras* rebx, struct rebx_force*
         free(s);
         return NULL;
     }
-    return &s->hill;
+    return s;
+}
+
+/* The frequencies of a Hill force's state, which Python may change. */
+struct rp_hill* rp_hill_force_hill(struct rp_hill_force* s){
+    return s ? &s->hill : NULL;
+}
+
+/* The frequencies of the Hill force `force` of rebx, or NULL if `force` is not
+ * a Hill force set up by rp_hill_force_setup. */
+struct rp_hill* rp_hill_force_of(struct rebx_extras* rebx, struct rebx_force* force){
+    if (rebx == NULL || force == NULL || force->update_accelerations != rp_hill_force_update){
+        return NULL;
+    }
+    return rp_hill_force_hill(rebx_get_param(rebx, force->ap, RP_PARAM_STATE));
 }
 
 /* ------------------------------------------------------- registration --- */

@@ -15,9 +15,6 @@
 #include <stdlib.h>
 #include "ringplug.h"
 
-/* REBOUNDx exports this lookup but does not declare it in reboundx.h. */
-enum rebx_param_type rebx_get_type(struct rebx_extras* const rebx, const char* name);
-
 static void rp_force_free_state(struct rebx_extras* rebx, struct rebx_force* const force){
     struct rp_force_head* head = rebx_get_param(rebx, force->ap, RP_PARAM_STATE);
     if (head == NULL) return;
@@ -36,10 +33,7 @@ int rp_force_setup(struct rebx_extras* rebx, struct rebx_force* force,
     if (rebx == NULL || force == NULL || state == NULL || update == NULL){
         return -1;
     }
-    if (rebx_get_type(rebx, RP_PARAM_STATE) == REBX_TYPE_NONE){
-        rebx_register_param(rebx, RP_PARAM_STATE, REBX_TYPE_POINTER);
-    }
-    rebx_set_param_pointer(rebx, &force->ap, RP_PARAM_STATE, state);
+    rp_state_param_set(rebx, &force->ap, state);
     force->update_accelerations = update;
     force->force_type = velocity_dependent ? REBX_FORCE_VEL : REBX_FORCE_POS;
     force->free_memory = rp_force_free_state;

@@ -8,6 +8,7 @@
 #ifndef RINGPLUG_H
 #define RINGPLUG_H
 
+#include <stdint.h>
 #include "rebound.h"
 #include "reboundx.h"
 
@@ -24,10 +25,42 @@ struct rp_hill {
  * struct rp_contacts to its force. */
 #define RP_PARAM_STATE "ringplug_state"
 
-/* First member of every force state carried by RP_PARAM_STATE. */
+/* First member of every state carried by RP_PARAM_STATE (forces and operators). */
 struct rp_force_head {
     void (*free_state)(void* state);   /* NULL: the state is one malloc'd block */
+    uint64_t token;                    /* set by Python's handle (rp_state_alive); 0 until then */
 };
+
+/* Attach `state` to a REBOUNDx force's or operator's parameters `ap` under
+ * RP_PARAM_STATE, registering that parameter with REBOUNDx first if needed
+ * (common.c). */
+void rp_state_param_set(struct rebx_extras* rebx, struct rebx_node** ap, void* state);
+
+/* 1 if `state` (starting with a struct rp_force_head whose token is `token`)
+ * is still the state of a force or an operator allocated in `rebx`, else 0: a
+ * Python handle checks it before every use, so a removed force or operator
+ * (whose state REBOUNDx has freed) is refused instead of read.  Only pointer
+ * values are compared until the state is found among the live ones, so a
+ * freed state is never read; the token tells a new state that happens to be
+ * allocated at the old address from the old one (common.c). */
+int rp_state_alive(struct rebx_extras* rebx, const void* state, uint64_t token);
+/* Stamp a state with the token of the Python handle that holds it (common.c). */
+void rp_state_set_token(void* state, uint64_t token);
+
+/* Report an error (printf-style message) through REBOUND and stop the
+ * integration (REB_STATUS_GENERIC_ERROR); common.c. */
+void rp_fail(struct reb_simulation* r, const char* fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+/* Positions (m) at or beyond this in any coordinate are a blown-up run: no ring
+ * patch is that large, and REBOUND's shear/periodic wrap (a loop subtracting
+ * the box side) would take of order |x|/L iterations on them, for ever on an
+ * infinite coordinate.  The one runaway limit of the integrators, the contacts
+ * and the cut-off gravity. */
+#define RP_POS_MAX 1e15
 
 /* Set up a REBOUNDx force created by rebx_create_force to call `update` with
  * `state` (rebx_force.c).  Returns 0 on success. */

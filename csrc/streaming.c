@@ -28,7 +28,7 @@
  * integrator, and costs one copy of 4 doubles per particle and step (~1 % of a
  * contact step).
  *
- * Sums (struct rp_streaming_sums, read and reset by Python):
+ * Sums (struct rp_streaming_sums of streaming.h, read and reset by Python):
  *   steps (uint64)   steps summed
  *   n_cross_z, n_cross_x (uint64)   crossings counted
  *   time (double, s)   sum of the summed steps' lengths
@@ -39,25 +39,13 @@
 #include <stdlib.h>
 #include <string.h>
 #include "ringplug.h"
-
-/* REBOUNDx exports this lookup but does not declare it in reboundx.h. */
-enum rebx_param_type rebx_get_type(struct rebx_extras* const rebx, const char* name);
-
-struct rp_streaming_sums {
-    uint64_t steps;
-    uint64_t n_cross_z;
-    uint64_t n_cross_x;
-    double time;
-    double q_z;
-    double q_x;
-};
+#include "streaming.h"
 
 /* The state shared by the two operators, freed when both are (each holds a
- * reference, so removing one leaves the other harmless).  The first two
- * members are what Python maps (ringplug/streaming.py). */
+ * reference, so removing one leaves the other harmless).  The first member is
+ * what Python maps (ringplug/streaming.py). */
 struct rp_streaming {
-    struct rp_force_head head;
-    struct rp_streaming_sums sums;
+    struct rp_streaming_public pub;
     int references;         /* operators holding the state */
     int armed;              /* the start of the step steps_done == armed_step is recorded */
     uint64_t armed_step;
@@ -85,8 +73,7 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
     if (s->N_allocated < N){
         double* a = realloc(s->start, 4*N*sizeof(double));
         if (a == NULL){
-            reb_simulation_error(r, "ringplug: out of memory in the streaming flux.");
-            r->status = REB_STATUS_GENERIC_ERROR;
+            rp_fail(r, "ringplug: out of memory in the streaming flux.");
             return;
         }
         s->start = a;
@@ -131,17 +118,17 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
             nx++;
         }
     }
-    s->sums.q_z += qz;
-    s->sums.q_x += qx;
-    s->sums.n_cross_z += nz;
-    s->sums.n_cross_x += nx;
-    s->sums.steps++;
-    s->sums.time += r->dt_last_done;
+    s->pub.sums.q_z += qz;
+    s->pub.sums.q_x += qx;
+    s->pub.sums.n_cross_z += nz;
+    s->pub.sums.n_cross_x += nx;
+    s->pub.sums.steps++;
+    s->pub.sums.time += r->dt_last_done;
 }
 
 static void rp_streaming_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){
     struct rp_streaming* s = rebx_get_param(rebx, op->ap, RP_PARAM_STATE);
-    if (s != NULL && --s->references == 0) s->head.free_state(s);
+    if (s != NULL && --s->references == 0) s->pub.head.free_state(s);
 }
 
 /* Set up the two operators created by rebx_create_operator and add them before
@@ -152,13 +139,10 @@ struct rp_streaming* rp_streaming_setup(struct rebx_extras* rebx, struct rebx_op
     if (rebx == NULL || start == NULL || end == NULL) return NULL;
     struct rp_streaming* s = calloc(1, sizeof(*s));
     if (s == NULL) return NULL;
-    s->head.free_state = rp_streaming_free;
+    s->pub.head.free_state = rp_streaming_free;
     s->references = 2;
-    if (rebx_get_type(rebx, RP_PARAM_STATE) == REBX_TYPE_NONE){
-        rebx_register_param(rebx, RP_PARAM_STATE, REBX_TYPE_POINTER);
-    }
-    rebx_set_param_pointer(rebx, &start->ap, RP_PARAM_STATE, s);
-    rebx_set_param_pointer(rebx, &end->ap, RP_PARAM_STATE, s);
+    rp_state_param_set(rebx, &start->ap, s);
+    rp_state_param_set(rebx, &end->ap, s);
     start->operator_type = REBX_OPERATOR_RECORDER;
     end->operator_type = REBX_OPERATOR_RECORDER;
     start->step_function = rp_streaming_start;

@@ -4,6 +4,7 @@ SI units throughout (m, kg, s; G = scipy.constants.G).
 """
 
 from . import diagnostics
+from ._cstruct import StaleHandleError
 from ._lib import ReboundVersionError
 from ._version import __version__
 from .body import (
@@ -42,6 +43,7 @@ __all__ = [
     "ScaledFrequencies",
     "SelfGravity",
     "Spheroid",
+    "StaleHandleError",
     "Streaming",
     "__version__",
     "add_body_force",

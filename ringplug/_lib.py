@@ -169,10 +169,6 @@ check_versions(
 if lib.rp_register_integrators() != 0:
     raise ImportError("ringplug could not register its integrators with REBOUND")
 
-lib.rp_hill_force_setup.restype = ctypes.c_void_p
-lib.rp_hill_force_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p,
-                                    ctypes.c_double, ctypes.c_double, ctypes.c_double]
-
 # Contacts (csrc/contact.c, ringplug/contact.py).
 lib.rp_contacts_setup.restype = ctypes.c_void_p
 lib.rp_contacts_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
@@ -181,5 +177,3 @@ lib.rp_contacts_memory.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_si
 lib.rp_contacts_set_memory.restype = ctypes.c_int
 lib.rp_contacts_set_memory.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
                                        ctypes.c_size_t]
-reboundx_lib.rebx_get_param.restype = ctypes.c_void_p
-reboundx_lib.rebx_get_param.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p]

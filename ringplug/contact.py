@@ -39,9 +39,17 @@ import rebound
 from scipy.optimize import brentq
 
 from . import checks
-from ._lib import lib, reboundx_lib
+from ._cstruct import CForceHead, StateRef, check_mirror
+from ._lib import lib
 from .body import Frequencies
-from .hill import _write_record, attach, extras_for, record_effect, refuse_non_si_gravity
+from .hill import (
+    _write_record,
+    attach,
+    attached_omega,
+    extras_for,
+    record_effect,
+    refuse_non_si_gravity,
+)
 
 __all__ = [
     "Contacts",
@@ -55,7 +63,6 @@ __all__ = [
 ]
 
 _FORCE_NAME = "ringplug_contacts"
-_HILL_FORCE_NAME = "ringplug_hill"
 #: default contact duration as a fraction of the orbital period 2π/Ω
 T_CONTACT_PER_ORBIT = 1.0e-3
 #: a contact should span at least this many steps (warning below)
@@ -114,12 +121,13 @@ class _CSums(ctypes.Structure):
 class _CPublic(ctypes.Structure):
     """``struct rp_contacts_public`` of csrc/contact.h."""
 
-    _fields_ = [("free_state", ctypes.c_void_p), ("params", _CParams),
+    _fields_ = [("head", CForceHead), ("params", _CParams),
                 ("counters", _CCounters), ("sums", _CSums)]
 
 
-class _CHill(ctypes.Structure):
-    _fields_ = [("Omega", ctypes.c_double), ("kappa", ctypes.c_double), ("nu2", ctypes.c_double)]
+for _mirror, _c_name in ((_CParams, "rp_contact_params"), (_CCounters, "rp_contact_counters"),
+                         (_CSums, "rp_contact_sums"), (_CPublic, "rp_contacts_public")):
+    check_mirror(_mirror, _c_name)
 
 
 # ------------------------------------------------------------ the impact law ---
@@ -291,28 +299,6 @@ def _particle_masses_radii(sim: rebound.Simulation) -> tuple[np.ndarray, np.ndar
     return m, r
 
 
-def _orbital_frequency(sim: rebound.Simulation) -> float | None:
-    """Ω of the Hill terms attached by ringplug.attach (rad/s), or None."""
-    name = str(sim.integrator)
-    if name.startswith("ghill"):
-        # rp_hill is the first member of both ghill integrator states (hill.py)
-        return _CHill.from_address(sim.integrator.state).Omega
-    rebx = getattr(sim, "_extras_ref", None)
-    if rebx is None:
-        return None
-    try:
-        force = rebx.get_force(_HILL_FORCE_NAME)
-    except AttributeError:
-        return None
-    state = reboundx_lib.rebx_get_param(ctypes.addressof(rebx),
-                                        ctypes.cast(force.ap, ctypes.c_void_p).value,
-                                        b"ringplug_state")
-    if not state:
-        return None
-    # struct rp_hill_force (hill.c): a struct rp_force_head (one pointer), then rp_hill
-    return _CHill.from_address(state + ctypes.sizeof(ctypes.c_void_p)).Omega
-
-
 # ---------------------------------------------------------- effective law ---
 class EffectiveLaw(NamedTuple):
     """Restitution and duration of isolated head-on impacts as a step really gives them.
@@ -478,6 +464,10 @@ class Contacts:
     effective : EffectiveLaw or None
         Restitution and duration of isolated impacts at the step of set-up, as
         measured by `add_contacts` (`effective_law` measures again).
+
+    Once the force is removed from REBOUNDx (``rebx.remove_force``), which frees
+    its C state, every use of the handle that reads the state raises
+    `ringplug.StaleHandleError` (a RuntimeError).
     """
 
     def __init__(self, sim: rebound.Simulation, rebx: object, force: object, address: int,
@@ -486,8 +476,7 @@ class Contacts:
         self.sim = sim
         self._rebx = rebx
         self._force = force
-        self._c = _CPublic.from_address(address)
-        self._address = address
+        self._ref = StateRef(rebx, address, "contact force")
         self.eps_n = eps_n
         self.t_contact = t_contact
         self.damping_ratio = zeta
@@ -498,6 +487,15 @@ class Contacts:
         #: the `EffectiveLaw` measured by add_contacts at the step of set-up (None if
         #: not measured: adaptive integrators, dt = 0)
         self.effective: EffectiveLaw | None = None
+
+    @property
+    def _address(self) -> int:
+        # raises StaleHandleError once the force is removed (its state freed)
+        return self._ref.get()
+
+    @property
+    def _c(self) -> _CPublic:
+        return _CPublic.from_address(self._address)
 
     # -- the law -------------------------------------------------------------
     @property
@@ -701,6 +699,8 @@ class Contacts:
                 raise ValueError(f"contact state has pairs outside 0..{self.sim.N - 1}")
 
     def __repr__(self) -> str:
+        if not self._ref.alive():
+            return "<ringplug.Contacts (stale: the contact force was removed)>"
         return (f"<ringplug.Contacts eps_n={self.eps_n:.4g} t_contact={self.t_contact:.4g} s "
                 f"scheme={self.scheme!r} "
                 f"zeta={self.damping_ratio:.4g} impacts={self.impacts} "
@@ -913,7 +913,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         light_pair = (1.0, 1.0)
         eps_v = e
         if t_contact is None:
-            Omega = _orbital_frequency(sim)
+            Omega = attached_omega(sim)
             if Omega is None or not (Omega > 0.0):
                 raise ValueError(
                     "t_contact has no default without Hill terms (ringplug.attach): give "

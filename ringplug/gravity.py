@@ -41,12 +41,16 @@ import rebound
 from numpy.typing import ArrayLike, NDArray
 
 from . import checks
+from ._cstruct import StateRef
 from ._lib import lib
 from .hill import extras_for, record_effect, refuse_non_si_gravity
 
 __all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "cutoff_accelerations"]
 
-_MODULES = {"tree": 3, "basic": 1, "cutoff": -1}  # REB_GRAVITY_TREE, _BASIC, RP_GRAVITY_CUTOFF
+lib.rp_gravity_module.restype = ctypes.c_int
+lib.rp_gravity_module.argtypes = [ctypes.c_char_p]
+# REBOUND's REB_GRAVITY_TREE and _BASIC as compiled in from rebound.h, ringplug's cut-off
+_MODULES = {name: lib.rp_gravity_module(name.encode()) for name in ("tree", "basic", "cutoff")}
 _FORCE_NAME = "ringplug_gravity"
 CUTOFF_RP = 50.0
 """Default cut-off of the ``"cutoff"`` module, in mean particle radii (paper, Appendix A)."""
@@ -79,10 +83,13 @@ class SelfGravity:
         Cut-off radius (m) of the ``"cutoff"`` module, None for the others.
     softening : float
         Plummer softening length (m) of the ``"cutoff"`` module (0 for the others).
+
+    `refreshes` raises `ringplug.StaleHandleError` (a RuntimeError) once the force
+    is removed from REBOUNDx, which frees its C state.
     """
 
     def __init__(self, sim: rebound.Simulation, module: str, every: int, force: object,
-                 state: int, cutoff: float | None = None, softening: float = 0.0) -> None:
+                 state: StateRef, cutoff: float | None = None, softening: float = 0.0) -> None:
         self.sim = sim
         self.module = module
         self.every = every
@@ -94,9 +101,11 @@ class SelfGravity:
     @property
     def refreshes(self) -> int:
         """Number of gravity evaluations so far."""
-        return int(lib.rp_gravity_refreshes(self._state))
+        return int(lib.rp_gravity_refreshes(self._state.get()))
 
     def __repr__(self) -> str:
+        if not self._state.alive():
+            return f"<ringplug.SelfGravity module={self.module!r} (stale: the force was removed)>"
         extra = f" cutoff={self.cutoff:g} m softening={self.softening:g} m" \
             if self.module == "cutoff" else ""
         return (f"<ringplug.SelfGravity module={self.module!r} every={self.every}{extra} "
@@ -239,6 +248,7 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
     if not state:
         raise MemoryError("ringplug could not set up self-gravity")
     rebx.add_force(force)
+    state = StateRef(rebx, state, "self-gravity force")
     if module == "cutoff":
         record_effect(sim, "gravity", {"module": module, "every": every, "cutoff": R,
                                        "softening": eps})  # for ringplug.restore

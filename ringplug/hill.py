@@ -46,8 +46,10 @@ import rebound
 import scipy.constants
 
 from . import checks
+from ._cstruct import CHill, StaleHandleError, StateRef
 from ._lib import (
     lib,
+    rebound_lib,
     reboundx,  # loaded after ringplug's C library (see _lib.py)
 )
 from .body import Frequencies
@@ -95,16 +97,17 @@ lib.rp_guard_problem.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char
                                  ctypes.c_size_t]
 lib.rp_integrator_hill.restype = ctypes.c_void_p
 lib.rp_integrator_hill.argtypes = [ctypes.c_void_p]
+lib.rp_hill_force_setup.restype = ctypes.c_void_p
+lib.rp_hill_force_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p,
+                                    ctypes.c_double, ctypes.c_double, ctypes.c_double]
+lib.rp_hill_force_hill.restype = ctypes.c_void_p
+lib.rp_hill_force_hill.argtypes = [ctypes.c_void_p]
+lib.rp_hill_force_of.restype = ctypes.c_void_p
+lib.rp_hill_force_of.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
 lib.rp_integrator_record.restype = ctypes.c_char_p
 lib.rp_integrator_record.argtypes = [ctypes.c_void_p]
 lib.rp_integrator_set_record.restype = ctypes.c_int
 lib.rp_integrator_set_record.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
-
-
-class _CHill(ctypes.Structure):
-    """``struct rp_hill`` of csrc/ringplug.h."""
-
-    _fields_ = [("Omega", ctypes.c_double), ("kappa", ctypes.c_double), ("nu2", ctypes.c_double)]
 
 
 def extras_for(sim: rebound.Simulation) -> reboundx.Extras:
@@ -135,10 +138,14 @@ def extras_for(sim: rebound.Simulation) -> reboundx.Extras:
     return reboundx.Extras(sim)
 
 
-def _guard_message(sim: rebound.Simulation, guard: int) -> str | None:
+def _guard_message(sim: rebound.Simulation, guard: StateRef) -> str | None:
     """Why the Hill terms attached with ``guard`` no longer act, or None if they do."""
+    if not guard.alive():
+        return ("ringplug: the guard operators of ringplug.attach were removed from REBOUNDx "
+                "(or the Hill terms attached anew); attach the Hill terms anew with "
+                "ringplug.attach(sim, freqs)")
     buf = ctypes.create_string_buffer(1024)
-    if lib.rp_guard_problem(guard, ctypes.addressof(sim), buf, len(buf)):
+    if lib.rp_guard_problem(guard.address, ctypes.addressof(sim), buf, len(buf)):
         return buf.value.decode()
     return None
 
@@ -154,24 +161,31 @@ class HillTerms:
         The REBOUND integrator name chosen by `attach` (``"ghill"``,
         ``"ghill_rk4"``, ``"ias15"`` or ``"bs"``).
 
-    Reading or setting `frequencies` raises RuntimeError once the terms no longer
-    act (``sim.integrator`` changed or selected again, the Hill force removed):
-    the handle then points at nothing valid.
+    Reading or setting `frequencies` raises `ringplug.StaleHandleError` (a
+    RuntimeError) once the terms no longer act (``sim.integrator`` changed or
+    selected again, which frees or resets the integrator's state; the Hill force
+    or the guard removed; the terms attached anew): the handle then points at
+    nothing valid, and it never reads it.
     """
 
-    def __init__(self, sim: rebound.Simulation, integrator: str, force: object | None,
-                 address: int, guard: int) -> None:
+    def __init__(self, sim: rebound.Simulation, integrator: str, force: StateRef | None,
+                 guard: StateRef) -> None:
         self.sim = sim
         self.integrator = integrator
         self._force = force
-        self._address = address
         self._guard = guard
 
-    def _c(self) -> _CHill:
+    def _c(self) -> CHill:
         msg = _guard_message(self.sim, self._guard)
+        if msg is None and self._force is not None and not self._force.alive():
+            msg = "the Hill force was removed from REBOUNDx"
         if msg is not None:
-            raise RuntimeError(f"this HillTerms handle is stale: {msg}")
-        return _CHill.from_address(self._address)
+            raise StaleHandleError(f"this HillTerms handle is stale: {msg}")
+        if self._force is None:
+            address = lib.rp_integrator_hill(ctypes.addressof(self.sim))
+        else:
+            address = lib.rp_hill_force_hill(self._force.address)
+        return CHill.from_address(address)
 
     @property
     def frequencies(self) -> Frequencies:
@@ -209,8 +223,26 @@ def _operator(rebx: reboundx.Extras, name: str) -> object | None:
         return None
 
 
-def _live_guard(sim: rebound.Simulation) -> int | None:
-    """The address of the guard of Hill terms attached earlier and still acting."""
+def attached_omega(sim: rebound.Simulation) -> float | None:
+    """Ω of the Hill terms attached by `attach` (rad/s), None without them.
+
+    Read through C (the integrator's state under ghill/rk4, the Hill force's
+    otherwise), so it is what the equations use.
+    """
+    hill = lib.rp_integrator_hill(ctypes.addressof(sim))
+    if not hill:
+        rebx = getattr(sim, "_extras_ref", None)
+        force = _hill_force(rebx) if rebx is not None else None
+        if force is None:
+            return None
+        hill = lib.rp_hill_force_of(ctypes.addressof(rebx), ctypes.addressof(force))
+        if not hill:
+            return None
+    return float(CHill.from_address(hill).Omega)
+
+
+def _live_guard(sim: rebound.Simulation) -> StateRef | None:
+    """The guard of Hill terms attached earlier and still acting."""
     rebx = getattr(sim, "_extras_ref", None)
     if rebx is None or _operator(rebx, _GUARD_END) is None:
         return None
@@ -356,8 +388,7 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
         # Selecting the integrator (again, e.g. on a simulation reloaded from a
         # file) gives it a fresh state; its frequencies are set below.
         sim.integrator = name
-        address = lib.rp_integrator_hill(ctypes.addressof(sim))
-        force = None
+        force = force_ref = None
     else:
         force = rebx.create_force(_HILL_FORCE_NAME)
         address = lib.rp_hill_force_setup(ctypes.addressof(rebx), ctypes.addressof(force),
@@ -365,6 +396,7 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
         if not address:
             raise MemoryError("ringplug could not set up the Hill force")
         rebx.add_force(force)
+        force_ref = StateRef(rebx, address, "Hill force")
         if str(sim.integrator) != name:
             sim.integrator = name
     start = rebx.create_operator(_GUARD_START)
@@ -376,12 +408,12 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     if not guard:
         raise MemoryError("ringplug could not set up the guard of the Hill terms")
     # Python-side notes live on the Extras: a rebound.Simulation takes no new attributes.
-    rebx._ringplug_guard = guard
+    guard = rebx._ringplug_guard = StateRef(rebx, guard, "guard of the Hill terms")
     rebx._ringplug_effects = [e for e in getattr(rebx, "_ringplug_effects", [])
                               if e[0] != "hill"]
     rebx._ringplug_effects.insert(0, ("hill", {"integrator": integrator,
                                                "rebound_gravity": rebound_gravity}))
-    terms = HillTerms(sim, name, force, address, guard)
+    terms = HillTerms(sim, name, force_ref, guard)
     terms.frequencies = freqs
     _write_record(sim)
     return terms
@@ -429,8 +461,6 @@ def read_record(sim: rebound.Simulation) -> list[tuple[str, dict[str, Any]]] | N
 
 
 def _registered_integrators() -> list[str]:
-    from ._lib import rebound_lib
-
     rebound_lib.reb_integrators_registered.restype = ctypes.POINTER(ctypes.c_char_p)
     names = rebound_lib.reb_integrators_registered()
     out = []

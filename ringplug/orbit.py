@@ -36,6 +36,7 @@ from scipy import optimize
 from scipy.constants import G
 
 from . import checks
+from ._cstruct import StateRef
 from ._lib import lib
 from .body import Spheroid, _positive
 from .hill import extras_for
@@ -58,10 +59,14 @@ lib.rp_body_force_acceleration.argtypes = [ctypes.c_void_p, ctypes.c_double, cty
 
 
 class BodyForce:
-    """Handle on a body's gravity attached to a simulation by `add_body_force`."""
+    """Handle on a body's gravity attached to a simulation by `add_body_force`.
+
+    `acceleration` raises `ringplug.StaleHandleError` (a RuntimeError) once the
+    force is removed from REBOUNDx, which frees its C state.
+    """
 
     def __init__(self, sim: rebound.Simulation, body: Multipole | Spheroid, force: object,
-                 state: int) -> None:
+                 state: StateRef) -> None:
         self.sim = sim
         self.body = body
         self._force = force
@@ -70,7 +75,7 @@ class BodyForce:
     def acceleration(self, x: float, y: float, z: float) -> tuple[float, float, float]:
         """The C force's acceleration (m/s²) at (x, y, z) (m), as the integrator sees it."""
         a = (ctypes.c_double * 3)()
-        if lib.rp_body_force_acceleration(self._state, x, y, z, a) != 0:
+        if lib.rp_body_force_acceleration(self._state.get(), x, y, z, a) != 0:
             raise ValueError(f"({x}, {y}, {z}) m is inside the body's reference sphere")
         return a[0], a[1], a[2]
 
@@ -103,7 +108,7 @@ def add_body_force(sim: rebound.Simulation, body: Multipole | Spheroid) -> BodyF
     if not state:
         raise MemoryError("ringplug could not set up the body force")
     rebx.add_force(force)
-    return BodyForce(sim, body, force, state)
+    return BodyForce(sim, body, force, StateRef(rebx, state, "body force"))
 
 
 class OrbitFrequencies(NamedTuple):

@@ -27,6 +27,7 @@ import numpy as np
 import rebound
 
 from . import checks
+from ._cstruct import CForceHead, StateRef, check_mirror
 from ._lib import lib
 from .diagnostics import Box, ParticleState, _width
 from .hill import extras_for, record_effect
@@ -41,7 +42,7 @@ lib.rp_streaming_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_vo
 
 
 class _CSums(ctypes.Structure):
-    """``struct rp_streaming_sums`` of csrc/streaming.c."""
+    """``struct rp_streaming_sums`` of csrc/streaming.h."""
 
     _fields_ = [("steps", ctypes.c_uint64), ("n_cross_z", ctypes.c_uint64),
                 ("n_cross_x", ctypes.c_uint64), ("time", ctypes.c_double),
@@ -49,9 +50,13 @@ class _CSums(ctypes.Structure):
 
 
 class _CPublic(ctypes.Structure):
-    """The first members of ``struct rp_streaming``."""
+    """``struct rp_streaming_public`` of csrc/streaming.h."""
 
-    _fields_ = [("free_state", ctypes.c_void_p), ("sums", _CSums)]
+    _fields_ = [("head", CForceHead), ("sums", _CSums)]
+
+
+check_mirror(_CSums, "rp_streaming_sums")
+check_mirror(_CPublic, "rp_streaming_public")
 
 
 @dataclass(frozen=True)
@@ -110,14 +115,23 @@ class StreamingSums:
 
 
 class Streaming:
-    """Handle on the per-step streaming-flux sums of a simulation (see the module)."""
+    """Handle on the per-step streaming-flux sums of a simulation (see the module).
+
+    The sums live in C, in a state the two operators share and REBOUNDx frees when
+    both are removed; from then on every method raises `ringplug.StaleHandleError`
+    (a RuntimeError).
+    """
 
     def __init__(self, sim: rebound.Simulation, rebx: object, operators: tuple[object, object],
                  address: int) -> None:
         self.sim = sim
         self._rebx = rebx
         self._operators = operators
-        self._c = _CPublic.from_address(address)
+        self._ref = StateRef(rebx, address, "streaming-flux operators")
+
+    @property
+    def _c(self) -> _CPublic:
+        return _CPublic.from_address(self._ref.get())
 
     def peek(self) -> StreamingSums:
         """The sums since the last read, without resetting them."""
@@ -152,6 +166,8 @@ class Streaming:
         s.time, s.q_z, s.q_x = (float(x) for x in f)
 
     def __repr__(self) -> str:
+        if not self._ref.alive():
+            return "<ringplug.Streaming (stale: its operators were removed)>"
         s = self.peek()
         return (f"<ringplug.Streaming steps={s.steps} n_cross_z={s.n_cross_z} "
                 f"n_cross_x={s.n_cross_x}>")
