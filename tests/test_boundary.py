@@ -210,22 +210,25 @@ def test_hill_terms_refuse_after_attaching_anew(integrator: str) -> None:
         old.frequencies                             # noqa: B018
 
 
-def test_hill_terms_refuse_after_the_hill_force_is_removed() -> None:
-    sim = _ring(2)
-    hill = ringplug.attach(sim, SATURN, "ias15")
-    rebx = sim._extras_ref
+def _remove_hill_force(rebx: object) -> None:
     rebx.remove_force(rebx.get_force("ringplug_hill"))
-    with pytest.raises(StaleHandleError, match="Hill force was removed"):
-        hill.frequencies                            # noqa: B018
 
 
-def test_hill_terms_refuse_after_the_guard_is_removed() -> None:
-    sim = _ring(2)
-    hill = ringplug.attach(sim, SATURN, "ghill")
-    rebx = sim._extras_ref
+def _remove_guard(rebx: object) -> None:
     for name in ("ringplug_hill_guard_start", "ringplug_hill_guard"):
         rebx.remove_operator(rebx.get_operator(name))
-    with pytest.raises(StaleHandleError, match="guard operators"):
+
+
+@pytest.mark.parametrize("integrator,remove,message", [
+    ("ias15", _remove_hill_force, "Hill force was removed"),
+    ("ghill", _remove_guard, "guard operators"),
+    ("ias15", _remove_guard, "guard operators")])
+def test_hill_terms_refuse_after_their_force_or_guard_is_removed(integrator, remove,
+                                                                 message) -> None:
+    sim = _ring(2)
+    hill = ringplug.attach(sim, SATURN, integrator)
+    remove(sim._extras_ref)
+    with pytest.raises(StaleHandleError, match=message):
         hill.frequencies                            # noqa: B018
 
 
