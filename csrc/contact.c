@@ -101,6 +101,19 @@ struct rp_contacts {
     uint32_t* col_b;
     uint8_t* flag_b;
     size_t cap_row_b, cap_list_b;
+    /* With Bridges restitution or friction (has_pst), the per-pair states of the
+     * history, parallel to col/flag: a history entry is flag[p] and pst[p], and
+     * every move of one (rp_contacts_build, rp_contacts_set_memory) moves both.
+     * Kept apart from flag so that runs without these features touch one byte
+     * per pair, as before. */
+    int has_pst;
+    struct rp_pair_state* pst;
+    struct rp_pair_state* pst_b;
+    /* Friction: spins (rad/s, rotating frame), the torques of one evaluation
+     * (N m), 3 per particle, for spin_N particles. */
+    double* spin;
+    double* torque;
+    size_t spin_N;
     uint32_t* cursor;                /* N: fill position per row while building */
     struct rp_pair* pairs;           /* grid output */
     size_t cap_pairs;
@@ -128,10 +141,22 @@ static void rp_contacts_free(void* p){
     free(s->col_b);
     free(s->flag_b);
     free(s->cursor);
+    free(s->pst);
+    free(s->pst_b);
+    free(s->spin);
+    free(s->torque);
     free(s->pairs);
     free(s->ref);
     free(s);
 }
+
+/* Bits of a pair's flag: in contact at the previous sample; (exact scheme) touched
+ * in the first half of this step; the contact's law (Bridges) and tangential
+ * spring have been chosen at its onset and hold until it ends. */
+#define RP_FLAG_CONTACT 1u
+#define RP_FLAG_HALF 2u
+#define RP_FLAG_LAW 4u
+
 
 /* Grow *p to hold n elements of `size` bytes; 0 on success. */
 static int rp_grow(void** p, size_t* cap, size_t n, size_t size){
@@ -201,6 +226,14 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
             return -1;
         }
         s->flag_b = f;
+        if (s->has_pst){
+            struct rp_pair_state* q = realloc(s->pst_b, s->cap_list_b*sizeof(*q));
+            if (q == NULL){
+                rp_fail(r, "ringplug contacts: out of memory building the neighbour list.");
+                return -1;
+            }
+            s->pst_b = q;
+        }
     }
     /* CSR by i (counting sort), then j ascending within each row. */
     uint32_t* row = s->row_b;
@@ -230,7 +263,10 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
             const uint32_t a_end = s->row[i + 1];
             for (uint32_t b = row[i]; b < row[i + 1] && a < a_end; b++){
                 while (a < a_end && s->col[a] < col[b]) a++;
-                if (a < a_end && s->col[a] == col[b]) flag[b] = s->flag[a];
+                if (a < a_end && s->col[a] == col[b]){
+                    flag[b] = s->flag[a];
+                    if (s->has_pst) s->pst_b[b] = s->pst[a];
+                }
             }
         }
     }else{
@@ -242,6 +278,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     tc = s->cap_row; s->cap_row = s->cap_row_b; s->cap_row_b = tc;
     t32 = s->col; s->col = s->col_b; s->col_b = t32;
     t8 = s->flag; s->flag = s->flag_b; s->flag_b = t8;
+    struct rp_pair_state* tp = s->pst; s->pst = s->pst_b; s->pst_b = tp;
     tc = s->cap_list; s->cap_list = s->cap_list_b; s->cap_list_b = tc;
     s->N_list = N;
     for (size_t i = 0; i < N; i++){
@@ -414,151 +451,6 @@ static void rp_report_pass_through(struct reb_simulation* r, struct rp_contacts*
             "raise k) or the step is too long.", i, j, delta, rmin, r->t);
 }
 
-/* What a sampled evaluation (force scheme) or step (exact scheme) adds to the
- * counters and the pressure sums; both schemes record through here. */
-static void rp_record_sample(const struct reb_simulation* r, struct rp_contacts* s,
-                             uint64_t impacts, uint64_t overlapping, double Fz, double Fx,
-                             const double W[9]){
-    struct rp_contact_counters* const cnt = &s->pub.counters;
-    cnt->impacts += impacts;
-    cnt->overlapping = overlapping;
-    cnt->samples++;
-    cnt->last_step = r->steps_done;
-    cnt->have_sampled = 1;
-    cnt->memory_valid = 1;
-    struct rp_contact_sums* const sums = &s->pub.sums;
-    sums->samples++;
-    sums->Fz_cross += Fz;
-    sums->Fx_cross += Fx;
-    for (int a = 0; a < 9; a++) sums->virial[a] += W[a];
-}
-
-static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force* const force,
-                               struct reb_particle* const ps, const int N_in){
-    struct rp_contacts* s = rp_force_state(r, force);
-    if (s == NULL){
-        rp_fail(r, "ringplug contacts: the force has lost its state.");
-        return;
-    }
-    struct rp_contact_params* const prm = &s->pub.params;
-    struct rp_contact_counters* const cnt = &s->pub.counters;
-    cnt->evaluations++;
-    /* Under ghill the EXACT scheme acts through rp_contacts_operator instead. */
-    if (prm->scheme == RP_CONTACT_SCHEME_EXACT && rp_is_ghill(r)) return;
-    const size_t N = N_in > 0 ? (size_t)N_in : 0;
-    struct rp_box box;
-    if (rp_contacts_prepare(r, s, ps, N, &box, 0.)) return;
-    const int sample = !cnt->have_sampled || r->steps_done != cnt->last_step;
-    if (sample && rp_contacts_check_dt(r, prm, 0)) return;
-
-    /* The pair loop. */
-    double* const acc = s->acc;
-    memset(acc, 0, 3*N*sizeof(*acc));
-    const struct rp_body* const body = s->body;
-    const uint32_t* const row = s->row;
-    const uint32_t* const col = s->col;
-    uint8_t* const flag = s->flag;
-    const int calibrated = prm->omega0 > 0.;
-    const double w2 = prm->omega0*prm->omega0, zw2 = 2.*prm->zeta*prm->omega0;
-    const double kf = prm->k, cf = prm->c;
-    const double vmin = prm->min_impact_speed;
-    const int count_impacts = cnt->memory_valid;
-    uint64_t overlapping = 0, impacts = 0;
-    double max_rel = cnt->max_overlap;
-    double Fz = 0., Fx = 0., W[9] = {0.};
-    for (size_t i = 0; i < N; i++){
-        const struct rp_body bi = body[i];
-        double aix = 0., aiy = 0., aiz = 0.;
-        for (uint32_t p = row[i]; p < row[i + 1]; p++){
-            const uint32_t j = col[p];
-            const struct rp_body* bj = &body[j];
-            double dx, dy, dz, dvy;
-            rp_box_separation(&box, &bi, bj, &dx, &dy, &dz, &dvy);
-            const double d2 = dx*dx + dy*dy + dz*dz;
-            const double R = bi.r + bj->r;
-            if (d2 >= R*R){
-                if (sample) flag[p] = 0;
-                continue;
-            }
-            const double d = sqrt(d2);
-            const double delta = R - d;
-            const double rmin = bi.r < bj->r ? bi.r : bj->r;
-            const double rel = delta/rmin;
-            max_rel = rel > max_rel ? rel : max_rel;
-            if (!(delta <= rmin)){
-                rp_report_pass_through(r, s, i, j, delta, rmin, max_rel);
-                return;
-            }
-            /* n points from j' to i. */
-            const double inv_d = 1./d;
-            const double nx = -dx*inv_d, ny = -dy*inv_d, nz = -dz*inv_d;
-            const double vn = (bi.vx - bj->vx)*nx + (bi.vy - bj->vy - dvy)*ny + (bi.vz - bj->vz)*nz;
-            const double mstar = bi.m*bj->m/(bi.m + bj->m);
-            double F = calibrated ? mstar*(w2*delta - zw2*vn) : kf*delta - cf*vn;
-            F = F > 0. ? F : 0.;
-            const double fx = F*nx, fy = F*ny, fz = F*nz;
-            const double ri = 1./bi.m, rj = 1./bj->m;
-            aix += fx*ri; aiy += fy*ri; aiz += fz*ri;
-            acc[3*j] -= fx*rj; acc[3*j + 1] -= fy*rj; acc[3*j + 2] -= fz*rj;
-            if (sample){
-                overlapping++;
-                if (!flag[p] && count_impacts && -vn >= vmin) impacts++;
-                flag[p] = 1;
-                if (F > 0.) cnt->contact_time += fabs(r->dt);
-                const double zj = bi.z + dz, xj = bi.x + dx;
-                if (bi.z*zj < 0.) Fz += bi.z > 0. ? fz : -fz;
-                if (bi.x*xj < 0.) Fx += bi.x > 0. ? fx : -fx;
-                /* ri - rj' = d n */
-                const double dn[3] = {d*nx, d*ny, d*nz};
-                const double f[3] = {fx, fy, fz};
-                for (int a = 0; a < 3; a++){
-                    for (int c = 0; c < 3; c++) W[3*a + c] += dn[a]*f[c];
-                }
-            }
-        }
-        acc[3*i] += aix; acc[3*i + 1] += aiy; acc[3*i + 2] += aiz;
-    }
-    cnt->max_overlap = max_rel;
-    for (size_t i = 0; i < N; i++){
-        ps[i].ax += acc[3*i];
-        ps[i].ay += acc[3*i + 1];
-        ps[i].az += acc[3*i + 2];
-    }
-    if (sample) rp_record_sample(r, s, impacts, overlapping, Fz, Fx, W);
-}
-
-int* rp_contacts_threads_slot(struct reb_simulation* r, struct rebx_force* f){
-    if (f->update_accelerations != rp_contacts_update) return NULL;
-    struct rp_contacts* s = rp_force_state(r, f);
-    return s ? &s->threads : NULL;
-}
-
-/* ------------------------------------------------- exact pair operator --- */
-/*
- * The normal relative motion of an isolated pair under the clipped law is
- * piecewise linear and solvable in closed form.  With the overlap d, its rate
- * u = d' = -vn, omega = sqrt(k/m*) and a = c/(2 m*) (= zeta omega):
- *   free flight     d(t) = d + u t, until d = 0 with u > 0 (touch);
- *   in contact      d'' + 2a d' + omega^2 d = 0 while f = omega^2 d + 2a u > 0
- *                   (f = F/m*, the clipped force), a damped oscillator
- *                   (under-, critically or overdamped; eps = 0.1 is overdamped);
- *   contact ends    at the first zero of f, which obeys the same linear ODE, so
- *                   the zero has a closed form (atan2 or atanh, no iteration);
- *   free flight     again, separating (a clipped contact cannot re-engage).
- * P(h) is this flow over a time h.  ghill applies
- *   C = F(-h/2) o P(h) o F(-h/2)
- * (F: free relative flight) between its two half drifts, which for an isolated
- * pair compose to F(h/2) C F(h/2) = P(h): the impact is exact at any step,
- * whatever the touch phase.  C is split at the mid-step as
- *   C = [F(-h/2) P(h/2)] o [P(h/2) F(-h/2)]
- * and the pairs are swept in list order for the first factor and in reverse
- * order for the second, a symmetric composition for particles with several
- * contacts (exact again for an isolated pair).  The normal n is the pair's
- * direction at mid-step, kept for the step (its rotation over a step is
- * second order in the tangential displacement); positions and velocities
- * change along n only, by m_j/M and -m_i/M of the pair's change, so momentum
- * and the centre of mass are kept.
- */
 #define RP_PI 3.14159265358979323846
 
 struct rp_osc {
@@ -620,6 +512,369 @@ static double rp_osc_end(const struct rp_osc* o, double d, double u){
     return B < 0. ? -f0/B : INFINITY;
 }
 
+/* The clipped law's head-on impact at damping ratio zeta, in closed form. */
+void rp_clipped_impact(double zeta, double* eps, double* tau){
+    const struct rp_osc o = rp_osc_make(1., zeta);
+    double d = 0., u = 1.;
+    const double te = rp_osc_end(&o, d, u);
+    rp_osc_evolve(&o, te, &d, &u);
+    *eps = -u;
+    *tau = te;
+}
+
+double rp_zeta_for_eps(double eps){
+    if (!(eps < 1.)) return 0.;
+    if (!(eps > 0.)) return INFINITY;
+    double e, t;
+    double lo = 0., hi = 1.;
+    rp_clipped_impact(hi, &e, &t);
+    while (e > eps && hi < 1e12){
+        lo = hi;
+        hi *= 2.;
+        rp_clipped_impact(hi, &e, &t);
+    }
+    if (e > eps) return hi;
+    /* Illinois false position on ln eps(zeta) - ln eps, monotone in zeta. */
+    const double target = log(eps);
+    double glo, ghi = log(e) - target;
+    rp_clipped_impact(lo, &e, &t);
+    glo = log(e) - target;
+    int side = 0;
+    for (int it = 0; it < 200 && hi - lo > 1e-15*hi; it++){
+        const double z = (lo*ghi - hi*glo)/(ghi - glo);
+        rp_clipped_impact(z, &e, &t);
+        const double g = log(e) - target;
+        if (g == 0.) return z;
+        if (g > 0.){
+            lo = z; glo = g;
+            if (side == 1) ghi *= 0.5;
+            side = 1;
+        }else{
+            hi = z; ghi = g;
+            if (side == -1) glo *= 0.5;
+            side = -1;
+        }
+    }
+    return 0.5*(lo + hi);
+}
+
+/* The restitution of a contact starting at normal approach speed v (m/s). */
+static double rp_contact_eps(const struct rp_contact_params* prm, double v){
+    if (prm->eps_law != RP_EPS_BRIDGES) return -1.;   /* the calibration's */
+    if (!(v > prm->eps_v_c) || prm->eps_p == 0.) return 1.;
+    return pow(v/prm->eps_v_c, -prm->eps_p);
+}
+
+/* Choose a starting contact's law (normal approach speed v, m/s) and reset its
+ * tangential spring.  Constant eps: the calibration (omega0, zeta).  Bridges: the
+ * damping ratio of eps(v) and omega = tau(zeta)/t_contact, so every contact lasts
+ * t_contact, whatever its restitution. */
+static void rp_contact_onset(const struct rp_contact_params* prm, double v,
+                             struct rp_pair_state* st){
+    const double eps = rp_contact_eps(prm, v);
+    if (eps < 0.){
+        st->w = prm->omega0;
+        st->a = prm->zeta*prm->omega0;
+    }else{
+        double e, tau;
+        const double zeta = rp_zeta_for_eps(eps);
+        rp_clipped_impact(zeta, &e, &tau);
+        st->w = tau/prm->t_contact;
+        st->a = zeta*st->w;
+    }
+    st->xi[0] = st->xi[1] = st->xi[2] = 0.;
+}
+
+/* ------------------------------------------------------------- friction --- */
+/*
+ * Tangential spring-dashpot with a Coulomb limit (Cundall & Strack 1979), for
+ * homogeneous spheres (moment of inertia I = 2/5 m R^2).  With n from j' to i,
+ * the contact point's relative velocity is
+ *     vc = vi - vj' - (Ri wi + Rj wj) x n,     vt = vc - (vc.n) n,
+ * the spring xi (kept in the tangent plane) integrates vt, and the tangential
+ * force on i is Ft = -kt xi - ct vt, limited to mu |Fn| (sliding: the spring is
+ * reset to xi = -(Ft + ct vt)/kt, Luding's rule).  Torques -Ri n x Ft on i and
+ * -Rj n x Ft on j.  A sticking contact's tangential motion is then the oscillator
+ * mt xi'' + ct xi' + kt xi = 0 with 1/mt = 1/m* + Ri^2/Ii + Rj^2/Ij; kt = mt (wd^2
+ * + at^2), ct = 2 mt at with wd = pi/t_contact, at = -ln(eps_t)/t_contact, so a
+ * sticking contact of duration t_contact leaves vt' = -eps_t vt.  Integrated in
+ * ghill's kick: xi += vt dt and w += torque/I dt at its one (mid-step) evaluation.
+ * Spins are in the rotating frame of the patch (0: synchronous rotation); the
+ * frame's rotation drops out of vc, the two contact points coinciding.
+ */
+struct rp_tangential {
+    double mu, wt2, at2, dt;   /* mu; wd^2 + at^2 (1/s^2); 2 at (1/s); the step (s) */
+};
+
+static void rp_tangential_make(const struct rp_contact_params* prm, double dt,
+                               struct rp_tangential* t){
+    const double wd = RP_PI/prm->t_contact, at = -log(prm->eps_t)/prm->t_contact;
+    t->mu = prm->mu;
+    t->wt2 = wd*wd + at*at;
+    t->at2 = 2.*at;
+    t->dt = dt;
+}
+
+/* The tangential force on i (ft) of an overlapping pair with normal force Fn >= 0;
+ * adds the torques.  since > 0: the contact started this evaluation, `since`
+ * seconds ago (the spring starts from vt times that); < 0: an ongoing contact. */
+static void rp_tangential_force(const struct rp_tangential* t, struct rp_pair_state* st,
+                                const double* spin, double* torque, size_t i, size_t j,
+                                double Ri, double Rj, double mi, double mj, double mstar,
+                                const double n[3], const double v[3], double Fn, double since,
+                                double ft[3]){
+    const double* wi = spin + 3*i;
+    const double* wj = spin + 3*j;
+    const double q[3] = {Ri*wi[0] + Rj*wj[0], Ri*wi[1] + Rj*wj[1], Ri*wi[2] + Rj*wj[2]};
+    double vc[3] = {v[0] - (q[1]*n[2] - q[2]*n[1]), v[1] - (q[2]*n[0] - q[0]*n[2]),
+                    v[2] - (q[0]*n[1] - q[1]*n[0])};
+    const double vcn = vc[0]*n[0] + vc[1]*n[1] + vc[2]*n[2];
+    const double vt[3] = {vc[0] - vcn*n[0], vc[1] - vcn*n[1], vc[2] - vcn*n[2]};
+    double* xi = st->xi;
+    if (since >= 0.){
+        const double h = since < t->dt ? since : t->dt;
+        for (int a = 0; a < 3; a++) xi[a] = vt[a]*h;
+    }else{
+        /* Rotate the spring into the current tangent plane, keeping its length. */
+        const double xn = xi[0]*n[0] + xi[1]*n[1] + xi[2]*n[2];
+        const double l2 = xi[0]*xi[0] + xi[1]*xi[1] + xi[2]*xi[2];
+        for (int a = 0; a < 3; a++) xi[a] -= xn*n[a];
+        const double p2 = xi[0]*xi[0] + xi[1]*xi[1] + xi[2]*xi[2];
+        if (p2 > 0.){
+            const double f = sqrt(l2/p2);
+            for (int a = 0; a < 3; a++) xi[a] *= f;
+        }
+        for (int a = 0; a < 3; a++) xi[a] += vt[a]*t->dt;
+    }
+    const double mt = 1./(1./mstar + 2.5/mi + 2.5/mj);
+    const double kt = mt*t->wt2, ct = mt*t->at2;
+    for (int a = 0; a < 3; a++) ft[a] = -kt*xi[a] - ct*vt[a];
+    const double f2 = ft[0]*ft[0] + ft[1]*ft[1] + ft[2]*ft[2];
+    const double lim = t->mu*Fn;
+    if (f2 > lim*lim){
+        const double sc = f2 > 0. ? lim/sqrt(f2) : 0.;
+        for (int a = 0; a < 3; a++){
+            ft[a] *= sc;
+            xi[a] = -(ft[a] + ct*vt[a])/kt;
+        }
+    }
+    const double nf[3] = {n[1]*ft[2] - n[2]*ft[1], n[2]*ft[0] - n[0]*ft[2],
+                          n[0]*ft[1] - n[1]*ft[0]};
+    for (int a = 0; a < 3; a++){
+        torque[3*i + a] -= Ri*nf[a];
+        torque[3*j + a] -= Rj*nf[a];
+    }
+}
+
+/* Spins and torques for N particles (zero spins at the first use).  Returns 0, or
+ * -1 after reporting an error. */
+static int rp_contacts_spin_ready(struct reb_simulation* r, struct rp_contacts* s, size_t N){
+    if (s->spin == NULL){
+        s->spin = calloc(3*(N ? N : 1), sizeof(double));
+        s->spin_N = N;
+        if (s->spin == NULL){
+            rp_fail(r, "ringplug contacts: out of memory for the spins.");
+            return -1;
+        }
+    }
+    if (N != s->spin_N){
+        rp_fail(r, "ringplug contacts: the simulation has %zu particles, its spins are for "
+                "%zu: particles cannot be added or removed with friction.", N, s->spin_N);
+        return -1;
+    }
+    if (s->torque == NULL) s->torque = malloc(3*(N ? N : 1)*sizeof(double));
+    if (s->torque == NULL){
+        rp_fail(r, "ringplug contacts: out of memory for the torques.");
+        return -1;
+    }
+    memset(s->torque, 0, 3*N*sizeof(double));
+    return 0;
+}
+
+static void rp_spin_kick(struct rp_contacts* s, const struct reb_particle* ps, size_t N, double dt){
+    for (size_t i = 0; i < N; i++){
+        const double f = dt/(0.4*ps[i].m*ps[i].r*ps[i].r);
+        s->spin[3*i] += f*s->torque[3*i];
+        s->spin[3*i + 1] += f*s->torque[3*i + 1];
+        s->spin[3*i + 2] += f*s->torque[3*i + 2];
+    }
+}
+
+/* What a sampled evaluation (force scheme) or step (exact scheme) adds to the
+ * counters and the pressure sums; both schemes record through here. */
+static void rp_record_sample(const struct reb_simulation* r, struct rp_contacts* s,
+                             uint64_t impacts, uint64_t overlapping, double Fz, double Fx,
+                             const double W[9]){
+    struct rp_contact_counters* const cnt = &s->pub.counters;
+    cnt->impacts += impacts;
+    cnt->overlapping = overlapping;
+    cnt->samples++;
+    cnt->last_step = r->steps_done;
+    cnt->have_sampled = 1;
+    cnt->memory_valid = 1;
+    struct rp_contact_sums* const sums = &s->pub.sums;
+    sums->samples++;
+    sums->Fz_cross += Fz;
+    sums->Fx_cross += Fx;
+    for (int a = 0; a < 9; a++) sums->virial[a] += W[a];
+}
+
+static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force* const force,
+                               struct reb_particle* const ps, const int N_in){
+    struct rp_contacts* s = rp_force_state(r, force);
+    if (s == NULL){
+        rp_fail(r, "ringplug contacts: the force has lost its state.");
+        return;
+    }
+    struct rp_contact_params* const prm = &s->pub.params;
+    struct rp_contact_counters* const cnt = &s->pub.counters;
+    cnt->evaluations++;
+    /* Under ghill the EXACT scheme acts through rp_contacts_operator instead. */
+    if (prm->scheme == RP_CONTACT_SCHEME_EXACT && rp_is_ghill(r)) return;
+    const size_t N = N_in > 0 ? (size_t)N_in : 0;
+    struct rp_box box;
+    if (rp_contacts_prepare(r, s, ps, N, &box, 0.)) return;
+    const int sample = !cnt->have_sampled || r->steps_done != cnt->last_step;
+    if (sample && rp_contacts_check_dt(r, prm, 0)) return;
+    const int friction = prm->mu > 0.;
+    if (friction && rp_contacts_spin_ready(r, s, N)) return;
+
+    /* The pair loop. */
+    double* const acc = s->acc;
+    memset(acc, 0, 3*N*sizeof(*acc));
+    const struct rp_body* const body = s->body;
+    const uint32_t* const row = s->row;
+    const uint32_t* const col = s->col;
+    uint8_t* const flag = s->flag;
+    const int calibrated = prm->omega0 > 0.;
+    const double w2 = prm->omega0*prm->omega0, zw2 = 2.*prm->zeta*prm->omega0;
+    const double kf = prm->k, cf = prm->c;
+    const double vmin = prm->min_impact_speed;
+    const int count_impacts = cnt->memory_valid;
+    uint64_t overlapping = 0, impacts = 0;
+    double max_rel = cnt->max_overlap;
+    double Fz = 0., Fx = 0., W[9] = {0.};
+    /* Bridges restitution or friction: each contact's own law and spring. */
+    const int ext = s->has_pst;
+    struct rp_pair_state* const pst = s->pst;
+    struct rp_tangential tl = {0};
+    if (friction) rp_tangential_make(prm, fabs(r->dt), &tl);
+    for (size_t i = 0; i < N; i++){
+        const struct rp_body bi = body[i];
+        double aix = 0., aiy = 0., aiz = 0.;
+        for (uint32_t p = row[i]; p < row[i + 1]; p++){
+            const uint32_t j = col[p];
+            const struct rp_body* bj = &body[j];
+            double dx, dy, dz, dvy;
+            rp_box_separation(&box, &bi, bj, &dx, &dy, &dz, &dvy);
+            const double d2 = dx*dx + dy*dy + dz*dz;
+            const double R = bi.r + bj->r;
+            if (d2 >= R*R){
+                if (sample) flag[p] = 0;
+                else if (ext) flag[p] &= (uint8_t)~RP_FLAG_LAW;
+                continue;
+            }
+            const double d = sqrt(d2);
+            const double delta = R - d;
+            const double rmin = bi.r < bj->r ? bi.r : bj->r;
+            const double rel = delta/rmin;
+            max_rel = rel > max_rel ? rel : max_rel;
+            if (!(delta <= rmin)){
+                rp_report_pass_through(r, s, i, j, delta, rmin, max_rel);
+                return;
+            }
+            /* n points from j' to i. */
+            const double inv_d = 1./d;
+            const double nx = -dx*inv_d, ny = -dy*inv_d, nz = -dz*inv_d;
+            const double vn = (bi.vx - bj->vx)*nx + (bi.vy - bj->vy - dvy)*ny + (bi.vz - bj->vz)*nz;
+            const double mstar = bi.m*bj->m/(bi.m + bj->m);
+            double F;
+            int onset = 0;
+            if (ext){
+                struct rp_pair_state* const st = &pst[p];
+                if (!(flag[p] & RP_FLAG_LAW)){
+                    rp_contact_onset(prm, -vn, st);
+                    flag[p] |= RP_FLAG_LAW;
+                    onset = 1;
+                }
+                F = mstar*(st->w*st->w*delta - 2.*st->a*vn);
+            }else{
+                F = calibrated ? mstar*(w2*delta - zw2*vn) : kf*delta - cf*vn;
+            }
+            F = F > 0. ? F : 0.;
+            double fx = F*nx, fy = F*ny, fz = F*nz;
+            if (friction){
+                const double n[3] = {nx, ny, nz};
+                const double v[3] = {bi.vx - bj->vx, bi.vy - bj->vy - dvy, bi.vz - bj->vz};
+                double ft[3];
+                rp_tangential_force(&tl, &pst[p], s->spin, s->torque, i, j, bi.r, bj->r,
+                                    bi.m, bj->m, mstar, n, v, F,
+                                    onset ? (vn < 0. ? delta/(-vn) : 0.5*tl.dt) : -1., ft);
+                fx += ft[0]; fy += ft[1]; fz += ft[2];
+            }
+            const double ri = 1./bi.m, rj = 1./bj->m;
+            aix += fx*ri; aiy += fy*ri; aiz += fz*ri;
+            acc[3*j] -= fx*rj; acc[3*j + 1] -= fy*rj; acc[3*j + 2] -= fz*rj;
+            if (sample){
+                overlapping++;
+                if (!(flag[p] & RP_FLAG_CONTACT) && count_impacts && -vn >= vmin) impacts++;
+                flag[p] |= RP_FLAG_CONTACT;
+                if (F > 0.) cnt->contact_time += fabs(r->dt);
+                const double zj = bi.z + dz, xj = bi.x + dx;
+                if (bi.z*zj < 0.) Fz += bi.z > 0. ? fz : -fz;
+                if (bi.x*xj < 0.) Fx += bi.x > 0. ? fx : -fx;
+                /* ri - rj' = d n */
+                const double dn[3] = {d*nx, d*ny, d*nz};
+                const double f[3] = {fx, fy, fz};
+                for (int a = 0; a < 3; a++){
+                    for (int c = 0; c < 3; c++) W[3*a + c] += dn[a]*f[c];
+                }
+            }
+        }
+        acc[3*i] += aix; acc[3*i + 1] += aiy; acc[3*i + 2] += aiz;
+    }
+    cnt->max_overlap = max_rel;
+    if (friction) rp_spin_kick(s, ps, N, fabs(r->dt));
+    for (size_t i = 0; i < N; i++){
+        ps[i].ax += acc[3*i];
+        ps[i].ay += acc[3*i + 1];
+        ps[i].az += acc[3*i + 2];
+    }
+    if (sample) rp_record_sample(r, s, impacts, overlapping, Fz, Fx, W);
+}
+
+int* rp_contacts_threads_slot(struct reb_simulation* r, struct rebx_force* f){
+    if (f->update_accelerations != rp_contacts_update) return NULL;
+    struct rp_contacts* s = rp_force_state(r, f);
+    return s ? &s->threads : NULL;
+}
+
+/* ------------------------------------------------- exact pair operator --- */
+/*
+ * The normal relative motion of an isolated pair under the clipped law is
+ * piecewise linear and solvable in closed form.  With the overlap d, its rate
+ * u = d' = -vn, omega = sqrt(k/m*) and a = c/(2 m*) (= zeta omega):
+ *   free flight     d(t) = d + u t, until d = 0 with u > 0 (touch);
+ *   in contact      d'' + 2a d' + omega^2 d = 0 while f = omega^2 d + 2a u > 0
+ *                   (f = F/m*, the clipped force), a damped oscillator
+ *                   (under-, critically or overdamped; eps = 0.1 is overdamped);
+ *   contact ends    at the first zero of f, which obeys the same linear ODE, so
+ *                   the zero has a closed form (atan2 or atanh, no iteration);
+ *   free flight     again, separating (a clipped contact cannot re-engage).
+ * P(h) is this flow over a time h.  ghill applies
+ *   C = F(-h/2) o P(h) o F(-h/2)
+ * (F: free relative flight) between its two half drifts, which for an isolated
+ * pair compose to F(h/2) C F(h/2) = P(h): the impact is exact at any step,
+ * whatever the touch phase.  C is split at the mid-step as
+ *   C = [F(-h/2) P(h/2)] o [P(h/2) F(-h/2)]
+ * and the pairs are swept in list order for the first factor and in reverse
+ * order for the second, a symmetric composition for particles with several
+ * contacts (exact again for an isolated pair).  The normal n is the pair's
+ * direction at mid-step, kept for the step (its rotation over a step is
+ * second order in the tangential displacement); positions and velocities
+ * change along n only, by m_j/M and -m_i/M of the pair's change, so momentum
+ * and the centre of mass are kept.
+ */
 /* The flow P(h) of (d, u); returns the time spent in contact, sets *in_contact
  * to whether the pair is in contact at the end. */
 static double rp_pair_flow(const struct rp_osc* o, double h, double* d, double* u, int* in_contact){
@@ -692,7 +947,26 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
     const double M = bi->m + bj->m, mstar = bi->m*bj->m/M;
     struct rp_osc osc_fix;
     const struct rp_osc* osc = osc_cal;
-    if (osc == NULL){
+    uint8_t* const flag = &s->flag[p];
+    struct rp_pair_state law = {0};
+    int onset = 0;
+    if (s->has_pst){
+        /* Bridges: the law of an ongoing contact, or of one that starts in this
+         * half, from its free-flight approach speed um.  A pair keeps its law while
+         * it overlaps, also after its clipped force has ended the contact: with
+         * that law it cannot re-engage (with another it could). */
+        const double d0 = half == 0 ? dm - um*hh : dm;
+        if (*flag & RP_FLAG_LAW){
+            law = s->pst[p];
+            osc_fix = rp_osc_make(law.w, law.a);
+            osc = &osc_fix;
+        }else if (d0 >= 0. || (um > 0. && -d0 < um*hh)){
+            rp_contact_onset(prm, um, &law);
+            onset = 1;
+            osc_fix = rp_osc_make(law.w, law.a);
+            osc = &osc_fix;
+        }
+    }else if (osc == NULL){
         osc_fix = rp_osc_make(sqrt(prm->k/mstar), 0.5*prm->c/mstar);
         osc = &osc_fix;
     }
@@ -707,20 +981,31 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
         d = dm;
         u = um;
         tc = rp_pair_flow(osc, hh, &d, &u, &in_contact);
-        d -= u*hh;
     }
-    uint8_t* const flag = &s->flag[p];
+    const int keep_law = in_contact || d >= 0.;   /* overlapping at the half's end */
+    if (half == 1) d -= u*hh;
     if (half == 1){
         if (in_contact) acc->in_contact++;
     }
     if (!(tc > 0.)){
-        if (half == 1) *flag = 0;
+        const uint8_t law_bit = (*flag & RP_FLAG_LAW) && keep_law ? RP_FLAG_LAW : 0u;
+        if (half == 1) *flag = law_bit;
+        else *flag = (uint8_t)((*flag & ~RP_FLAG_LAW) | law_bit);
         return 0;
     }
     /* A contact that starts in this step is an impact (approach speed um). */
-    if (!(*flag & 1) && !(*flag & 2) && count_impacts && um >= prm->min_impact_speed) acc->impacts++;
-    if (half == 0) *flag |= 2;
+    if (!(*flag & (RP_FLAG_CONTACT | RP_FLAG_HALF)) && count_impacts
+        && um >= prm->min_impact_speed) acc->impacts++;
+    if (half == 0) *flag |= RP_FLAG_HALF;
     else *flag = (uint8_t)in_contact;
+    if (s->has_pst){
+        if (keep_law){
+            if (onset) s->pst[p] = law;
+            *flag |= RP_FLAG_LAW;
+        }else{
+            *flag &= (uint8_t)~RP_FLAG_LAW;
+        }
+    }
     acc->contact_time += tc;
     const double dd = d - dm, du = u - um;
     const double wi = bj->m/M, wj = bi->m/M;
@@ -821,7 +1106,18 @@ struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct re
           && isfinite(q->skin) && q->skin >= 0. && isfinite(q->min_impact_speed)
           && q->min_impact_speed >= 0. && (q->omega0 > 0. || q->k > 0.)
           && isfinite(q->min_steps) && q->min_steps >= 0.
-          && (q->scheme == RP_CONTACT_SCHEME_FORCE || q->scheme == RP_CONTACT_SCHEME_EXACT))){
+          && (q->scheme == RP_CONTACT_SCHEME_FORCE || q->scheme == RP_CONTACT_SCHEME_EXACT)
+          && (q->eps_law == RP_EPS_CONSTANT || q->eps_law == RP_EPS_BRIDGES)
+          && isfinite(q->mu) && q->mu >= 0.)){
+        return NULL;
+    }
+    const int ext = q->eps_law == RP_EPS_BRIDGES || q->mu > 0.;
+    /* Bridges and friction need the calibrated law (a contact duration); friction
+     * the force scheme (the exact operator is exact for the normal motion only). */
+    if (ext && !(q->omega0 > 0. && isfinite(q->t_contact) && q->t_contact > 0.)) return NULL;
+    if (q->eps_law == RP_EPS_BRIDGES && !(isfinite(q->eps_v_c) && q->eps_v_c > 0.
+                                          && isfinite(q->eps_p) && q->eps_p >= 0.)) return NULL;
+    if (q->mu > 0. && !(q->eps_t > 0. && q->eps_t <= 1. && q->scheme == RP_CONTACT_SCHEME_FORCE)){
         return NULL;
     }
     struct rp_contacts* s = calloc(1, sizeof(*s));
@@ -829,6 +1125,7 @@ struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct re
     s->pub.params = *params;   /* dt_warned as given: Python may have warned already */
     s->pub.head.free_state = rp_contacts_free;
     s->need_build = 1;
+    s->has_pst = ext;
     if (rp_force_setup(rebx, force, &s->pub.head, rp_contacts_update, 1) != 0){
         free(s);
         return NULL;
@@ -866,6 +1163,12 @@ int rp_contacts_set_memory(struct rp_contacts_public* pub, const uint32_t* pairs
     uint8_t* f = realloc(s->flag, s->cap_list);
     if (f == NULL) return -1;
     s->flag = f;
+    if (s->has_pst){
+        struct rp_pair_state* q = realloc(s->pst, s->cap_list*sizeof(*q));
+        if (q == NULL) return -1;
+        s->pst = q;
+        memset(s->pst, 0, s->cap_list*sizeof(*q));
+    }
     if (rp_reserve_particles(s, N ? N : 1)) return -1;
     uint32_t* row = s->row;
     memset(row, 0, (N + 1)*sizeof(*row));
@@ -888,5 +1191,56 @@ int rp_contacts_set_memory(struct rp_contacts_public* pub, const uint32_t* pairs
     s->N_list = N;
     s->need_build = 1;
     pub->counters.memory_valid = 1;
+    return 0;
+}
+
+size_t rp_contacts_history(const struct rp_contacts_public* pub, uint8_t* flags,
+                           struct rp_pair_state* st, size_t cap){
+    const struct rp_contacts* s = (const struct rp_contacts*)pub;
+    const size_t n = rp_contacts_memory(pub, NULL, 0);
+    if (cap < n) return (size_t)-1;
+    if (n == 0) return 0;
+    size_t k = 0;
+    for (size_t i = 0; i < s->N_list; i++){
+        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++){
+            if (!s->flag[p]) continue;
+            if (flags) flags[k] = s->flag[p];
+            if (st && s->has_pst) st[k] = s->pst[p];
+            k++;
+        }
+    }
+    return k;
+}
+
+int rp_contacts_set_history(struct rp_contacts_public* pub, const uint8_t* flags,
+                            const struct rp_pair_state* st, size_t n){
+    struct rp_contacts* s = (struct rp_contacts*)pub;
+    if (s->N_list == 0 || s->row[s->N_list] != n) return -1;
+    if (st && !s->has_pst) return -1;
+    for (size_t p = 0; p < n; p++){
+        /* rp_contacts_set_memory sorted each row by j; the pairs came sorted. */
+        s->flag[p] = flags[p];
+        if (st) s->pst[p] = st[p];
+    }
+    return 0;
+}
+
+size_t rp_contacts_spins(const struct rp_contacts_public* pub, double* out, size_t cap_N){
+    const struct rp_contacts* s = (const struct rp_contacts*)pub;
+    if (s->spin == NULL) return 0;
+    if (out && cap_N >= s->spin_N) memcpy(out, s->spin, 3*s->spin_N*sizeof(double));
+    return s->spin_N;
+}
+
+int rp_contacts_set_spins(struct rp_contacts_public* pub, const double* in, size_t N){
+    struct rp_contacts* s = (struct rp_contacts*)pub;
+    if (!(pub->params.mu > 0.)) return -1;
+    double* q = realloc(s->spin, 3*(N ? N : 1)*sizeof(double));
+    if (q == NULL) return -1;
+    s->spin = q;
+    s->spin_N = N;
+    if (N) memcpy(s->spin, in, 3*N*sizeof(double));
+    free(s->torque);
+    s->torque = NULL;
     return 0;
 }

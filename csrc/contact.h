@@ -29,8 +29,22 @@ struct rp_contact_params {
     int32_t dt_warned;        /* the few-steps warning has been given */
     double min_steps;         /* refuse a step with fewer steps per contact than this */
     int32_t scheme;           /* RP_CONTACT_SCHEME_* */
-    int32_t reserved;
+    int32_t eps_law;          /* RP_EPS_* (calibrated law only) */
+    /* Velocity-dependent restitution (eps_law BRIDGES): eps(v) = min(1, (v/eps_v_c)^-eps_p)
+     * with v the pair's normal approach speed at the contact's onset. */
+    double eps_v_c;           /* m/s */
+    double eps_p;             /* dimensionless, >= 0 */
+    /* Friction (mu > 0, calibrated law, FORCE scheme under ghill): a tangential
+     * spring-dashpot with a Coulomb limit mu |F_n|, calibrated so that a sticking
+     * contact of duration t_contact reverses the contact point's tangential
+     * velocity times eps_t; particle spins in the contact state. */
+    double mu;                /* friction coefficient, >= 0; 0: no friction */
+    double eps_t;             /* tangential restitution of a sticking contact, in (0, 1] */
 };
+
+/* The restitution law of the calibrated contacts. */
+#define RP_EPS_CONSTANT 0     /* eps_n of the calibration (zeta, omega0) for every contact */
+#define RP_EPS_BRIDGES 1      /* damping chosen per contact at its onset (see contact.c) */
 
 /* How the contact law enters a step.  FORCE: an acceleration, like any other
  * force, for every integrator.  EXACT: under ghill, the exact pair-contact
@@ -81,6 +95,36 @@ size_t rp_contacts_memory(const struct rp_contacts_public* s, uint32_t* out, siz
  * evaluation rebuilds the neighbour list.  Returns 0, or -1 (bad index or no
  * memory). */
 int rp_contacts_set_memory(struct rp_contacts_public* s, const uint32_t* pairs, size_t n, size_t N);
+
+/* The per-pair state of the contact history with Bridges restitution or friction:
+ * the normal law chosen at the contact's onset and the tangential spring. */
+struct rp_pair_state {
+    double w;                 /* natural angular frequency of the contact (rad/s) */
+    double a;                 /* its damping rate c/(2 m*) (1/s) */
+    double xi[3];             /* tangential spring displacement (m) */
+};
+
+/* The contact history of the pairs that rp_contacts_memory lists, in its order:
+ * their flags (`flags`, n entries) and per-pair states (`st`, n entries, only when
+ * the state has them: Bridges restitution or friction).  Returns n, or (size_t)-1
+ * if cap < n. */
+size_t rp_contacts_history(const struct rp_contacts_public* s, uint8_t* flags,
+                           struct rp_pair_state* st, size_t cap);
+/* Restore that history after rp_contacts_set_memory with the same pairs.  Returns
+ * 0, or -1 (count mismatch or no per-pair states). */
+int rp_contacts_set_history(struct rp_contacts_public* s, const uint8_t* flags,
+                            const struct rp_pair_state* st, size_t n);
+
+/* Particle spins (rad/s, in the rotating frame of the patch, 3 per particle) with
+ * friction: copy out (returns N, 0 without friction) or in (returns 0, or -1). */
+size_t rp_contacts_spins(const struct rp_contacts_public* s, double* out, size_t cap_N);
+int rp_contacts_set_spins(struct rp_contacts_public* s, const double* in, size_t N);
+
+/* Restitution and duration (times omega0) of the clipped law's head-on impact at
+ * damping ratio zeta, in closed form; and the damping ratio of a restitution in
+ * (0, 1] (the inverse).  For Python's checks against its own calibration. */
+void rp_clipped_impact(double zeta, double* eps, double* tau);
+double rp_zeta_for_eps(double eps);
 
 /* The exact pair-contact operator, for ghill (hill.c).  Pending: 1 if the
  * simulation has a contact force with the EXACT scheme (ghill then splits its

@@ -44,7 +44,16 @@ static const struct rp_layout_row rp_layout[] = {
     RP_FIELD(rp_contact_params, dt_warned),
     RP_FIELD(rp_contact_params, min_steps),
     RP_FIELD(rp_contact_params, scheme),
-    RP_FIELD(rp_contact_params, reserved),
+    RP_FIELD(rp_contact_params, eps_law),
+    RP_FIELD(rp_contact_params, eps_v_c),
+    RP_FIELD(rp_contact_params, eps_p),
+    RP_FIELD(rp_contact_params, mu),
+    RP_FIELD(rp_contact_params, eps_t),
+
+    RP_STRUCT(rp_pair_state),
+    RP_FIELD(rp_pair_state, w),
+    RP_FIELD(rp_pair_state, a),
+    RP_FIELD(rp_pair_state, xi),
 
     RP_STRUCT(rp_contact_counters),
     RP_FIELD(rp_contact_counters, impacts),

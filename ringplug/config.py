@@ -60,7 +60,14 @@ class PatchConfig:
         Gravitational parameter (m³/s²), reference radius (m) and even zonal harmonics
         J2, J4, ... (dimensionless) of a `ringplug.Multipole` body.
     radius, particle_density : float
-        Particle radius (m) and internal density (kg/m³).
+        Particle radius (m) and internal density (kg/m³).  With ``size_distribution``
+        ``radius`` is only the length unit of the defaults given in radii below (box,
+        layer, initial dispersion, gravity cut-off).
+    size_distribution : dict or None
+        ``{q = 3.0, r_min = 0.5, r_max = 5.0}``: radii drawn from dN/dr ∝ r^(−q) between
+        r_min and r_max (m) with the run's seed (`ringplug.particles`); None: every
+        particle has ``radius``.  ``tau0`` then counts the distribution's mean
+        cross-section, N = τ0 · area / (π ⟨r²⟩).  docs/particles.md.
     N, tau0 : int or None, float
         Number of particles, or the initial optical depth of the filled region
         (used when ``N`` is None): N = τ0 · area / (π r²).
@@ -85,9 +92,13 @@ class PatchConfig:
         of either box side.
     opening_angle, ghost_boxes : float, int
         Tree opening angle (rad) and ghost boxes per side.
-    eps_n, t_contact : float, float or None
+    eps_n, t_contact : float or "bridges", float or None
         Normal restitution coefficient and contact duration (s; None: the contact
-        module's default).
+        module's default).  ``eps_n = "bridges"``: the velocity-dependent law
+        ε(v_n) = min(1, (v_n/eps_v_c)^(−eps_p)) of Bridges et al. (1984).
+    eps_v_c, eps_p : float
+        The law's scale speed (m/s, default 7.7e-5 = 0.0077 cm/s) and exponent (default
+        0.234); used only with ``eps_n = "bridges"``.
     contact_scheme : str
         How contacts enter a step (`ringplug.add_contacts`): "auto" (default: the
         exact pair-contact operator under ghill, the force otherwise), "exact" or
@@ -121,6 +132,7 @@ class PatchConfig:
     R: float | None = None
     J: list[float] | None = None
     radius: float = 1.0
+    size_distribution: dict[str, float] | None = None
     particle_density: float = 900.0
     N: int | None = None
     tau0: float = 0.05
@@ -135,7 +147,9 @@ class PatchConfig:
     gravity_cutoff: float | None = None
     opening_angle: float = 0.5
     ghost_boxes: int = 2
-    eps_n: float = 0.1
+    eps_n: float | str = 0.1
+    eps_v_c: float = 7.7e-5
+    eps_p: float = 0.234
     t_contact: float | None = None
     contact_scheme: str = "auto"
     integrator: str = "ghill"
@@ -179,7 +193,15 @@ class PatchConfig:
         self.gravity = checks.one_of("gravity", self.gravity, ("none", "tree", "basic", "cutoff"))
         self.gravity_every = checks.integer("gravity_every", self.gravity_every, 1, 10**9)
         self.ghost_boxes = checks.integer("ghost_boxes", self.ghost_boxes, 0, 100)
-        self.eps_n = checks.in_range("eps_n", self.eps_n, 0.0, 1.0, lo_open=True)
+        from .contact import check_restitution_law
+
+        self.eps_n, self.eps_v_c, self.eps_p = check_restitution_law(self.eps_n, self.eps_v_c,
+                                                                     self.eps_p)
+        if self.size_distribution is not None:
+            from .particles import SizeDistribution
+
+            self.size_distribution = SizeDistribution.from_mapping(
+                self.size_distribution).to_dict()
         if not isinstance(self.integrator, str):
             raise TypeError(f"integrator must be a string, got {checks.describe(self.integrator)}")
         for name in ("frequencies", "scaled_frequencies"):
@@ -211,6 +233,8 @@ class PatchConfig:
                 lines.append(f"{k} = {json.dumps(v)}")
             elif isinstance(v, bool):
                 lines.append(f"{k} = {'true' if v else 'false'}")
+            elif isinstance(v, dict):
+                lines.append(f"{k} = {{{', '.join(f'{a} = {float(b)!r}' for a, b in v.items())}}}")
             elif isinstance(v, list):
                 lines.append(f"{k} = [{', '.join(repr(float(x)) for x in v)}]")
             else:
@@ -219,6 +243,7 @@ class PatchConfig:
 
 
 _FIELDS = {f.name for f in dataclasses.fields(PatchConfig)} - {"extra"}
+_TABLE_FIELDS = {"size_distribution"}  # keys whose value is itself a table
 
 
 def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
@@ -231,9 +256,9 @@ def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
         raise TypeError(f"a configuration must be a mapping of keys, got {checks.describe(data)}")
     flat: dict[str, Any] = {}
     for k, v in data.items():
-        if isinstance(v, dict) and k in _FIELDS:
+        if isinstance(v, dict) and k in _FIELDS and k not in _TABLE_FIELDS:
             raise TypeError(f"{k} must be a value, not a table ({checks.describe(v)})")
-        if isinstance(v, dict):
+        if isinstance(v, dict) and k not in _TABLE_FIELDS:
             for k2, v2 in v.items():
                 if k2 in flat:
                     raise ValueError(f"configuration key {k2!r} given twice")

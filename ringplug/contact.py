@@ -82,6 +82,8 @@ EFFECTIVE_LAW_TOLERANCE = 0.01
 #: probe's cost grows with it; the force scheme's error there is below 0.1 %: ghill -0.5 %
 #: and rk4 +0.05 % at 300 steps, first order in dt for ghill)
 EFFECTIVE_LAW_MAX_STEPS = 2000.0
+#: default tangential restitution of a sticking contact (friction > 0)
+DEFAULT_EPS_T = 0.5
 #: how contacts enter a step (see add_contacts)
 SCHEMES = ("auto", "exact", "force")
 _SCHEME_CODE = {"force": 0, "exact": 1}
@@ -102,7 +104,40 @@ class _CParams(ctypes.Structure):
                 ("t_contact", ctypes.c_double), ("min_impact_speed", ctypes.c_double),
                 ("skin", ctypes.c_double), ("check_dt", ctypes.c_int32),
                 ("dt_warned", ctypes.c_int32), ("min_steps", ctypes.c_double),
-                ("scheme", ctypes.c_int32), ("reserved", ctypes.c_int32)]
+                ("scheme", ctypes.c_int32), ("eps_law", ctypes.c_int32),
+                ("eps_v_c", ctypes.c_double), ("eps_p", ctypes.c_double),
+                ("mu", ctypes.c_double), ("eps_t", ctypes.c_double)]
+
+
+class _CPairState(ctypes.Structure):
+    """``struct rp_pair_state`` of csrc/contact.h."""
+
+    _fields_ = [("w", ctypes.c_double), ("a", ctypes.c_double), ("xi", ctypes.c_double * 3)]
+
+
+check_mirror(_CPairState, "rp_pair_state")
+_PAIR_STATE_DOUBLES = ctypes.sizeof(_CPairState) // 8
+lib.rp_contacts_history.restype = ctypes.c_size_t
+lib.rp_contacts_history.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                    ctypes.c_size_t]
+lib.rp_contacts_set_history.restype = ctypes.c_int
+lib.rp_contacts_set_history.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                        ctypes.c_size_t]
+lib.rp_contacts_spins.restype = ctypes.c_size_t
+lib.rp_contacts_spins.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+lib.rp_contacts_set_spins.restype = ctypes.c_int
+lib.rp_contacts_set_spins.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+lib.rp_clipped_impact.restype = None
+lib.rp_clipped_impact.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double),
+                                  ctypes.POINTER(ctypes.c_double)]
+lib.rp_zeta_for_eps.restype = ctypes.c_double
+lib.rp_zeta_for_eps.argtypes = [ctypes.c_double]
+
+#: Bridges, Hatzes & Lin (1984): eps(v) = min(1, (v/v_c)^-p) for frost-covered ice at
+#: ~200 K; v_c = 0.0077 cm/s
+BRIDGES_V_C = 7.7e-5
+BRIDGES_P = 0.234
+_EPS_LAW = {"constant": 0, "bridges": 1}
 
 
 class _CCounters(ctypes.Structure):
@@ -563,6 +598,59 @@ class Contacts:
             raise ValueError(f"skin must be finite and >= 0 m, got {v!r}")
         self._c.params.skin = v
 
+    # -- restitution law, friction and spins ---------------------------------
+    @property
+    def eps_law(self) -> str:
+        """``"constant"`` (``eps_n`` for every contact) or ``"bridges"`` (ε(v_n) per contact)."""
+        return "bridges" if self._c.params.eps_law == _EPS_LAW["bridges"] else "constant"
+
+    @property
+    def eps_v_c(self) -> float:
+        """Scale speed of the Bridges law (m/s); NaN for a constant restitution."""
+        return self._c.params.eps_v_c if self.eps_law == "bridges" else math.nan
+
+    @property
+    def eps_p(self) -> float:
+        """Exponent of the Bridges law; NaN for a constant restitution."""
+        return self._c.params.eps_p if self.eps_law == "bridges" else math.nan
+
+    def restitution(self, v_n: float | np.ndarray) -> float | np.ndarray:
+        """The law's restitution for normal approach speeds ``v_n`` (m/s)."""
+        if self.eps_law == "bridges":
+            return bridges_restitution(v_n, self.eps_v_c, self.eps_p)
+        e = np.full(np.shape(v_n), float(self.eps_n))
+        return float(e) if e.ndim == 0 else e
+
+    @property
+    def friction(self) -> float:
+        """Coulomb friction coefficient μ (0: no friction, no spins)."""
+        return float(self._c.params.mu)
+
+    @property
+    def eps_t(self) -> float:
+        """Tangential restitution of a sticking contact (NaN without friction)."""
+        return float(self._c.params.eps_t) if self.friction > 0.0 else math.nan
+
+    def spins(self) -> np.ndarray:
+        """Particle spins, shape (N, 3) (rad/s, in the rotating frame of the patch:
+        0 is synchronous rotation); zeros without friction."""
+        n = lib.rp_contacts_spins(self._address, None, 0)
+        out = np.zeros((n if n else self.sim.N, 3))
+        if n:
+            lib.rp_contacts_spins(self._address, out.ctypes.data, n)
+        return out
+
+    def set_spins(self, spins: np.ndarray) -> None:
+        """Set the spins (rad/s, shape (N, 3)); only with friction."""
+        if not self.friction > 0.0:
+            raise ValueError("spins need friction > 0 (add_contacts(..., friction=mu))")
+        w = np.ascontiguousarray(spins, dtype=float)
+        if w.shape != (self.sim.N, 3) or not np.all(np.isfinite(w)):
+            raise ValueError(f"spins must be finite, of shape ({self.sim.N}, 3), got shape "
+                             f"{w.shape}")
+        if lib.rp_contacts_set_spins(self._address, w.ctypes.data, self.sim.N) != 0:
+            raise MemoryError("ringplug could not set the spins")
+
     # -- the scheme and what the step does ----------------------------------
     @property
     def scheme(self) -> str:
@@ -575,7 +663,7 @@ class Contacts:
 
     @scheme.setter
     def scheme(self, value: str) -> None:
-        name = _resolve_scheme(self.sim, value)
+        name = _resolve_scheme(self.sim, value, self.friction > 0.0)
         p = self._c.params
         p.scheme = _SCHEME_CODE[name]
         p.min_steps = _min_steps(name)
@@ -596,10 +684,11 @@ class Contacts:
         Returns
         -------
         EffectiveLaw or None
-            None for adaptive integrators (ias15, bs), whose step is not fixed.
+            None for adaptive integrators (ias15, bs), whose step is not fixed, and for
+            the Bridges law (not one restitution; `measure_restitution` measures it).
         """
         name = str(self.sim.integrator)
-        if name in _ADAPTIVE_INTEGRATORS:
+        if name in _ADAPTIVE_INTEGRATORS or self.eps_law == "bridges":
             return None
         step = abs(self.sim.dt) if dt is None else _positive_finite("dt", dt, "s")
         if self.calibrated:
@@ -667,7 +756,16 @@ class Contacts:
         if n:
             lib.rp_contacts_memory(self._address, pairs.ctypes.data, n)
         c, s = self._c.counters, self._c.sums
-        return {
+        out = {}
+        if self._c.params.eps_law or self.friction > 0.0:
+            # the history entries' flags and per-pair states, in the order of pairs
+            flags = np.zeros(n, dtype=np.uint8)
+            st = np.zeros((n, _PAIR_STATE_DOUBLES))
+            lib.rp_contacts_history(self._address, flags.ctypes.data, st.ctypes.data, n)
+            out = {"pair_flags": flags, "pair_state": st}
+        if self.friction > 0.0:
+            out["spins"] = self.spins()
+        return out | {
             "pairs": pairs,
             "counters_u64": np.array([c.impacts, c.overlapping, c.evaluations, c.samples,
                                       c.builds, c.last_step, c.have_sampled, c.memory_valid,
@@ -697,23 +795,46 @@ class Contacts:
             if lib.rp_contacts_set_memory(self._address, pairs.ctypes.data, len(pairs),
                                           self.sim.N) != 0:
                 raise ValueError(f"contact state has pairs outside 0..{self.sim.N - 1}")
+        if self._c.params.eps_law or self.friction > 0.0:
+            try:
+                flags = np.ascontiguousarray(state["pair_flags"], dtype=np.uint8)
+                st = np.ascontiguousarray(state["pair_state"], dtype=float)
+            except KeyError as e:
+                raise ValueError(f"contact state lacks {e.args[0]!r} (Bridges restitution "
+                                 "or friction)") from None
+            if flags.shape != (len(pairs),) or st.shape != (len(pairs), _PAIR_STATE_DOUBLES):
+                raise ValueError("contact history arrays have the wrong shape")
+            if len(pairs) and (not c.memory_valid or lib.rp_contacts_set_history(
+                    self._address, flags.ctypes.data, st.ctypes.data, len(pairs)) != 0):
+                raise ValueError("contact history does not match its pairs")
+        if self.friction > 0.0:
+            if "spins" not in state:
+                raise ValueError("contact state lacks 'spins' (friction)")
+            self.set_spins(state["spins"])
 
     def __repr__(self) -> str:
         if not self._ref.alive():
             return "<ringplug.Contacts (stale: the contact force was removed)>"
-        return (f"<ringplug.Contacts eps_n={self.eps_n:.4g} t_contact={self.t_contact:.4g} s "
+        eps = self.eps_n if isinstance(self.eps_n, str) else f"{self.eps_n:.4g}"
+        return (f"<ringplug.Contacts eps_n={eps} t_contact={self.t_contact:.4g} s "
                 f"scheme={self.scheme!r} "
                 f"zeta={self.damping_ratio:.4g} impacts={self.impacts} "
                 f"overlapping={self.overlapping} max_overlap={self.max_overlap:.3g}>")
 
 
-def _resolve_scheme(sim: rebound.Simulation, scheme: object) -> str:
+def _resolve_scheme(sim: rebound.Simulation, scheme: object, friction: bool = False) -> str:
     if not isinstance(scheme, str):
         raise TypeError(f"scheme must be a str ({', '.join(SCHEMES)}), got "
                         f"{type(scheme).__name__}")
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
     ghill = str(sim.integrator) == "ghill"
+    if friction:
+        if scheme == "exact":
+            raise ValueError("friction > 0 needs scheme 'force' (or 'auto'): the exact pair "
+                             "operator is exact for the normal motion only, and a tangential "
+                             "spring with spins inside it would not be")
+        return "force"
     if scheme == "auto":
         return "exact" if ghill else "force"
     if scheme == "exact" and not ghill:
@@ -722,13 +843,58 @@ def _resolve_scheme(sim: rebound.Simulation, scheme: object) -> str:
     return scheme
 
 
+def check_restitution_law(eps_n: object, eps_v_c: object = BRIDGES_V_C,
+                          eps_p: object = BRIDGES_P) -> tuple[float | str, float, float]:
+    """Check a restitution law: a number in (0, 1] or ``"bridges"`` with its v_c and p.
+
+    Parameters
+    ----------
+    eps_n : float or "bridges"
+        Constant normal restitution in (0, 1], or the velocity-dependent law
+        ε(v_n) = min(1, (v_n/eps_v_c)^(−eps_p)) of Bridges et al. (1984).
+    eps_v_c : float
+        Scale speed of the law (m/s), finite and > 0 (Bridges: 7.7e-5 m/s = 0.0077 cm/s).
+    eps_p : float
+        Exponent of the law, finite and >= 0 (Bridges: 0.234).
+
+    Returns
+    -------
+    (eps_n, eps_v_c, eps_p)
+        Normalised: a float or ``"bridges"``, and two floats.
+    """
+    if isinstance(eps_n, str):
+        if eps_n != "bridges":
+            raise TypeError(f"eps_n must be a real number in (0, 1] or the string 'bridges', "
+                            f"got {checks.describe(eps_n)}")
+        e: float | str = "bridges"
+    else:
+        e = checks.in_range("eps_n", eps_n, 0.0, 1.0, lo_open=True)
+    v_c = checks.positive("eps_v_c", eps_v_c, "m/s")
+    p = checks.nonnegative("eps_p", eps_p)
+    if not math.isfinite(p):
+        raise ValueError(f"eps_p must be finite and >= 0, got {eps_p!r}")
+    return e, v_c, p
+
+
+def bridges_restitution(v_n: float | np.ndarray, eps_v_c: float = BRIDGES_V_C,
+                        eps_p: float = BRIDGES_P) -> float | np.ndarray:
+    """Bridges et al. (1984): ε(v_n) = min(1, (v_n/eps_v_c)^(−eps_p)), v_n in m/s."""
+    v = np.abs(np.asarray(v_n, dtype=float))
+    with np.errstate(divide="ignore"):
+        out = np.minimum(1.0, (np.maximum(v, 1e-300) / eps_v_c) ** (-eps_p))
+    return float(out) if out.ndim == 0 else out
+
+
 def _min_steps(scheme: str) -> float:
     return EXACT_MIN_STEPS_PER_CONTACT if scheme == "exact" else HARD_MIN_STEPS_PER_CONTACT
 
 
-def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float | None = None,
+def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
+                 t_contact: float | None = None,
                  k: float | None = None, c: float | None = None,
                  min_impact_speed: float = 0.0, scheme: str = "auto",
+                 eps_v_c: float = BRIDGES_V_C, eps_p: float = BRIDGES_P,
+                 friction: float = 0.0, eps_t: float = DEFAULT_EPS_T,
                  _measure: bool = True) -> Contacts:
     """Add linear spring-dashpot contacts between all particles of ``sim``.
 
@@ -744,10 +910,28 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     sim : rebound.Simulation
         The simulation, SI units (m, kg, s).  Every particle needs a radius > 0 (m)
         and a mass > 0 (kg); ``sim.collision`` must be ``"none"``.
-    eps_n : float or None
+    eps_n : float, "bridges" or None
         Normal coefficient of restitution of a head-on impact, in (0, 1].  The
         damping is calibrated so that the *measured* restitution of the clipped law
         equals it for every pair, whatever the masses.  None only with ``k`` and ``c``.
+        ``"bridges"``: the velocity-dependent ε(v_n) = min(1, (v_n/eps_v_c)^(−eps_p))
+        of Bridges et al. (1984); each contact's damping is chosen at its onset from
+        its normal approach speed v_n and kept, with the pair, in the contact
+        history (checkpointed), and every contact still lasts ``t_contact``
+        (docs/particles.md).
+    eps_v_c, eps_p : float
+        The law's scale speed (m/s, > 0; default 7.7e-5 = 0.0077 cm/s) and exponent
+        (>= 0; default 0.234), with ``eps_n="bridges"`` only.
+    friction : float
+        Coulomb friction coefficient μ >= 0 of a tangential spring-dashpot; 0 (the
+        default) turns friction and spins off.  With μ > 0 ringplug integrates each
+        particle's spin (`Contacts.spins`, rad/s in the rotating frame, checkpointed);
+        needs the calibrated law, the ``ghill`` integrator and the ``"force"`` scheme
+        (``"auto"`` chooses it).
+    eps_t : float
+        Tangential restitution in (0, 1] of a sticking contact: the contact point's
+        tangential velocity comes out reversed and multiplied by ``eps_t`` (default
+        0.5); with ``friction`` only.
     t_contact : float, optional
         Duration of a head-on contact (s), from touch to the end of the force; the
         same for every pair.  Default: 1/1000 of the orbital period 2π/Ω of the Hill
@@ -844,6 +1028,17 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
     """
     checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     refuse_non_si_gravity(sim, "add_contacts", sim.gravity != "none")
+    bridges = isinstance(eps_n, str)
+    if bridges or eps_v_c != BRIDGES_V_C or eps_p != BRIDGES_P:
+        eps_n, eps_v_c, eps_p = check_restitution_law(eps_n, eps_v_c, eps_p)
+    mu = checks.nonnegative("friction", friction)
+    if not math.isfinite(mu):
+        raise ValueError(f"friction must be finite and >= 0, got {friction!r}")
+    e_t = checks.in_range("eps_t", eps_t, 0.0, 1.0, lo_open=True)
+    if mu > 0.0 and str(sim.integrator) != "ghill":
+        raise ValueError(f"friction > 0 needs the ghill integrator, not "
+                         f"{str(sim.integrator)!r}: spins are integrated in ghill's kick, and "
+                         "other integrators evaluate the force several times per step")
     if sim.collision != "none":
         raise ValueError(
             f"sim.collision is {sim.collision!r}; ringplug's contacts replace REBOUND's "
@@ -863,21 +1058,25 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
                 f"with fixed k and c the restitution follows from them: pass eps_n=None, "
                 f"got eps_n={eps_n!r}"
             )
+        if mu > 0.0:
+            raise ValueError("friction > 0 needs the calibrated law (eps_n and t_contact), "
+                             "not fixed k and c")
         k_v = _positive_finite("k", k, "N/m")
         c_v = _real("c", c, "kg/s")
         if not (math.isfinite(c_v) and c_v >= 0.0):
             raise ValueError(f"c must be finite and >= 0 kg/s, got {c_v!r}")
     else:
         if eps_n is None:
-            raise ValueError("eps_n is required (in (0, 1]) unless k and c are given")
-        e = _real("eps_n", eps_n, "dimensionless")
+            raise ValueError("eps_n is required (in (0, 1] or 'bridges') unless k and c "
+                             "are given")
+        e = 1.0 if bridges else _real("eps_n", eps_n, "dimensionless")
         if not (0.0 < e <= 1.0):
-            raise ValueError(f"eps_n must be in (0, 1], got {e!r}")
+            raise ValueError(f"eps_n must be in (0, 1] or 'bridges', got {e!r}")
         if t_contact is not None:
             tc = _real("t_contact", t_contact, "s")
             if not (math.isfinite(tc) and tc > 0.0):
                 raise ValueError(f"t_contact must be finite and > 0 s, got {tc!r}")
-    scheme_name = _resolve_scheme(sim, scheme)
+    scheme_name = _resolve_scheme(sim, scheme, mu > 0.0)
     vmin = _real("min_impact_speed", min_impact_speed, "m/s")
     if not (math.isfinite(vmin) and vmin >= 0.0):
         raise ValueError(f"min_impact_speed must be finite and >= 0 m/s, got {vmin!r}")
@@ -923,6 +1122,10 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         zeta = damping_ratio_for_restitution(eps_v)
         tau = clipped_dashpot_impact(zeta)[1]
         params = _CParams(omega0=tau / tc, zeta=zeta, k=0.0, c=0.0, t_contact=tc)
+        if bridges:   # the calibration is per contact; omega0, zeta: an elastic one
+            params.eps_law = _EPS_LAW["bridges"]
+            params.eps_v_c, params.eps_p = eps_v_c, eps_p
+        params.mu, params.eps_t = mu, e_t
     params.min_impact_speed = vmin
     rmax = float(r.max()) if r.size else 0.0
     params.skin = SKIN_PER_RADIUS * rmax
@@ -972,15 +1175,25 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | None, t_contact: float 
         raise MemoryError("ringplug could not set up the contact force")
     rebx.add_force(force)
     record = {  # for ringplug.restore
-        "eps_n": None if fixed else eps_v, "t_contact": None if fixed else tc,
+        "eps_n": None if fixed else ("bridges" if bridges else eps_v),
+        "t_contact": None if fixed else tc,
         "k": k_v if fixed else None, "c": c_v if fixed else None,
         "min_impact_speed": vmin, "skin": params.skin, "scheme": scheme_name}
+    if bridges:
+        record.update(eps_v_c=eps_v_c, eps_p=eps_p)
+    if mu > 0.0:
+        record.update(friction=mu, eps_t=e_t)
     if _measure:   # not for the probe impacts of measure_effective_law
         record_effect(sim, "contacts", record)
-    contacts = Contacts(sim, rebx, force, address, eps_v, tc, zeta, not fixed, mean_mass,
-                        light_pair)
+    contacts = Contacts(sim, rebx, force, address, "bridges" if bridges else eps_v, tc, zeta,
+                        not fixed, mean_mass, light_pair)
     contacts._record = record if _measure else None
-    if _measure and not adaptive and dt > 0.0 and tc / dt <= EFFECTIVE_LAW_MAX_STEPS:
+    if mu > 0.0:   # zero spins (synchronous rotation), before the first step
+        if lib.rp_contacts_set_spins(address, np.zeros((max(sim.N, 1), 3)).ctypes.data,
+                                     sim.N) != 0:
+            raise MemoryError("ringplug could not set up the spins")
+    if (_measure and not bridges and not adaptive and dt > 0.0
+            and tc / dt <= EFFECTIVE_LAW_MAX_STEPS):
         contacts.effective = eff = contacts.effective_law()
         if eff is not None and (abs(eff.eps_error) > EFFECTIVE_LAW_TOLERANCE
                                 or abs(eff.duration_error) > EFFECTIVE_LAW_TOLERANCE):

@@ -57,6 +57,7 @@ import rebound
 
 from . import checks
 from .body import Frequencies
+from .contact import bridges_restitution
 from .diagnostics import (
     DEFINITIONS,
     Box,
@@ -160,15 +161,21 @@ def _check_scene(config: PatchConfig) -> None:
         raise ValueError("stock REBOUND cannot represent this scene: " + "; ".join(reasons))
 
 
+def _eps_text(c: PatchConfig) -> str:
+    if c.eps_n == "bridges":
+        return f"min(1, (v_n/{c.eps_v_c:g} m/s)^-{c.eps_p:g}) (Bridges)"
+    return f"{c.eps_n:g} (constant)"
+
+
 def _notes(config: PatchConfig, patch: Patch, threshold: float, collision: str) -> list[str]:
     f = patch.frequencies
     c = config
     notes = [f"REBOUND: sei, OMEGA = {f.Omega:.9g} rad/s"
              + (f", OMEGAZ = nu = {f.nu:.9g} rad/s" if abs(f.nu - f.Omega) > 1e-12 * f.Omega
                 else " (OMEGAZ = OMEGA)")
-             + f", shear boundary, collision = {collision!r}, hardsphere, constant "
-               f"eps_n = {c.eps_n:g} (coefficient_of_restitution), dt = {c.dt:g} s",
-             f"ringplug: integrator {c.integrator!r}, soft spheres (eps_n = {c.eps_n:g}, "
+             + f", shear boundary, collision = {collision!r}, hardsphere, "
+               f"eps_n = {_eps_text(c)} (coefficient_of_restitution), dt = {c.dt:g} s",
+             f"ringplug: integrator {c.integrator!r}, soft spheres (eps_n = {_eps_text(c)}, "
              f"t_contact = {patch.contacts.t_contact:.4g} s), dt = {c.dt:g} s",
              f"impacts: one per pair and impact with normal approach speed >= "
              f"{threshold:g} Omega rp = {threshold * f.Omega * c.radius:.3g} m/s in both codes"]
@@ -265,11 +272,14 @@ def stock_rebound(patch: Patch, *, min_impact_speed: float = 0.0,
     sim.t = patch.sim.t  # the slip of the shear boundary's images depends on t
     out = StockRebound(sim, v_min)
     counts = out.counts
-    eps = float(c.eps_n)
+    bridges = c.eps_n == "bridges"
+    eps = 1.0 if bridges else float(c.eps_n)
 
     def restitution(_sim: Any, v_n: float) -> float:
         if abs(v_n) >= v_min:
             counts[0] += 1
+        if bridges:   # REBOUND passes the normal approach speed (m/s)
+            return bridges_restitution(v_n, c.eps_v_c, c.eps_p)
         return eps
 
     sim.coefficient_of_restitution = restitution

@@ -50,7 +50,10 @@ Conventions
   ``ring_width``: ``"box"`` (W = Lx, a T1 patch whose particles fill the box:
   then tau is exactly eq. C.3), ``"w_r"`` (W = w_r rp, the paper's A_z = w_r y_TS,
   for T2) or a number in m.  tau, sigma, n_s, Q and A_z use it; A_x = t_v rp Ly.
-* rp is the mean particle radius; t_v and w_r are in units of rp, as the paper.
+* rp is the particle radius; t_v and w_r are in units of rp, as the paper.  With mixed
+  sizes rp is the effective radius sum r^3/sum r^2 (docs/particles.md), ``r_mean`` the
+  plain mean; number-weighted (``c_x_box``, ...) and mass-weighted (``c_x_box_mw``, ...)
+  box dispersions are both given.
 """
 
 from __future__ import annotations
@@ -131,6 +134,13 @@ DEFINITIONS: dict[str, str] = {
     "c_z_box": "box RMS of z' about its box mean",
     "T_g_box": "(c_x_box^2 + c_y_box^2 + c_z_box^2)/3",
     "Q_box": "c_x_box kappa/(3.36 G sigma)",
+    "c_x_box_mw": "mass-weighted box RMS of x' about the mass-weighted mean: "
+                  "sqrt(sum m (x' - u)^2 / M)",
+    "c_y_box_mw": "mass-weighted box RMS of y' - Psi x about its mass-weighted mean",
+    "c_z_box_mw": "mass-weighted box RMS of z' about its mass-weighted mean",
+    "T_g_box_mw": "(c_x_box_mw^2 + c_y_box_mw^2 + c_z_box_mw^2)/3 (mass-weighted)",
+    "rp": "radius normalising t_v, w_r and the RVE: the particle radius, or for mixed "
+          "sizes the effective radius sum r^3 / sum r^2",
     "t_v": "paper (eq. C.4): sqrt(12 <z^2>)/rp, about z = 0",
     "t_v_centred": "sqrt(12 <(z - <z>)^2>)/rp, about the mean height",
     "omega_c": "paper (Appendix C, item 6): impacts per second per particle, each "
@@ -214,8 +224,14 @@ class ParticleState:
 
     @property
     def rp(self) -> float:
-        """Particle radius rp (m): the mean radius."""
-        return float(self.r.mean())
+        """Particle radius rp (m) that normalises t_v, w_r, the RVE and the cut-offs.
+
+        Identical particles: their radius (the mean).  Mixed sizes: the effective
+        radius sum r^3 / sum r^2 (`ringplug.particles.effective_radius`; docs/particles.md).
+        """
+        from .particles import effective_radius
+
+        return effective_radius(self.r)
 
 
 def particle_state(sim: rebound.Simulation) -> ParticleState:
@@ -680,6 +696,7 @@ SNAPSHOT_KEYS = (
     "n_s", "Q", "u", "w", "nu_trans", "Pi_str_xy", "p_z_str", "p_x_str",
     "p_z_coll", "p_x_coll", "nu_coll", "p_z", "p_x", "nu_grav", "p_z_grav", "p_x_grav",
     "c_x_box", "c_y_box", "c_z_box", "T_g_box", "Q_box", "t_v_centred",
+    "c_x_box_mw", "c_y_box_mw", "c_z_box_mw", "T_g_box_mw", "r_mean",
 )
 """The keys of every `snapshot` result, in a fixed order (NaN where not computed)."""
 
@@ -741,7 +758,10 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
         ``c_x_box``, ``c_y_box``, ``c_z_box`` (m/s), ``T_g_box`` (m^2/s^2),
         ``Q_box``: the same with the box-RMS dispersions of `box_dispersion` (the
         definition of hard-sphere codes); ``t_v_centred`` (rp): the thickness about
-        the mean height (`vertical_thickness`);
+        the mean height (`vertical_thickness`); ``c_x_box_mw`` ... ``T_g_box_mw``:
+        the box dispersions mass-weighted (about the mass-weighted means u, w; equal
+        to the number-weighted ones for identical particles, to round-off);
+        ``r_mean`` (m): the plain mean radius;
         ``u``, ``w`` (m/s): sum m x'/M and sum m (y' - Psi x)/M (Sec. 2.3.2);
         ``Pi_str_xy`` (N/m): sum m (x' - u)(y' - Psi x - w)/(W Ly), the streaming
         (kinetic) xy stress; ``nu_trans`` (m^2/s): Pi_str_xy/(sigma (-Psi)), the
@@ -770,6 +790,9 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     vy_rel = state.vy - Psi * state.x
     w = float(np.sum(m * vy_rel) / M)
     Pi_xy = float(np.sum(m * (state.vx - u) * (vy_rel - w)) / A)
+    wz = float(np.sum(m * state.vz) / M)
+    mw = [math.sqrt(float(np.sum(m * dv**2)) / M)
+          for dv in (state.vx - u, vy_rel - w, state.vz - wz)]
     out = dict.fromkeys(SNAPSHOT_KEYS, math.nan)
     out.update({
         "t": state.t,
@@ -797,6 +820,11 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
         "T_g_box": (cbx**2 + cby**2 + cbz**2) / 3.0,
         "Q_box": cbx * kappa / (TOOMRE_CONSTANT * G * sigma),
         "t_v_centred": math.sqrt(12.0 * cb[8]) / rp,
+        "c_x_box_mw": mw[0],
+        "c_y_box_mw": mw[1],
+        "c_z_box_mw": mw[2],
+        "T_g_box_mw": (mw[0]**2 + mw[1]**2 + mw[2]**2) / 3.0,
+        "r_mean": float(state.r.mean()),
     })
     if previous is not None:
         dt = state.t - previous.t
@@ -1191,7 +1219,7 @@ def steady_state(t: ArrayLike, series: ArrayLike, *, n_sigma: float = 2.0,
 
 
 # ------------------------------------------------------------------ summary ---
-NOT_AVERAGED = frozenset({"t", "N", "M", "rp", "Omega", "impacts"})
+NOT_AVERAGED = frozenset({"t", "N", "M", "rp", "r_mean", "Omega", "impacts"})
 """Time-series keys without a meaningful time average (bookkeeping)."""
 
 STEADY_MIN_OUTPUTS = 16

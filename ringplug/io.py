@@ -59,6 +59,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import hashlib
+import json
 import os
 import time
 from collections.abc import Iterator, Mapping
@@ -122,11 +123,16 @@ class RunRecord:
         self.checkpoint: dict[str, np.ndarray] = {}
 
 
+_JSON_PREFIX = "json:"  # an attribute holding a table, as JSON
+
+
 def _attr_value(v: Any) -> Any:
     if v is None:
         return "None"
     if isinstance(v, (list, tuple)):
         return np.asarray(v)
+    if isinstance(v, dict):  # a table-valued configuration key (size_distribution)
+        return _JSON_PREFIX + json.dumps(v, sort_keys=True)
     return v
 
 
@@ -317,6 +323,8 @@ def _decode(v: Any) -> Any:
         v = v.decode()
     if isinstance(v, str) and v == "None":
         return None
+    if isinstance(v, str) and v.startswith(_JSON_PREFIX):
+        return json.loads(v[len(_JSON_PREFIX):])
     if isinstance(v, np.ndarray):
         return v.tolist()
     if isinstance(v, np.generic):

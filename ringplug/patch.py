@@ -238,15 +238,24 @@ class Patch:
         c = self.config
         if c.N is not None:
             return c.N
-        return max(1, round(c.tau0 * self.strip * self.ly / (math.pi * c.radius**2)))
+        r2 = self._sizes.moment(2.0) if self._sizes is not None else c.radius**2
+        return max(1, round(c.tau0 * self.strip * self.ly / (math.pi * r2)))
+
+    @property
+    def _sizes(self) -> Any:
+        """The `ringplug.particles.SizeDistribution` of the config, or None."""
+        from .particles import SizeDistribution
+
+        sd = self.config.size_distribution
+        return SizeDistribution.from_mapping(sd) if sd is not None else None
 
     def _estimate(self) -> dict[str, float]:
         """Rough resources of the run: memory (bytes), CPU time (s), steps, layer fill."""
         c = self.config
         n = self.n_particles
         z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
-        fill = n * (4.0 / 3.0) * math.pi * c.radius**3 / (self.strip * self.ly
-                                                            * 2.0 * (z0 + c.radius))
+        r3 = self._sizes.moment(3.0) if self._sizes is not None else c.radius**3
+        fill = n * (4.0 / 3.0) * math.pi * r3 / (self.strip * self.ly * 2.0 * (z0 + c.radius))
         steps = self.t_end / c.dt
         out_every = c.output_every if c.output_every is not None else 0.25 * self.period
         snap_every = c.snapshot_every if c.snapshot_every is not None else 5.0 * self.period
@@ -303,8 +312,17 @@ class Patch:
         f = self._freqs0
         rng = np.random.default_rng(c.seed)
         z0 = c.z0 if c.z0 is not None else 5.0 * c.radius
-        pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip, z0, rng,
-                               progress=self._progress)
+        sizes = self._sizes
+        if sizes is not None:
+            from .particles import random_positions_mixed
+
+            # a stream of its own, so the size draw does not shift the other draws
+            radii = sizes.sample(self.n_particles, np.random.default_rng([c.seed, 16]))
+            pos = random_positions_mixed(radii, self.lx, self.ly, self.strip, z0, rng)
+        else:
+            radii = np.full(self.n_particles, float(c.radius))
+            pos = random_positions(self.n_particles, c.radius, self.lx, self.ly, self.strip,
+                                   z0, rng, progress=self._progress)
         sigma = c.v_disp0 if c.v_disp0 is not None else 2.0 * f.Omega * c.radius
         vel = rng.normal(0.0, sigma, pos.shape)
         # Centre of mass at the guiding centre: in z always; in x and y only where
@@ -334,7 +352,8 @@ class Patch:
         n = len(pos)
         sim.set_serialized_particle_data(
             xyz=np.ascontiguousarray(pos), vxvyvz=np.ascontiguousarray(vel),
-            m=np.full(n, self.mass_particle), r=np.full(n, float(c.radius)))
+            m=(np.full(n, self.mass_particle) if sizes is None
+               else 4.0 / 3.0 * math.pi * c.particle_density * radii**3), r=radii)
         return sim
 
     def _attach_physics(self) -> None:
@@ -345,7 +364,8 @@ class Patch:
         from .contact import add_contacts
 
         self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact,
-                                     scheme=c.contact_scheme)
+                                     scheme=c.contact_scheme, eps_v_c=c.eps_v_c,
+                                     eps_p=c.eps_p)
         from .streaming import add_streaming_flux
 
         self.streaming = add_streaming_flux(sim)

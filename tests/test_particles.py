@@ -1,0 +1,221 @@
+"""Ring physics beyond identical smooth spheres: size distributions, Bridges restitution.
+
+Size distributions dN/dr ∝ r^-q (`ringplug.particles`), their placement and the Patch's
+optical depth; the velocity-dependent restitution of Bridges et al. (1984) with the damping
+of each contact chosen at its onset and kept in the contact history (both schemes), and
+its checkpoint.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import warnings
+
+import numpy as np
+import pytest
+import rebound
+from scipy.constants import G
+from scipy.spatial import cKDTree
+
+import ringplug
+from ringplug import Frequencies, attach
+from ringplug.contact import add_contacts, bridges_restitution
+from ringplug.diagnostics import particle_state
+from ringplug.particles import SizeDistribution, effective_radius, random_positions_mixed
+from ringplug.patch import Patch, PatchConfig, config_from_mapping, load_config
+
+SD = {"q": 3.0, "r_min": 0.5, "r_max": 2.0}
+
+
+# -- size distributions -----------------------------------------------------------------
+
+
+def test_power_law_radii_have_the_distributions_moments() -> None:
+    sd = SizeDistribution(**SD)
+    r = sd.sample(200_000, np.random.default_rng(1))
+    assert r.min() >= 0.5 and r.max() <= 2.0
+    for k in (1.0, 2.0, 3.0):
+        # 5 standard errors of the sample mean of r^k
+        err = np.std(r**k) / math.sqrt(len(r))
+        assert abs(np.mean(r**k) - sd.moment(k)) < 5 * err, k
+    # the CDF of r^-3 on [a, b]: F(r) = (a^-2 - r^-2)/(a^-2 - b^-2); KS distance of 200k
+    # draws is ~1/sqrt(n) = 0.002
+    rs = np.sort(r)
+    F = (0.5**-2 - rs**-2) / (0.5**-2 - 2.0**-2)
+    assert np.max(np.abs(F - np.arange(1, len(rs) + 1) / len(rs))) < 0.006
+    # q = 1 is the logarithmic special case
+    r1 = SizeDistribution(1.0, 1.0, 10.0).sample(100_000, np.random.default_rng(2))
+    assert abs(np.mean(np.log10(r1)) - 0.5) < 5 * np.std(np.log10(r1)) / math.sqrt(len(r1))
+    assert sd.effective_radius == pytest.approx(sd.moment(3) / sd.moment(2), rel=1e-15)
+    assert effective_radius(np.full(7, 0.7)) == np.mean(np.full(7, 0.7))
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"q": 3.0, "r_min": 2.0, "r_max": 1.0}, "r_min < r_max"),
+    ({"q": 3.0, "r_min": 0.0, "r_max": 1.0}, "r_min"),
+    ({"q": float("nan"), "r_min": 0.5, "r_max": 1.0}, "q"),
+    ({"q": 3.0, "r_min": 0.5}, "missing r_max"),
+    ({"q": 3.0, "r_min": 0.5, "r_max": 1.0, "s": 1}, "unknown s"),
+])
+def test_bad_size_distributions_are_refused_by_name(bad, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        PatchConfig(size_distribution=bad)
+
+
+def test_mixed_sizes_are_placed_without_overlaps_across_periodic_faces() -> None:
+    rng = np.random.default_rng(3)
+    r = SizeDistribution(3.0, 0.5, 5.0).sample(3000, rng)
+    pos = random_positions_mixed(r, 150.0, 150.0, 150.0, 8.0, rng)
+    w = np.column_stack([pos[:, 0] % 150.0, pos[:, 1] % 150.0, pos[:, 2] + 100.0])
+    pairs = cKDTree(w, boxsize=(150.0, 150.0, 400.0)).query_pairs(10.0, output_type="ndarray")
+    d = w[pairs[:, 0]] - w[pairs[:, 1]]
+    d[:, :2] -= 150.0 * np.round(d[:, :2] / 150.0)
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    assert np.all(dist >= r[pairs[:, 0]] + r[pairs[:, 1]])
+    assert np.all(np.abs(pos[:, 2]) <= 8.0)
+
+
+def test_patch_with_a_size_distribution_has_its_optical_depth_masses_and_config() -> None:
+    p = Patch(box_x=200.0, box_y=200.0, tau0=0.1, size_distribution=SD, orbits=1.0,
+              progress=False)
+    s = particle_state(p.sim)
+    sd = SizeDistribution(**SD)
+    assert p.n_particles == round(0.1 * 200.0**2 / (math.pi * sd.moment(2)))
+    tau = np.sum(math.pi * s.r**2) / 200.0**2
+    # tau of N sampled radii scatters by tau0 * std(r^2)/(<r^2> sqrt(N)) ~ 0.004 here
+    err = 0.1 * np.std(s.r**2) / (sd.moment(2) * math.sqrt(s.n))
+    assert abs(tau - 0.1) < 4 * err
+    assert np.allclose(s.m, 4.0 / 3.0 * math.pi * 900.0 * s.r**3, rtol=1e-15)
+    assert s.rp == pytest.approx(np.sum(s.r**3) / np.sum(s.r**2), rel=1e-14)
+    # the same seed gives the same radii and positions
+    q = particle_state(Patch(p.config, progress=False).sim)
+    assert np.array_equal(q.r, s.r) and np.array_equal(q.x, s.x)
+    # TOML round trip, also as an inline table of [particles]
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "c.toml")
+        with open(path, "w") as fh:
+            fh.write(p.config.to_toml())
+        assert load_config(path).size_distribution == SD
+        with open(path, "w") as fh:
+            fh.write("[particles]\nsize_distribution = {q = 3.0, r_min = 0.5, r_max = 2.0}\n"
+                     "eps_n = \"bridges\"\n")
+        c = load_config(path)
+        assert c.size_distribution == SD and c.eps_n == "bridges"
+    d = Patch(p.config, progress=False).measure()
+    # both weightings reported; for mixed sizes they differ
+    assert d["c_x_box_mw"] != d["c_x_box"] and d["r_mean"] == pytest.approx(s.r.mean())
+
+
+def test_identical_particles_keep_their_diagnostics_and_draws() -> None:
+    """Without a size distribution nothing is drawn for radii: the same bits as before."""
+    p = Patch(box_x=100.0, box_y=100.0, tau0=0.1, orbits=1.0, progress=False, seed=4)
+    s = particle_state(p.sim)
+    assert np.all(s.r == 1.0) and s.rp == 1.0
+    d = p.measure()
+    # mass-weighted = number-weighted for equal masses (to round-off)
+    assert d["c_x_box_mw"] == pytest.approx(d["c_x_box"], rel=1e-12)
+
+
+# -- Bridges restitution ------------------------------------------------------------------
+
+
+def head_on(v: float, eps_n: object, integrator: str = "ghill", scheme: str = "auto",
+            dt: float = 0.5, t_contact: float = 10.0, history: dict | None = None,
+            split: int | None = None) -> tuple[float, rebound.Simulation, object]:
+    """An isolated head-on impact of two 1 m, 1 kg spheres at relative speed v (m/s)."""
+    sim = rebound.Simulation()
+    sim.G = G
+    sim.gravity = "none"
+    attach(sim, Frequencies(1e-9, 1e-9, 1e-9), integrator)   # no Hill terms to speak of
+    sim.dt = dt
+    gap = v * dt * 2.37   # a touch inside a step, not on its boundary
+    sim.add(m=1.0, r=1.0, x=-1.0 - gap / 2, vx=v / 2)
+    sim.add(m=1.0, r=1.0, x=1.0 + gap / 2, vx=-v / 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        c = add_contacts(sim, eps_n, t_contact=t_contact, scheme=scheme)
+    sim.steps(int((3 * dt * v + 3 * t_contact) / dt) + 10)
+    return (sim.particles[1].vx - sim.particles[0].vx) / v, sim, c
+
+
+@pytest.mark.parametrize("v", [1e-4, 1e-3, 1e-2, 1e-1])
+def test_exact_scheme_gives_the_bridges_restitution_of_each_impact_speed(v) -> None:
+    # 1e-4 to 1e-1 m/s: four decades, eps from 0.94 to 0.19.  The exact operator is the
+    # closed-form flow of the contact law chosen at onset: round-off, 1e-9 is generous.
+    eps, _, c = head_on(v, "bridges")
+    assert c.scheme == "exact"
+    assert eps == pytest.approx(bridges_restitution(v), rel=1e-9)
+    assert c.contact_time == pytest.approx(10.0, rel=1e-9)   # every contact lasts t_contact
+    # slower than v_c: elastic
+    assert head_on(5e-5, "bridges")[0] == pytest.approx(1.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("integrator, scheme, dt", [("ghill", "force", 0.1), ("rk4", "auto", 0.5)])
+def test_force_scheme_applies_the_bridges_law_chosen_at_onset(integrator, scheme, dt) -> None:
+    # With the force scheme each contact must behave exactly like a constant-eps contact
+    # of eps(v_onset): the same law, the same discretisation (bit-level agreement up to the
+    # round-off of choosing the damping in C vs Python, 1e-12).
+    for v in (1e-3, 1e-2, 1e-1):
+        e_law = bridges_restitution(v)
+        eb = head_on(v, "bridges", integrator, scheme, dt)[0]
+        ec = head_on(v, e_law, integrator, scheme, dt)[0]
+        assert eb == pytest.approx(ec, rel=1e-12)
+        # and within the scheme's known discretisation error of the law (100 steps per
+        # contact for ghill's force: -2.3 % at eps 0.19; rk4 at 20 steps: -3.4 %)
+        assert eb == pytest.approx(e_law, rel=0.04)
+
+
+def test_bridges_history_is_checkpointed_and_resumes_bit_identically() -> None:
+    def start() -> tuple[rebound.Simulation, object]:
+        sim = rebound.Simulation()
+        sim.G = G
+        sim.gravity = "none"
+        attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
+        sim.dt = 0.5
+        sim.add(m=1.0, r=1.0, x=-1.001, vx=5e-3)
+        sim.add(m=2.0, r=1.3, x=1.301, vx=-5e-3)
+        sim.add(m=1.0, r=0.7, x=0.0, y=4.0, vy=-6e-3)
+        return sim, add_contacts(sim, "bridges", t_contact=10.0)
+
+    sim, c = start()
+    sim.steps(3)   # mid-contact
+    assert c.overlapping >= 1
+    state = c.get_state()
+    assert len(state["pair_flags"]) >= 1
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "s.bin")
+        sim.save_to_file(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = rebound.Simulation(path)
+            b = rebound.Simulation(path)
+    sim.steps(60)
+    for reloaded, restore_history in ((a, True), (b, False)):
+        r = ringplug.restore(reloaded)
+        if restore_history:
+            r.contacts.set_state(state)
+        reloaded.steps(60)
+        same = all(np.array_equal(np.array([getattr(p, q) for p in reloaded.particles]),
+                                  np.array([getattr(p, q) for p in sim.particles]))
+                   for q in ("x", "vx", "y", "vy"))
+        # with the history: bit for bit; without it the contact's law is chosen again
+        # mid-contact from a slowed approach, and the run differs (the test can fail)
+        assert same == restore_history
+
+
+def test_bridges_keys_are_checked_and_refused_where_they_do_not_combine() -> None:
+    with pytest.raises(TypeError, match="eps_n must be a real number in"):
+        PatchConfig(eps_n="salo")
+    with pytest.raises(ValueError, match="eps_v_c"):
+        PatchConfig(eps_n="bridges", eps_v_c=0.0)
+    with pytest.raises(ValueError, match="eps_p"):
+        PatchConfig(eps_n="bridges", eps_p=-1.0)
+    sim = rebound.Simulation()
+    sim.G = G
+    sim.gravity = "none"
+    sim.add(m=1.0, r=1.0)
+    with pytest.raises(ValueError, match="eps_n=None"):
+        add_contacts(sim, "bridges", k=1.0, c=0.0)
+    assert config_from_mapping({"eps_n": "bridges", "eps_p": 0.3}).eps_p == 0.3
