@@ -1150,12 +1150,12 @@ size_t rp_contacts_memory(const struct rp_contacts_public* pub, uint32_t* out, s
     return n;
 }
 
-int rp_contacts_set_memory(struct rp_contacts_public* pub, const uint32_t* pairs, size_t n, size_t N){
-    struct rp_contacts* s = (struct rp_contacts*)pub;
-    if (N >= UINT32_MAX) return -1;
-    for (size_t p = 0; p < n; p++){
-        if (!(pairs[2*p] < pairs[2*p + 1] && pairs[2*p + 1] < N)) return -1;
-    }
+/* Make the list the n pairs (i < j < N, in any order) with their contact
+ * records `rec` (NULL: 1, in contact) and per-pair states `rec_pst` (used when
+ * the state has them; NULL: zero), sorted by (i, j); the next evaluation
+ * rebuilds the list and carries the records over.  Returns 0 or -1 (no memory). */
+static int rp_contacts_load(struct rp_contacts* s, const uint32_t* pairs, const uint8_t* rec,
+                            const struct rp_pair_state* rec_pst, size_t n, size_t N){
     if (rp_grow((void**)&s->row, &s->cap_row, N + 1, sizeof(uint32_t))
         || rp_grow((void**)&s->col, &s->cap_list, n ? n : 1, sizeof(uint32_t))){
         return -1;
@@ -1175,22 +1175,33 @@ int rp_contacts_set_memory(struct rp_contacts_public* pub, const uint32_t* pairs
     for (size_t p = 0; p < n; p++) row[pairs[2*p] + 1]++;
     for (size_t i = 0; i < N; i++) row[i + 1] += row[i];
     for (size_t i = 0; i < N; i++) s->cursor[i] = row[i];
-    for (size_t p = 0; p < n; p++) s->col[s->cursor[pairs[2*p]]++] = pairs[2*p + 1];
+    for (size_t p = 0; p < n; p++){
+        const uint32_t at = s->cursor[pairs[2*p]]++;
+        s->col[at] = pairs[2*p + 1];
+        s->flag[at] = rec ? rec[p] : 1;
+        if (s->has_pst && rec_pst) s->pst[at] = rec_pst[p];
+    }
     for (size_t i = 0; i < N; i++){
         for (uint32_t a = row[i] + 1; a < row[i + 1]; a++){
             const uint32_t v = s->col[a];
+            const uint8_t fv = s->flag[a];
+            struct rp_pair_state pv = {0};
+            if (s->has_pst) pv = s->pst[a];
             uint32_t b = a;
             while (b > row[i] && s->col[b - 1] > v){
                 s->col[b] = s->col[b - 1];
+                s->flag[b] = s->flag[b - 1];
+                if (s->has_pst) s->pst[b] = s->pst[b - 1];
                 b--;
             }
             s->col[b] = v;
+            s->flag[b] = fv;
+            if (s->has_pst) s->pst[b] = pv;
         }
     }
-    memset(s->flag, 1, n);
     s->N_list = N;
     s->need_build = 1;
-    pub->counters.memory_valid = 1;
+    s->pub.counters.memory_valid = 1;
     return 0;
 }
 
@@ -1243,4 +1254,81 @@ int rp_contacts_set_spins(struct rp_contacts_public* pub, const double* in, size
     free(s->torque);
     s->torque = NULL;
     return 0;
+}
+
+int rp_contacts_set_memory(struct rp_contacts_public* pub, const uint32_t* pairs, size_t n, size_t N){
+    struct rp_contacts* s = (struct rp_contacts*)pub;
+    if (N >= UINT32_MAX) return -1;
+    for (size_t p = 0; p < n; p++){
+        if (!(pairs[2*p] < pairs[2*p + 1] && pairs[2*p + 1] < N)) return -1;
+    }
+    return rp_contacts_load(s, pairs, NULL, NULL, n, N);
+}
+
+/* For order.c: with new_of_old NULL, store the contact range of the last list
+ * build in *range (0 if none); else move the contact memory to the new
+ * particle order (new_of_old[i]: new index of old particle i), as a
+ * checkpoint and resume would.  Returns -1 if f is not a contact force or on
+ * no memory (the list is then rebuilt from scratch, without memory). */
+int rp_contacts_permute_force(struct reb_simulation* r, struct rebx_force* f,
+                              const uint32_t* new_of_old, size_t N, double* range){
+    if (f->update_accelerations != rp_contacts_update) return -1;
+    struct rp_contacts* s = rp_force_state(r, f);
+    if (s == NULL) return -1;
+    if (new_of_old == NULL){
+        if (range) *range = s->N_list > 0 ? s->range_build : 0.;
+        return 0;
+    }
+    const int keep = s->pub.counters.memory_valid && s->N_list == N;
+    size_t n = 0;
+    if (keep){
+        for (size_t p = 0; p < s->row[N]; p++) n += s->flag[p] != 0;
+    }
+    uint32_t* pairs = malloc((n ? 2*n : 2)*sizeof(*pairs));
+    uint8_t* rec = malloc(n ? n : 1);
+    struct rp_pair_state* pst = s->has_pst ? malloc((n ? n : 1)*sizeof(*pst)) : NULL;
+    int err = pairs == NULL || rec == NULL || (s->has_pst && pst == NULL);
+    if (!err && keep){
+        size_t q = 0;
+        for (size_t i = 0; i < N; i++){
+            for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++){
+                if (!s->flag[p]) continue;
+                uint32_t a = new_of_old[i], b = new_of_old[s->col[p]];
+                if (pst) pst[q] = s->pst[p];
+                if (a > b){
+                    const uint32_t t = a; a = b; b = t;
+                    /* the pair seen from its other member: the tangential spring
+                     * (i's displacement relative to j) changes sign */
+                    if (pst) for (int c = 0; c < 3; c++) pst[q].xi[c] = -pst[q].xi[c];
+                }
+                pairs[2*q] = a;
+                pairs[2*q + 1] = b;
+                rec[q] = s->flag[p];
+                q++;
+            }
+        }
+        err = rp_contacts_load(s, pairs, rec, pst, n, N);
+    }
+    free(pairs);
+    free(rec);
+    free(pst);
+    /* Spins (friction) move with their particles; torques are scratch. */
+    if (!err && s->spin != NULL && s->spin_N == N){
+        double* w = malloc(3*(N ? N : 1)*sizeof(*w));
+        if (w == NULL){
+            err = 1;
+        }else{
+            for (size_t i = 0; i < N; i++){
+                for (int c = 0; c < 3; c++) w[3*(size_t)new_of_old[i] + c] = s->spin[3*i + c];
+            }
+            memcpy(s->spin, w, 3*N*sizeof(*w));
+            free(w);
+        }
+    }
+    if (!keep || err){
+        s->N_list = 0;
+        s->need_build = 1;
+        s->pub.counters.memory_valid = 0;
+    }
+    return err ? -1 : 0;
 }

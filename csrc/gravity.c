@@ -516,6 +516,28 @@ int* rp_gravity_threads_slot(struct reb_simulation* r, struct rebx_force* f){
     return g ? &g->threads : NULL;
 }
 
+/* For order.c: move the cached accelerations to the new particle order
+ * (old_of_new[k]: old index of the particle now at k).  -1 if f is not a
+ * gravity force or on no memory (the cache is then dropped: refreshed next). */
+int rp_gravity_permute_force(struct reb_simulation* r, struct rebx_force* f,
+                             const uint32_t* old_of_new, size_t N){
+    if (f->update_accelerations != rp_gravity_update) return -1;
+    struct rp_gravity* g = rp_force_state(r, f);
+    if (g == NULL || g->N_cache != N) return -1;
+    double* a = malloc(3*N*sizeof(*a));
+    if (a == NULL){
+        g->refreshed_at = RP_NEVER;
+        return -1;
+    }
+    for (size_t k = 0; k < N; k++){
+        const double* q = g->acc + 3*(size_t)old_of_new[k];
+        a[3*k] = q[0]; a[3*k + 1] = q[1]; a[3*k + 2] = q[2];
+    }
+    memcpy(g->acc, a, 3*N*sizeof(*a));
+    free(a);
+    return 0;
+}
+
 int64_t rp_gravity_refreshes(const struct rp_gravity* g){
     return g->refreshes;
 }

@@ -116,6 +116,12 @@ class PatchConfig:
         5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval.
     seed : int
         Seed of the initial conditions.
+    sort_every : int
+        Steps between re-sorts of the particles along the contact grid (cache order,
+        `ringplug.Patch.sort`); 0: never; -1 (default): 500 from N = 10,000 on (where the
+        particles outgrow the caches), else never.  It changes the order of
+        floating-point sums, so it is part of what fixes a run's bits; particle
+        identities are kept (``Patch.ids``, the snapshots' ``id``).
     threads : int
         Threads of the C loops (`ringplug.set_threads`); 0: ``OMP_NUM_THREADS`` if set,
         else 1.  Results do not depend on it; a resumed run may change it.
@@ -160,6 +166,7 @@ class PatchConfig:
     snapshot_every: float | None = None
     checkpoint_every: float | None = None
     seed: int = 0
+    sort_every: int = -1
     threads: int = 0
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -213,6 +220,7 @@ class PatchConfig:
         config_body(self)  # the body keys: refused here, with their names, if unusable
         self.seed = checks.integer("seed", self.seed, 0, 2**63 - 1)
         self.threads = checks.integer("threads", self.threads, 0, 1024)
+        self.sort_every = checks.integer("sort_every", self.sort_every, -1, 10**9)
         if self.extra:
             raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))} "
                              "(see ringplug.PatchConfig for the allowed ones)")

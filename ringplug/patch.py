@@ -35,7 +35,7 @@ import rebound
 import scipy.constants
 
 from . import checks, io
-from ._lib import reboundx  # noqa: F401  (loaded after ringplug's C library: see _lib.py)
+from ._lib import lib, reboundx  # noqa: F401  (loaded after ringplug's C library: see _lib.py)
 from .body import Frequencies
 from .config import PatchConfig, config_body, config_from_mapping, load_config
 from .diagnostics import Box, impact_frequency, particle_state, snapshot
@@ -43,6 +43,14 @@ from .hill import attach
 from .placement import random_positions
 from .recorder import QUANTITIES, Recorder
 from .runner import Interrupted, run_patch, save_patch
+
+# The automatic cache-order re-sort (config sort_every = -1): from this N on, every
+# this many steps (a sort of 1e6 particles costs ~10 of their steps).
+_SORT_FROM_N = 10_000
+_SORT_EVERY = 500
+
+lib.rp_sim_sort.restype = ctypes.c_int
+lib.rp_sim_sort.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int64)]
 
 __all__ = ["Interrupted", "Patch", "PatchConfig", "SizeWarning", "UNITS", "config_from_mapping",
            "load_config", "random_positions"]
@@ -190,6 +198,9 @@ class Patch:
         self._attach_physics()
         del self._freqs0  # from now on the Hill terms hold the frequencies
         self.history = Recorder()
+        # ids[k]: the identity (initial index) of the particle now at sim.particles[k]
+        self.ids = np.arange(self.sim.N, dtype=np.int64)
+        self._sorted_at = -1  # steps_done of the last sort
         self._checkpoint_t = math.nan  # time of the checkpoint last written (s)
         # time (s) and impact count of the last measurement: omega_c is measured from it
         self._last_measure: tuple[float, int] | None = None
@@ -502,7 +513,42 @@ class Patch:
         return {"measure_t": np.array([t0]), "measure_impacts": np.array([n0], dtype=np.int64)}
 
     def _take_snapshot(self) -> None:
-        self.history.snapshot(particle_state(self.sim))
+        self.history.snapshot(particle_state(self.sim), self.ids)
+
+    # -- cache order ------------------------------------------------------
+    def sort(self) -> None:
+        """Re-sort the particles along the contact grid now (cache order, C side
+        ``csrc/order.c``); ``ids`` follows them.  Between steps only."""
+        order = np.empty(self.sim.N, dtype=np.int64)
+        if lib.rp_sim_sort(ctypes.addressof(self.sim),
+                                   order.ctypes.data_as(ctypes.POINTER(ctypes.c_int64))) != 0:
+            raise RuntimeError("ringplug: the particle re-sort failed (no memory or a "
+                               "particle outside any box)")
+        self.ids = self.ids[order]
+        self._sorted_at = self.sim.steps_done
+
+    @property
+    def sort_every(self) -> int:
+        """Steps between re-sorts (``config.sort_every``, -1 resolved; 0: never)."""
+        k = self.config.sort_every
+        return k if k >= 0 else (_SORT_EVERY if self.sim.N >= _SORT_FROM_N else 0)
+
+    def steps(self, n: int) -> None:
+        """Advance ``n`` steps, re-sorting the particles every ``sort_every`` steps
+        (at step counts that are multiples of it, before the next step: a resumed run
+        sorts where an uninterrupted one does)."""
+        n = checks.integer("n", n, 0)
+        sim, k = self.sim, self.sort_every
+        end = sim.steps_done + n
+        while sim.steps_done < end:
+            if k and sim.steps_done % k == 0 and self._sorted_at != sim.steps_done:
+                self.sort()
+            chunk = end - sim.steps_done
+            if k:
+                chunk = min(chunk, k - sim.steps_done % k)
+            sim.steps(chunk)
+            if sim._status > 0:
+                return
 
     # -- files ------------------------------------------------------------
     def save(self, path: str | os.PathLike, complete: bool = False) -> None:
@@ -561,6 +607,8 @@ class Patch:
         legacy_scheme = "contact_scheme" not in stored_keys
         if legacy_scheme:
             stored_keys["contact_scheme"] = "force"
+        # Files written before the cache-order re-sort existed never sorted.
+        stored_keys.setdefault("sort_every", 0)
         try:
             stored = config_from_mapping(stored_keys)
         except (TypeError, ValueError) as exc:
@@ -618,6 +666,13 @@ class Patch:
         except (KeyError, ValueError, TypeError) as exc:
             raise io.RunFileError(f"{where}: its checkpoint's contact or flux state is "
                                   f"unusable ({' '.join(str(exc).split())})") from None
+        ids = rec.checkpoint.get("ids")
+        if ids is not None:
+            ids = np.asarray(ids, dtype=np.int64)
+            if ids.shape != (sim.N,) or not np.array_equal(np.sort(ids), np.arange(sim.N)):
+                raise io.RunFileError(f"{where}: its checkpoint's particle ids are not a "
+                                      f"permutation of 0 .. {sim.N - 1}")
+            patch.ids = ids
         st = particle_state(sim)  # legacy snapshots lack radii, masses and ids
         fill = {"r": st.r, "m": st.m, "id": np.arange(st.n, dtype=np.int64)}
         history = Recorder.from_arrays(rec.timeseries, rec.snapshots, sim.t, fill=fill)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .diagnostics import DEFINITIONS, ParticleState
 
@@ -99,8 +100,8 @@ SNAPSHOT_QUANTITIES: dict[str, Quantity] = {
     "vz": _q("m/s", "vertical velocity"),
     "r": _q("m", "particle radius"),
     "m": _q("kg", "particle mass"),
-    "id": _q("1", "particle id: its index in the simulation (particles are never added, "
-                  "removed or reordered during a run)"),
+    "id": _q("1", "particle id: its index at the start of the run (particles are never "
+                  "added or removed; rows are in id order, whatever the simulation's order)"),
 }
 """Units and long name of every snapshot dataset; all but t are (n_snapshots, N)."""
 
@@ -229,11 +230,18 @@ class Recorder:
         return float(g.view[-1]) if g is not None and g.n else math.nan
 
     # -- snapshots ----------------------------------------------------------
-    def snapshot(self, state: ParticleState) -> None:
+    def snapshot(self, state: ParticleState, ids: NDArray[np.int64] | None = None) -> None:
         """Append the particles of ``state`` (positions, velocities, radii, masses) and
-        their ids."""
-        rows = {q: getattr(state, q) for q in _SNAP_FLOAT}
-        rows["id"] = np.arange(state.n, dtype=np.int64)
+        their ids, in the order of the ids (``ids[k]``: id of the particle at index k
+        of ``state``; None: the index), so a row is the same particle in every
+        snapshot whatever the simulation's order (`ringplug.Patch.sort`)."""
+        if ids is None:
+            rows = {q: getattr(state, q) for q in _SNAP_FLOAT}
+            rows["id"] = np.arange(state.n, dtype=np.int64)
+        else:
+            order = np.argsort(ids, kind="stable")
+            rows = {q: getattr(state, q)[order] for q in _SNAP_FLOAT}
+            rows["id"] = np.asarray(ids, dtype=np.int64)[order]
         if not self._snaps:
             n = state.n
             self._snaps = {"t": _Grow()}

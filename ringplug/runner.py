@@ -114,7 +114,7 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
             while sim.steps_done < n_total:
                 n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
                 try:
-                    sim.steps(n)
+                    patch.steps(n)
                 except Exception as e:  # an error reported by the C code (RuntimeError)
                     raise stopped_by_error(patch, output, e) from e
                 if sim._status > 0:  # an error REBOUND's Python layer did not raise
@@ -209,6 +209,7 @@ def save_patch(patch: Patch, path: str | os.PathLike, complete: bool = False) ->
     rec.checkpoint.update({f"contacts_{k}": v for k, v in patch.contacts.get_state().items()})
     rec.checkpoint.update({f"streaming_{k}": v for k, v in patch.streaming.get_state().items()})
     rec.checkpoint.update(patch._measure_state())
+    rec.checkpoint["ids"] = np.asarray(patch.ids, dtype=np.int64)
     try:
         io.write_run(path, rec)
     except (OSError, RuntimeError) as exc:  # h5py raises either for a failed write

@@ -35,3 +35,18 @@ def pytest_sessionstart(session) -> None:
     # After pytest has resolved its test paths (relative to the repository root), before
     # any test runs.
     os.chdir(_SCRATCH)
+
+
+def full_and_resumed(tmp_path, config: dict):
+    """Run files of ``config`` run straight through and run to half its orbits, then
+    resumed to the full length (`ringplug.io.read_run` of each)."""
+    from ringplug import Patch, io
+
+    full = tmp_path / "full.h5"
+    Patch(**config).run(full, progress=False)
+    part = tmp_path / "part.h5"
+    Patch(**{**config, "orbits": config["orbits"] / 2}).run(part, progress=False)
+    resumed = Patch.resume(part)
+    resumed.config.orbits = config["orbits"]
+    resumed.run(part, progress=False)
+    return io.read_run(full), io.read_run(part)

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 import rebound
+from conftest import full_and_resumed
 
 import ringplug
-from ringplug import Frequencies, Patch, io
+from ringplug import Frequencies, Patch
 from ringplug.diagnostics import Box, particle_state, streaming_pressure
 from ringplug.streaming import add_streaming_flux
 
@@ -152,14 +153,7 @@ def test_patch_measures_streaming_pressures_from_every_step() -> None:
 
 
 def test_resumed_run_keeps_the_streaming_sums_bit_identical(tmp_path) -> None:
-    full = tmp_path / "full.h5"
-    Patch(**SMALL).run(full, progress=False)
-    part = tmp_path / "part.h5"
-    Patch(**{**SMALL, "orbits": 1.0}).run(part, progress=False)
-    resumed = Patch.resume(part)
-    resumed.config.orbits = 2.0
-    resumed.run(part, progress=False)
-    a, b = io.read_run(full), io.read_run(part)
+    a, b = full_and_resumed(tmp_path, SMALL)
     for k in ("p_z_str", "p_x_str", "n_cross_z", "n_cross_x", "p_z", "p_x"):
         assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
 

@@ -1,0 +1,70 @@
+"""Cache order: re-sorting the particles along the contact grid (`Patch.sort`).
+
+A re-sort is a permutation: every particle keeps its position, velocity, mass,
+radius and its contacts exactly (checked bit for bit through the ids); only the
+order of later floating-point sums changes, so trajectories after a sort agree
+with unsorted ones to round-off at first.  A run that sorts every few steps
+and is resumed from a checkpoint gives the same bits as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import full_and_resumed
+
+from ringplug import Patch
+from ringplug.diagnostics import particle_state
+
+# A small, quick patch (as tests/test_patch.py), re-sorted every 20 steps.
+SMALL = {"box_x": 100.0, "box_y": 100.0, "tau0": 0.2, "orbits": 2.0, "output_every": 8067.5,
+         "snapshot_every": 8067.5, "checkpoint_every": 8067.5, "sort_every": 20}
+
+
+def _by_id(p: Patch) -> np.ndarray:
+    s = particle_state(p.sim)
+    a = np.column_stack([s.x, s.y, s.z, s.vx, s.vy, s.vz, s.m, s.r])
+    out = np.empty_like(a)
+    out[p.ids] = a
+    return out
+
+
+def _contact_pairs_by_id(p: Patch) -> set[tuple[int, int]]:
+    pairs = p.contacts.get_state()["pairs"].reshape(-1, 2)
+    return {tuple(sorted((int(p.ids[i]), int(p.ids[j])))) for i, j in pairs}
+
+
+def test_sort_is_a_permutation_keeping_identity_and_contacts() -> None:
+    p = Patch(N=3000, tau0=0.6, seed=5, sort_every=0, progress=False)
+    while len(_contact_pairs_by_id(p)) < 3 and p.sim.steps_done < 2000:
+        p.steps(10)
+    before, contacts = _by_id(p), _contact_pairs_by_id(p)
+    assert len(contacts) >= 3   # touching pairs to carry over
+    p.sort()
+    assert not np.array_equal(p.ids, np.arange(p.sim.N))
+    assert np.array_equal(np.sort(p.ids), np.arange(p.sim.N))
+    assert np.array_equal(_by_id(p), before)
+    assert _contact_pairs_by_id(p) == contacts
+    # Sorted: x columns one contact range wide (2.x m) ascending through the array.
+    x = particle_state(p.sim).x
+    assert np.all(np.diff(np.floor(x / 2.0)) >= -1)
+
+
+def test_sorted_and_unsorted_runs_agree_to_round_off() -> None:
+    """One step after a sort the states differ by round-off only (sums reordered):
+    1e-9 m is ~1e6 ulp of a 100 m coordinate, far below any contact's 1e-3 m scale."""
+    a = Patch(N=3000, tau0=0.3, seed=5, sort_every=0, progress=False)
+    b = Patch(N=3000, tau0=0.3, seed=5, sort_every=10, progress=False)
+    a.steps(11)
+    b.steps(11)   # sorted at step 0 and 10
+    assert np.abs(_by_id(a) - _by_id(b)).max() < 1e-9
+    assert a.contacts.impacts == b.contacts.impacts
+
+
+def test_resumed_sorting_run_is_bit_identical(tmp_path) -> None:
+    a, b = full_and_resumed(tmp_path, SMALL)
+    assert np.array_equal(a.snapshots["id"][-1], np.arange(a.snapshots["id"].shape[1]))
+    for q in ("x", "y", "vz"):
+        assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
+    for k in ("T_g", "impacts", "p_z_coll", "c_x"):
+        assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
+    assert np.array_equal(a.checkpoint["ids"], b.checkpoint["ids"])
