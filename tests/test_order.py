@@ -68,3 +68,36 @@ def test_resumed_sorting_run_is_bit_identical(tmp_path) -> None:
     for k in ("T_g", "impacts", "p_z_coll", "c_x"):
         assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
     assert np.array_equal(a.checkpoint["ids"], b.checkpoint["ids"])
+
+
+def test_sort_moves_spins_with_their_particles() -> None:
+    """With friction each particle has a spin (kept by the contact force, not by
+    REBOUND): after a sort every spin is found again at its particle's new index."""
+    import ctypes
+
+    import rebound
+
+    from ringplug import add_contacts, attach
+    from ringplug._lib import lib
+
+    base = Patch(N=3000, tau0=0.6, seed=5, sort_every=0, progress=False)
+    sim = base.sim
+    # A second simulation with the same particles, friction on.
+    s2 = rebound.Simulation()
+    s2.G = sim.G
+    s2.gravity = "none"
+    s2.root_size, s2.N_root_x, s2.N_root_y, s2.N_root_z = (sim.root_size, sim.N_root_x,
+                                                          sim.N_root_y, sim.N_root_z)
+    s2.boundary = "shear"
+    for pt in sim.particles:
+        s2.add(m=pt.m, r=pt.r, x=pt.x, y=pt.y, z=pt.z, vx=pt.vx, vy=pt.vy, vz=pt.vz)
+    attach(s2, base.frequencies, "ghill")
+    s2.dt = sim.dt
+    c = add_contacts(s2, 0.5, t_contact=32.27, friction=0.5)
+    s2.steps(200)
+    spins = c.spins()
+    assert np.abs(spins).max() > 0   # collisions have spun particles up
+    order = np.empty(s2.N, dtype=np.int64)
+    assert lib.rp_sim_sort(ctypes.addressof(s2),
+                           order.ctypes.data_as(ctypes.POINTER(ctypes.c_int64))) == 0
+    assert np.array_equal(c.spins(), spins[order])
