@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -99,6 +100,11 @@ class PatchConfig:
     eps_v_c, eps_p : float
         The law's scale speed (m/s, default 7.7e-5 = 0.0077 cm/s) and exponent (default
         0.234); used only with ``eps_n = "bridges"``.
+    friction, eps_t : float
+        Coulomb friction coefficient μ of a tangential spring-dashpot (0, the default:
+        smooth spheres, no spins) and the tangential restitution of a sticking contact in
+        (0, 1] (default 0.5).  With friction ringplug integrates particle spins; it needs
+        the ghill integrator and the force contact scheme ("auto" chooses it).
     contact_scheme : str
         How contacts enter a step (`ringplug.add_contacts`): "auto" (default: the
         exact pair-contact operator under ghill, the force otherwise), "exact" or
@@ -156,6 +162,8 @@ class PatchConfig:
     eps_n: float | str = 0.1
     eps_v_c: float = 7.7e-5
     eps_p: float = 0.234
+    friction: float = 0.0
+    eps_t: float = 0.5
     t_contact: float | None = None
     contact_scheme: str = "auto"
     integrator: str = "ghill"
@@ -204,6 +212,17 @@ class PatchConfig:
 
         self.eps_n, self.eps_v_c, self.eps_p = check_restitution_law(self.eps_n, self.eps_v_c,
                                                                      self.eps_p)
+        self.friction = checks.nonnegative("friction", self.friction)
+        if not math.isfinite(self.friction):
+            raise ValueError(f"friction must be finite and >= 0, got {self.friction!r}")
+        self.eps_t = checks.in_range("eps_t", self.eps_t, 0.0, 1.0, lo_open=True)
+        if self.friction > 0.0:
+            if self.integrator != "ghill":
+                raise ValueError(f"friction > 0 needs integrator = 'ghill' (spins are "
+                                 f"integrated in its kick), got {self.integrator!r}")
+            if self.contact_scheme == "exact":
+                raise ValueError("friction > 0 needs contact_scheme = 'force' or 'auto': the "
+                                 "exact pair operator is exact for the normal motion only")
         if self.size_distribution is not None:
             from .particles import SizeDistribution
 

@@ -1,4 +1,4 @@
-r"""Particle sizes of a ring patch: power-law size distributions and their placement.
+r"""Particle sizes and spins of a ring patch: size distributions, placement, spin diagnostics.
 
 A size distribution :math:`dN/dr \propto r^{-q}` between ``r_min`` and ``r_max`` (m) is
 sampled by inverting its cumulative distribution with a seeded numpy generator, and the
@@ -19,7 +19,8 @@ from scipy.spatial import cKDTree
 
 from . import checks
 
-__all__ = ["SizeDistribution", "effective_radius", "random_positions_mixed"]
+__all__ = ["SizeDistribution", "effective_radius", "luding_rotational_ratio",
+           "random_positions_mixed", "spin_diagnostics"]
 
 _KEYS = ("q", "r_min", "r_max")
 
@@ -196,3 +197,56 @@ def random_positions_mixed(radii: np.ndarray, lx: float, ly: float, x_range: flo
             todo = todo[~ok]
         pending = pending[batch:]
     return out
+
+
+def spin_diagnostics(m: np.ndarray, r: np.ndarray, v: np.ndarray, spins: np.ndarray,
+                     Omega: float) -> dict[str, float]:
+    r"""Rotational against translational random energy of homogeneous spheres.
+
+    Parameters
+    ----------
+    m, r : ndarray, shape (N,)
+        Masses (kg) and radii (m).
+    v : ndarray, shape (N, 3)
+        Velocities relative to the shear flow (x', y' − Ψx, z') (m/s).
+    spins : ndarray, shape (N, 3)
+        Spins in the rotating frame (rad/s).
+    Omega : float
+        Orbital frequency (rad/s), for ``spin_z_per_Omega``.
+
+    Returns
+    -------
+    dict
+        ``spin_z`` (rad/s): mass-weighted mean ω_z in the rotating frame (half the
+        shear flow's vorticity, Ψ/2, for particles rolling with the flow);
+        ``spin_z_per_Omega``: the same over Ω; ``T_rot`` (m²/s²): Σ I |ω − ω̄|² / (3M),
+        the spin temperature per unit mass (I = 2/5 m r²); ``T_trans`` (m²/s²):
+        Σ m |v − v̄|² / (3M), mass-weighted; ``rot_trans_ratio``: T_rot/T_trans, the
+        ratio of random rotational to random translational kinetic energy;
+        ``rot_trans_ratio_total``: the same with the mean spin's energy included.
+    """
+    m = np.asarray(m, dtype=float)
+    inertia = 0.4 * m * np.asarray(r, dtype=float) ** 2
+    M = float(m.sum())
+    wbar = (inertia[:, None] * spins).sum(axis=0) / inertia.sum()
+    vbar = (m[:, None] * v).sum(axis=0) / M
+    T_rot = float(np.sum(inertia * np.sum((spins - wbar) ** 2, axis=1)) / (3.0 * M))
+    T_rot_all = float(np.sum(inertia * np.sum(spins**2, axis=1)) / (3.0 * M))
+    T_tr = float(np.sum(m * np.sum((v - vbar) ** 2, axis=1)) / (3.0 * M))
+    spin_z = float(np.sum(m * spins[:, 2]) / M)
+    return {"spin_z": spin_z, "spin_z_per_Omega": spin_z / Omega, "T_rot": T_rot,
+            "T_trans": T_tr, "rot_trans_ratio": T_rot / T_tr if T_tr > 0 else math.nan,
+            "rot_trans_ratio_total": T_rot_all / T_tr if T_tr > 0 else math.nan}
+
+
+def luding_rotational_ratio(eps_t: float, inertia: float = 0.4) -> float:
+    r"""Steady T_rot/T_trans of rough spheres of constant tangential restitution β = eps_t.
+
+    Kinetic theory of rough inelastic spheres (Luding, Huthmann, McNamara & Zippelius
+    1998, Phys. Rev. E 58, 3416): with q = I/(m r²) and η = q(1 + β)/(2(1 + q)) the
+    rotational temperature relaxes to T_rot/T_trans = η/(1 − η/q), whatever the normal
+    restitution and whatever heats the translation (here the shear): 1 for β = 1
+    (equipartition), 0.4615 for β = 0.5 (q = 2/5).
+    """
+    eta = inertia * (1.0 + eps_t) / (2.0 * (1.0 + inertia))
+    return eta / (1.0 - eta / inertia)

@@ -376,7 +376,7 @@ class Patch:
 
         self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact,
                                      scheme=c.contact_scheme, eps_v_c=c.eps_v_c,
-                                     eps_p=c.eps_p)
+                                     eps_p=c.eps_p, friction=c.friction, eps_t=c.eps_t)
         from .streaming import add_streaming_flux
 
         self.streaming = add_streaming_flux(sim)
@@ -505,6 +505,12 @@ class Patch:
         d["overlapping"] = float(self.contacts.overlapping)
         d["max_overlap"] = float(self.contacts.max_overlap)
         d["Omega"] = self.frequencies.Omega
+        if self.contacts.friction > 0.0:   # spins exist only with friction
+            from .particles import spin_diagnostics
+
+            v = np.column_stack([state.vx, state.vy - self.frequencies.Psi * state.x, state.vz])
+            d.update(spin_diagnostics(state.m, state.r, v, self.contacts.spins(),
+                                      self.frequencies.Omega))
         return d
 
     def _measure_state(self) -> dict[str, np.ndarray]:

@@ -78,6 +78,13 @@ QUANTITIES: dict[str, Quantity] = {
     "c_z_box_mw": _q("m/s", "vertical velocity dispersion, mass-weighted (box RMS)"),
     "T_g_box_mw": _q("m^2/s^2", "granular temperature of the mass-weighted dispersions"),
     "r_mean": _q("m", "mean particle radius (rp is sum r^3 / sum r^2 for mixed sizes)"),
+    "spin_z": _q("rad/s", "mass-weighted mean spin about z, rotating frame (friction)"),
+    "spin_z_per_Omega": _q("1", "mean spin about z over Omega (friction)"),
+    "T_rot": _q("m^2/s^2", "spin temperature: sum I |w - <w>|^2 / (3 M) (friction)"),
+    "T_trans": _q("m^2/s^2", "mass-weighted translational temperature, as T_rot"),
+    "rot_trans_ratio": _q("1", "random rotational over random translational energy"),
+    "rot_trans_ratio_total": _q("1", "rotational (mean spin included) over random "
+                                     "translational energy"),
     "n_cross_z": _q("1", "particle crossings of z = 0 summed for the streaming pressure"),
     "n_cross_x": _q("1", "particle crossings of x = 0 summed for the streaming pressure"),
     "omega_c": _q("1/s", "impact frequency per particle, each impact counted once"),

@@ -219,3 +219,133 @@ def test_bridges_keys_are_checked_and_refused_where_they_do_not_combine() -> Non
     with pytest.raises(ValueError, match="eps_n=None"):
         add_contacts(sim, "bridges", k=1.0, c=0.0)
     assert config_from_mapping({"eps_n": "bridges", "eps_p": 0.3}).eps_p == 0.3
+
+
+# -- friction and spin --------------------------------------------------------------------
+
+
+def oblique(vn: float, vt: float, mu: float, eps_t: float, eps_n: float = 0.5,
+            dt: float = 0.05, t_contact: float = 10.0) -> dict[str, np.ndarray]:
+    """Two 1 m, 1 kg spheres meeting along x at relative normal speed vn and tangential
+    (y) speed vt, no spin; their state after the contact."""
+    sim = rebound.Simulation()
+    sim.G = G
+    sim.gravity = "none"
+    attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
+    sim.dt = dt
+    gap = vn * dt * 2.37
+    sim.add(m=1.0, r=1.0, x=-1.0 - gap / 2, vx=vn / 2, vy=vt / 2)
+    sim.add(m=1.0, r=1.0, x=1.0 + gap / 2, vx=-vn / 2, vy=-vt / 2)
+    c = add_contacts(sim, eps_n, t_contact=t_contact, friction=mu, eps_t=eps_t)
+    sim.steps(int((3 * dt * vn + 2 * t_contact) / dt) + 10)
+    p0, p1 = sim.particles[0], sim.particles[1]
+    d = np.array([p0.x - p1.x, p0.y - p1.y, p0.z - p1.z])
+    n = d / np.linalg.norm(d)
+    v = np.array([p0.vx - p1.vx, p0.vy - p1.vy, p0.vz - p1.vz])
+    w = c.spins()
+    vc = v - np.cross(w[0] + w[1], n)
+    return {"v": v, "w": w, "vt_contact": vc - np.dot(vc, n) * n, "contacts": c}
+
+
+@pytest.mark.parametrize("eps_t", [0.5, 1.0])
+def test_oblique_sticking_impact_has_the_tangential_restitution_and_spin_of_the_model(eps_t):
+    """mu -> infinity: the contact point's tangential velocity comes out -eps_t times its
+    incoming value; the tangential impulse J = (1 + eps_t) m_t v_t with 1/m_t = 1/m* +
+    R^2/I_i + R^2/I_j = 7/m for identical homogeneous spheres gives each sphere
+    |dw| = R J / I = (1 + eps_t) v_t / (2.8 R) and the centres dv_t = -(2/7)(1 + eps_t) v_t.
+    Tolerance 1 %: ghill's force scheme at 200 steps per contact (measured 0.25 % on
+    eps_t, 0.6 % on dv_t, 0.03 % on the spin; the normal restitution is 0.5 % low there)."""
+    vn, vt = 1e-3, 5e-4
+    o = oblique(vn, vt, 1e3, eps_t)
+    assert o["vt_contact"][1] / vt == pytest.approx(-eps_t, rel=0.01)
+    assert (o["v"][1] - vt) / vt == pytest.approx(-(2.0 / 7.0) * (1.0 + eps_t), rel=0.01)
+    for k in (0, 1):
+        assert abs(o["w"][k][2]) == pytest.approx((1.0 + eps_t) * vt / 2.8, rel=0.01)
+        assert o["w"][k][0] == 0.0 and o["w"][k][1] == 0.0
+    # angular momentum about the pair's centre of mass is conserved: spins and orbital
+    # motion exchange it (L_orb = m* (d x v), spins I w each)
+    assert o["w"][0][2] == o["w"][1][2]
+
+
+def test_oblique_sliding_impact_takes_the_coulomb_impulse() -> None:
+    """mu small: the contact slides throughout, J_t = mu J_n = mu (1 + eps_n) m* vn, so
+    each spin is R J_t / I and the centres' tangential speed drops by mu (1 + eps_n) vn.
+    The spin measures the tangential impulse alone: 1 % (measured 5e-5; the measured
+    eps_n, 0.497 at 200 steps, is used).  The centres' y-velocity also takes the normal
+    impulse's y part as the normal turns by ~ vt t_contact / (2 R) = 2.5e-3 rad during
+    the contact: ~2 % of the tangential change here, so 3 %."""
+    vn, vt, mu = 1e-3, 5e-4, 0.05
+    o = oblique(vn, vt, mu, 0.5)
+    eps_n = -o["v"][0] / vn
+    J = mu * (1.0 + eps_n) * 0.5 * vn
+    assert abs(o["w"][0][2]) == pytest.approx(J / 0.4, rel=0.01)
+    assert o["v"][1] - vt == pytest.approx(-mu * (1.0 + eps_n) * vn, rel=0.03)
+    assert o["vt_contact"][1] > 0.0   # still sliding forwards
+
+
+def test_friction_spins_are_checkpointed_and_resume_bit_identically() -> None:
+    def start() -> tuple[rebound.Simulation, object]:
+        sim = rebound.Simulation()
+        sim.G = G
+        sim.gravity = "none"
+        attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
+        sim.dt = 0.5
+        sim.add(m=1.0, r=1.0, x=-1.001, vx=5e-3, vy=2e-3)
+        sim.add(m=2.0, r=1.3, x=1.301, vx=-5e-3, vz=1e-3)
+        sim.add(m=1.0, r=0.7, x=0.3, y=4.0, vy=-6e-3)
+        return sim, add_contacts(sim, "bridges", t_contact=10.0, friction=0.3, eps_t=0.7)
+
+    sim, c = start()
+    sim.steps(5)   # mid-contact
+    assert c.overlapping >= 1 and np.any(c.spins() != 0.0)
+    state = c.get_state()
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "s.bin")
+        sim.save_to_file(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = rebound.Simulation(path)
+            b = rebound.Simulation(path)
+    sim.steps(60)
+    ref = np.concatenate([c.spins().ravel(), [getattr(p, q) for p in sim.particles
+                                              for q in ("x", "vx", "vy", "vz")]])
+    for reloaded, restore_history in ((a, True), (b, False)):
+        r = ringplug.restore(reloaded)
+        assert r.contacts.friction == 0.3 and r.contacts.eps_law == "bridges"
+        if restore_history:
+            r.contacts.set_state(state)
+        reloaded.steps(60)
+        got = np.concatenate([r.contacts.spins().ravel(),
+                              [getattr(p, q) for p in reloaded.particles
+                               for q in ("x", "vx", "vy", "vz")]])
+        assert np.array_equal(got, ref) == restore_history
+
+
+def test_friction_is_refused_where_spins_cannot_be_carried() -> None:
+    def sim_with(integrator: str) -> rebound.Simulation:
+        sim = rebound.Simulation()
+        sim.G = G
+        sim.gravity = "none"
+        attach(sim, Frequencies(1e-9, 1e-9, 1e-9), integrator)
+        sim.dt = 0.5
+        sim.add(m=1.0, r=1.0)
+        return sim
+
+    with pytest.raises(ValueError, match="needs the ghill integrator"):
+        add_contacts(sim_with("rk4"), 0.5, t_contact=10.0, friction=0.5)
+    with pytest.raises(ValueError, match="scheme 'force'"):
+        add_contacts(sim_with("ghill"), 0.5, t_contact=10.0, friction=0.5, scheme="exact")
+    with pytest.raises(ValueError, match="calibrated law"):
+        add_contacts(sim_with("ghill"), None, k=1.0, c=0.1, friction=0.5)
+    with pytest.raises(ValueError, match="eps_t"):
+        add_contacts(sim_with("ghill"), 0.5, t_contact=10.0, friction=0.5, eps_t=0.0)
+    with pytest.raises(ValueError, match="integrator = 'ghill'"):
+        PatchConfig(friction=0.5, integrator="rk4")
+    with pytest.raises(ValueError, match="contact_scheme"):
+        PatchConfig(friction=0.5, contact_scheme="exact")
+    # friction off: no spins, no history arrays, the exact scheme as before
+    c = add_contacts(sim_with("ghill"), 0.5, t_contact=10.0)
+    assert c.scheme == "exact" and "spins" not in c.get_state()
+    assert "pair_state" not in c.get_state()
+    on = add_contacts(sim_with("ghill"), 0.5, t_contact=10.0, friction=0.5)
+    assert on.scheme == "force"
