@@ -167,42 +167,53 @@ def test_force_scheme_applies_the_bridges_law_chosen_at_onset(integrator, scheme
         assert eb == pytest.approx(e_law, rel=0.04)
 
 
-def test_bridges_history_is_checkpointed_and_resumes_bit_identically() -> None:
-    def start() -> tuple[rebound.Simulation, object]:
-        sim = rebound.Simulation()
-        sim.G = G
-        sim.gravity = "none"
-        attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
-        sim.dt = 0.5
-        sim.add(m=1.0, r=1.0, x=-1.001, vx=5e-3)
-        sim.add(m=2.0, r=1.3, x=1.301, vx=-5e-3)
-        sim.add(m=1.0, r=0.7, x=0.0, y=4.0, vy=-6e-3)
-        return sim, add_contacts(sim, "bridges", t_contact=10.0)
-
-    sim, c = start()
-    sim.steps(3)   # mid-contact
+def checkpoint_mid_contact(friction: float, steps_before: int) -> None:
+    """Three spheres with Bridges contacts (and friction), checkpointed mid-contact: the
+    continuation with the contact state restored is bit-identical to the uninterrupted run,
+    the one without differs (so the comparison can fail)."""
+    sim = rebound.Simulation()
+    sim.G = G
+    sim.gravity = "none"
+    attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
+    sim.dt = 0.5
+    sim.add(m=1.0, r=1.0, x=-1.001, vx=5e-3, vy=2e-3)
+    sim.add(m=2.0, r=1.3, x=1.301, vx=-5e-3, vz=1e-3)
+    sim.add(m=1.0, r=0.7, x=0.3, y=4.0, vy=-6e-3)
+    kw = {"friction": friction, "eps_t": 0.7} if friction else {}
+    c = add_contacts(sim, "bridges", t_contact=10.0, **kw)
+    sim.steps(steps_before)
     assert c.overlapping >= 1
     state = c.get_state()
     assert len(state["pair_flags"]) >= 1
+    if friction:
+        assert np.any(c.spins() != 0.0)
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "s.bin")
         sim.save_to_file(path)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            a = rebound.Simulation(path)
-            b = rebound.Simulation(path)
+            copies = [rebound.Simulation(path), rebound.Simulation(path)]
     sim.steps(60)
-    for reloaded, restore_history in ((a, True), (b, False)):
+
+    def final(s: rebound.Simulation, contacts: object) -> np.ndarray:
+        return np.concatenate([contacts.spins().ravel(),
+                               [getattr(p, q) for p in s.particles
+                                for q in ("x", "y", "vx", "vy", "vz")]])
+
+    ref = final(sim, c)
+    for reloaded, restore_history in zip(copies, (True, False)):
         r = ringplug.restore(reloaded)
+        assert r.contacts.friction == friction and r.contacts.eps_law == "bridges"
         if restore_history:
             r.contacts.set_state(state)
         reloaded.steps(60)
-        same = all(np.array_equal(np.array([getattr(p, q) for p in reloaded.particles]),
-                                  np.array([getattr(p, q) for p in sim.particles]))
-                   for q in ("x", "vx", "y", "vy"))
-        # with the history: bit for bit; without it the contact's law is chosen again
-        # mid-contact from a slowed approach, and the run differs (the test can fail)
-        assert same == restore_history
+        # with the history: bit for bit; without it each contact's law (and spring) is
+        # chosen again mid-contact, from a slowed approach, and the run differs
+        assert np.array_equal(final(reloaded, r.contacts), ref) == restore_history
+
+
+def test_bridges_history_is_checkpointed_and_resumes_bit_identically() -> None:
+    checkpoint_mid_contact(0.0, 3)
 
 
 def test_bridges_keys_are_checked_and_refused_where_they_do_not_combine() -> None:
@@ -284,41 +295,7 @@ def test_oblique_sliding_impact_takes_the_coulomb_impulse() -> None:
 
 
 def test_friction_spins_are_checkpointed_and_resume_bit_identically() -> None:
-    def start() -> tuple[rebound.Simulation, object]:
-        sim = rebound.Simulation()
-        sim.G = G
-        sim.gravity = "none"
-        attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
-        sim.dt = 0.5
-        sim.add(m=1.0, r=1.0, x=-1.001, vx=5e-3, vy=2e-3)
-        sim.add(m=2.0, r=1.3, x=1.301, vx=-5e-3, vz=1e-3)
-        sim.add(m=1.0, r=0.7, x=0.3, y=4.0, vy=-6e-3)
-        return sim, add_contacts(sim, "bridges", t_contact=10.0, friction=0.3, eps_t=0.7)
-
-    sim, c = start()
-    sim.steps(5)   # mid-contact
-    assert c.overlapping >= 1 and np.any(c.spins() != 0.0)
-    state = c.get_state()
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "s.bin")
-        sim.save_to_file(path)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            a = rebound.Simulation(path)
-            b = rebound.Simulation(path)
-    sim.steps(60)
-    ref = np.concatenate([c.spins().ravel(), [getattr(p, q) for p in sim.particles
-                                              for q in ("x", "vx", "vy", "vz")]])
-    for reloaded, restore_history in ((a, True), (b, False)):
-        r = ringplug.restore(reloaded)
-        assert r.contacts.friction == 0.3 and r.contacts.eps_law == "bridges"
-        if restore_history:
-            r.contacts.set_state(state)
-        reloaded.steps(60)
-        got = np.concatenate([r.contacts.spins().ravel(),
-                              [getattr(p, q) for p in reloaded.particles
-                               for q in ("x", "vx", "vy", "vz")]])
-        assert np.array_equal(got, ref) == restore_history
+    checkpoint_mid_contact(0.3, 5)
 
 
 def test_friction_is_refused_where_spins_cannot_be_carried() -> None:
