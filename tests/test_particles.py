@@ -201,7 +201,7 @@ def checkpoint_mid_contact(friction: float, steps_before: int) -> None:
                                 for q in ("x", "y", "vx", "vy", "vz")]])
 
     ref = final(sim, c)
-    for reloaded, restore_history in zip(copies, (True, False)):
+    for reloaded, restore_history in zip(copies, (True, False), strict=True):
         r = ringplug.restore(reloaded)
         assert r.contacts.friction == friction and r.contacts.eps_law == "bridges"
         if restore_history:
