@@ -1,7 +1,7 @@
 """Cost per particle-step against N, and a T2 box against a T1 box at the same N.
 
 Scaling: square shear boxes at the T1 optical depth tau0 = 0.05, side
-L = sqrt(N pi R^2 / tau0) (300 m for N = 1432), N from 1e3 to 1e5, `ringplug.Patch`
+L = sqrt(N pi R^2 / tau0) (300 m for N = 1432), N from 1e3 to 1e6, `ringplug.Patch`
 (ghill, contacts, streaming sums, dt = 2.5 s) without gravity, with the paper's
 cut-off gravity (50 rp) and with REBOUND's tree (2 x 2 ghost boxes, opening
 angle 0.5 rad), both refreshed every 50 steps.  The cost per particle-step
@@ -53,11 +53,11 @@ def cost(p: ringplug.Patch, warmup: int, repeats: int, gravity: str) -> dict:
     n = p.sim.N
     k = 50 if gravity != "none" else 1
     steps = max(k, int(WORK / n) // k * k)
-    p.sim.steps(max(k, warmup // k * k))
+    p.steps(max(k, warmup // k * k))
     best_c = best_w = math.inf
     for _ in range(repeats):
         with Timer() as t:
-            p.sim.steps(steps)
+            p.steps(steps)   # with the cache-order re-sort of N >= 1e4
         best_c = min(best_c, t.cpu / (n * steps))
         best_w = min(best_w, t.wall / (n * steps))
     return {"N": n, "cpu": best_c, "wall": best_w, "steps": steps,
@@ -78,7 +78,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=200)
     args = ap.parse_args()
     sizes = args.sizes or ([1000, 3000, 10000, 30000] if args.quick
-                           else [1000, 3000, 10000, 30000, 100000])
+                           else [1000, 3000, 10000, 30000, 100000, 300000, 1000000])
     repeats = args.repeats or (1 if args.quick else 2)
     where = machine()
     scaling: dict[str, list[dict]] = {}

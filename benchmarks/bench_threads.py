@@ -1,0 +1,150 @@
+"""Threads, cache order and large self-gravitating patches (issue 15), in one short run.
+
+Parts (each timed in this process; wall time for thread scaling, which CPU time
+cannot show, CPU time otherwise):
+
+* ``threads``: the T1-density patch (tau0 = 0.05 square box; N = 14324 and
+  1e5), ghill with contacts, no gravity: particle-steps per wall second with 1
+  and 2 threads, alternating repeats (best of --repeats).  Target: 2 threads
+  >= 1.8x one.  Needs an otherwise idle machine.
+* ``setup``: wall time of `ringplug.Patch` placing N = 1e6 particles (target < 10 s).
+* ``large``: N = 1e6 at tau0 = 0.05 (7.9 km square box) and a T2-like box at
+  tau = 0.5 (N ~ 2e5), with the cut-off gravity and with REBOUND's tree (2 x 2
+  ghost boxes, opening angle 0.5 rad) refreshed every 50 steps: --large-steps
+  steps (a multiple of 50), the refresh steps timed apart from the others, the
+  cost per orbit extrapolated, and the peak memory of the process.
+
+    python benchmarks/bench_threads.py [--quick] [--parts threads setup large]
+
+Results go to the section "Threads, cache order, large patches (bench_threads.py)"
+of benchmarks/BENCHMARKS.md (not with --no-write).  Full run: ~6 min on an idle
+2-core machine; --quick: ~2 min.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import resource
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from _report import Timer, machine, write_section  # noqa: E402
+
+import ringplug  # noqa: E402
+
+TAU0 = 0.05
+
+
+def square(n: int, tau0: float = TAU0, **kw) -> ringplug.Patch:
+    side = math.sqrt(n * math.pi / tau0)
+    return ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1,
+                          progress=False, **kw)
+
+
+def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
+    rows = ["| N | 1 thread (particle-steps/s, wall) | 2 threads | speed-up | target >= 1.8 |",
+            "|---|---|---|---|---|"]
+    for n in sizes:
+        p = square(n)
+        steps = max(10, int(steps_work / n))
+        p.steps(20)
+        best = {1: 0.0, 2: 0.0}
+        for _ in range(repeats):
+            for nt in (1, 2):
+                ringplug.set_threads(p.sim, nt)
+                with Timer() as t:
+                    p.steps(steps)
+                best[nt] = max(best[nt], n * steps / t.wall)
+        ratio = best[2] / best[1]
+        print(f"threads N={n}: 1 thread {best[1]:.3e}, 2 threads {best[2]:.3e} p-steps/s "
+              f"wall: x{ratio:.2f}", flush=True)
+        rows.append(f"| {n} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | "
+                    f"{'met' if ratio >= 1.8 else 'not met'} |")
+    return rows
+
+
+def part_setup(n: int) -> list[str]:
+    with Timer() as t:
+        p = square(n)
+    print(f"setup N={p.sim.N}: {t.wall:.1f} s wall, {t.cpu:.1f} s CPU", flush=True)
+    return [f"Set-up of N = {p.sim.N} (tau0 = {TAU0}): {t.wall:.1f} s wall ({t.cpu:.1f} s CPU); "
+            f"target < 10 s: {'met' if t.wall < 10 else 'not met'}."]
+
+
+def part_large(cases: list[tuple[str, int, float]], steps: int, threads: int) -> list[str]:
+    rows = ["| box | N | gravity | s per step, refresh steps | s per step, others | "
+            "CPU s per orbit (extrapolated) | peak RSS (GB) |", "|---|---|---|---|---|---|---|"]
+    for label, n, tau0 in cases:
+        for grav in ("cutoff", "tree"):
+            p = square(n, tau0, gravity=grav, gravity_every=50, ghost_boxes=2,
+                       opening_angle=0.5, threads=threads)
+            p.steps(1)   # the first refresh (and list build) outside the timing
+            p.steps(49)
+            t_ref = t_oth = 0.0
+            done = 0
+            while done < steps:
+                with Timer() as t:
+                    p.steps(1)          # steps_done % 50 == 0: the refresh step
+                t_ref += t.cpu
+                with Timer() as t:
+                    p.steps(49)
+                t_oth += t.cpu
+                done += 50
+            n_ref = steps // 50
+            per_ref, per_oth = t_ref / n_ref, t_oth / (49 * n_ref)
+            per_orbit = (p.period / 2.5) * (per_ref / 50 + per_oth * 49 / 50)
+            rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6   # kB -> GB
+            print(f"large {label} N={p.sim.N} {grav}: refresh step {per_ref:.3f} s, other "
+                  f"steps {per_oth:.4f} s, {per_orbit:.0f} CPU s/orbit, peak RSS {rss:.2f} GB",
+                  flush=True)
+            rows.append(f"| {label} | {p.sim.N} | {grav} every 50 | {per_ref:.3f} | "
+                        f"{per_oth:.4f} | {per_orbit:.0f} | {rss:.2f} |")
+            del p
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter timings, smaller boxes")
+    ap.add_argument("--parts", nargs="+", default=["threads", "setup", "large"],
+                    choices=["threads", "setup", "large"])
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--large-steps", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=1, help="threads of the 'large' part")
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args()
+    repeats = args.repeats or (2 if args.quick else 3)
+    where = machine()
+    out = [f"{where}; `python benchmarks/bench_threads.py"
+           + (" --quick" if args.quick else "") + "`.", ""]
+    t0 = time.perf_counter()
+    if "threads" in args.parts:
+        out += ["Thread scaling (ghill, contacts, no gravity, tau0 = 0.05 square boxes; wall "
+                "time, alternating repeats):", ""]
+        out += part_threads([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
+    if "setup" in args.parts:
+        out += part_setup(300_000 if args.quick else 1_000_000) + [""]
+    if "large" in args.parts:
+        steps = args.large_steps or (50 if args.quick else 100)
+        steps = max(50, steps // 50 * 50)
+        cases = ([("T2-like, tau0 = 0.5", 50_000, 0.5), ("square, tau0 = 0.05", 100_000, TAU0)]
+                 if args.quick else
+                 [("T2-like, tau0 = 0.5", 200_000, 0.5), ("square, tau0 = 0.05", 1_000_000, TAU0)])
+        out += [f"Large self-gravitating patches ({args.threads} thread(s), {steps} steps after "
+                "50 of warm-up, gravity refreshed every 50 steps; CPU time; cost per orbit = "
+                "P/dt steps at the measured mix):", ""]
+        out += part_large(cases, steps, args.threads)
+    print(f"total {time.perf_counter() - t0:.0f} s wall", flush=True)
+    text = "\n".join(out)
+    if args.no_write:
+        print(text)
+    else:
+        write_section("Threads, cache order, large patches (bench_threads.py)", text)
+
+
+if __name__ == "__main__":
+    main()
