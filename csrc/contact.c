@@ -82,6 +82,7 @@
 #include <string.h>
 #include "contact.h"
 #include "grid.h"
+#include "threads.h"
 
 struct rp_contacts {
     struct rp_contacts_public pub;   /* first: mapped from Python */
@@ -126,6 +127,13 @@ struct rp_contacts {
     struct rp_box box_build;
     int need_build;
     int threads;                     /* thread setting (threads.h) */
+    /* Scratch of one evaluation: per list entry, overlapping (force scheme) or
+     * rejected by the free-flight test (exact operator); per particle, a row
+     * with an overlapping pair, or a body the operator has moved. */
+    uint8_t* mark;
+    size_t cap_mark;
+    uint8_t* pmark;
+    size_t cap_pmark;
 };
 
 static void rp_contacts_free(void* p){
@@ -147,6 +155,8 @@ static void rp_contacts_free(void* p){
     free(s->torque);
     free(s->pairs);
     free(s->ref);
+    free(s->mark);
+    free(s->pmark);
     free(s);
 }
 
@@ -183,6 +193,12 @@ static int rp_reserve_particles(struct rp_contacts* s, size_t N){
     if (!b || !a || !ref || !cur) return -1;
     s->cap_N = N;
     return 0;
+}
+
+/* The per-entry and per-particle scratch bytes for n_list entries and N particles. */
+static int rp_reserve_marks(struct rp_contacts* s, size_t n_list, size_t N){
+    return rp_grow((void**)&s->mark, &s->cap_mark, n_list ? n_list : 1, 1)
+        || rp_grow((void**)&s->pmark, &s->cap_pmark, N ? N : 1, 1);
 }
 
 static int rp_box_same(const struct rp_box* a, const struct rp_box* b){
@@ -295,23 +311,12 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     return 0;
 }
 
-/* 1 if some pair outside the list may now touch (see the head comment). */
+/* 1 if some pair outside the list may now touch (see the head comment), from
+ * the largest squared displacement u2max relative to the shear flow since the
+ * build (taken in rp_contacts_prepare's copy loop). */
 static int rp_contacts_list_stale(const struct reb_simulation* r, const struct rp_contacts* s,
-                                  const struct rp_box* box, size_t N, double margin){
+                                  const struct rp_box* box, double u2max, double margin){
     const double Psi_dt = box->Psi*(r->t - s->t_build);
-    double u2max = 0.;
-    int radius_changed = 0;
-    for (size_t i = 0; i < N; i++){
-        const double* q = s->ref + 4*i;
-        const struct rp_body ref = {.x = q[0], .y = q[1], .z = q[2]};
-        double dx, dy, dz, dvy;
-        rp_box_separation(box, &ref, &s->body[i], &dx, &dy, &dz, &dvy);
-        dy -= Psi_dt*q[0];
-        const double u2 = dx*dx + dy*dy + dz*dz;
-        u2max = u2 > u2max ? u2 : u2max;
-        radius_changed |= (s->body[i].r != q[3]);
-    }
-    if (radius_changed) return 1;
     const double umax = sqrt(u2max);
     return 2.*umax + fabs(Psi_dt)*(s->range_build + 2.*umax) + margin >= s->skin_build;
 }
@@ -400,10 +405,21 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
         rp_fail(r, "ringplug contacts: out of memory.");
         return -1;
     }
-    /* Wrapped copies; all checks folded into one flag so the loop stays lean. */
-    double rmax = 0., v2max = 0.;
-    int ok = 1;
+    /* Wrapped copies; all checks folded into one flag so the loop stays lean.
+     * The same loop takes each particle's displacement since the list was built
+     * (the staleness test), when a list for these particles exists.  Threads:
+     * each iteration writes its own body; max and & reductions are exact in
+     * any order. */
+    double rmax = 0., v2max = 0., u2max = 0.;
+    int ok = 1, radius_changed = 0;
     const double Psi = box->Psi;
+    const int have_list = !s->need_build && N == s->N_list && N > 0;
+    const double Psi_dt = have_list ? box->Psi*(r->t - s->t_build) : 0.;
+    const double* const ref = s->ref;
+    struct rp_body* const body = s->body;
+    const int nt = rp_threads_for(s->threads, N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) \
+        reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
     for (size_t i = 0; i < N; i++){
         const struct reb_particle* p = &ps[i];
         struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
@@ -418,7 +434,17 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
             const double v2 = b.vx*b.vx + wy*wy + b.vz*b.vz;
             v2max = v2 > v2max ? v2 : v2max;
         }
-        s->body[i] = b;
+        if (have_list){
+            const double* q = ref + 4*i;
+            const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
+            double dx, dy, dz, dvy;
+            rp_box_separation(box, &rb, &b, &dx, &dy, &dz, &dvy);
+            dy -= Psi_dt*q[0];
+            const double u2 = dx*dx + dy*dy + dz*dz;
+            u2max = u2 > u2max ? u2 : u2max;
+            radius_changed |= (b.r != q[3]);
+        }
+        body[i] = b;
     }
     if (!ok){
         rp_report_particle(r, ps, N);
@@ -436,7 +462,7 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     const double skin = prm->skin > 2.*margin ? prm->skin : 2.*margin;
     int build = s->need_build || N != s->N_list || prm->skin == 0. || prm->skin != s->skin_param_build
                 || !rp_box_same(box, &s->box_build);
-    if (!build) build = rp_contacts_list_stale(r, s, box, N, margin);
+    if (!build) build = radius_changed || rp_contacts_list_stale(r, s, box, u2max, margin);
     if (build && rp_contacts_build(r, s, box, N, rmax, skin)) return -1;
     return 0;
 }
@@ -739,13 +765,43 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     const int friction = prm->mu > 0.;
     if (friction && rp_contacts_spin_ready(r, s, N)) return;
 
-    /* The pair loop. */
-    double* const acc = s->acc;
-    memset(acc, 0, 3*N*sizeof(*acc));
+    /* The pair loop, in two passes.  First (threaded, one row per iteration,
+     * writing only that row's entries): which list entries overlap; the flags
+     * of the others.  Then, serially and in list order, the overlapping pairs
+     * only (most entries are not: skin), accumulating straight into REBOUND's
+     * accelerations: the sums run in the same order whatever the threads. */
     const struct rp_body* const body = s->body;
     const uint32_t* const row = s->row;
     const uint32_t* const col = s->col;
     uint8_t* const flag = s->flag;
+    const size_t n_list = N ? row[N] : 0;
+    if (rp_reserve_marks(s, n_list, N)){
+        rp_fail(r, "ringplug contacts: out of memory.");
+        return;
+    }
+    uint8_t* const ov = s->mark;
+    uint8_t* const row_ov = s->pmark;
+    const int ext = s->has_pst;
+    const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
+    #pragma omp parallel for schedule(static, 256) num_threads(nt) if(nt > 1)
+    for (size_t i = 0; i < N; i++){
+        const struct rp_body bi = body[i];
+        uint8_t any = 0;
+        for (uint32_t p = row[i]; p < row[i + 1]; p++){
+            const struct rp_body* bj = &body[col[p]];
+            double dx, dy, dz, dvy;
+            rp_box_separation(&box, &bi, bj, &dx, &dy, &dz, &dvy);
+            const double R = bi.r + bj->r;
+            const uint8_t o = dx*dx + dy*dy + dz*dz < R*R;
+            ov[p] = o;
+            any |= o;
+            if (!o){
+                if (sample) flag[p] = 0;
+                else if (ext) flag[p] &= (uint8_t)~RP_FLAG_LAW;
+            }
+        }
+        row_ov[i] = any;
+    }
     const int calibrated = prm->omega0 > 0.;
     const double w2 = prm->omega0*prm->omega0, zw2 = 2.*prm->zeta*prm->omega0;
     const double kf = prm->k, cf = prm->c;
@@ -755,25 +811,21 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     double max_rel = cnt->max_overlap;
     double Fz = 0., Fx = 0., W[9] = {0.};
     /* Bridges restitution or friction: each contact's own law and spring. */
-    const int ext = s->has_pst;
     struct rp_pair_state* const pst = s->pst;
     struct rp_tangential tl = {0};
     if (friction) rp_tangential_make(prm, fabs(r->dt), &tl);
     for (size_t i = 0; i < N; i++){
+        if (!row_ov[i]) continue;
         const struct rp_body bi = body[i];
         double aix = 0., aiy = 0., aiz = 0.;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
+            if (!ov[p]) continue;
             const uint32_t j = col[p];
             const struct rp_body* bj = &body[j];
             double dx, dy, dz, dvy;
             rp_box_separation(&box, &bi, bj, &dx, &dy, &dz, &dvy);
             const double d2 = dx*dx + dy*dy + dz*dz;
             const double R = bi.r + bj->r;
-            if (d2 >= R*R){
-                if (sample) flag[p] = 0;
-                else if (ext) flag[p] &= (uint8_t)~RP_FLAG_LAW;
-                continue;
-            }
             const double d = sqrt(d2);
             const double delta = R - d;
             const double rmin = bi.r < bj->r ? bi.r : bj->r;
@@ -814,7 +866,7 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
             }
             const double ri = 1./bi.m, rj = 1./bj->m;
             aix += fx*ri; aiy += fy*ri; aiz += fz*ri;
-            acc[3*j] -= fx*rj; acc[3*j + 1] -= fy*rj; acc[3*j + 2] -= fz*rj;
+            ps[j].ax -= fx*rj; ps[j].ay -= fy*rj; ps[j].az -= fz*rj;
             if (sample){
                 overlapping++;
                 if (!(flag[p] & RP_FLAG_CONTACT) && count_impacts && -vn >= vmin) impacts++;
@@ -831,15 +883,10 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
                 }
             }
         }
-        acc[3*i] += aix; acc[3*i + 1] += aiy; acc[3*i + 2] += aiz;
+        ps[i].ax += aix; ps[i].ay += aiy; ps[i].az += aiz;
     }
     cnt->max_overlap = max_rel;
     if (friction) rp_spin_kick(s, ps, N, fabs(r->dt));
-    for (size_t i = 0; i < N; i++){
-        ps[i].ax += acc[3*i];
-        ps[i].ay += acc[3*i + 1];
-        ps[i].az += acc[3*i + 2];
-    }
     if (sample) rp_record_sample(r, s, impacts, overlapping, Fz, Fx, W);
 }
 
@@ -912,7 +959,8 @@ struct rp_op_sums {
 };
 
 /* One half of the operator on list pair p = (i, j): half 0 is P(h/2) F(-h/2),
- * half 1 is F(-h/2) P(h/2).  Returns -1 on a pass-through error. */
+ * half 1 is F(-h/2) P(h/2).  Returns 1 if it moved the pair, 0 if not, -1 on a
+ * pass-through error. */
 static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const struct rp_box* box,
                       struct reb_particle* ps, size_t i, uint32_t p, int half, double h,
                       const struct rp_osc* osc_cal, int count_impacts, struct rp_op_sums* acc){
@@ -1040,7 +1088,7 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
     for (int a = 0; a < 3; a++){
         for (int c = 0; c < 3; c++) acc->W[3*a + c] += dn[a]*f[c];
     }
-    return 0;
+    return 1;
 }
 
 /* The first EXACT-scheme contact state of the simulation, or NULL. */
@@ -1082,14 +1130,57 @@ void rp_contacts_operator(struct reb_simulation* r, double dt){
     struct rp_op_sums acc = {0};
     acc.max_rel = cnt->max_overlap;
     const uint32_t* const row = s->row;
+    const uint32_t* const col = s->col;
+    const size_t n_list = N ? row[N] : 0;
+    if (rp_reserve_marks(s, n_list, N)){
+        rp_fail(r, "ringplug contacts: out of memory.");
+        return;
+    }
+    /* The free-flight rejection of rp_op_pair, for every entry at the state the
+     * operator starts from (threaded: each row writes its own entries).  A pair
+     * rejected there whose two bodies no pair has moved yet is rejected again
+     * when the sweep reaches it (same state, same test), so the serial sweeps
+     * below skip it: the same operations in the same order as testing every
+     * pair, whatever the threads. */
+    uint8_t* const rej = s->mark;
+    uint8_t* const moved = s->pmark;
+    const struct rp_body* const body = s->body;
+    const double hh = 0.5*h;   /* the expressions of rp_op_pair's test, bit for bit */
+    const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
+    #pragma omp parallel for schedule(static, 256) num_threads(nt) if(nt > 1)
+    for (size_t i = 0; i < N; i++){
+        const struct rp_body* bi = &body[i];
+        moved[i] = 0;
+        for (uint32_t p = row[i]; p < row[i + 1]; p++){
+            const struct rp_body* bj = &body[col[p]];
+            double dx, dy, dz, dvy;
+            rp_box_separation(&box, bi, bj, &dx, &dy, &dz, &dvy);
+            const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
+            uint8_t out = 0;
+            if (gap > 0.){
+                const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
+                out = gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh;
+            }
+            rej[p] = out;
+        }
+    }
     for (size_t i = 0; i < N; i++){
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
-            if (rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc)) return;
+            if (rej[p] && !moved[i] && !moved[col[p]]) continue;
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc);
+            if (m < 0) return;
+            if (m) moved[i] = moved[col[p]] = 1;
         }
     }
     for (size_t i = N; i-- > 0;){
         for (uint32_t p = row[i + 1]; p-- > row[i];){
-            if (rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc)) return;
+            if (rej[p] && !moved[i] && !moved[col[p]]){
+                s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
+                continue;
+            }
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc);
+            if (m < 0) return;
+            if (m) moved[i] = moved[col[p]] = 1;
         }
     }
     cnt->max_overlap = acc.max_rel;
