@@ -87,10 +87,9 @@
 struct rp_contacts {
     struct rp_contacts_public pub;   /* first: mapped from Python */
     struct rp_grid grid;
-    /* Wrapped copies of the particles and the contact accelerations. */
+    /* Wrapped copies of the particles. */
     size_t cap_N;
     struct rp_body* body;
-    double* acc;                     /* 3 per particle */
     /* Verlet list, CSR by i with j ascending, and the contact flag of each
      * pair at the previous sample; *_b is the buffer the next build fills. */
     size_t N_list;                   /* particles the list was built for, 0: none */
@@ -141,7 +140,6 @@ static void rp_contacts_free(void* p){
     if (s == NULL) return;
     rp_grid_free(&s->grid);
     free(s->body);
-    free(s->acc);
     free(s->row);
     free(s->col);
     free(s->flag);
@@ -184,13 +182,11 @@ static int rp_reserve_particles(struct rp_contacts* s, size_t N){
     if (s->cap_N >= N) return 0;
     struct rp_body* b = realloc(s->body, N*sizeof(*b));
     if (b) s->body = b;
-    double* a = realloc(s->acc, 3*N*sizeof(*a));
-    if (a) s->acc = a;
     double* ref = realloc(s->ref, 4*N*sizeof(*ref));
     if (ref) s->ref = ref;
     uint32_t* cur = realloc(s->cursor, N*sizeof(*cur));
     if (cur) s->cursor = cur;
-    if (!b || !a || !ref || !cur) return -1;
+    if (!b || !ref || !cur) return -1;
     s->cap_N = N;
     return 0;
 }
