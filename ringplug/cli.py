@@ -369,104 +369,17 @@ def _run_frequencies(args: argparse.Namespace) -> int:
     else:
         _print(_format_table(rows, header))
     if args.plot:
+        from .plots import frequency_figure, save_figure, use_file_backend
+
+        use_file_backend()
         grid = thetas if thetas is not None else np.linspace(*_PAPER_THETA)
         r = _ring_radii(base, args)
-        plot_frequency_figures(base, grid, r, args.plot, method=args.method,
-                               particle_density=args.particle_density)
+        marks = [args.theta] if args.theta is not None else []
+        fig = frequency_figure(base, grid, r, method=args.method,
+                               particle_density=args.particle_density, theta_marks=marks)
+        save_figure(fig, args.plot, dpi=110)
         print(f"# wrote {args.plot}", file=sys.stderr)
     return 0
-
-
-def plot_frequency_figures(
-    body: Spheroid,
-    thetas: np.ndarray,
-    radii: np.ndarray,
-    path: str,
-    *,
-    method: str = "closed",
-    particle_density: float = 900.0,
-) -> None:
-    """Analogues of the paper's Figures 14-16 for `body`'s family of equal mass and
-    volume, written to `path`.
-
-    Panels: (a) Ω², κ², ν², ξ (s⁻²) vs θ at the first ring radius (Fig. 14a);
-    (b) dΩ/dθ, dκ/dθ, dν/dθ (s⁻¹, centred differences on the θ grid; Fig. 14b);
-    (c) Roche radius (m, eq. C.7) vs θ (Fig. 14c); (d) κ*, Ω*, ν* vs θ at every
-    given ring radius, each a fixed ζ (Fig. 15); (e) Ω², κ², ν² vs ζ at the smallest,
-    unit and largest θ (Fig. 16).  NaN (κ² ≤ 0, no epicycles) leaves gaps.
-    """
-    from matplotlib.figure import Figure  # no pyplot: no global backend is touched
-
-    thetas = np.asarray(thetas, dtype=float)
-    radii = np.asarray(radii, dtype=float)
-    family = [body.with_theta(float(t)) for t in thetas]
-    sphere = body.equivalent_sphere()
-    r0 = radii[0]
-    sq = np.array([b.frequency_squares(r0, method=method) for b in family])
-    O2, k2, n2 = sq[:, 0], sq[:, 1], sq[:, 2]
-    with np.errstate(invalid="ignore"):
-        Om, kap, nu = np.sqrt(O2), np.sqrt(np.where(k2 > 0, k2, np.nan)), np.sqrt(n2)
-
-    fig = Figure(figsize=(15, 8.5), layout="constrained")
-    ax = fig.subplots(2, 3).ravel()
-    zeta0 = body.zeta(r0)
-
-    ax[0].plot(thetas, k2, label=r"$\kappa^2$")
-    ax[0].plot(thetas, O2, label=r"$\Omega^2$")
-    ax[0].plot(thetas, n2, label=r"$\nu^2$")
-    ax[0].plot(thetas, k2 - 3.0 * O2, label=r"$\xi=\kappa^2-3\Omega^2$")
-    ax[0].set(xlabel=r"$\theta$", ylabel=r"s$^{-2}$",
-              title=rf"(a) squares at $r$ = {r0:.4g} m ($\zeta$ = {zeta0:.3g})")
-
-    if len(thetas) >= 3:
-        for y, lab in ((kap, r"d$\kappa$/d$\theta$"), (Om, r"d$\Omega$/d$\theta$"),
-                       (nu, r"d$\nu$/d$\theta$")):
-            ax[1].plot(thetas, np.gradient(y, thetas), label=lab)
-    ax[1].axhline(0.0, color="0.7", lw=0.8)
-    ax[1].set(xlabel=r"$\theta$", ylabel=r"s$^{-1}$", title="(b) derivatives (numerical)")
-
-    roche = [b.roche_radius(particle_density) for b in family]
-    ax[2].plot(thetas, roche, color="k")
-    ax[2].set(xlabel=r"$\theta$", ylabel="m",
-              title=rf"(c) Roche radius, $\rho_p$ = {particle_density:g} kg/m$^3$")
-
-    for ri, ls in zip(radii, ("-", "--", ":", "-.") * len(radii), strict=False):
-        s = np.array([b.frequency_squares(ri, method=method) for b in family])
-        ref = sphere.frequency_squares(ri, method=method)
-        with np.errstate(invalid="ignore"):
-            kstar = np.sqrt(np.where(s[:, 1] > 0, s[:, 1], np.nan) / ref.kappa2)
-        z = body.zeta(ri)
-        ax[3].plot(thetas, kstar, ls=ls, color="C0", label=rf"$\kappa^*$, $\zeta$={z:.3g}")
-        ax[3].plot(thetas, np.sqrt(s[:, 0] / ref.Omega2), ls=ls, color="C1",
-                   label=rf"$\Omega^*$, $\zeta$={z:.3g}")
-        ax[3].plot(thetas, np.sqrt(s[:, 2] / ref.nu2), ls=ls, color="C2",
-                   label=rf"$\nu^*$, $\zeta$={z:.3g}")
-    ax[3].set(xlabel=r"$\theta$", ylabel="scaled frequency",
-              title="(d) scaled by the equal-volume sphere (Fig. 15)")
-
-    picks = sorted({float(thetas.min()), 1.0, float(thetas.max())})
-    for t, ls in zip(picks, ("-", "--", ":")[: len(picks)], strict=True):
-        b = body.with_theta(t)
-        z_surface = b.zeta(b.a_r)
-        zetas = np.geomspace(z_surface * 1.02, max(10.0 * zeta0, 4.0 * z_surface), 200)
-        s = b.frequency_squares(b.effective_radius * np.sqrt(zetas), method=method)
-        ax[4].plot(zetas, s.Omega2, ls=ls, color="C1", label=rf"$\Omega^2$, $\theta$={t:.3g}")
-        ax[4].plot(zetas, s.kappa2, ls=ls, color="C0", label=rf"$\kappa^2$, $\theta$={t:.3g}")
-        ax[4].plot(zetas, s.nu2, ls=ls, color="C2", label=rf"$\nu^2$, $\theta$={t:.3g}")
-    ax[4].set(xscale="log", xlabel=r"$\zeta = r^2/(a_r^2 a_z)^{2/3}$", ylabel=r"s$^{-2}$",
-              title="(e) squares vs ring distance (Fig. 16)")
-    ax[5].axis("off")
-    info = (f"family of equal mass and volume\nmass = {body.mass:.6g} kg\n"
-            f"density = {body.density:.6g} kg/m^3\n"
-            f"effective radius = {body.effective_radius:.6g} m\n"
-            f"ring radii = {', '.join(f'{x:.6g}' for x in radii)} m\nmethod = {method}")
-    ax[5].text(0.0, 0.95, info, va="top", family="monospace", fontsize=9,
-               transform=ax[5].transAxes)
-    for a in ax[:5]:
-        a.grid(alpha=0.3)
-        if a.get_legend_handles_labels()[1]:
-            a.legend(fontsize=7)
-    _save_figure(fig, path, dpi=110)
 
 
 def _check_figure_path(path: str, flag: str) -> None:
@@ -481,26 +394,20 @@ def _check_figure_path(path: str, flag: str) -> None:
                          f"{', '.join('.' + k for k in sorted(kinds))}")
 
 
-def _save_figure(fig: Any, path: str, **kw: Any) -> None:
-    """savefig to a temporary name, then rename: a failure leaves no partial image."""
-    ext = os.path.splitext(path)[1]
-    tmp = f"{path}.{os.getpid()}.tmp{ext}"
-    try:
-        fig.savefig(tmp, format=ext.lstrip(".").lower() or None, **kw)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 
 # ---------------------------------------------------------------------------
 # ringplug run / show / plot
 # ---------------------------------------------------------------------------
 
-# The built-in default scene: a small non-gravitating Saturn T1 patch (N = 1432,
-# tau0 = 0.05, eps_n = 0.1, dt = 2.5 s at 100,000 km), short enough for a minute.
-DEFAULT_SCENE = {"box": "T1", "tau0": 0.05, "gravity": "none", "orbits": 60.0}
+# The built-in default scene: PatchConfig's defaults (the paper's Table 2: a homogeneous
+# spheroid of Saturn's mass and density, theta = 1, r = 100,000 km, r_p = 1 m, eps_n = 0.1,
+# dt = 2.5 s, no self-gravity) with these keys changed, so that it reaches a detected
+# steady state within a minute: the paper's other optical depth (tau0 = 0.5) in a
+# 100 x 100 r_p T1 box (N = 1592), 30 orbits.  Measured (seeds 0, 1): T_g is steady from
+# 3-7 orbits on and detected so in every run of 15-60 orbits, at 1.3-1.5 CPU s an orbit;
+# the paper's T1 box at tau0 = 0.05 (N = 1432) is not detected steady before ~130 orbits
+# (T_g correlated over ~16 orbits), even when started at its steady dispersion.
+DEFAULT_SCENE: dict[str, Any] = {"tau0": 0.5, "box_x": 100.0, "box_y": 100.0, "orbits": 30.0}
 DEFAULT_OUTPUT = "ringplug-run.h5"
 
 
@@ -512,9 +419,12 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
             "Run a ring patch described by a TOML file (keys of ringplug.PatchConfig, "
             "optionally grouped in tables) and write one HDF5 file: time series of the "
             "Appendix C diagnostics, snapshots, steady-state summary and a checkpoint.  "
-            "Without CONFIG, runs the built-in default scene (a small non-gravitating "
-            "Saturn T1 patch, about a minute).  With --resume, the run in OUTPUT continues "
-            "from its last checkpoint with its stored configuration: a CONFIG given too "
+            "Without CONFIG, runs the built-in default scene (PatchConfig's defaults with "
+            "tau0 = 0.5, box_x = box_y = 100 m, orbits = 30: a non-gravitating Saturn T1 "
+            "patch of 1592 particles that is steady within a minute).  Keys a CONFIG does "
+            "not give take PatchConfig's defaults (README: Configuration).  With --resume, "
+            "the run in OUTPUT continues from its last checkpoint with its stored "
+            "configuration: a CONFIG given too "
             "must agree with it, and only the run length (--orbits, --t-end, or orbits/"
             "t_end in CONFIG) may change, to extend the run.  Ctrl-C or SIGTERM stop at "
             "the next output time after writing a checkpoint."
@@ -584,6 +494,9 @@ def _run_run(args: argparse.Namespace) -> int:
             patch = Patch(config, progress=not args.no_progress)
         f = patch.frequencies
         e = patch.estimate
+        if config is not None and not args.config:
+            _print("ringplug run: the built-in default scene (ringplug.cli.DEFAULT_SCENE; "
+                   "README: The default scene)")
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
                f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}, nu2 = {f.nu2:.6g}, "
                f"{patch.t_end / patch.period:g} orbits (~{_duration(e['cpu_seconds'])}, "
@@ -615,62 +528,142 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 86400:.1f} days"
 
 
-def _summary_table(path: str) -> str:
+def _summary_table(path: str, as_json: bool = False) -> str:
     from . import io
+    from .report import format_summary, summary_dict
 
     rec = io.read_run(path)
-    s = rec.summary
-    lines = [f"{path}: ringplug {rec.attrs.get('ringplug_version')}, rebound "
-             f"{rec.attrs.get('rebound_version')}, reboundx {rec.attrs.get('reboundx_version')}, "
-             f"seed {rec.attrs.get('seed')}, complete = {bool(rec.attrs.get('complete'))}"]
-    if rec.attrs.get("error"):
-        lines.append(f"stopped by an error: {rec.attrs['error']}")
-    t0 = s.get("t_steady")
-    steady = s.get("steady")
-    if not s:
-        lines.append("no summary yet (the run has not finished: ringplug run --resume)")
-        return "\n".join(lines)
-    since = f"from t = {t0:.6g} s" if steady and isinstance(t0, (int, float)) else "not reached"
-    lines.append(f"steady state: {since}"
-                 f" ({s.get('steady_reason', '')})")
-    if "eps_effective" in s:   # what the step does to isolated impacts (add_contacts)
-        lines.append(f"contacts: {s.get('contact_scheme')} scheme; isolated impacts at this dt: "
-                     f"eps = {s['eps_effective']:.6g} (+-{s['eps_effective_spread']:.2g} over "
-                     f"touch phases), duration {s['t_contact_effective']:.6g} s")
-    lines.append(f"{'quantity':<14} {'mean':>14} {'error':>12}  units")
-    for k in rec.timeseries:
-        if k == "t" or f"{k}_mean" not in s:
-            continue
-        mean, err = s[k + "_mean"], s.get(k + "_err")
-        if not isinstance(mean, (int, float)) or not isinstance(err, (int, float)):
-            continue
-        lines.append(f"{k:<14} {mean:>14.6g} {err:>12.3g}  {rec.units.get(k, '')}")
-    return "\n".join(lines)
+    if as_json:
+        return json.dumps(_json_safe(summary_dict(rec, path)), indent=2, allow_nan=False,
+                          default=_json_default)
+    return format_summary(rec, path)
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return _json_safe(x.item())
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    raise TypeError(f"not JSON: {type(x).__name__}")
 
 
 def _add_show(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("show", help="print the steady-state summary of a run file",
                        description="Print the steady-state summary of a run file, after "
-                                   "checking its checksums.")
+                                   "checking its checksums: grouped, in SI and in ring "
+                                   "units (r_p, r_p Omega, per orbit), both definitions "
+                                   "where two are in use.")
     p.add_argument("output", help="HDF5 run file")
-    p.set_defaults(func=lambda a: _print(_summary_table(a.output)) or 0)
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=lambda a: _print(_summary_table(a.output, a.json)) or 0)
 
 
 def _add_plot(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plot", help="snapshot view and time-series plots of a run file")
+    p = sub.add_parser("plot", help="snapshot view and time-series plots of a run file",
+                       description="Write PREFIX-snapshot.png (face-on and side-on, particles "
+                                   "to scale, the last snapshot) and PREFIX-timeseries.png "
+                                   "(c_x, c_y, c_z, T_g, t_v, omega_c, Q with self-gravity; "
+                                   "the averaging window shaded, its mean +- error drawn).")
     p.add_argument("output", help="HDF5 run file")
     p.add_argument("--prefix", default=None, help="image file prefix (default: OUTPUT stem)")
 
     def run(a: argparse.Namespace) -> int:
         from . import io
-        from .plots import plot_run
+        from .plots import plot_run, use_file_backend
 
         io.read_run(a.output)  # one-line errors for a missing, foreign or damaged file
         prefix = a.prefix or os.path.splitext(a.output)[0]
         for suffix in ("-snapshot.png", "-timeseries.png"):
             checks.output_file(prefix + suffix, overwrite=True, what="image")
+        use_file_backend()
         for path in plot_run(a.output, prefix):
             _print(path)
+        return 0
+
+    p.set_defaults(func=run)
+
+
+def _add_compare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare", help="several run files side by side (table, figure)",
+        description=(
+            "Print the steady-state summaries of several run files side by side (ring units "
+            "where there are some, --si for SI) and, with --plot FILE, draw their time "
+            "series overlaid, or with --x KEY the chosen quantities (--quantity) against a "
+            "configuration key, one point per run with its error bar (a theta scan: "
+            "--x theta)."),
+    )
+    p.add_argument("runs", nargs="+", help="HDF5 run files")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--si", action="store_true", help="the table in SI units")
+    p.add_argument("--plot", metavar="FILE", help="write a figure (format from the extension)")
+    p.add_argument("--x", metavar="KEY", default=None,
+                   help="with --plot: quantities against this configuration key (e.g. theta)")
+    p.add_argument("--quantity", nargs="+", metavar="Q", default=None,
+                   help="quantities to plot (default: T_g t_v omega_c, and Q with gravity)")
+
+    def run(a: argparse.Namespace) -> int:
+        from . import io
+        from .report import QUANTITIES, compare_rows, format_compare
+
+        if a.x is not None and not a.plot:
+            raise ValueError("--x needs --plot FILE")
+        if a.plot:
+            _check_figure_path(a.plot, "--plot")
+        known = {q.key for q in QUANTITIES}
+        for q in a.quantity or ():
+            if q not in known:
+                raise ValueError(f"--quantity {q!r} is not a summary quantity; one of "
+                                 f"{', '.join(sorted(known))}")
+        recs = [io.read_run(path) for path in a.runs]
+        if a.json:
+            _print(json.dumps(_json_safe(compare_rows(recs, a.runs)), indent=2,
+                              allow_nan=False, default=_json_default))
+        else:
+            _print(format_compare(recs, a.runs, ring=not a.si))
+        if a.plot:
+            from .plots import compare_figure, save_figure, scan_figure, use_file_backend
+
+            use_file_backend()
+            if a.x is not None:
+                keys = a.quantity or (["T_g", "t_v", "omega_c"] + (
+                    ["Q"] if any(r.config.get("gravity", "none") != "none" for r in recs)
+                    else []))
+                fig = scan_figure(recs, a.x, keys)
+            else:
+                fig = compare_figure(recs, a.runs, a.quantity)
+            save_figure(fig, a.plot, dpi=110)
+            print(f"# wrote {a.plot}", file=sys.stderr)
+        return 0
+
+    p.set_defaults(func=run)
+
+
+def _add_movie(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "movie", help="animate a run file's snapshots (GIF or MP4)",
+        description=(
+            "Animate the snapshots of a run file, face-on and side-on with the particles "
+            "to scale and the time in orbits: .gif through Pillow (always available), "
+            ".mp4 through ffmpeg (when installed).  Snapshots are taken every "
+            "snapshot_every seconds of the run's configuration (default 5 orbits): set it "
+            "shorter for a smoother movie."),
+    )
+    p.add_argument("output", help="HDF5 run file")
+    p.add_argument("-o", "--movie", default=None, metavar="FILE",
+                   help="the movie, .gif or .mp4 (default: OUTPUT stem + .gif)")
+    p.add_argument("--fps", type=_positive("--fps"), default=8.0, help="frames a second")
+
+    def run(a: argparse.Namespace) -> int:
+        from . import io
+        from .plots import use_file_backend, write_movie
+
+        rec = io.read_run(a.output)
+        path = a.movie or os.path.splitext(a.output)[0] + ".gif"
+        checks.output_file(path, overwrite=True, what="movie")
+        use_file_backend()
+        n = write_movie(rec, path, fps=a.fps)
+        _print(f"{path}: {n} frames")
         return 0
 
     p.set_defaults(func=run)
@@ -785,7 +778,7 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
 # ---------------------------------------------------------------------------
 
 _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _add_frequencies, _add_run, _add_show, _add_plot, _add_sweep]
+    _add_frequencies, _add_run, _add_show, _add_plot, _add_compare, _add_movie, _add_sweep]
 _SUBCOMMANDS.append(_add_crosscheck)
 
 

@@ -1,0 +1,300 @@
+"""What a user sees, end to end: the default scene, `run`/`show` (+ --json), `plot`,
+`frequencies --plot`, `compare`, `movie`, through ``ringplug.cli.main`` on real runs.
+
+The runs are the README's default-scene block shortened to 4 orbits (and a tiny second
+run for comparisons), so the whole module takes a few seconds a test.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import ringplug
+from ringplug import cli, io, plots, report
+from ringplug.diagnostics import steady_state
+from ringplug.patch import PatchConfig, config_from_mapping
+
+try:
+    import tomllib
+except ImportError:  # Python < 3.11
+    import tomli as tomllib
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+OMEGA = ringplug.Spheroid(mass=5.68e26, density=687.0, theta=1.0).frequencies(1e8).Omega
+PERIOD = 2 * math.pi / OMEGA
+
+
+def _toml_block_after(heading: str) -> str:
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    section = text.split(heading, 1)[1]
+    return re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+
+
+# -- README states the one set of defaults, and the default scene, as they run ----------
+
+def test_readme_configuration_block_is_patchconfig_defaults_and_names_every_key() -> None:
+    block = _toml_block_after("### Configuration: every key and its default")
+    assert config_from_mapping(tomllib.loads(block)) == PatchConfig()
+    missing = [k for k in PatchConfig().to_dict() if not re.search(rf"\b{k}\b", block)]
+    assert not missing, f"README's configuration block does not name {missing}: add them"
+
+
+def test_readme_default_scene_block_is_what_ringplug_run_runs() -> None:
+    block = tomllib.loads(_toml_block_after("### The default scene"))
+    assert block == cli.DEFAULT_SCENE
+    p = ringplug.Patch(cli.DEFAULT_SCENE, progress=False)
+    # what README's prose says the scene is
+    assert p.sim.N == 1592 and (p.lx, p.ly) == (100.0, 100.0)
+    assert p.config.gravity == "none" and p.config.theta == 1.0 and p.config.seed == 0
+    assert p.frequencies.Omega == pytest.approx(1.947e-4, rel=1e-3)
+
+
+# -- real runs ----------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("report")
+    # README's default scene, shortened to 4 orbits, sampled 16 times an orbit (65
+    # outputs, enough for the steady-state test to run) with 9 snapshots for the movie.
+    scene = tomllib.loads(_toml_block_after("### The default scene"))
+    scene.update(orbits=4.0, output_every=PERIOD / 16, snapshot_every=PERIOD / 2)
+    cfg = d / "scene.toml"
+    cfg.write_text("".join(f"{k} = {v!r}\n" for k, v in scene.items()))
+    out = d / "scene.h5"
+    assert cli.main(["run", str(cfg), "-o", str(out), "--no-progress"]) == 0
+    # a second, different, tiny run (theta = 2, self-gravity) to compare with
+    other = d / "other.h5"
+    ringplug.Patch(theta=2.0, box_x=100.0, box_y=100.0, tau0=0.1, gravity="cutoff",
+                   orbits=1.0, output_every=PERIOD / 16, snapshot_every=PERIOD / 4,
+                   seed=2, progress=False).run(other, progress=False)
+    return {"scene": out, "other": other, "dir": d}
+
+
+def _stdout(capsys, argv: list[str]) -> str:
+    capsys.readouterr()
+    assert cli.main(argv) == 0
+    return capsys.readouterr().out
+
+
+def test_show_groups_both_definitions_ring_units_and_no_rows_the_scene_lacks(runs, capsys):
+    out = _stdout(capsys, ["show", str(runs["scene"])])
+    heads = [g for g in report.GROUPS if re.search(rf"^{re.escape(g)}\s", out, re.M)]
+    assert heads == [g for g in report.GROUPS if g != "gravity and Q"]
+    assert "Q (no self-gravity in this run: for reference)" in out
+    # both definitions, labelled, and which one the paper uses
+    assert "c_x radial, local 20 r_p RVE (the paper's)" in out
+    assert "c_x radial, box RMS" in out
+    assert "each impact once (the paper's)" in out and "for both partners" in out
+    # no gravity rows without gravity, no w_r in a T1 box, internal counters hidden
+    assert "gravitational" not in out and "w_r" not in out and "n_cross" not in out
+    assert not re.search(r"\bnan\b", out, re.I)
+    assert "r_p Omega" in out and "per orbit" in out and "(r_p Omega)^2" in out
+    # the shortened scene starts at twice its steady dispersion and relaxes over 3-7
+    # orbits (measured on 30-60 orbit runs): four orbits are not steady
+    assert "steady state: NOT reached in T_g (the local granular temperature)" in out
+    assert "the means below are over the last half of the run" in out
+    assert re.search(r"run about \d+ orbits more \(\d+ in all", out)
+
+
+def test_show_json_converts_to_ring_units_with_the_run_s_omega_and_radius(runs, capsys):
+    d = json.loads(_stdout(capsys, ["show", str(runs["scene"]), "--json"]))
+    assert d["ring_units"]["Omega"] == pytest.approx(OMEGA, rel=1e-12)
+    rows = {q["key"]: q for g in d["groups"] for q in g["quantities"]}
+    rp_omega = 1.0 * OMEGA  # r_p = 1 m
+    assert rows["c_x"]["ring"]["mean"] == pytest.approx(rows["c_x"]["mean"] / rp_omega)
+    assert rows["T_g"]["ring"]["mean"] == pytest.approx(rows["T_g"]["mean"] / rp_omega**2)
+    assert rows["omega_c"]["ring"]["mean"] == pytest.approx(rows["omega_c"]["mean"] * PERIOD)
+    # the two impact counts are one count: both partners is exactly twice once
+    assert rows["omega_c_both"]["mean"] == pytest.approx(2 * rows["omega_c"]["mean"])
+    assert rows["t_v"]["unit"] == "m" and rows["t_v"]["ring"]["unit"] == "r_p"
+    assert "definition" in rows["c_x_box"] and "p_z_grav" not in rows
+    assert {q["key"] for q in d["internal"]} >= {"n_cross_z", "n_rve"}
+    st = d["steady"]
+    assert st["steady"] is False and st["tested"] == "T_g"
+    assert st["advice"]["more_orbits"] > 0 and math.isfinite(st["advice"]["t_relax_orbits"])
+
+
+def test_run_without_config_runs_the_default_scene(tmp_path, capsys):
+    out = tmp_path / "d.h5"
+    text = _stdout(capsys, ["run", "-o", str(out), "--orbits", "0.25", "--no-progress"])
+    assert "the built-in default scene" in text and "N = 1592" in text
+    stored = io.read_run(out).config
+    assert config_from_mapping({**stored, "orbits": 30.0}) == \
+        config_from_mapping(cli.DEFAULT_SCENE)
+
+
+def test_plot_writes_pngs_with_the_expected_panels(runs, capsys):
+    prefix = runs["dir"] / "p"
+    _stdout(capsys, ["plot", str(runs["scene"]), "--prefix", str(prefix)])
+    for suffix in ("-snapshot.png", "-timeseries.png"):
+        with Image.open(f"{prefix}{suffix}") as im:
+            assert im.format == "PNG" and im.size[0] > 400
+    rec = io.read_run(runs["scene"])
+    fig = plots.timeseries_figure(rec)
+    titles = [a.get_title(loc="left") for a in fig.axes if a.get_visible() and
+              a.get_title(loc="left")]
+    # T1 without gravity: no tau, no w_r (constant by construction), no Q
+    assert titles == ["c_x radial dispersion", "c_y azimuthal dispersion",
+                      "c_z vertical dispersion", "T_g granular temperature",
+                      "t_v vertical thickness", "omega_c impact frequency"]
+    snap = plots.snapshot_figure(rec)
+    face, side = [a for a in snap.axes if a.get_title() in ("face-on",) or
+                  a.get_title().startswith("side-on")]
+    assert face.get_title() == "face-on" and "orbits" in snap._suptitle.get_text()
+    # particles drawn to scale: circles of diameter 2 r_p in data units
+    col = face.collections[0]
+    assert len(col.get_offsets()) == 1592
+    assert np.allclose(col._widths * 2, 2.0)  # EllipseCollection keeps half-widths
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def test_timeseries_with_gravity_has_a_q_panel(runs):
+    fig = plots.timeseries_figure(io.read_run(runs["other"]))
+    assert "Toomre Q" in [a.get_title(loc="left") for a in fig.axes]
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_frequencies_plot_marks_theta_and_every_radius(tmp_path, capsys):
+    png = tmp_path / "f.png"
+    _stdout(capsys, ["frequencies", "--mass", "5.68e26", "--density", "687", "--theta", "0.7",
+                     "--radius", "1e8", "1.4e8", "--plot", str(png)])
+    with Image.open(png) as im:
+        assert im.format == "PNG"
+    body = ringplug.Spheroid(mass=5.68e26, density=687.0, theta=0.7)
+    fig = plots.frequency_figure(body, np.linspace(0.4, 5, 12), np.array([1e8, 1.4e8]),
+                                 theta_marks=[0.7])
+    assert len(fig.axes) == 6
+    a = fig.axes[0]
+    marks = [ln for ln in a.lines if np.allclose(ln.get_xdata(), 0.7)]
+    assert marks, "the requested theta is not marked"
+    labels = " ".join(a.get_legend_handles_labels()[1])
+    for r in (1e8, 1.4e8):  # every radius, as its zeta
+        assert f"={body.zeta(r):.3g}" in labels
+    zeta_lines = [ln for ln in fig.axes[4].lines
+                  if len(set(np.atleast_1d(ln.get_xdata()))) == 1]
+    assert len(zeta_lines) == 2
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
+    a, b = str(runs["scene"]), str(runs["other"])
+    text = _stdout(capsys, ["compare", a, b])
+    assert "[1]" in text and "[2]" in text and "theta = 2.0" in text
+    d = json.loads(_stdout(capsys, ["compare", a, b, "--json"]))
+    assert "theta" in d["differ"] and len(d["quantities"][0]["runs"]) == 2
+    # gravity terms: NaN for the run without gravity, a number for the other
+    pg = next(q for q in d["quantities"] if q["key"] == "p_z_grav")
+    assert pg["runs"][0]["mean"] is None and isinstance(pg["runs"][1]["mean"], float)
+    over = runs["dir"] / "over.png"
+    _stdout(capsys, ["compare", a, b, "--plot", str(over)])
+    scan = runs["dir"] / "scan.png"
+    _stdout(capsys, ["compare", a, b, "--plot", str(scan), "--x", "theta",
+                     "--quantity", "T_g", "t_v"])
+    for f in (over, scan):
+        with Image.open(f) as im:
+            assert im.format == "PNG"
+    recs = [io.read_run(a), io.read_run(b)]
+    fig = plots.scan_figure(recs, "theta", ["T_g", "t_v"])
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "theta" and len(ax.containers) >= 1  # error bars
+    xs = sorted(x for c in ax.containers for x in c.lines[0].get_xdata())
+    assert xs == [1.0, 2.0]
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def test_compare_refuses_unknown_quantity_and_x_without_plot(runs, capsys):
+    assert cli.main(["compare", str(runs["scene"]), "--quantity", "nonsense"]) == 2
+    assert "--quantity 'nonsense'" in capsys.readouterr().err
+    assert cli.main(["compare", str(runs["scene"]), "--x", "theta"]) == 2
+
+
+def test_movie_gif_has_one_frame_per_snapshot(runs, capsys):
+    gif = runs["dir"] / "m.gif"
+    out = _stdout(capsys, ["movie", str(runs["scene"]), "-o", str(gif), "--fps", "5"])
+    n = len(io.read_run(runs["scene"]).snapshots["t"])
+    assert n == 9 and f"{n} frames" in out
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == n
+
+
+def test_movie_mp4_needs_ffmpeg(runs, capsys, tmp_path):
+    from matplotlib import animation
+
+    mp4 = tmp_path / "m.mp4"
+    if animation.writers.is_available("ffmpeg"):
+        _stdout(capsys, ["movie", str(runs["scene"]), "-o", str(mp4)])
+        assert mp4.read_bytes()[4:8] == b"ftyp"
+    else:
+        assert cli.main(["movie", str(runs["scene"]), "-o", str(mp4)]) == 2
+        err = capsys.readouterr().err
+        assert "ffmpeg" in err and ".gif" in err and err.count("\n") == 1
+        assert not mp4.exists()
+
+
+def test_importing_plots_leaves_the_backend_alone() -> None:
+    import subprocess
+
+    code = ("import matplotlib as m; b = dict.__getitem__(m.rcParams, 'backend'); "
+            "import ringplug.plots, sys; "
+            "assert dict.__getitem__(m.rcParams, 'backend') == b, 'backend changed'; "
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+# -- the not-steady advice is right about how long is long enough ------------------------
+
+def test_longer_run_advice_gives_a_length_the_detector_accepts() -> None:
+    # A relaxing series with correlated noise (AR(1), correlation ~5 samples), sampled 4
+    # times an orbit: the advice from its first 30 orbits must name a length at which
+    # the steady-state test passes, and that length must be needed (a third of it fails).
+    rng = np.random.default_rng(3)
+    period, dt = 1.0, 0.25
+    n = 4000
+    t = np.arange(n) * dt
+    noise = np.empty(n)
+    noise[0] = 0.0
+    phi = math.exp(-1 / 5)
+    for i in range(1, n):
+        noise[i] = phi * noise[i - 1] + math.sqrt(1 - phi**2) * rng.normal()
+    y = 1.0 + 4.0 * np.exp(-t / 6.0) + 0.02 * noise
+    head = 120
+    assert not steady_state(t[:head], y[:head]).steady
+    adv = report.longer_run_advice(t[:head], y[:head], period)
+    assert adv["t_relax_orbits"] == pytest.approx(6.0, rel=0.1)  # the true relaxation
+    m = int(adv["total_orbits"] / dt) + 1
+    assert m < n and steady_state(t[:m], y[:m]).steady
+    assert not steady_state(t[:m // 3], y[:m // 3]).steady
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["compare", "missing.h5"], ["missing.h5"]),
+    (["movie", "missing.h5"], ["missing.h5"]),
+    (["movie", "{scene}", "-o", "m.avi"], [".gif or .mp4"]),
+    (["compare", "{scene}", "--plot", "c.xyz"], ["extension"]),
+    (["movie", "{scene}", "--fps", "0"], ["--fps"]),
+])
+def test_bad_input_to_compare_and_movie_is_one_line(runs, capsys, tmp_path, argv, words):
+    os.chdir(tmp_path)
+    argv = [a.format(scene=runs["scene"]) for a in argv]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and all(w in err for w in words), err
+    assert not [p for p in os.listdir(tmp_path) if not p.startswith(".")]
