@@ -679,7 +679,9 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         help="run a grid of patches on Dask (LocalCluster or --scheduler)",
         description=(
             "Run every combination of a sweep file's [grid] over its [base] configuration "
-            "as Dask tasks, one HDF5 file per run, and gather summary.csv.  Completed "
+            "as Dask tasks, one HDF5 file per run, and gather summary.csv and "
+            "summary.png (the quantities against the grid, ringplug compare's figure), "
+            "showing runs done, running, failed and the time left.  Completed "
             "runs are skipped, interrupted ones resumed, failed ones retried.  Exits with "
             "status 1 when any run failed (the table says which and why)."
         ),
@@ -697,6 +699,13 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         checks.creatable_dir(spec.output_dir, what="sweep output_dir")
         table = run_sweep(spec, scheduler=a.scheduler, n_workers=a.workers,
                           progress=not a.no_progress)
+        from .plots import use_file_backend
+        from .sweep import summary_figure
+
+        use_file_backend()
+        figure = summary_figure(table, spec)
+        if figure:
+            print(f"ringplug sweep: the runs against their grid in {figure}", file=sys.stderr)
         _print(table)
         from .sweep import failed_runs
 

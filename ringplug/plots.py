@@ -81,11 +81,7 @@ def _radii(rec: Any, index: int, n: int) -> np.ndarray:
 
 
 def _box(rec: Any) -> tuple[float, float]:
-    c = rec.config
-    rp = float(c.get("radius", 1.0))
-    lx = c.get("box_x") or (3000.0 if c.get("box") == "T2" else 300.0) * rp
-    ly = c.get("box_y") or 300.0 * rp
-    return float(lx), float(ly)
+    return report.box_size(rec.config)
 
 
 def _title(rec: Any) -> str:

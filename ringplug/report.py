@@ -27,8 +27,9 @@ import numpy as np
 
 from .diagnostics import DEFINITIONS
 
-__all__ = ["GROUPS", "QUANTITIES", "Quantity", "RingUnits", "compare_rows", "format_compare",
-           "format_summary", "longer_run_advice", "ring_units", "scene_text", "summary_dict"]
+__all__ = ["GROUPS", "QUANTITIES", "Quantity", "RingUnits", "box_size", "compare_rows",
+           "format_compare", "format_summary", "longer_run_advice", "ring_units", "scene_text",
+           "summary_dict"]
 
 GROUPS = ("velocity dispersion", "thickness and density", "impacts",
           "pressure tensor and viscosities", "gravity and Q", "health")
@@ -176,6 +177,14 @@ def _computed(q: Quantity, config: Mapping[str, Any], summary: Mapping[str, Any]
 
 # ------------------------------------------------------------------ the scene ---
 
+def box_size(config: Mapping[str, Any]) -> tuple[float, float]:
+    """The patch's box (m) from a configuration: box_x, box_y or the T1/T2 defaults."""
+    rp = float(config.get("radius", 1.0))
+    lx = config.get("box_x") or (3000.0 if config.get("box") == "T2" else 300.0) * rp
+    ly = config.get("box_y") or 300.0 * rp
+    return float(lx), float(ly)
+
+
 def _body_text(c: Mapping[str, Any]) -> str:
     if c.get("preset"):
         body = f"preset {c['preset']!r}"
@@ -219,8 +228,7 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
             c.get("preset") and c.get("GM") is None else ""
         return (f"{theta}tau0 = {c.get('tau0', math.nan):g}, eps = {c.get('eps_n'):g}, "
                 f"{grav_text}" + (f", N = {n}" if n is not None else ""))
-    lx = c.get("box_x") or (3000.0 if c.get("box") == "T2" else 300.0) * rp
-    ly = c.get("box_y") or 300.0 * rp
+    lx, ly = box_size(c)
     length = orbits if orbits is not None else c.get("orbits")
     return (f"{_body_text(c)}; {c.get('box', 'T1')} box {lx / rp:g} x {ly / rp:g} r_p, "
             f"r_p = {rp:g} m, tau0 = {c.get('tau0', math.nan):g}"

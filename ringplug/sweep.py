@@ -30,6 +30,7 @@ Sweep file (TOML)::
 
 from __future__ import annotations
 
+import asyncio
 import csv
 import hashlib
 import itertools
@@ -37,13 +38,14 @@ import json
 import logging
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from . import checks
 from .cluster import ClusterSpec, cluster_spec, start_cluster
 
-__all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep"]
+__all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep", "summary_figure"]
 
 _MAX_RUNS = 100_000
 
@@ -192,7 +194,8 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
     n_workers : int, optional
         Workers of the local cluster (default: the number of cores).
     progress : bool
-        Show a tqdm bar of finished runs.
+        Show a progress bar: runs done, running (on a worker now), failed, and the
+        time left at the rate runs have finished so far.
 
     Returns
     -------
@@ -200,7 +203,7 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         Path of the gathered table (CSV: the grid keys, ``status``, ``error``,
         ``file``, and every summary mean/error).
     """
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, LocalCluster, wait
     from tqdm.auto import tqdm
 
     checks.creatable_dir(spec.output_dir, what="sweep output_dir")
@@ -230,22 +233,25 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
             fut = client.submit(run_one, config, path, key=f"ringplug-{spec.run_name(config)}",
                                 retries=spec.retries, pure=False)
             futures[fut] = (i, config, path)
-        for fut in tqdm(as_completed(futures), total=len(futures), disable=not progress,
-                        unit="run"):
-            i, config, path = futures[fut]
-            row = {k: config.get(k) for k in spec.grid}
-            row["file"] = os.path.basename(path)
-            try:
-                summary = fut.result()
-                row.update(status="ok", error="")
-                row.update({k: v for k, v in summary.items()
-                            if isinstance(v, (int, float, str, bool)) or v is None})
-            except Exception as exc:  # reported in the table, the sweep goes on
-                text = " ".join(str(exc).split())
-                row.update(status="failed", error=f"{type(exc).__name__}: {text}")
-                print(f"ringplug sweep: run {row['file']} failed: {row['error']}",
-                      file=sys.stderr)
-            rows[i] = row
+        progress_bar = tqdm(total=len(futures), disable=not progress, unit="run",
+                            bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}{postfix}]")
+        tracker = _Progress(len(futures))
+        pending = set(futures)
+        try:
+            while pending:
+                try:
+                    done, pending = wait(pending, timeout=2.0, return_when="FIRST_COMPLETED")
+                except (TimeoutError, asyncio.TimeoutError):  # none finished: refresh
+                    done = set()
+                for fut in done:
+                    i, config, path = futures[fut]
+                    rows[i] = _row(spec, fut, config, path)
+                    tracker.finished(rows[i]["status"] == "ok")
+                    progress_bar.update(1)
+                tracker.running = _running(client, {f.key for f in pending})
+                progress_bar.set_postfix_str(tracker.text(), refresh=True)
+        finally:
+            progress_bar.close()
     finally:
         client.close()
         if cluster is not None:
@@ -257,6 +263,96 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         print(f"ringplug sweep: {failed} of {len(rows)} runs failed (see {table})",
               file=sys.stderr)
     return table
+
+
+class _Progress:
+    """Runs done, running and failed, and the time left at the rate runs finish."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done, self.failed, self.running = total, 0, 0, 0
+        self.start = time.monotonic()
+
+    def finished(self, ok: bool) -> None:
+        self.done += 1
+        self.failed += 0 if ok else 1
+
+    def text(self) -> str:
+        elapsed = time.monotonic() - self.start
+        left = self.total - self.done
+        eta = "?" if self.done == 0 else _duration(elapsed / self.done * left)
+        return (f"done {self.done - self.failed}, running {self.running}, failed "
+                f"{self.failed}, left {left}, ~{eta} to go")
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _running(client: Any, keys: set[str]) -> int:
+    """How many of ``keys`` a worker is executing now (the scheduler's view)."""
+    try:
+        busy = client.processing()
+    except Exception:  # the scheduler went away: the next wait says so
+        return 0
+    return sum(1 for ks in busy.values() for k in ks if k in keys)
+
+
+def _row(spec: SweepSpec, fut: Any, config: dict[str, Any], path: str) -> dict[str, Any]:
+    row: dict[str, Any] = {k: config.get(k) for k in spec.grid}
+    row["file"] = os.path.basename(path)
+    try:
+        summary = fut.result()
+        row.update(status="ok", error="")
+        row.update({k: v for k, v in summary.items()
+                    if isinstance(v, (int, float, str, bool)) or v is None})
+    except Exception as exc:  # reported in the table, the sweep goes on
+        text = " ".join(str(exc).split())
+        row.update(status="failed", error=f"{type(exc).__name__}: {text}")
+        print(f"ringplug sweep: run {row['file']} failed: {row['error']}", file=sys.stderr)
+    return row
+
+
+def summary_figure(table: str | os.PathLike, spec: SweepSpec,
+                   path: str | os.PathLike | None = None) -> str | None:
+    """A `ringplug compare`-style figure of a finished sweep, next to its table.
+
+    The quantities (T_g, t_v, omega_c, and Q with self-gravity) against the first grid
+    key whose values are numbers, one series per value of the other keys, error bars
+    from each run's averaging window; without a numeric grid key, the runs' time
+    series overlaid.  Written to ``path`` (default: ``summary.png`` beside the table).
+
+    Returns
+    -------
+    str or None
+        The figure's path; None when no run finished.
+    """
+    from . import io
+    from .plots import compare_figure, save_figure, scan_figure
+
+    with open(table, newline="") as fh:
+        ok = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
+    if not ok:
+        return None
+    out_dir = os.path.dirname(os.fspath(table))
+    files = [os.path.join(out_dir, r["file"]) for r in ok]
+    recs = [io.read_run(f) for f in files]
+    numeric = [k for k in spec.grid
+               if all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                      for v in spec.grid[k])]
+    path = os.fspath(path) if path is not None else os.path.join(out_dir, "summary.png")
+    if numeric and len(recs) > 1:
+        gravity = any(r.config.get("gravity", "none") != "none" for r in recs)
+        others = [k for k in spec.grid if k != numeric[0]]
+        fig = scan_figure(recs, numeric[0], ["T_g", "t_v", "omega_c"] + (["Q"] if gravity
+                                                                       else []),
+                          group_by=others[0] if len(others) == 1 else None)
+    else:
+        fig = compare_figure(recs, files)
+    return save_figure(fig, path, dpi=110)
 
 
 def failed_runs(table: str | os.PathLike) -> list[str]:

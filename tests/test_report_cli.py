@@ -298,3 +298,20 @@ def test_bad_input_to_compare_and_movie_is_one_line(runs, capsys, tmp_path, argv
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and all(w in err for w in words), err
     assert not [p for p in os.listdir(tmp_path) if not p.startswith(".")]
+
+
+def test_sweep_reports_progress_and_writes_a_summary_table_and_figure(tmp_path, capsys):
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('output_dir = "out"\nretries = 0\n[base]\nbox_x = 50.0\nbox_y = 50.0\n'
+                     f'tau0 = 0.1\norbits = 0.5\noutput_every = {PERIOD / 32}\nseed = 1\n'
+                     '[grid]\ntheta = [0.8, 1.0, 2.0]\n')
+    assert cli.main(["sweep", str(sweep), "--workers", "2"]) == 0
+    cap = capsys.readouterr()
+    assert cap.out.strip().splitlines()[-1].endswith("summary.csv")
+    # the bar's last state: every run done, none running or failed, nothing left
+    assert "3/3 runs" in cap.err and "done 3, running 0, failed 0, left 0" in cap.err
+    assert "summary.png" in cap.err
+    with Image.open(tmp_path / "out" / "summary.png") as im:
+        assert im.format == "PNG"
+    rows = (tmp_path / "out" / "summary.csv").read_text().splitlines()
+    assert len(rows) == 4 and rows[0].startswith("theta,")
