@@ -27,9 +27,9 @@ import numpy as np
 
 from .diagnostics import DEFINITIONS
 
-__all__ = ["GROUPS", "QUANTITIES", "Quantity", "RingUnits", "box_size", "compare_rows",
-           "format_compare", "format_summary", "longer_run_advice", "ring_units", "scene_text",
-           "summary_dict"]
+__all__ = ["GROUPS", "NOT_SUMMARISED", "QUANTITIES", "Quantity", "RingUnits", "box_size",
+           "compare_rows", "format_compare", "format_summary", "longer_run_advice",
+           "ring_units", "scene_text", "summary_dict"]
 
 GROUPS = ("velocity dispersion", "thickness and density", "impacts",
           "pressure tensor and viscosities", "gravity and Q", "health")
@@ -82,11 +82,27 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("c_y_box", _V, "c_y azimuthal, box RMS", "m/s", "r_p Omega", "v"),
     Quantity("c_z_box", _V, "c_z vertical, box RMS", "m/s", "r_p Omega", "v"),
     Quantity("T_g_box", _V, "T_g granular temperature, box RMS", "m^2/s^2", "(r_p Omega)^2", "v2"),
+    Quantity("c_x_box_mw", _V, "c_x radial, box RMS, mass-weighted (mixed sizes)", "m/s",
+             "r_p Omega", "v"),
+    Quantity("c_y_box_mw", _V, "c_y azimuthal, box RMS, mass-weighted", "m/s", "r_p Omega",
+             "v"),
+    Quantity("c_z_box_mw", _V, "c_z vertical, box RMS, mass-weighted", "m/s", "r_p Omega", "v"),
+    Quantity("T_g_box_mw", _V, "T_g granular temperature, box RMS, mass-weighted", "m^2/s^2",
+             "(r_p Omega)^2", "v2"),
+    Quantity("T_trans", _V, "T_trans translational temperature, mass-weighted (friction)",
+             "m^2/s^2", "(r_p Omega)^2", "v2"),
+    Quantity("T_rot", _V, "T_rot spin temperature (friction)", "m^2/s^2", "(r_p Omega)^2",
+             "v2"),
+    Quantity("rot_trans_ratio", _V, "random rotational / random translational energy", "1"),
+    Quantity("rot_trans_ratio_total", _V, "rotational (mean spin too) / random translational "
+             "energy", "1"),
+    Quantity("spin_z_per_Omega", _V, "mean spin about z / Omega (rotating frame)", "1"),
     Quantity("t_v", _TH, "t_v thickness sqrt(12<z^2>), about z = 0 (the paper's)", "m", "r_p",
              "rp"),
     Quantity("t_v_centred", _TH, "t_v thickness, about the mean height", "m", "r_p", "rp"),
     Quantity("w_r", _TH, "w_r effective radial width", "m", "r_p", "rp", needs="T2"),
     Quantity("tau", _TH, "tau optical depth", "1"),
+    Quantity("r_mean", _TH, "mean particle radius (r_p = sum r^3 / sum r^2)", "m"),
     Quantity("sigma", _TH, "sigma surface density", "kg/m^2"),
     Quantity("n_s", _TH, "n_s number density", "1/m^3"),
     Quantity("omega_c", _I, "omega_c per particle, each impact once (the paper's)", "1/s",
@@ -121,6 +137,9 @@ QUANTITIES: tuple[Quantity, ...] = (
              "p_x_str)", "1"),
 )
 _BY_KEY = {q.key: q for q in QUANTITIES}
+#: Recorded series a summary does not average (bookkeeping), or shows in other words:
+#: spin_z is spin_z_per_Omega in SI.
+NOT_SUMMARISED = frozenset({"t", "N", "M", "rp", "Omega", "impacts", "spin_z"})
 
 # What the steady-state detector of a Patch run tests (ringplug.patch).
 _TESTED = ("T_g", "the local granular temperature")

@@ -57,6 +57,15 @@ def test_readme_default_scene_block_is_what_ringplug_run_runs() -> None:
     assert p.frequencies.Omega == pytest.approx(1.947e-4, rel=1e-3)
 
 
+def test_every_recorded_quantity_has_a_summary_row_or_is_bookkeeping() -> None:
+    from ringplug.recorder import QUANTITIES as RECORDED
+
+    rows = {q.key for q in report.QUANTITIES}
+    missing = sorted(set(RECORDED) - rows - report.NOT_SUMMARISED)
+    assert not missing, f"add {missing} to ringplug.report.QUANTITIES (group, label, units)"
+    assert {q.group for q in report.QUANTITIES} <= set(report.GROUPS) | {"internal"}
+
+
 # -- real runs ----------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
