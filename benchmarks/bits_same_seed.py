@@ -30,6 +30,7 @@ SCENES = {
                   "gravity": "cutoff", "gravity_cutoff": 40.0, "gravity_every": 10,
                   "orbits": 1.0, "seed": 11},
     "t1_tree": {**SMALL, "gravity": "tree", "gravity_every": 10, "orbits": 1.0, "seed": 3},
+    "t1_rk4": {**SMALL, "integrator": "rk4", "orbits": 0.5, "seed": 9},
 }
 
 
