@@ -178,12 +178,12 @@ class Frequencies:
     @property
     def Psi(self) -> float:
         """Shear rate Ψ = (κ² − 4Ω²)/(2Ω) (rad/s)."""
-        return (self.kappa**2 - 4.0 * self.Omega**2) / (2.0 * self.Omega)
+        return shear_rate(self.Omega**2, self.kappa**2, self.Omega)
 
     @property
     def xi(self) -> float:
         """ξ = κ² − 3Ω² (rad²/s²)."""
-        return self.kappa**2 - 3.0 * self.Omega**2
+        return xi_of(self.Omega**2, self.kappa**2)
 
     @property
     def period(self) -> float:
@@ -322,6 +322,26 @@ _COEF_C = (2.0 * _N + 2.0) / (2.0 * _N + 3.0)
 _CONSISTENCY_RTOL = 1e-9
 
 
+def shear_rate(Omega2: ArrayLike, kappa2: ArrayLike,
+               Omega: ArrayLike | None = None) -> NDArray[np.float64] | float:
+    """Shear rate Ψ = (κ² − 4Ω²)/(2Ω) (rad/s): a guiding centre at x moves along y at Ψx.
+
+    Parameters
+    ----------
+    Omega2, kappa2 : float or array_like
+        Ω², κ² (rad²/s²).
+    Omega : float or array_like, optional
+        Ω (rad/s) if known (default √Ω²), so that Ψ is computed from the same Ω.
+    """
+    root = np.sqrt(Omega2) if Omega is None else Omega
+    return (kappa2 - 4.0 * Omega2) / (2.0 * root)
+
+
+def xi_of(Omega2: ArrayLike, kappa2: ArrayLike) -> NDArray[np.float64] | float:
+    """ξ = κ² − 3Ω² (rad²/s²), from Ω² and κ² (rad²/s²)."""
+    return kappa2 - 3.0 * Omega2
+
+
 class FrequencySquares(NamedTuple):
     """Ω², κ², ν² (rad²/s²) over an array of ring radii, as numpy arrays.
 
@@ -332,6 +352,16 @@ class FrequencySquares(NamedTuple):
     Omega2: NDArray[np.float64]
     kappa2: NDArray[np.float64]
     nu2: NDArray[np.float64]
+
+    @property
+    def Psi(self) -> NDArray[np.float64]:
+        """Shear rate Ψ = (κ² − 4Ω²)/(2Ω) (rad/s), see `shear_rate`."""
+        return shear_rate(self.Omega2, self.kappa2)
+
+    @property
+    def xi(self) -> NDArray[np.float64]:
+        """ξ = κ² − 3Ω² (rad²/s²)."""
+        return xi_of(self.Omega2, self.kappa2)
 
 
 def _check_method(method: str) -> str:

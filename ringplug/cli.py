@@ -26,7 +26,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from . import __version__, checks
-from .body import Spheroid
+from .body import Spheroid, shear_rate, xi_of
 from .multipole import PRESETS, Multipole, preset
 
 # The paper's θ range (Tables 1-2), used for figures when no --theta-range is given.
@@ -275,8 +275,8 @@ def _frequency_rows(bodies: Sequence[Spheroid | Multipole], args: argparse.Names
                 "Omega": Om,
                 "kappa": kap,
                 "nu": nu,
-                "xi": k2 - 3.0 * O2,
-                "Psi": (k2 - 4.0 * O2) / (2.0 * Om),
+                "xi": xi_of(O2, k2),
+                "Psi": shear_rate(O2, k2, Om),
                 "laplace_residual": (k2 + n2 - 2.0 * O2) / O2,
                 "Omega2": O2,
                 "kappa2": k2,

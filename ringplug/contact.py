@@ -31,7 +31,6 @@ from __future__ import annotations
 import ctypes
 import math
 import warnings
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -42,6 +41,7 @@ from . import checks
 from ._cstruct import CForceHead, StateRef, check_mirror
 from ._lib import lib
 from .body import Frequencies
+from .diagnostics import ContactSums
 from .hill import (
     _write_record,
     attach,
@@ -280,44 +280,6 @@ class PairLaw(NamedTuple):
     c: float
     eps_n: float
     t_contact: float
-
-
-@dataclass(frozen=True)
-class ContactSums:
-    """Contact-force sums over the sampled force evaluations since the last read.
-
-    One evaluation per step is sampled (the first of each step; see `Contacts`).
-    Divide by ``samples`` for time averages.
-
-    Attributes
-    ----------
-    samples : int
-        Number of sampled evaluations summed.
-    Fz_cross : float
-        Sum over overlapping pairs whose centres lie on opposite sides of the
-        z = 0 plane of the z-component of the contact force on the upper particle
-        (N).  ``Fz_cross / samples / A_z`` is the collisional pressure on z = 0 of
-        the paper's eq. (C.6) (A_z the plane's area, m²).
-    Fx_cross : float
-        The same for the x = 0 plane: x-force on the particle at x > 0 from its
-        partner at x < 0 (N).  Pairs touching across an x face of the periodic box
-        are not across x = 0.
-    virial : numpy.ndarray
-        3×3 sum over overlapping pairs of (r_i − r_j)_a (F on i)_b (N m), with r_j
-        the partner's nearest image (symmetric: the forces are central).  The
-        collisional part of the pressure tensor is ``virial / samples / V`` (Pa for a
-        volume V in m³; positive for repulsive contacts, the stress is its negative);
-        vertically integrated over the box area A = Lx Ly it is
-        ``virial / samples / A`` (N/m), and the collisional (local) kinematic
-        viscosity of a sheet of surface density Σ (kg/m²) and shear rate Ψ is
-        ``ν_c = -virial[0, 1] / (samples · A · Σ · Ψ)`` (m²/s; Wisdom & Tremaine's
-        ``2 P_xy / (3 Ω Σ)`` for Ψ = −3Ω/2).
-    """
-
-    samples: int
-    Fz_cross: float
-    Fx_cross: float
-    virial: np.ndarray
 
 
 # ------------------------------------------------------------------ checks ---

@@ -19,7 +19,7 @@ What is computed, and where it is defined
     thickness about the mean height ``t_v_centred`` (`vertical_thickness`).
 `collisional`
     p_z,coll and p_x,coll (C.6) and the collisional viscosity, from the sums
-    the contact force accumulates (`ContactAccumulators`).
+    the contact force accumulates (`ContactSums`).
 `impact_frequency`
     omega_c (item 6 of Appendix C: each impact counted once) and the rate at
     which one particle is hit (each impact counted for both partners, 2x).
@@ -73,12 +73,13 @@ from scipy.constants import G as G_CODATA
 from . import checks
 from ._lib import lib
 from .body import Frequencies
+from .gravity import CUTOFF_RP, check_cutoff
 
 __all__ = [
     "DEFINITIONS",
     "BlockAverage",
     "Box",
-    "ContactAccumulators",
+    "ContactSums",
     "ParticleState",
     "SteadyState",
     "block_average",
@@ -116,8 +117,6 @@ _C_ERRORS = {-1: "out of memory", -2: "argument out of range"}
 
 RVE_DIAMETER_RP = 20.0
 """The paper's RVE diameter, in particle radii (Appendix C, item 1)."""
-GRAVITY_CUTOFF_RP = 50.0
-"""The paper's gravity cut-off ('sphere of influence'), in particle radii (Appendix A)."""
 TOOMRE_CONSTANT = 3.36
 """Toomre's constant for a particle disk (eq. C.8)."""
 
@@ -290,13 +289,27 @@ class Box:
         return s
 
 
+def _slab(mean_square: float) -> float:
+    """sqrt(12 <q²>) (m) from <q²> (m²): the side of the uniform slab with that <q²>."""
+    return math.sqrt(12.0 * mean_square)
+
+
+def _slab_side(q: NDArray[np.float64]) -> float:
+    """sqrt(12 <q²>) (m) of the coordinates q (m), about q = 0.
+
+    With q = z the ring's thickness t_v rp (the paper's eq. C.4, heights from z = 0),
+    with q = x its radial width w_r rp (eq. C.5).  NaN for no particles.
+    """
+    return _slab(np.mean(q**2))
+
+
 def _width(ring_width: str | float, state: ParticleState, box: Box) -> float:
     """Radial extent W (m) of the ring, see the module docstring."""
     if isinstance(ring_width, str):
         if ring_width == "box":
             return box.Lx
         if ring_width == "w_r":
-            return math.sqrt(12.0 * np.mean(state.x**2))
+            return _slab_side(state.x)
         raise ValueError(f"ring_width must be 'box', 'w_r' or a width in m, got {ring_width!r}")
     return _positive("ring_width", ring_width, "m")
 
@@ -431,7 +444,7 @@ def vertical_thickness(state: ParticleState) -> tuple[float, float]:
     checks.instance("state", state, ParticleState, "a ParticleState")
     o = _box_moments(state, 0.0)
     rp = state.rp
-    return math.sqrt(12.0 * o[7]) / rp, math.sqrt(12.0 * o[8]) / rp
+    return _slab(o[7]) / rp, _slab(o[8]) / rp
 
 
 def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, *,
@@ -482,7 +495,7 @@ def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, 
     m = state.m
     out: dict[str, float] = {}
     W = _width(ring_width, state, box)
-    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    t_v_m = _slab_side(state.z)
     for axis, pos0, pos1, v0, v1, L, area in (
         ("z", previous.z, state.z, previous.vz, state.vz, box.Lz, W * box.Ly),
         ("x", previous.x, state.x, previous.vx, state.vx, box.Lx, t_v_m * box.Ly),
@@ -495,40 +508,57 @@ def streaming_pressure(previous: ParticleState, state: ParticleState, box: Box, 
 
 
 @dataclass(frozen=True)
-class ContactAccumulators:
-    """Sums the contact force accumulates over its evaluations since the last read.
+class ContactSums:
+    """Contact-force sums over the sampled force evaluations since the last read.
 
-    The interface `collisional` needs; ``Contacts.read_accumulators()`` returns the
-    same sums as a `ringplug.contact.ContactSums` (``samples``, ``Fz_cross``,
-    ``Fx_cross``, ``virial``), which `of` converts.  Every sum is over (sampled)
-    force evaluations, each pair once per evaluation, with the relative position
-    through the image the force used:
+    What ``Contacts.read_accumulators()`` returns and `collisional` needs.  One
+    evaluation per step is sampled (the first of each step; see
+    `ringplug.contact.Contacts`); every sum is over the sampled evaluations, each
+    pair once per evaluation, with the relative position through the image the
+    force used.  Divide by ``samples`` for time averages.
 
-    Parameters
+    Attributes
     ----------
-    n_evaluations : int
-        Number of force evaluations summed (> 0).
-    Fz_across_z0 : float
-        Sum of F_z on the particle with z >= 0 by its partner with z < 0 (N),
-        positive when they push apart.
-    Fx_across_x0 : float
-        Sum of F_x on the particle with x >= 0 by its partner with x < 0 (N), over
-        pairs straddling the plane x = 0 inside the box (not through the periodic
-        x faces).
-    virial : array_like, shape (3, 3)
-        Sum over pairs of (r_i - r_j)_a F_ij,b (N m), F_ij the force on i by j.
+    samples : int
+        Number of sampled evaluations summed (>= 0; `collisional` needs > 0).
+    Fz_cross : float
+        Sum over overlapping pairs whose centres lie on opposite sides of the
+        z = 0 plane of the z-component of the contact force on the upper particle
+        (N), positive when they push apart.  ``Fz_cross / samples / A_z`` is the
+        collisional pressure on z = 0 of the paper's eq. (C.6) (A_z the plane's
+        area, m²).
+    Fx_cross : float
+        The same for the x = 0 plane: x-force on the particle at x > 0 from its
+        partner at x < 0 (N).  Pairs touching across an x face of the periodic box
+        are not across x = 0.
+    virial : numpy.ndarray, shape (3, 3)
+        Sum over overlapping pairs of (r_i − r_j)_a (F on i)_b (N m), with r_j
+        the partner's nearest image (symmetric: the forces are central).  The
+        collisional part of the pressure tensor is ``virial / samples / V`` (Pa for a
+        volume V in m³; positive for repulsive contacts, the stress is its negative);
+        vertically integrated over the box area A = Lx Ly it is
+        ``virial / samples / A`` (N/m), and the collisional (local) kinematic
+        viscosity of a sheet of surface density Σ (kg/m²) and shear rate Ψ is
+        ``ν_c = -virial[0, 1] / (samples · A · Σ · Ψ)`` (m²/s; Wisdom & Tremaine's
+        ``2 P_xy / (3 Ω Σ)`` for Ψ = −3Ω/2).
+
+    Raises
+    ------
+    ValueError
+        ``samples`` not an integer >= 0, a force sum not finite, ``virial`` not a
+        finite 3x3 array.
     """
 
-    n_evaluations: int
-    Fz_across_z0: float
-    Fx_across_x0: float
+    samples: int
+    Fz_cross: float
+    Fx_cross: float
     virial: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        n = self.n_evaluations
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
-            raise ValueError(f"n_evaluations must be an int > 0, got {n!r}")
-        for name in ("Fz_across_z0", "Fx_across_x0"):
+        n = self.samples
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"samples must be an int >= 0, got {n!r}")
+        for name in ("Fz_cross", "Fx_cross"):
             v = float(getattr(self, name))
             if not math.isfinite(v):
                 raise ValueError(f"{name} must be finite (N), got {v}")
@@ -536,48 +566,25 @@ class ContactAccumulators:
         W = np.array(self.virial, dtype=np.float64)
         if W.shape != (3, 3) or not np.all(np.isfinite(W)):
             raise ValueError(f"virial must be a finite 3x3 array (N m), got shape {W.shape}")
-        object.__setattr__(self, "n_evaluations", int(n))
+        object.__setattr__(self, "samples", int(n))
         object.__setattr__(self, "virial", W)
 
     @classmethod
-    def of(cls, acc: object) -> ContactAccumulators:
-        """``acc`` itself, or one built from a mapping or an object with the four sums.
-
-        Accepts the names above or those of `ringplug.contact.ContactSums`
-        (``samples``, ``Fz_cross``, ``Fx_cross``, ``virial``), as keys or attributes.
-        """
-        if isinstance(acc, cls):
-            return acc
-        if isinstance(acc, Mapping):
-            def get(name: str) -> Any:
-                return acc[name]
-
-            def has(name: str) -> bool:
-                return name in acc
-        else:
-            def get(name: str) -> Any:
-                return getattr(acc, name)
-
-            def has(name: str) -> bool:
-                return hasattr(acc, name)
-        values, missing = [], []
-        for names in _ACCUMULATOR_NAMES:
-            found = [n for n in names if has(n)]
-            if found:
-                values.append(get(found[0]))
-            else:
-                missing.append(names[0])
-        if missing:
-            raise ValueError(f"contact accumulators {type(acc).__name__} lack "
-                             f"{', '.join(missing)}")
-        return cls(*values)
+    def of(cls, sums: ContactSums | Mapping[str, Any]) -> ContactSums:
+        """``sums`` itself, or the sums of a mapping with the four keys above."""
+        if isinstance(sums, cls):
+            return sums
+        if isinstance(sums, Mapping):
+            missing = [k for k in ("samples", "Fz_cross", "Fx_cross", "virial")
+                       if k not in sums]
+            if missing:
+                raise ValueError(f"contact sums lack {', '.join(missing)}")
+            return cls(sums["samples"], sums["Fz_cross"], sums["Fx_cross"], sums["virial"])
+        raise TypeError(f"contact sums must be a ContactSums or a mapping, got "
+                        f"{type(sums).__name__}")
 
 
-_ACCUMULATOR_NAMES = (("n_evaluations", "samples"), ("Fz_across_z0", "Fz_cross"),
-                      ("Fx_across_x0", "Fx_cross"), ("virial",))
-
-
-def collisional(acc: ContactAccumulators | Mapping[str, Any] | Any, state: ParticleState,
+def collisional(acc: ContactSums | Mapping[str, Any], state: ParticleState,
                 box: Box, freqs: Frequencies, *,
                 ring_width: str | float = "box") -> dict[str, float]:
     r"""Collisional pressures and viscosity from the contact force's sums (eq. C.6).
@@ -593,9 +600,9 @@ def collisional(acc: ContactAccumulators | Mapping[str, Any] | Any, state: Parti
 
     Parameters
     ----------
-    acc : ContactAccumulators, ContactSums or mapping
-        Sums since the last read (see `ContactAccumulators`), for instance
-        ``Contacts.read_accumulators()``.
+    acc : ContactSums or mapping
+        Sums since the last read (see `ContactSums`), for instance
+        ``Contacts.read_accumulators()``; ``samples`` must be > 0.
     state : ParticleState
         The particles (for M, t_v, w_r) at the end of the accumulation.
     box : Box
@@ -610,16 +617,18 @@ def collisional(acc: ContactAccumulators | Mapping[str, Any] | Any, state: Parti
         ``Pi_coll_xx``, ``Pi_coll_yy``, ``Pi_coll_zz``, ``Pi_coll_xy`` (N/m).
     """
     _check_inputs(state, box, freqs)
-    a = ContactAccumulators.of(acc)
-    n = a.n_evaluations
+    a = ContactSums.of(acc)
+    n = a.samples
+    if n == 0:
+        raise ValueError("collisional needs contact sums over samples > 0 evaluations, got 0")
     W = _width(ring_width, state, box)
-    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    t_v_m = _slab_side(state.z)
     A = W * box.Ly
     Psi = freqs.Psi
     V = a.virial / n
     return {
-        "p_z_coll": a.Fz_across_z0 / n / A,
-        "p_x_coll": a.Fx_across_x0 / n / (t_v_m * box.Ly) if t_v_m > 0 else math.nan,
+        "p_z_coll": a.Fz_cross / n / A,
+        "p_x_coll": a.Fx_cross / n / (t_v_m * box.Ly) if t_v_m > 0 else math.nan,
         "nu_coll": float(V[0, 1] / (state.M * -Psi)) if Psi != 0 else math.nan,
         "Pi_coll_xx": float(V[0, 0] / A),
         "Pi_coll_yy": float(V[1, 1] / A),
@@ -663,10 +672,10 @@ def gravitational_stress(state: ParticleState, box: Box, freqs: Frequencies, *,
         ``Pi_grav_xx``, ``Pi_grav_yy``, ``Pi_grav_zz``, ``Pi_grav_xy`` (N/m).
     """
     _check_inputs(state, box, freqs)
-    R = cutoff if cutoff is not None else GRAVITY_CUTOFF_RP * state.rp
+    R = cutoff if cutoff is not None else CUTOFF_RP * state.rp
     R = _positive("cutoff", R, "m")
     G = _positive("G", G, "m^3 kg^-1 s^-2")
-    _check_radius("2 * cutoff", R, box)
+    check_cutoff(R, (box.Lx, box.Ly))
     Psi = freqs.Psi
     V = np.zeros(9)
     fz = ctypes.c_double()
@@ -679,7 +688,7 @@ def gravitational_stress(state: ParticleState, box: Box, freqs: Frequencies, *,
         raise RuntimeError(f"rp_diag_gravity_stress failed: {_C_ERRORS.get(err, err)}")
     V = V.reshape(3, 3)
     A = _width(ring_width, state, box) * box.Ly
-    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    t_v_m = _slab_side(state.z)
     return {
         "nu_grav": float(V[0, 1] / (state.M * -Psi)) if Psi != 0 else math.nan,
         "p_z_grav": fz.value / A,
@@ -704,7 +713,7 @@ SNAPSHOT_KEYS = (
 def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G_CODATA,
              rve_diameter: float | None = None, ring_width: str | float = "box",
              previous: ParticleState | None = None,
-             contacts: ContactAccumulators | Mapping[str, Any] | Any | None = None,
+             contacts: ContactSums | Mapping[str, Any] | None = None,
              self_gravity: bool = False,
              gravity_cutoff: float | None = None,
              streaming: Any | None = None) -> dict[str, float]:
@@ -727,7 +736,7 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     previous : ParticleState, optional
         The same particles a short time earlier: gives the streaming pressures
         (`streaming_pressure`); NaN without it.
-    contacts : ContactAccumulators, ContactSums or mapping, optional
+    contacts : ContactSums or mapping, optional
         The contact force's sums since ``previous`` (or the last read), e.g.
         ``Contacts.read_accumulators()``: gives the
         collisional parts (`collisional`) and the totals p_z, p_x; NaN without them.
@@ -785,7 +794,7 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
     W = _width(ring_width, state, box)
     A = W * box.Ly
     sigma = M / A
-    t_v_m = math.sqrt(12.0 * np.mean(state.z**2))
+    t_v_m = _slab_side(state.z)
     u = float(np.sum(m * state.vx) / M)
     vy_rel = state.vy - Psi * state.x
     w = float(np.sum(m * vy_rel) / M)
@@ -807,7 +816,7 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
         "tau": float(np.sum(math.pi * state.r**2) / A),
         "sigma": sigma,
         "t_v": t_v_m / rp,
-        "w_r": math.sqrt(12.0 * np.mean(state.x**2)) / rp,
+        "w_r": _slab_side(state.x) / rp,
         "n_s": state.n / (A * t_v_m) if t_v_m > 0 else math.inf,
         "Q": c_x * kappa / (TOOMRE_CONSTANT * G * sigma),
         "u": u,
@@ -819,7 +828,7 @@ def snapshot(state: ParticleState, box: Box, freqs: Frequencies, *, G: float = G
         "c_z_box": cbz,
         "T_g_box": (cbx**2 + cby**2 + cbz**2) / 3.0,
         "Q_box": cbx * kappa / (TOOMRE_CONSTANT * G * sigma),
-        "t_v_centred": math.sqrt(12.0 * cb[8]) / rp,
+        "t_v_centred": _slab(cb[8]) / rp,
         "c_x_box_mw": mw[0],
         "c_y_box_mw": mw[1],
         "c_z_box_mw": mw[2],

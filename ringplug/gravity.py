@@ -45,7 +45,7 @@ from ._cstruct import StateRef
 from ._lib import lib
 from .hill import extras_for, record_effect, refuse_non_si_gravity
 
-__all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "cutoff_accelerations"]
+__all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "check_cutoff", "cutoff_accelerations"]
 
 lib.rp_gravity_module.restype = ctypes.c_int
 lib.rp_gravity_module.argtypes = [ctypes.c_char_p]
@@ -53,7 +53,9 @@ lib.rp_gravity_module.argtypes = [ctypes.c_char_p]
 _MODULES = {name: lib.rp_gravity_module(name.encode()) for name in ("tree", "basic", "cutoff")}
 _FORCE_NAME = "ringplug_gravity"
 CUTOFF_RP = 50.0
-"""Default cut-off of the ``"cutoff"`` module, in mean particle radii (paper, Appendix A)."""
+"""The paper's gravity cut-off ('sphere of influence'), in mean particle radii (its
+Appendix A): the default of the ``"cutoff"`` module, of `ringplug.Patch` and of the
+gravitational stress (`ringplug.diagnostics.gravitational_stress`)."""
 
 _dp = ctypes.POINTER(ctypes.c_double)
 lib.rp_gravity_setup.restype = ctypes.c_void_p
@@ -130,16 +132,36 @@ def _cutoff_and_softening(cutoff: object, softening: object) -> tuple[float, flo
     return R, eps
 
 
-def _check_cutoff(cutoff: float, sides: tuple[float, float] | None) -> None:
+def check_cutoff(cutoff: float, sides: tuple[float, float] | None,
+                 name: str = "cutoff") -> None:
+    """Refuse a gravity cut-off larger than half the box (the minimum-image convention).
+
+    The cut-off gravity and the gravitational stress take each pair through its
+    nearest periodic image only, which is unique within half a box side.
+
+    Parameters
+    ----------
+    cutoff : float
+        Cut-off radius (m).
+    sides : (float, float) or None
+        The box sides (Lx, Ly) (m); None without periodic images (nothing to check).
+    name : str
+        The parameter's name in the message.
+
+    Raises
+    ------
+    ValueError
+        ``cutoff`` > Lx/2 or > Ly/2.
+    """
     if sides is None:
         return
     Lx, Ly = sides
     if cutoff > 0.5 * Lx or cutoff > 0.5 * Ly:
         raise ValueError(
-            f"cutoff = {cutoff:g} m is larger than half the box ({Lx:g} x {Ly:g} m): the "
-            "cut-off gravity takes each pair through its nearest periodic image only "
-            f"(minimum-image convention), which needs cutoff <= {0.5 * min(Lx, Ly):g} m; "
-            "use a smaller cutoff or a larger box"
+            f"{name} = {cutoff:g} m is larger than half the box ({Lx:g} x {Ly:g} m): the "
+            "cut-off gravity and the gravitational stress take each pair through its "
+            "nearest periodic image only (minimum-image convention), which needs "
+            f"{name} <= {0.5 * min(Lx, Ly):g} m; use a smaller {name} or a larger box"
         )
 
 
@@ -227,7 +249,7 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
                                  "give cutoff (m)")
             cutoff = CUTOFF_RP * float(r.mean())
         R, eps = _cutoff_and_softening(cutoff, softening)
-        _check_cutoff(R, _box_sides(sim))
+        check_cutoff(R, _box_sides(sim))
     rebx = extras_for(sim)
     try:
         rebx.get_force(_FORCE_NAME)
@@ -297,7 +319,7 @@ def cutoff_accelerations(positions: ArrayLike, masses: ArrayLike, cutoff: float,
         Lx, Ly = (_real("box side", v, "m") for v in box)
         if not (math.isfinite(Lx) and math.isfinite(Ly) and Lx > 0.0 and Ly > 0.0):
             raise ValueError(f"box sides must be finite and > 0 m, got {box!r}")
-        _check_cutoff(R, (Lx, Ly))
+        check_cutoff(R, (Lx, Ly))
     else:
         Lx = Ly = 0.0
     x, y, z = (np.ascontiguousarray(pos[:, i]) for i in range(3))

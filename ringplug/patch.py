@@ -39,6 +39,7 @@ from ._lib import lib, reboundx  # noqa: F401  (loaded after ringplug's C librar
 from .body import Frequencies
 from .config import PatchConfig, config_body, config_from_mapping, load_config
 from .diagnostics import Box, impact_frequency, particle_state, snapshot
+from .gravity import CUTOFF_RP, check_cutoff
 from .hill import attach
 from .placement import random_positions
 from .recorder import QUANTITIES, Recorder
@@ -175,12 +176,8 @@ class Patch:
         if self.strip > self.lx:
             raise ValueError(f"strip = {self.strip:g} m is wider than the box "
                              f"(box_x = {self.lx:g} m): at most box_x")
-        if config.gravity != "none" and 2.0 * self.gravity_cutoff > min(self.lx, self.ly):
-            raise ValueError(
-                f"gravity_cutoff = {self.gravity_cutoff:g} m is larger than half the box "
-                f"({self.lx:g} x {self.ly:g} m): the cut-off gravity and the gravitational "
-                "stress take each pair through its nearest periodic image only, so "
-                f"gravity_cutoff must be <= {0.5 * min(self.lx, self.ly):g} m")
+        if config.gravity != "none":
+            check_cutoff(self.gravity_cutoff, (self.lx, self.ly), "gravity_cutoff")
         if config.dt > self.t_end:
             raise ValueError(f"dt = {config.dt:g} s is longer than the run (t_end = "
                              f"{self.t_end:.6g} s): at most t_end")
@@ -235,7 +232,7 @@ class Patch:
     def gravity_cutoff(self) -> float:
         """Cut-off radius of the cut-off gravity and of the gravitational stress (m)."""
         c = self.config
-        return c.gravity_cutoff if c.gravity_cutoff is not None else 50.0 * c.radius
+        return c.gravity_cutoff if c.gravity_cutoff is not None else CUTOFF_RP * c.radius
 
     @property
     def strip(self) -> float:

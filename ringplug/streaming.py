@@ -29,7 +29,7 @@ import rebound
 from . import checks
 from ._cstruct import CForceHead, StateRef, check_mirror
 from ._lib import lib
-from .diagnostics import Box, ParticleState, _width
+from .diagnostics import Box, ParticleState, _slab_side, _width
 from .hill import extras_for, record_effect
 
 __all__ = ["Streaming", "StreamingSums", "add_streaming_flux"]
@@ -104,7 +104,7 @@ class StreamingSums:
             ``n_cross_z``, ``n_cross_x`` (crossings counted).
         """
         A_z = _width(ring_width, state, box) * box.Ly
-        A_x = math.sqrt(12.0 * np.mean(state.z**2)) * box.Ly if state.n else 0.0
+        A_x = _slab_side(state.z) * box.Ly if state.n else 0.0
         T = self.time
         return {
             "p_z_str": self.q_z / (T * A_z) if T > 0 and A_z > 0 else math.nan,

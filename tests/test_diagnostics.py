@@ -15,7 +15,7 @@ from ringplug.diagnostics import (
     DEFINITIONS,
     SNAPSHOT_KEYS,
     Box,
-    ContactAccumulators,
+    ContactSums,
     ParticleState,
     block_average,
     box_dispersion,
@@ -278,7 +278,7 @@ def test_collisional_pressures_and_viscosity_from_hand_made_accumulators() -> No
     V[0, 1] += 1.5 * 1e-3
     V[1, 0] += 1.2 * 3e-3
     V[1, 1] += 1.2 * 1e-3
-    acc = {"n_evaluations": n_ev, "Fz_across_z0": Fz, "Fx_across_x0": Fx, "virial": n_ev * V}
+    acc = {"samples": n_ev, "Fz_cross": Fz, "Fx_cross": Fx, "virial": n_ev * V}
     box = Box(100.0, 50.0)
     state = random_state(500, 100.0, KEPLER, seed=2, Ly=50.0, H=1.5)
     got = collisional(acc, state, box, KEPLER)
@@ -290,15 +290,21 @@ def test_collisional_pressures_and_viscosity_from_hand_made_accumulators() -> No
     assert got["Pi_coll_xy"] == pytest.approx(1.5e-3 / 5000.0, rel=1e-14)
     # nu = Pi_xy / (sigma (-Psi)), sigma = M/A: (1.5 m x 1e-3 N) / (M 1.5 Omega)
     assert got["nu_coll"] == pytest.approx(1.5e-3 / (state.M * 1.5 * OMEGA), rel=1e-14)
-    assert got == collisional(ContactAccumulators(**acc), state, box, KEPLER)
+    assert got == collisional(ContactSums(**acc), state, box, KEPLER)
     both = snapshot(state, box, KEPLER, contacts=acc)
     assert both["p_z_coll"] == got["p_z_coll"] and math.isnan(both["p_z"])  # no previous
     with pytest.raises(ValueError, match="virial"):
         collisional({**acc, "virial": np.zeros(3)}, state, box, KEPLER)
-    with pytest.raises(ValueError, match="n_evaluations"):
-        collisional({**acc, "n_evaluations": 0}, state, box, KEPLER)
-    with pytest.raises(ValueError, match="lack"):
-        collisional({"n_evaluations": 1}, state, box, KEPLER)
+    with pytest.raises(ValueError, match="samples > 0"):
+        collisional({**acc, "samples": 0}, state, box, KEPLER)
+    with pytest.raises(ValueError, match="samples must be an int >= 0"):
+        collisional({**acc, "samples": -1}, state, box, KEPLER)
+    with pytest.raises(ValueError, match="lack Fz_cross, Fx_cross, virial"):
+        collisional({"samples": 1}, state, box, KEPLER)
+    with pytest.raises(TypeError, match="ContactSums or a mapping"):
+        collisional([1, 2.0, 3.0, V], state, box, KEPLER)
+    # what Contacts.read_accumulators returns is this very class
+    assert ringplug.contact.ContactSums is ContactSums
 
 
 def test_streaming_pressure_counts_each_crossing_with_its_momentum() -> None:
