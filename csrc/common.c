@@ -53,3 +53,21 @@ int rp_state_alive(struct rebx_extras* rebx, const void* state, uint64_t token){
 void rp_state_set_token(void* state, uint64_t token){
     if (state) ((struct rp_force_head*)state)->token = token;
 }
+
+int rp_operator_pair_setup(struct rebx_extras* rebx, struct rebx_operator* start,
+                           struct rebx_operator* end, void* state,
+                           void (*start_step)(struct reb_simulation*, struct rebx_operator*, double),
+                           void (*end_step)(struct reb_simulation*, struct rebx_operator*, double),
+                           void (*free_operator)(struct rebx_extras*, struct rebx_operator* const)){
+    rp_state_param_set(rebx, &start->ap, state);
+    rp_state_param_set(rebx, &end->ap, state);
+    start->operator_type = REBX_OPERATOR_RECORDER;
+    end->operator_type = REBX_OPERATOR_RECORDER;
+    start->step_function = start_step;
+    end->step_function = end_step;
+    start->free_memory = free_operator;
+    end->free_memory = free_operator;
+    if (!rebx_add_operator_step(rebx, start, 1., REBX_TIMING_PRE)) return -1;
+    if (!rebx_add_operator_step(rebx, end, 1., REBX_TIMING_POST)) return -1;
+    return 0;
+}

@@ -216,15 +216,7 @@ struct rp_guard* rp_guard_setup(struct rebx_extras* rebx, struct rebx_operator* 
             return NULL;
         }
     }
-    rp_state_param_set(rebx, &start->ap, g);
-    rp_state_param_set(rebx, &end->ap, g);
-    start->operator_type = REBX_OPERATOR_RECORDER;
-    end->operator_type = REBX_OPERATOR_RECORDER;
-    start->step_function = rp_guard_start;
-    end->step_function = rp_guard_end;
-    start->free_memory = rp_guard_free_operator;
-    end->free_memory = rp_guard_free_operator;
-    if (!rebx_add_operator_step(rebx, start, 1., REBX_TIMING_PRE)) return NULL;
-    if (!rebx_add_operator_step(rebx, end, 1., REBX_TIMING_POST)) return NULL;
+    if (rp_operator_pair_setup(rebx, start, end, g, rp_guard_start, rp_guard_end,
+                               rp_guard_free_operator) != 0) return NULL;
     return g;
 }

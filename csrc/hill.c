@@ -181,6 +181,22 @@ struct rp_own_head {
 static void rp_ghill_step(struct reb_simulation* r, void* state);
 static void rp_rk4_step(struct reb_simulation* r, void* state);
 
+/* What REBOUND saves and reloads of both integrators' states: the fields of
+ * their first member, struct rp_own_head (at offset 0 of either state, so these
+ * offsets are theirs). */
+static const struct reb_binarydata_field_descriptor rp_own_fields[] = {
+    {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
+        offsetof(struct rp_own_head, hill.Omega), 0, 0, 0},
+    {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
+        offsetof(struct rp_own_head, hill.kappa), 0, 0, 0},
+    {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
+        offsetof(struct rp_own_head, hill.nu2), 0, 0, 0},
+    {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
+     "ringplug.restore).", REB_POINTER, "ringplug_record",
+        offsetof(struct rp_own_head, record), offsetof(struct rp_own_head, record_size), 1, 0},
+    {0},
+};
+
 static struct rp_own_head* rp_own_state(struct reb_simulation* r){
     if (r == NULL || r->integrator.state == NULL) return NULL;
     if (r->integrator.callbacks.step != rp_ghill_step
@@ -244,8 +260,9 @@ int rp_integrator_set_record(struct reb_simulation* r, const char* record){
 /* ---------------------------------------------------------------- ghill --- */
 
 struct rp_ghill_state {
-    struct rp_own_head own;
+    struct rp_own_head own;   /* first: rp_own_fields */
 };
+typedef char rp_ghill_own_first[offsetof(struct rp_ghill_state, own) == 0 ? 1 : -1];
 
 static void* rp_ghill_create(void){
     return calloc(1, sizeof(struct rp_ghill_state));
@@ -303,18 +320,6 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     if (!sane) rp_hill_report_blowup(r, "ghill");
 }
 
-static const struct reb_binarydata_field_descriptor rp_ghill_fields[] = {
-    {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
-        offsetof(struct rp_ghill_state, own.hill.Omega), 0, 0, 0},
-    {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
-        offsetof(struct rp_ghill_state, own.hill.kappa), 0, 0, 0},
-    {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
-        offsetof(struct rp_ghill_state, own.hill.nu2), 0, 0, 0},
-    {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
-     "ringplug.restore).", REB_POINTER, "ringplug_record",
-        offsetof(struct rp_ghill_state, own.record), offsetof(struct rp_ghill_state, own.record_size), 1, 0},
-    {0},
-};
 
 static const struct reb_integrator rp_integrator_ghill = {
     .documentation =
@@ -324,17 +329,18 @@ static const struct reb_integrator rp_integrator_ghill = {
     .step = rp_ghill_step,
     .create = rp_ghill_create,
     .free = rp_ghill_free,
-    .field_descriptor_list = rp_ghill_fields,
+    .field_descriptor_list = rp_own_fields,
 };
 
 /* ------------------------------------------------------------ ghill_rk4 --- */
 
 struct rp_rk4_state {
-    struct rp_own_head own;
+    struct rp_own_head own;   /* first: rp_own_fields */
     size_t N_allocated;
     double* y0;     /* 6 per particle: state at the start of the step */
     double* ksum;   /* 6 per particle: k1 + 2 k2 + 2 k3 + k4 */
 };
+typedef char rp_rk4_own_first[offsetof(struct rp_rk4_state, own) == 0 ? 1 : -1];
 
 static void* rp_rk4_create(void){
     return calloc(1, sizeof(struct rp_rk4_state));
@@ -415,18 +421,6 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
     if (!sane) rp_hill_report_blowup(r, "ghill_rk4");
 }
 
-static const struct reb_binarydata_field_descriptor rp_rk4_fields[] = {
-    {"Circular frequency Omega at the guiding centre (rad/s, > 0).", REB_DOUBLE, "Omega",
-        offsetof(struct rp_rk4_state, own.hill.Omega), 0, 0, 0},
-    {"Epicyclic frequency kappa (rad/s, > 0).", REB_DOUBLE, "kappa",
-        offsetof(struct rp_rk4_state, own.hill.kappa), 0, 0, 0},
-    {"Vertical frequency squared nu^2 (rad^2/s^2, any sign).", REB_DOUBLE, "nu2",
-        offsetof(struct rp_rk4_state, own.hill.nu2), 0, 0, 0},
-    {"ringplug's effects and their parameters (JSON, written by ringplug; read by "
-     "ringplug.restore).", REB_POINTER, "ringplug_record",
-        offsetof(struct rp_rk4_state, own.record), offsetof(struct rp_rk4_state, own.record_size), 1, 0},
-    {0},
-};
 
 static const struct reb_integrator rp_integrator_ghill_rk4 = {
     .documentation =
@@ -436,7 +430,7 @@ static const struct reb_integrator rp_integrator_ghill_rk4 = {
     .step = rp_rk4_step,
     .create = rp_rk4_create,
     .free = rp_rk4_free,
-    .field_descriptor_list = rp_rk4_fields,
+    .field_descriptor_list = rp_own_fields,
 };
 
 /* ---------------------------------------------------- Hill force (rebx) --- */

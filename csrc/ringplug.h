@@ -36,6 +36,17 @@ struct rp_force_head {
  * (common.c). */
 void rp_state_param_set(struct rebx_extras* rebx, struct rebx_node** ap, void* state);
 
+/* Make two operators created by rebx_create_operator a pair of recorders that
+ * share `state`: `start_step` before every step and `end_step` after it, both
+ * freeing through `free_operator` (which must free the state once, when the
+ * second of the two goes).  Returns 0, or -1 if REBOUNDx could not add a step
+ * (common.c). */
+int rp_operator_pair_setup(struct rebx_extras* rebx, struct rebx_operator* start,
+                           struct rebx_operator* end, void* state,
+                           void (*start_step)(struct reb_simulation*, struct rebx_operator*, double),
+                           void (*end_step)(struct reb_simulation*, struct rebx_operator*, double),
+                           void (*free_operator)(struct rebx_extras*, struct rebx_operator* const));
+
 /* 1 if `state` (starting with a struct rp_force_head whose token is `token`)
  * is still the state of a force or an operator allocated in `rebx`, else 0: a
  * Python handle checks it before every use, so a removed force or operator

@@ -141,15 +141,7 @@ struct rp_streaming* rp_streaming_setup(struct rebx_extras* rebx, struct rebx_op
     if (s == NULL) return NULL;
     s->pub.head.free_state = rp_streaming_free;
     s->references = 2;
-    rp_state_param_set(rebx, &start->ap, s);
-    rp_state_param_set(rebx, &end->ap, s);
-    start->operator_type = REBX_OPERATOR_RECORDER;
-    end->operator_type = REBX_OPERATOR_RECORDER;
-    start->step_function = rp_streaming_start;
-    end->step_function = rp_streaming_end;
-    start->free_memory = rp_streaming_free_operator;
-    end->free_memory = rp_streaming_free_operator;
-    if (!rebx_add_operator_step(rebx, start, 1., REBX_TIMING_PRE)) return NULL;
-    if (!rebx_add_operator_step(rebx, end, 1., REBX_TIMING_POST)) return NULL;
+    if (rp_operator_pair_setup(rebx, start, end, s, rp_streaming_start, rp_streaming_end,
+                               rp_streaming_free_operator) != 0) return NULL;
     return s;
 }
