@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 import rebound
+from scipy.integrate import solve_ivp
 
 import ringplug
 from ringplug.contact import clipped_dashpot_impact, damping_ratio_for_restitution
@@ -83,6 +84,18 @@ def head_on(eps: float, m1: float, m2: float, R1: float, R2: float,
     return -v_out / v_in, steps_with_force * dt, contacts
 
 
+def _deepest_overlap(zeta: float, omega0: float) -> float:
+    """Largest overlap (m) of the linear spring-dashpot for a unit approach speed (1 m/s).
+
+    The overlap obeys d'' + 2 zeta omega0 d' + omega0^2 d = 0 from d = 0, d' = 1
+    until its maximum, which the clipping (at the end of the contact) does not reach.
+    """
+    sol = solve_ivp(lambda t, y: [y[1], -2.0 * zeta * omega0 * y[1] - omega0**2 * y[0]],
+                    (0.0, math.pi / omega0), [0.0, 1.0], rtol=1e-12, atol=1e-15,
+                    dense_output=True)
+    return float(np.max(sol.sol(np.linspace(0.0, math.pi / omega0, 200001))[0]))
+
+
 @pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
 @pytest.mark.parametrize("pair", ["equal", "unequal"])
 def test_head_on_impact_has_calibrated_restitution_and_duration_at_any_speed(eps, pair):
@@ -91,15 +104,26 @@ def test_head_on_impact_has_calibrated_restitution_and_duration_at_any_speed(eps
         R1 = R2 = 1.0
     else:                                  # 8x the mass, 2x the radius
         m1, m2, R1, R2 = sphere_mass(1.0), sphere_mass(2.0), 1.0, 2.0
-    results = [head_on(eps, m1, m2, R1, R2, v) for v in (1e-3, 1e-2)]
-    for e, duration, contacts in results:
+    speeds = (1e-3, 1e-2)
+    results = [head_on(eps, m1, m2, R1, R2, v) for v in speeds]
+    dt = T_CONTACT / STEPS_PER_CONTACT
+    zeta = damping_ratio_for_restitution(eps)
+    omega0 = clipped_dashpot_impact(zeta)[1] / T_CONTACT
+    lag = zeta * omega0 * dt          # leapfrog's first-order lag of the dashpot (~1e-3)
+    for v, (e, duration, contacts) in zip(speeds, results, strict=True):
         # Leapfrog lags the dashpot by half a step: a first-order error of about
         # zeta * omega0 * dt ~ 1e-3 at 2000 steps per contact, well inside 1%.
         assert e == pytest.approx(eps, rel=0.01)
-        # Exact but for where touch and release fall within a step: +-1 step (5e-4).
-        assert duration == pytest.approx(T_CONTACT, rel=0.05)
+        # Exact but for where touch and release fall within a step: +-1 step
+        # (measured: -1 step for eps = 0.1, 0 for 0.5 and 0.9).
+        assert abs(duration - T_CONTACT) <= dt * (1.0 + 1e-9)
         assert contacts.impacts == 1
-        assert contacts.overlapping == 0 or contacts.max_overlap > 0.0
+        # separated at the end, after an overlap of the law's depth: the clipped
+        # linear law's deepest overlap for an approach at v, off by the dashpot's
+        # lag (measured 1.0-1.2 times zeta omega0 dt)
+        assert contacts.overlapping == 0
+        deepest = v * _deepest_overlap(zeta, omega0) / min(R1, R2)
+        assert abs(contacts.max_overlap / deepest - 1.0) < 2.0 * lag
     # Linear law: the impact does not depend on its speed; what is left is where
     # touch falls within a step (seen: 2e-10).
     assert results[0][0] == pytest.approx(results[1][0], rel=1e-5)
@@ -612,24 +636,43 @@ def test_packed_layer_stays_finite_for_a_hundred_orbits():
 
 
 # ---------------------------------------------- integrators and self-gravity ---
-@pytest.mark.parametrize("integrator", ["ghill", "rk4", "ias15", "bs"])
-@pytest.mark.parametrize("gravity", ["none", "basic", "tree"])
-def test_contacts_work_with_every_integrator_and_gravity(integrator, gravity):
-    sim = plain_sim(1.0, "shear", 40.0)
+def _impact_in_a_shear_box(integrator: str, gravity: str, dt: float,
+                           scheme: str = "auto") -> tuple[float, ringplug.Contacts]:
+    """Relative x-velocity (m/s) 200 s after a head-on impact at 1 cm/s in a shear box."""
+    sim = plain_sim(dt, "shear", 40.0)
     sim.gravity = gravity
     ringplug.attach(sim, KEPLER, integrator, rebound_gravity=gravity != "none")
-    sim.dt = 1.0
+    sim.dt = dt
     m = sphere_mass(1.0)
     sim.add(m=m, r=1.0, x=-1.05, vx=0.005)
     sim.add(m=m, r=1.0, x=1.05, vx=-0.005, vy=KEPLER.Psi * 2.1)
-    contacts = ringplug.add_contacts(sim, 0.5, t_contact=20.0)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=20.0, scheme=scheme)
     sim.integrate(200.0)
     _, v = positions_velocities(sim)
-    assert contacts.impacts == 1
     assert np.isfinite(v).all()
-    vrel = v[1, 0] - v[0, 0]
-    # ias15 adapts its step inside the contact; the fixed steps resolve it with 20
-    assert vrel == pytest.approx(0.5 * 0.01, rel=0.05)
+    return float(v[1, 0] - v[0, 0]), contacts
+
+
+# Each integrator's error on the outgoing velocity, measured against ghill's exact
+# scheme at a quarter of the step (itself converged to 2e-10), with about 3x margin:
+# ghill (exact pair operator): 2.5e-7 (the Hill and gravity kicks split around it);
+# ias15: 8e-5 (its step control at the dashpot's jump, min_dt = t_contact/1000);
+# bs: 2.2e-4; rk4 (force scheme, 20 steps per contact): +1.15 %, first order in dt
+# (+0.28 % at dt/4): the dashpot force jumps at touch, which no fixed-step Runge-Kutta
+# resolves, so rk4 is the loosest here, not the tightest.
+_IMPACT_TOLERANCE = {"ghill": 1e-6, "ias15": 3e-4, "bs": 1e-3, "rk4": 0.03}
+
+
+@pytest.mark.parametrize("integrator", ["ghill", "rk4", "ias15", "bs"])
+@pytest.mark.parametrize("gravity", ["none", "basic", "tree"])
+def test_contacts_work_with_every_integrator_and_gravity(integrator, gravity):
+    vrel, contacts = _impact_in_a_shear_box(integrator, gravity, 1.0)
+    assert contacts.impacts == 1
+    reference, _ = _impact_in_a_shear_box("ghill", gravity, 0.25, scheme="exact")
+    assert vrel == pytest.approx(reference, rel=_IMPACT_TOLERANCE[integrator])
+    # the restitution of 0.5 is what sets it (Hill terms and the pair's gravity
+    # change it by 0.3 % and 0.6 % over the 200 s)
+    assert reference == pytest.approx(0.5 * 0.01, rel=0.01)
 
 
 # --------------------------------------------------------------- the sums ---

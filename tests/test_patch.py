@@ -114,7 +114,14 @@ def test_run_writes_a_complete_readable_file_and_refuses_to_overwrite(tmp_path) 
     assert rec.snapshots["x"].shape == (5, p.sim.N)
     for key in ("c_x", "c_z", "T_g", "tau", "t_v", "w_r", "omega_c", "Q", "p_z_coll", "nu_trans"):
         assert np.all(np.isfinite(ts[key][1:])), key
-    assert summary["T_g_mean"] == rec.summary["T_g_mean"]
+    # 9 outputs are fewer than a steady-state test needs: the summary averages the
+    # last half of them (outputs 4..8), which the recorded series give independently
+    assert not summary["steady"] and "only 9 outputs" in summary["steady_reason"]
+    assert summary["steady_window_outputs"] == 5
+    for key in ("T_g", "tau", "p_z"):
+        assert summary[f"{key}_mean"] == pytest.approx(np.mean(ts[key][4:]), rel=1e-14), key
+        assert np.isfinite(summary[f"{key}_err"]), key
+    assert rec.summary["T_g_mean"] == summary["T_g_mean"]   # the file holds that summary
     assert np.abs(ts["u"]).max() < 1e-15 and np.abs(ts["w"]).max() < 1e-15  # contacts: pairwise
     with pytest.raises(FileExistsError):
         Patch(**SMALL).run(out, progress=False)

@@ -307,6 +307,32 @@ def test_position_and_velocity_dependent_reboundx_forces(integrator: str) -> Non
     assert rel(got, exact) < bound
 
 
+def test_ghill_is_second_order_for_a_position_dependent_force() -> None:
+    # drift-kick-drift with the exact Hill flow as the drift is a symmetric
+    # (Strang) splitting: for a position-dependent force (central_force, a = A r)
+    # the global error falls as dt^2.  Against the matrix exponential of the whole
+    # linear system; halving dt must divide the error by 4 (exponent 2 +- 0.05: at
+    # P/50 .. P/200 the error is far above round-off and the asymptotic regime is
+    # reached; measured 2.003, 2.001).
+    A_c = -(0.4 * OMEGA) ** 2
+    M = hill_matrix(FREQS, A_central=A_c)
+    errors = []
+    for n in (50, 100, 200):
+        sim = new_sim(X0)
+        attach(sim, "ghill", FREQS.period / n)
+        rebx = sim._extras_ref
+        central = rebx.load_force("central_force")
+        rebx.add_force(central)
+        sim.particles[0].params["Acentral"] = A_c
+        sim.particles[0].params["gammacentral"] = 1.0
+        sim.steps(2 * n)                                  # two orbits
+        errors.append(rel(state(sim), expm(M * sim.t) @ X0))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(2)]
+    print(f"ghill with central_force: errors {errors}, orders {orders}")
+    for p in orders:
+        assert abs(p - 2.0) < 0.05
+
+
 # ---------------------------------------------------------- 3. refusals ---
 @pytest.mark.parametrize("integrator,words", [
     ("leapfrog", "start-of-step velocity"), ("whfast", "central body"),

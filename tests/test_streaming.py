@@ -11,7 +11,7 @@ from conftest import full_and_resumed
 
 import ringplug
 from ringplug import Frequencies, Patch
-from ringplug.diagnostics import Box, particle_state, streaming_pressure
+from ringplug.diagnostics import Box, block_average, particle_state, streaming_pressure
 from ringplug.streaming import add_streaming_flux
 
 SATURN = Frequencies(1.9470496655196e-4, 1.9470496655196e-4, nu=1.9470496655196e-4)
@@ -49,15 +49,16 @@ def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossi
     # A run sampled every 10 steps by the two-state estimator (what Patch.measure did
     # once per output) and summed at every step.  They estimate the same p_z,str;
     # the sample sees ~1/10 of the crossings, so its error dominates.  Measured
-    # (seed 8, N = 955, 30,000 steps): 3,918 crossings summed, 374 sampled; the sums
-    # give p_z,str = 6.97e-6 Pa (+- 1.6 %), the samples 6.54e-6 +- 0.40e-6 Pa; the
-    # kinetic pressure m n(0) <v_z^2> of the last state is 6.76e-6 Pa.
+    # (seed 8, N = 955, 30,000 steps): 3,855 crossings summed; the sums give
+    # p_z,str = 6.74e-6 Pa (+- 1.6 %, Poisson), the kinetic pressure at the plane
+    # 6.72e-6 +- 0.55e-6 Pa (block average over the 3,000 sampled states).
     p = Patch(box_x=100.0, box_y=100.0, tau0=0.3, seed=8)
     sim = p.sim
     box = Box.from_sim(sim)
     sim.steps(5000)  # past the first cooling
     p.streaming.read_accumulators()
     q_samples, t_samples, n_samples, kinetic = [], 0.0, 0, []
+    slab = 0.25                         # m: half-thickness of the slab at z = 0
     A_z = box.Lx * box.Ly
     for _ in range(3000):
         sim.steps(9)
@@ -69,24 +70,30 @@ def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossi
         q_samples.extend(after.m[crossed] * np.abs(0.5 * (before.vz + after.vz))[crossed])
         t_samples += after.t - before.t
         n_samples += int(np.count_nonzero(crossed))
-        n0 = np.count_nonzero(np.abs(after.z) < 0.5) / (A_z * 1.0)
-        kinetic.append(after.m.mean() * n0 * np.mean(after.vz**2))
+        # the momentum flux m n(0) <v_z^2>(0) through z = 0, from the particles in
+        # the slab |z| < 0.25 m around it (its expectation as the slab thins)
+        near = np.abs(after.z) < slab
+        kinetic.append(np.sum(after.m[near] * after.vz[near] ** 2) / (A_z * 2.0 * slab))
     summed = p.streaming.read_accumulators()
     state = particle_state(sim)
     assert summed.steps == 30_000 and summed.time == pytest.approx(30_000 * sim.dt, rel=1e-15)
     p_sum = summed.pressures(state, box)["p_z_str"]
-    assert p_sum == pytest.approx(summed.q_z / (summed.time * A_z), rel=1e-15)
     q = np.array(q_samples)
+    # the sampled steps are among the summed ones: the sums hold their crossings
+    assert summed.n_cross_z >= n_samples and summed.q_z >= q.sum() * (1.0 - 1e-12)
     p_sampled = q.sum() / (t_samples * A_z)
     err_sampled = math.sqrt(np.sum(q**2)) / (t_samples * A_z)  # Poisson: sqrt(sum q^2)
     assert n_samples > 300 and summed.n_cross_z > 8 * n_samples
     assert abs(p_sum - p_sampled) < 3.0 * err_sampled
     # and the sums' own statistical error is ~3x smaller
     assert err_sampled / p_sampled > 2.5 / math.sqrt(summed.n_cross_z)
-    # the expectation: the kinetic pressure at the plane m n(0) <v_z^2>, averaged over
-    # the sampled states (a single snapshot of n(0) scattered by ~25 %); loose, since
-    # <v_z^2> at the plane is not the box mean
-    assert p_sum == pytest.approx(np.mean(kinetic), rel=0.25)
+    # the expectation: the kinetic pressure at the plane, averaged over the sampled
+    # states with its block-average error (correlated samples), within three
+    # combined standard errors (the sums' own error is the Poisson one)
+    kin = block_average(kinetic)
+    err = math.hypot(kin.error, p_sum / math.sqrt(summed.n_cross_z))
+    print(f"p_z,str summed {p_sum:.4g} Pa, kinetic {kin.mean:.4g} +- {kin.error:.2g} Pa")
+    assert abs(p_sum - kin.mean) < 3.0 * err
 
 
 def test_passages_through_periodic_faces_are_not_crossings() -> None:
@@ -131,13 +138,22 @@ def test_the_flux_does_not_change_trajectories() -> None:
 
 
 def test_removing_one_operator_leaves_the_other_harmless() -> None:
-    p = Patch(box_x=50.0, box_y=50.0, N=30)
+    p = Patch(box_x=50.0, box_y=50.0, N=30, seed=3)
+    twin = Patch(box_x=50.0, box_y=50.0, N=30, seed=3)   # keeps both operators
     rebx = p.sim._extras_ref
     rebx.remove_operator(rebx.get_operator("ringplug_streaming"))
     p.sim.steps(10)  # the start operator still runs, on a live state
-    assert p.streaming.peek().steps == 0
-    rebx.remove_operator(rebx.get_operator("ringplug_streaming_start"))
+    assert p.streaming.peek().steps == 0   # nothing summed without the end operator
+    rebx.remove_operator(rebx.get_operator("ringplug_streaming_start"))   # state freed
+    with pytest.raises(ringplug.StaleHandleError):
+        p.streaming.peek()
     p.sim.steps(10)
+    twin.sim.steps(20)
+    assert p.sim.steps_done == twin.sim.steps_done == 20
+    # the operators only read the particles: removing them changes no trajectory
+    for q in ("x", "y", "z", "vx", "vy", "vz"):
+        assert np.array_equal(getattr(particle_state(p.sim), q),
+                              getattr(particle_state(twin.sim), q)), q
 
 
 def test_patch_measures_streaming_pressures_from_every_step() -> None:

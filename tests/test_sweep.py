@@ -43,13 +43,31 @@ def test_sweep_runs_every_grid_point_and_gathers_one_table(tmp_path) -> None:
     assert mtimes == {f: os.path.getmtime(tmp_path / "out" / f) for f in mtimes}
 
 
+def _attempts(client: object, key: str) -> int:
+    """How many times the scheduler sent the task ``key`` to a worker (its story)."""
+    def count(dask_scheduler: object, key: str = key) -> int:
+        return sum(1 for s in dask_scheduler.story(key) if s[2] == "processing")
+    return client.run_on_scheduler(count)
+
+
 def test_failing_run_is_retried_then_reported_and_the_others_finish(tmp_path) -> None:
     # A contact duration of 2 s with dt = 2.5 s (0.8 steps per contact) is refused when
     # the run starts (ringplug.contact refuses fewer than 1 step per contact with
     # ghill's exact scheme, 3 with the force).
     spec = SweepSpec(base=BASE, grid={"t_contact": [None, 2.0]}, retries=1,
                      output_dir=str(tmp_path / "out"))
-    got = rows(run_sweep(spec, n_workers=2, progress=False))
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+    client = distributed.Client(cluster)
+    try:
+        got = rows(run_sweep(spec, scheduler=cluster.scheduler_address, progress=False))
+        key = {c["t_contact"]: f"ringplug-{spec.run_name(c)}" for c in spec.runs()}
+        # the failing run was tried 1 + retries times, the good one once
+        assert _attempts(client, key[2.0]) == 2
+        assert _attempts(client, key[None]) == 1
+    finally:
+        client.close()
+        cluster.close()
     by = {r["t_contact"]: r for r in got}
     assert by[""]["status"] == "ok"
     assert by["2.0"]["status"] == "failed" and "t_contact" in by["2.0"]["error"]

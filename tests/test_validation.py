@@ -136,7 +136,24 @@ def salo_small() -> dict[str, dict[str, Any]]:
             **{g: salo_run(100.0, g, 12.0) for g in ("cutoff", "tree")}}
 
 
-def check_salo(runs: dict[str, dict[str, Any]]) -> None:
+# The steady state of the scaled Salo set-up (100 m x 100 m, N = 318, cut-off gravity,
+# 12 orbits, averages over the second half), measured over seeds 2..9 (eight runs,
+# re-measured by test_salo_small_reference_is_reproduced): the mean and the
+# seed-to-seed standard deviation of one run's value.  One run's block-average error
+# understates that scatter (c_z/c_x: 0.006 against 0.014; t_v: 0.05 against 0.11).
+SALO_SMALL_SEEDS = tuple(range(2, 10))
+SALO_SMALL_REFERENCE = {"c_x/OmegaR": (2.767, 0.041), "c_z/c_x": (0.4924, 0.014),
+                        "t_v": (4.431, 0.11), "Q": (3.902, 0.057), "omega_c": (1.82e-4, 1.8e-5)}
+
+
+def salo_values(run: dict[str, Any]) -> dict[str, float]:
+    """The reference quantities of one Salo run (c_x in units of Omega R)."""
+    return {"c_x/OmegaR": run["c_x"][0] / run["OmegaR"], "c_z/c_x": run["c_z/c_x"][0],
+            "t_v": run["t_v"][0], "Q": run["Q"][0], "omega_c": run["omega_c"][0]}
+
+
+def check_salo(runs: dict[str, dict[str, Any]],
+               reference: dict[str, tuple[float, float]] | None = None) -> None:
     sg, ng = runs["cutoff"], runs["none"]
     OR = sg["OmegaR"]
     print(f"\nSalo (1995) set-up scaled to N = {sg['N']}:")
@@ -148,31 +165,43 @@ def check_salo(runs: dict[str, dict[str, Any]]) -> None:
     # for this set-up next to Salo's curves, but its text gives no values; the claims
     # in words are (i) Salo (1995) sees *thicker* self-gravitating rings than
     # non-gravitating ones around a spherical body (Sec. 5.1, footnote 1) and
-    # (ii) Salo's runs have Q ~ 2-3 and show wakes there (App. C, item 10).
+    # (ii) self-gravitating encounters heat the ring.
     assert sg["t_v"][0] > ng["t_v"][0] + 3 * math.hypot(sg["t_v"][1], ng["t_v"][1])
-    # Where the curves must settle (physical bounds, stated because the figure's numbers
-    # are not in the text): self-gravitating encounters heat the ring above the
-    # non-gravitating, nearly collapsed state (c ~ Omega R) but not beyond the
-    # particles' escape speed sqrt(2 G m / R) = 3.7 Omega R: 1.5 <= c_x/(Omega R) <= 4;
-    # the dispersion is anisotropic as in every dilute ring simulation, c_z/c_x in
-    # [0.4, 0.7]; t_v a few radii, [3, 7]; and Q the marginally stable range of
-    # Salo's runs widened for tau = 0.1 (lower sigma than his wake runs): [2, 6].
-    assert 1.5 <= sg["c_x"][0] / OR <= 4.0
-    assert 0.4 <= sg["c_z/c_x"][0] <= 0.7
-    assert 3.0 <= sg["t_v"][0] <= 7.0
-    assert 2.0 <= sg["Q"][0] <= 6.0
-    assert sg["c_x"][0] > ng["c_x"][0]  # self-gravity heats
+    assert sg["c_x"][0] > ng["c_x"][0] + 3 * math.hypot(sg["c_x"][1], ng["c_x"][1])
+    # Where it settles: the measured steady state of this set-up, within three
+    # standard deviations of one run (and the reference's own error): a 30 % change
+    # of any of them is 7 (omega_c: 3) standard deviations.
+    if reference is not None:
+        got = salo_values(sg)
+        for q, (mean, sd) in reference.items():
+            print(f"  {q:10s} {got[q]:.4g} against {mean:.4g} +- {sd:.2g} (seed scatter)")
+            assert abs(got[q] - mean) <= 3.0 * math.hypot(sd, sd / math.sqrt(8)), (q, got[q])
     for q, (a, b) in sg["drift"].items():  # settled: 3rd and 4th quarters agree
         assert agree(a, b, 0.05), (q, a, b)
 
 
 def test_salo_1995_self_gravitating_patch_settles_where_appendix_b_says(salo_small) -> None:
-    check_salo(salo_small)
+    check_salo(salo_small, SALO_SMALL_REFERENCE)
+
+
+@pytest.mark.slow
+def test_salo_small_reference_is_reproduced() -> None:
+    # The eight runs behind SALO_SMALL_REFERENCE (about 35 s of CPU): their means
+    # within three standard errors of the recorded ones, their scatter within a
+    # factor 2 of the recorded (the spread of a standard deviation over 8 runs).
+    values = [salo_values(salo_run(100.0, "cutoff", 12.0, seed=s)) for s in SALO_SMALL_SEEDS]
+    for q, (mean, sd) in SALO_SMALL_REFERENCE.items():
+        v = np.array([x[q] for x in values])
+        print(f"{q}: mean {v.mean():.4g}, sd {v.std(ddof=1):.2g} over {len(v)} seeds")
+        assert abs(v.mean() - mean) <= 3.0 * sd / math.sqrt(len(v)) + 5e-4 * abs(mean), q
+        assert 0.5 * sd <= v.std(ddof=1) <= 2.0 * sd, q
 
 
 @pytest.mark.slow
 def test_salo_1995_self_gravitating_patch_full_box() -> None:
-    # The paper's 1000 m box has N = 31,830 (about an hour here); 300 m, N = 2865.
+    # The paper's 1000 m box has N = 31,830 (about an hour here); 300 m, N = 2865.  Its
+    # steady state was not measured over seeds (a finite-size change from the 100 m
+    # box is expected): the paper's claims and the settling only.
     check_salo({"none": salo_run(300.0, "none", 60.0), "cutoff": salo_run(300.0, "cutoff", 30.0)})
 
 
