@@ -78,7 +78,7 @@ int rp_sim_sort(struct reb_simulation* r, int64_t* old_of_new){
     int ok = 1;
     for (size_t i = 0; i < N; i++){
         struct rp_body b = {ps[i].x, ps[i].y, ps[i].z, ps[i].r, ps[i].vx, ps[i].vy, ps[i].vz, ps[i].m};
-        ok &= fabs(b.x) < 1e15 && fabs(b.y) < 1e15;
+        ok &= fabs(b.x) < RP_POS_MAX && fabs(b.y) < RP_POS_MAX;
         if (!ok) break;
         rp_box_wrap(&box, &b);
         key[i] = (struct rp_sort_key){rp_floor(b.x*inv), b.y, (uint32_t)i};
