@@ -118,7 +118,7 @@ def _frequencies(cfg: PatchConfig) -> Frequencies:
     # The Patch's own rule for the body's frequencies, without placing particles.
     holder = object.__new__(Patch)
     holder.config = cfg
-    return holder._frequencies()
+    return holder._body_frequencies()
 
 
 def unsupported(config: PatchConfig | Mapping[str, Any]) -> list[str]:
