@@ -1151,8 +1151,8 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
                         not fixed, mean_mass, light_pair)
     contacts._record = record if _measure else None
     if mu > 0.0:   # zero spins (synchronous rotation), before the first step
-        if lib.rp_contacts_set_spins(address, np.zeros((max(sim.N, 1), 3)).ctypes.data,
-                                     sim.N) != 0:
+        zeros = np.zeros((max(sim.N, 1), 3))   # kept alive across the call (.ctypes.data
+        if lib.rp_contacts_set_spins(address, zeros.ctypes.data, sim.N) != 0:   # is a bare int)
             raise MemoryError("ringplug could not set up the spins")
     if (_measure and not bridges and not adaptive and dt > 0.0
             and tc / dt <= EFFECTIVE_LAW_MAX_STEPS):
