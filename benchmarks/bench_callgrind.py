@@ -1,0 +1,165 @@
+"""Single-thread work of ringplug against stock REBOUND, and its memory traffic, in
+instruction counts (valgrind), which do not depend on the load of a shared machine.
+
+* ``ratio``: instructions (callgrind Ir) per particle-step inside REBOUND's
+  ``reb_simulation_step`` of the T1 patch (dt = 2.5 s; N = 1432 at tau0 = 0.05 and
+  N = 14324 at tau0 = 0.5 in the 300 x 300 m box, as bench_throughput.py), for
+  ringplug (`Patch`: ghill, exact contact operator, streaming sums) and for stock
+  REBOUND (sei, hard spheres with eps = 0.1 through a Python callback, collision
+  search "tree" and "linetree"; the callback is counted, it is what stock REBOUND
+  needs for a restitution below 1).  Each case runs twice under valgrind with S
+  and 2S counted steps after the same warm-up; the difference divided by S N
+  is the cost of a particle-step without set-up or warm-up.  Target (issue 15):
+  stock / ringplug >= 60 at both N (instructions stand in for one-thread time).
+* ``cache``: cachegrind's simulated last-level data misses (reads + writes) per
+  particle-step at tau0 = 0.05, N = 1e4 .. 1e6, with the particles in placement
+  order scrambled (as after many orbits) and with the cache-order re-sort
+  (`Patch.sort`, as ``sort_every`` does from N = 1e4 on): the memory traffic
+  that makes the cost per particle-step grow with N at a flat instruction count.
+
+    python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache] [--no-write]
+
+Results: section "Instruction counts (bench_callgrind.py)" of BENCHMARKS.md.
+Run time: --quick ~4 min, full ~12 min (valgrind runs 30-100x slower).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def child(case: str, n: int, steps: int, warmup: int, sort: int) -> None:
+    """Runs under valgrind: set up, warm up, then ``steps`` steps."""
+    import numpy as np
+
+    import ringplug
+
+    if case == "cache":
+        side = math.sqrt(n * math.pi / 0.05)
+        p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1,
+                           sort_every=0, progress=False)
+        sim = p.sim
+        # scramble the order (a long run's state), keeping the contact memory empty
+        xyz = np.empty((n, 3))
+        v = np.empty((n, 3))
+        sim.serialize_particle_data(xyz=xyz, vxvyvz=v)
+        perm = np.random.default_rng(2).permutation(n)
+        sim.set_serialized_particle_data(xyz=np.ascontiguousarray(xyz[perm]),
+                                         vxvyvz=np.ascontiguousarray(v[perm]))
+        if sort:
+            p.sort()
+        sim.steps(warmup)
+        sim.steps(steps)
+        return
+    tau0 = 0.05 if n == 1432 else n * math.pi / 300.0**2
+    p = ringplug.Patch(box="T1", N=n, tau0=tau0, dt=2.5, seed=1, progress=False)
+    if case == "ringplug":
+        sim = p.sim
+    else:
+        from bench_throughput import stock_sim
+
+        sim, _ = stock_sim(p, case.split("-")[1], False)
+    sim.steps(warmup)
+    sim.steps(steps)
+
+
+def valgrind(tool: str, case: str, n: int, steps: int, warmup: int, sort: int = 0) -> dict:
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "out")
+        cmd = ["valgrind", f"--tool={tool}", f"--{tool}-out-file={out}"]
+        if tool == "callgrind":
+            cmd += ["--collect-atstart=no", "--toggle-collect=reb_simulation_step"]
+        else:
+            cmd += ["--cache-sim=yes"]
+        cmd += [sys.executable, os.path.abspath(__file__), "--child", case, str(n), str(steps),
+                str(warmup), str(sort)]
+        subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=d)
+        text = open(out).read()
+    events = re.search(r"^events:\s*(.+)$", text, re.M).group(1).split()
+    totals = re.search(r"^(?:summary|totals):\s*(.+)$", text, re.M).group(1).split()
+    return dict(zip(events, map(int, totals), strict=False))
+
+
+def per_step(tool: str, case: str, n: int, steps: int, warmup: int, key: str,
+             sort: int = 0) -> float:
+    a = valgrind(tool, case, n, steps, warmup, sort)
+    b = valgrind(tool, case, n, 2 * steps, warmup, sort)
+    keys = key.split("+")
+    return sum(b[k] - a[k] for k in keys) / (steps * n)
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        child(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]),
+              int(sys.argv[6]))
+        return
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--parts", nargs="+", default=["ratio", "cache"], choices=["ratio", "cache"])
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args()
+    from _report import machine, write_section
+
+    import ringplug  # noqa: F401  (before reboundx, which machine() imports)
+
+    lines = [machine() + "; valgrind " + subprocess.run(
+        ["valgrind", "--version"], capture_output=True, text=True).stdout.strip() + ".", ""]
+    if "ratio" in args.parts:
+        lines += ["Instructions per particle-step (callgrind, inside reb_simulation_step; "
+                  "difference of S and 2S steps after a warm-up):", "",
+                  "| N | ringplug (ghill, exact contacts) | stock sei + tree | stock sei + "
+                  "linetree | stock (faster) / ringplug | target >= 60 |",
+                  "|---|---|---|---|---|---|"]
+        for n in (1432, 14324):
+            s_rp = 200 if n == 1432 else 40
+            s_st = 10 if args.quick else 20
+            if n != 1432:
+                s_st = max(2, s_st // 5)
+            warm = 100 if n == 1432 else 20
+            rp = per_step("callgrind", "ringplug", n, s_rp, warm, "Ir")
+            st = {c: per_step("callgrind", f"stock-{c}", n, s_st, 5, "Ir")
+                  for c in ("tree", "linetree")}
+            ratio = min(st.values()) / rp
+            print(f"ratio N={n}: ringplug {rp:.0f} Ir, stock {st}, x{ratio:.1f}", flush=True)
+            lines.append(f"| {n} | {rp:.0f} | {st['tree']:.0f} | {st['linetree']:.0f} | "
+                         f"{ratio:.1f} | {'met' if ratio >= 60 else 'not met'} |")
+        lines.append("")
+    if "cache" in args.parts:
+        sizes = [10_000, 100_000] if args.quick else [10_000, 100_000, 1_000_000]
+        lines += ["Last-level data-cache misses per particle-step (cachegrind's simulated "
+                  "caches, DLmr + DLmw; tau0 = 0.05 square boxes, ghill, contacts, no gravity; "
+                  "order scrambled as after a long run, then as is or re-sorted):", "",
+                  "| N | scrambled | re-sorted | instructions scrambled | re-sorted |",
+                  "|---|---|---|---|---|"]
+        for n in sizes:
+            steps = max(2, 200_000 // n)
+            row = {}
+            for sort in (0, 1):
+                a = valgrind("cachegrind", "cache", n, steps, 2, sort)
+                b = valgrind("cachegrind", "cache", n, 2 * steps, 2, sort)
+                miss = (b["DLmr"] + b["DLmw"] - a["DLmr"] - a["DLmw"]) / (steps * n)
+                ir = (b["Ir"] - a["Ir"]) / (steps * n)
+                row[sort] = (miss, ir)
+            print(f"cache N={n}: misses {row[0][0]:.2f} -> {row[1][0]:.2f}, Ir {row[0][1]:.0f} "
+                  f"-> {row[1][1]:.0f} per particle-step", flush=True)
+            lines.append(f"| {n} | {row[0][0]:.2f} | {row[1][0]:.2f} | {row[0][1]:.0f} | "
+                         f"{row[1][1]:.0f} |")
+    text = "\n".join(lines)
+    if args.no_write:
+        print(text)
+    else:
+        write_section("Instruction counts (bench_callgrind.py)", text)
+
+
+if __name__ == "__main__":
+    main()
