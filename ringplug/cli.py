@@ -162,6 +162,8 @@ def _add_frequencies(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", metavar="FILE",
                    help="also draw analogues of the paper's Figures 14-16 into FILE "
                         "(format from the extension, e.g. .png, .pdf)")
+    p.add_argument("--dpi", type=_positive("--dpi"), default=110.0,
+                   help="dots per inch of --plot")
     p.set_defaults(func=_run_frequencies)
 
 
@@ -377,7 +379,7 @@ def _run_frequencies(args: argparse.Namespace) -> int:
         marks = [args.theta] if args.theta is not None else []
         fig = frequency_figure(base, grid, r, method=args.method,
                                particle_density=args.particle_density, theta_marks=marks)
-        save_figure(fig, args.plot, dpi=110)
+        save_figure(fig, args.plot, dpi=args.dpi)
         print(f"# wrote {args.plot}", file=sys.stderr)
     return 0
 
@@ -566,6 +568,7 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
                                    "the averaging window shaded, its mean +- error drawn).")
     p.add_argument("output", help="HDF5 run file")
     p.add_argument("--prefix", default=None, help="image file prefix (default: OUTPUT stem)")
+    p.add_argument("--dpi", type=_positive("--dpi"), default=120.0, help="dots per inch")
 
     def run(a: argparse.Namespace) -> int:
         from . import io
@@ -576,7 +579,7 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
         for suffix in ("-snapshot.png", "-timeseries.png"):
             checks.output_file(prefix + suffix, overwrite=True, what="image")
         use_file_backend()
-        for path in plot_run(a.output, prefix):
+        for path in plot_run(a.output, prefix, dpi=a.dpi):
             _print(path)
         return 0
 
@@ -601,6 +604,7 @@ def _add_compare(sub: argparse._SubParsersAction) -> None:
                    help="with --plot: quantities against this configuration key (e.g. theta)")
     p.add_argument("--quantity", nargs="+", metavar="Q", default=None,
                    help="quantities to plot (default: T_g t_v omega_c, and Q with gravity)")
+    p.add_argument("--dpi", type=_positive("--dpi"), default=110.0, help="dots per inch")
 
     def run(a: argparse.Namespace) -> int:
         from . import io
@@ -632,7 +636,7 @@ def _add_compare(sub: argparse._SubParsersAction) -> None:
                 fig = scan_figure(recs, a.x, keys)
             else:
                 fig = compare_figure(recs, a.runs, a.quantity)
-            save_figure(fig, a.plot, dpi=110)
+            save_figure(fig, a.plot, dpi=a.dpi)
             print(f"# wrote {a.plot}", file=sys.stderr)
         return 0
 
@@ -653,6 +657,7 @@ def _add_movie(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--movie", default=None, metavar="FILE",
                    help="the movie, .gif or .mp4 (default: OUTPUT stem + .gif)")
     p.add_argument("--fps", type=_positive("--fps"), default=8.0, help="frames a second")
+    p.add_argument("--dpi", type=_positive("--dpi"), default=100.0, help="dots per inch")
 
     def run(a: argparse.Namespace) -> int:
         from . import io
@@ -662,7 +667,7 @@ def _add_movie(sub: argparse._SubParsersAction) -> None:
         path = a.movie or os.path.splitext(a.output)[0] + ".gif"
         checks.output_file(path, overwrite=True, what="movie")
         use_file_backend()
-        n = write_movie(rec, path, fps=a.fps)
+        n = write_movie(rec, path, fps=a.fps, dpi=a.dpi)
         _print(f"{path}: {n} frames")
         return 0
 

@@ -111,47 +111,73 @@ def _circles(ax: Any, x: np.ndarray, y: np.ndarray, r: np.ndarray, **kw: Any) ->
     return col
 
 
-def _z_exaggeration(lx: float, z_extent: float) -> int:
+def _z_exaggeration(width: float, z_extent: float) -> int:
     """A whole factor that makes a side-on panel at least 1/8 as tall as it is wide."""
-    return max(1, math.ceil(lx / (8.0 * 2.0 * z_extent)))
+    return max(1, math.ceil(width / (8.0 * 2.0 * z_extent)))
 
 
-def _layout(rec: Any) -> tuple[float, float, float, int, float]:
+def _snapshot_canvas(rec: Any, width_in: float, head_in: float) -> tuple[Any, tuple]:
+    """A figure with the face-on and side-on axes of a run's snapshots, its circles for
+    the first snapshot, and what `_show_snapshot` needs to redraw them.
+
+    The x range is the box when the particles fill it (T1), else the extent the ring
+    reaches in any snapshot with a margin (a T2 ring fills a tenth of its box), so
+    that the face-on panel is not a thin strip.  The side-on panel shares it, with z
+    stretched by a whole factor k (stated on the panel) when it would be thinner than
+    1/8 of its width.
+    """
+    s = rec.snapshots
     lx, ly = _box(rec)
     rp = float(rec.config.get("radius", 1.0))
-    z = np.asarray(rec.snapshots["z"])
-    zmax = float(np.nanmax(np.abs(z))) + 2 * rp if z.size else 5 * rp
-    k = _z_exaggeration(lx, zmax)
-    return lx, ly, zmax, k, rp
+    x_all = np.asarray(s["x"], dtype=float)
+    z_all = np.asarray(s["z"], dtype=float)
+    zmax = float(np.nanmax(np.abs(z_all))) + 2 * rp if z_all.size else 5 * rp
+    if rec.config.get("box", "T1") == "T1":
+        x0, x1 = -lx / 2, lx / 2
+    else:
+        pad = 0.05 * ly
+        x0 = max(-lx / 2, float(np.nanmin(x_all)) - pad)
+        x1 = min(lx / 2, float(np.nanmax(x_all)) + pad)
+    w = x1 - x0
+    k = _z_exaggeration(w, zmax)
+    face_h, side_h = ly / w, max(2 * zmax * k / w, 0.08)
+    fig = _figure(figsize=(width_in, width_in * (face_h + side_h) + head_in),
+                  layout="constrained")
+    a, b = fig.subplots(2, 1, height_ratios=[face_h, side_h], sharex=True)
+    fa = _circles(a, np.zeros(0), np.zeros(0), np.zeros(0))
+    fb = _circles(b, np.zeros(0), np.zeros(0), np.zeros(0), alpha=0.25)
+    shown = "" if w >= 0.999 * lx else f" (box {lx / rp:g} r_p wide: the ring's part)"
+    a.set(xlim=(x0 / rp, x1 / rp), ylim=(-ly / 2 / rp, ly / 2 / rp), aspect="equal",
+          ylabel="y (r_p, azimuthal)", title="face-on" + shown)
+    b.set(xlim=(x0 / rp, x1 / rp), ylim=(-zmax / rp * k, zmax / rp * k), aspect="equal",
+          xlabel="x (r_p, radial)", ylabel="z (r_p)",
+          title="side-on" + (f" (z stretched x{k})" if k > 1 else ""))
+    if k > 1:  # ticks at round values of the true z
+        from matplotlib.ticker import MaxNLocator
+
+        ticks = MaxNLocator(nbins=4, steps=[1, 2, 5, 10]).tick_values(-zmax / rp, zmax / rp)
+        ticks = ticks[np.abs(ticks) <= zmax / rp]
+        b.set_yticks(ticks * k, [f"{v:g}" for v in ticks])
+    head = fig.suptitle("", fontsize=9)
+    return fig, (fa, fb, head, k, rp)
 
 
-def _draw_snapshot(fig: Any, rec: Any, index: int, lx: float, ly: float, zmax: float,
-                   k: int, rp: float) -> tuple[Any, Any, Any, Any]:
+def _show_snapshot(rec: Any, index: int, parts: tuple) -> None:
+    """Put snapshot ``index`` into the circles of `_snapshot_canvas`, and its time and
+    N into the title."""
+    fa, fb, head, k, rp = parts
     s = rec.snapshots
     x, y, z = (np.asarray(s[q][index], dtype=float) for q in ("x", "y", "z"))
     r = _radii(rec, index, x.size)
-    side_h = 2 * zmax * k / lx  # side panel height / width at equal scale after exaggeration
-    face_h = ly / lx
-    a, b = fig.subplots(2, 1, height_ratios=[face_h, max(side_h, 0.08)], sharex=True)
-    fa = _circles(a, x / rp, y / rp, r / rp)
-    a.set(xlim=(-lx / 2 / rp, lx / 2 / rp), ylim=(-ly / 2 / rp, ly / 2 / rp), aspect="equal",
-          ylabel="y (r_p, azimuthal)", title="face-on")
-    # side-on: ellipses of the true radius in data units, z stretched by k on the page
-    fb = _circles(b, x / rp, z / rp * k, r / rp, alpha=0.25)
-    fb.set_heights(2 * r / rp * k)
-    b.set(xlim=(-lx / 2 / rp, lx / 2 / rp), ylim=(-zmax / rp * k, zmax / rp * k),
-          aspect="equal", xlabel="x (r_p, radial)",
-          ylabel="z (r_p)" + (f", x{k}" if k > 1 else ""),
-          title="side-on" + (f" (z stretched x{k})" if k > 1 else ""))
-    if k > 1:  # tick labels in true z
-        b.yaxis.set_major_formatter(_scaled_formatter(k))
-    return a, b, fa, fb
-
-
-def _scaled_formatter(k: int) -> Any:
-    from matplotlib.ticker import FuncFormatter
-
-    return FuncFormatter(lambda v, _pos: f"{v / k:g}")
+    for col in (fa, fb):
+        col.set_angles(np.zeros_like(r))
+    fa.set_offsets(np.column_stack([x / rp, y / rp]))
+    fa.set_widths(2 * r / rp)
+    fa.set_heights(2 * r / rp)
+    fb.set_offsets(np.column_stack([x / rp, z / rp * k]))
+    fb.set_widths(2 * r / rp)
+    fb.set_heights(2 * r / rp * k)  # the true radius in z, on the stretched axis
+    head.set_text(f"{_title(rec)}\n{_time_text(rec, float(s['t'][index]))}, N = {x.size}")
 
 
 def _time_text(rec: Any, t: float) -> str:
@@ -182,18 +208,12 @@ def snapshot_figure(rec: Any, index: int = -1) -> Any:
     s = rec.snapshots
     if "x" not in s or len(s["t"]) == 0:
         raise ValueError("the run file has no snapshots")
-    lx, ly, zmax, k, rp = _layout(rec)
-    width = 12.0 if lx / ly > 3 else 7.0
-    fig = _figure(figsize=(width, width * (ly / lx + max(2 * zmax * k / lx, 0.08)) + 1.4),
-                  layout="constrained")
-    _draw_snapshot(fig, rec, index, lx, ly, zmax, k, rp)
-    n = np.asarray(s["x"][index]).size
-    fig.suptitle(f"{_title(rec)}\n{_time_text(rec, float(s['t'][index]))}, N = {n}",
-                 fontsize=10)
+    fig, parts = _snapshot_canvas(rec, 7.0, 1.0)
+    _show_snapshot(rec, index, parts)
     return fig
 
 
-def write_movie(rec: Any, path: str | os.PathLike, *, fps: float = 8.0, dpi: int = 100) -> int:
+def write_movie(rec: Any, path: str | os.PathLike, *, fps: float = 8.0, dpi: float = 100.0) -> int:
     """An animation of every snapshot of a run, face-on and side-on, time in orbits.
 
     The format comes from the extension: ``.gif`` through Pillow (a matplotlib
@@ -208,8 +228,8 @@ def write_movie(rec: Any, path: str | os.PathLike, *, fps: float = 8.0, dpi: int
         Output file, ``.gif`` or ``.mp4``.
     fps : float
         Frames (snapshots) per second.
-    dpi : int
-        Resolution.
+    dpi : float
+        Dots per inch.
 
     Returns
     -------
@@ -229,12 +249,7 @@ def write_movie(rec: Any, path: str | os.PathLike, *, fps: float = 8.0, dpi: int
     n_frames = len(s.get("t", ()))
     if "x" not in s or n_frames == 0:
         raise ValueError("the run file has no snapshots")
-    lx, ly, zmax, k, rp = _layout(rec)
-    width = 10.0 if lx / ly > 3 else 6.0
-    fig = _figure(figsize=(width, width * (ly / lx + max(2 * zmax * k / lx, 0.08)) + 1.2),
-                  layout="constrained")
-    a, b, fa, fb = _draw_snapshot(fig, rec, 0, lx, ly, zmax, k, rp)
-    head = fig.suptitle("", fontsize=9)
+    fig, parts = _snapshot_canvas(rec, 6.0, 0.9)
     writer = (animation.PillowWriter(fps=fps) if ext == ".gif"
               else animation.FFMpegWriter(fps=fps, codec="h264",
                                           extra_args=["-pix_fmt", "yuv420p"]))
@@ -242,16 +257,7 @@ def write_movie(rec: Any, path: str | os.PathLike, *, fps: float = 8.0, dpi: int
     try:
         with writer.saving(fig, tmp, dpi):
             for i in range(n_frames):
-                x, y, z = (np.asarray(s[q][i], dtype=float) for q in ("x", "y", "z"))
-                r = _radii(rec, i, x.size)
-                fa.set_offsets(np.column_stack([x / rp, y / rp]))
-                fa.set_widths(2 * r / rp)
-                fa.set_heights(2 * r / rp)
-                fb.set_offsets(np.column_stack([x / rp, z / rp * k]))
-                fb.set_widths(2 * r / rp)
-                fb.set_heights(2 * r / rp * k)
-                head.set_text(f"{_title(rec)}\n{_time_text(rec, float(s['t'][i]))}, "
-                              f"N = {x.size}")
+                _show_snapshot(rec, i, parts)
                 writer.grab_frame()
         os.replace(tmp, path)
     finally:
@@ -371,21 +377,24 @@ def timeseries_figure(rec: Any) -> Any:
         ax.set_visible(False)
     for ax in axes[max(0, len(panels) - ncol):len(panels)]:
         ax.set_xlabel("t (orbits)")
+        ax.tick_params(labelbottom=True)
     _, steady = _window(rec) if rec.summary else (0.0, False)
     shade = "grey: steady window" if steady else "red: last half, NOT steady"
     fig.suptitle(f"{_title(rec)}; {shade}; line and band: mean +- error", fontsize=9)
     return fig
 
 
-def plot_run(run_file: str | os.PathLike, prefix: str | None = None) -> list[str]:
-    """Write ``<prefix>-snapshot.png`` and ``<prefix>-timeseries.png``; return their paths."""
+def plot_run(run_file: str | os.PathLike, prefix: str | None = None, *,
+             dpi: float = 120.0) -> list[str]:
+    """Write ``<prefix>-snapshot.png`` and ``<prefix>-timeseries.png`` (at ``dpi`` dots
+    per inch); return their paths."""
     from . import io
 
     rec = io.read_run(run_file)
     prefix = prefix or os.path.splitext(os.fspath(run_file))[0]
     out = [prefix + "-snapshot.png", prefix + "-timeseries.png"]
-    save_figure(snapshot_figure(rec), out[0], dpi=120)
-    save_figure(timeseries_figure(rec), out[1], dpi=120)
+    save_figure(snapshot_figure(rec), out[0], dpi=dpi)
+    save_figure(timeseries_figure(rec), out[1], dpi=dpi)
     return out
 
 
@@ -424,6 +433,7 @@ def compare_figure(records: Sequence[Any], names: Sequence[str],
         ax.set_visible(False)
     for ax in axes[max(0, n - ncol):n]:
         ax.set_xlabel("t (orbits)")
+        ax.tick_params(labelbottom=True)
     axes[0].legend(fontsize=7)
     fig.suptitle("runs overlaid (ring units); lines: mean +- error over each run's "
                  "averaging window", fontsize=9)
@@ -503,7 +513,13 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
         ax.set_ylabel(q.ring_unit or ("" if q.si_unit == "1" else q.si_unit))
         ax.set_xlabel(x_key)
         if min(xs) > 0 and max(xs) / min(xs) > 3:
+            from matplotlib.ticker import FuncFormatter, NullFormatter
+
             ax.set_xscale("log")
+            if len(set(xs)) <= 8:  # a tick at every value, written plainly
+                ax.set_xticks(sorted(set(xs)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _p: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3)
         if group_by:
             ax.legend(fontsize=7)

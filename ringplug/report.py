@@ -57,8 +57,11 @@ class Quantity:
         "rate" (x orbital period), "visc" (/ r_p² Ω), "rp" (stored in r_p already:
         x r_p for SI), or "" (no ring unit).
     needs : str
-        "" (always computed), "gravity" (only with self-gravity) or "T2" (only
-        meaningful when the ring does not fill the box).
+        "" (always computed), "gravity" (only with self-gravity), "T2" (only
+        meaningful when the ring does not fill the box) or "sizes" (only with a size
+        distribution; with one size it repeats another row).
+    last : bool
+        Show the last recorded value (a running maximum), not the window's mean.
     """
 
     key: str
@@ -68,6 +71,7 @@ class Quantity:
     ring_unit: str = ""
     scale: str = ""
     needs: str = ""
+    last: bool = False
 
 
 _V, _TH, _I, _P, _G, _H = GROUPS
@@ -82,13 +86,14 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("c_y_box", _V, "c_y azimuthal, box RMS", "m/s", "r_p Omega", "v"),
     Quantity("c_z_box", _V, "c_z vertical, box RMS", "m/s", "r_p Omega", "v"),
     Quantity("T_g_box", _V, "T_g granular temperature, box RMS", "m^2/s^2", "(r_p Omega)^2", "v2"),
-    Quantity("c_x_box_mw", _V, "c_x radial, box RMS, mass-weighted (mixed sizes)", "m/s",
-             "r_p Omega", "v"),
+    Quantity("c_x_box_mw", _V, "c_x radial, box RMS, mass-weighted", "m/s", "r_p Omega", "v",
+             needs="sizes"),
     Quantity("c_y_box_mw", _V, "c_y azimuthal, box RMS, mass-weighted", "m/s", "r_p Omega",
-             "v"),
-    Quantity("c_z_box_mw", _V, "c_z vertical, box RMS, mass-weighted", "m/s", "r_p Omega", "v"),
+             "v", needs="sizes"),
+    Quantity("c_z_box_mw", _V, "c_z vertical, box RMS, mass-weighted", "m/s", "r_p Omega", "v",
+             needs="sizes"),
     Quantity("T_g_box_mw", _V, "T_g granular temperature, box RMS, mass-weighted", "m^2/s^2",
-             "(r_p Omega)^2", "v2"),
+             "(r_p Omega)^2", "v2", needs="sizes"),
     Quantity("T_trans", _V, "T_trans translational temperature, mass-weighted (friction)",
              "m^2/s^2", "(r_p Omega)^2", "v2"),
     Quantity("T_rot", _V, "T_rot spin temperature (friction)", "m^2/s^2", "(r_p Omega)^2",
@@ -102,7 +107,8 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("t_v_centred", _TH, "t_v thickness, about the mean height", "m", "r_p", "rp"),
     Quantity("w_r", _TH, "w_r effective radial width", "m", "r_p", "rp", needs="T2"),
     Quantity("tau", _TH, "tau optical depth", "1"),
-    Quantity("r_mean", _TH, "mean particle radius (r_p = sum r^3 / sum r^2)", "m"),
+    Quantity("r_mean", _TH, "mean particle radius (r_p = sum r^3 / sum r^2)", "m",
+             needs="sizes"),
     Quantity("sigma", _TH, "sigma surface density", "kg/m^2"),
     Quantity("n_s", _TH, "n_s number density", "1/m^3"),
     Quantity("omega_c", _I, "omega_c per particle, each impact once (the paper's)", "1/s",
@@ -128,7 +134,8 @@ QUANTITIES: tuple[Quantity, ...] = (
              "r_p Omega", "v"),
     Quantity("w", _H, "w mean y' - Psi x (invariant, 0 at start)", "m/s", "r_p Omega", "v"),
     Quantity("overlapping", _H, "pairs in contact at an output", "1"),
-    Quantity("max_overlap", _H, "largest overlap between outputs / smaller radius", "1"),
+    Quantity("max_overlap", _H, "largest overlap in the run / smaller radius", "1",
+             last=True),
     Quantity("n_rve", _HIDDEN, "mean particles per 20 r_p RVE (sample of c_x, c_y, c_z, "
              "T_g)", "1"),
     Quantity("n_cross_z", _HIDDEN, "particle crossings of z = 0 between outputs (sample of "
@@ -190,6 +197,8 @@ def _computed(q: Quantity, config: Mapping[str, Any], summary: Mapping[str, Any]
     if q.needs == "gravity" and config.get("gravity", "none") == "none":
         return False
     if q.needs == "T2" and config.get("box", "T1") == "T1":
+        return False
+    if q.needs == "sizes" and not config.get("size_distribution"):
         return False
     return math.isfinite(_num(summary.get(f"{q.key}_mean")))
 
@@ -259,7 +268,7 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
 # -------------------------------------------------------- not steady: how long ---
 
 def longer_run_advice(t: Sequence[float], series: Sequence[float], period: float,
-                      *, min_blocks: int = 8) -> dict[str, Any]:
+                      *, min_blocks: int = 8, name: str = "the series") -> dict[str, Any]:
     """How long a run whose ``series`` is not steady would have to be, from its relaxation.
 
     The series is fitted with ``a + b exp(-t/t_relax)`` (least squares).  A steady
@@ -279,6 +288,8 @@ def longer_run_advice(t: Sequence[float], series: Sequence[float], period: float
         Orbital period (s), for the answer in orbits.
     min_blocks : int
         Blocks a steady window needs (as `ringplug.diagnostics.steady_state`).
+    name : str
+        The series' name, for the ``how`` text.
 
     Returns
     -------
@@ -333,7 +344,7 @@ def longer_run_advice(t: Sequence[float], series: Sequence[float], period: float
     err = float(np.std(late, ddof=1)) * math.sqrt(g / n_win)
     settle = tr * max(0.0, math.log(abs(b) / (0.5 * err))) if err > 0 else 5.0 * tr
     total = t0 + max(2.0 * settle, settle + window)
-    how = (f"T_g relaxes in {tr / period:.3g} orbits (fit a + b exp(-t/t_relax)) and stays "
+    how = (f"{name} relaxes in {tr / period:.3g} orbits (fit a + b exp(-t/t_relax)) and stays "
            f"correlated over ~{g * dt / period:.2g} orbits; {min_blocks} blocks need "
            f"{window / period:.3g} steady orbits")
     if total <= 1.05 * end:
@@ -394,7 +405,7 @@ def _steady_part(rec: Any, units: RingUnits) -> dict[str, Any]:
         t0 = float(t[t.size // 2]) if t.size else math.nan
         d.update(window_start=t0, window_start_orbits=t0 / units.period)
         if key in ts and t.size:
-            d["advice"] = longer_run_advice(t, ts[key], units.period)
+            d["advice"] = longer_run_advice(t, ts[key], units.period, name=key)
     return d
 
 
@@ -446,6 +457,8 @@ def summary_dict(rec: Any, path: str = "") -> dict[str, Any]:
         if not _computed(q, c, s):
             continue
         mean, err = _num(s.get(f"{q.key}_mean")), _num(s.get(f"{q.key}_err"))
+        if q.last and len(ts.get(q.key, ())):
+            mean, err = float(np.asarray(ts[q.key])[-1]), 0.0
         si = units.rp if q.scale == "rp" else 1.0
         row: dict[str, Any] = {"key": q.key, "label": q.label, "mean": mean * si,
                                "error": err * si, "unit": q.si_unit}
@@ -468,7 +481,7 @@ def summary_dict(rec: Any, path: str = "") -> dict[str, Any]:
     return out
 
 
-def _steady_lines(st: dict[str, Any]) -> list[str]:
+def _steady_lines(st: dict[str, Any], path: str = "") -> list[str]:
     what = f"{st['tested']} ({st['tested_label']})"
     if st["steady"]:
         return [f"steady state: reached in {what} from {st['window_start_orbits']:.3g} orbits "
@@ -481,10 +494,10 @@ def _steady_lines(st: dict[str, Any]) -> list[str]:
     adv = st.get("advice") or {}
     more = adv.get("more_orbits", math.nan)
     if math.isfinite(more):
-        total = adv["total_orbits"]
-        lines.append(f"  run about {_round_up(more)} orbits more ({_round_up(total)} in all; "
-                     f"{adv['how']}): ringplug run -o FILE --resume --orbits "
-                     f"{_round_up(total)}")
+        total = _round_up(adv["total_orbits"])
+        extra = max(0.0, float(total) - st["t_end_orbits"])
+        lines.append(f"  run about {extra:.0f} orbits more ({total} in all; {adv['how']}): "
+                     f"ringplug run -o {path or 'FILE'} --resume --orbits {total}")
     elif adv.get("how"):
         lines.append(f"  how much longer: unknown ({adv['how']})")
     return lines
@@ -511,7 +524,7 @@ def format_summary(rec: Any, path: str = "") -> str:
     if d["steady"] is None:
         lines.append("no summary yet (the run has not finished: ringplug run --resume)")
         return "\n".join(lines)
-    lines += _steady_lines(d["steady"])
+    lines += _steady_lines(d["steady"], path)
     u = d["ring_units"]
     lines.append(f"ring units: r_p = {u['r_p']:g} m, Omega = {u['Omega']:.6g} rad/s, "
                  f"r_p Omega = {u['velocity']:.4g} m/s, one orbit = {u['period']:.6g} s")
@@ -598,18 +611,20 @@ def format_compare(records: Sequence[Any], names: Sequence[str], *,
         lines.append(f"[{i + 1}] {r['file']}: {steady}" + (f"; {diff}" if diff else ""))
     lines.append(f"scene of [1]: {d['runs'][0]['scene']}")
     labw = max((len(q["label"]) for q in d["quantities"]), default=0) + 2
+    unitw = max((len(q["ring_unit"] if ring and q["ring_unit"] else q["unit"])
+                 for q in d["quantities"]), default=0) + 2
     colw = 26
     group = None
     for q in d["quantities"]:
         if q["group"] != group:
             group = q["group"]
             lines.append("")
-            lines.append(f"{group:<{labw}}unit        " + "".join(
+            lines.append(f"{group:<{labw}}{'unit':<{unitw}}" + "".join(
                 f"{f'[{i + 1}]':<{colw}}" for i in range(len(d["runs"]))))
         use_ring = ring and q["ring_unit"]
         unit = q["ring_unit"] if use_ring else (q["unit"] if q["unit"] != "1" else "")
         cells = [_pm(p["ring_mean"], p["ring_error"]) if use_ring else
                  _pm(p["mean"], p["error"]) for p in q["runs"]]
-        lines.append(f"  {q['label']:<{labw - 2}}{unit:<12}"
+        lines.append(f"  {q['label']:<{labw - 2}}{unit:<{unitw}}"
                      + "".join(f"{c:<{colw}}" for c in cells).rstrip())
     return "\n".join(lines)

@@ -324,3 +324,23 @@ def test_sweep_reports_progress_and_writes_a_summary_table_and_figure(tmp_path, 
         assert im.format == "PNG"
     rows = (tmp_path / "out" / "summary.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].startswith("theta,")
+
+
+def test_t2_snapshot_shows_the_ring_not_the_empty_box(tmp_path):
+    # a T2 ring fills 300 of its 3000 r_p: the face-on view is cut to the ring's extent
+    # (with a margin), the side-on view shares it, w_r and tau get time-series panels
+    out = tmp_path / "t2.h5"
+    ringplug.Patch(box="T2", N=120, orbits=0.5, output_every=PERIOD / 16, seed=4,
+                   progress=False).run(out, progress=False)
+    rec = io.read_run(out)
+    fig = plots.snapshot_figure(rec)
+    face = fig.axes[0]
+    x0, x1 = face.get_xlim()
+    x = np.asarray(rec.snapshots["x"])
+    assert x0 <= x.min() and x1 >= x.max() and x1 - x0 < 400  # r_p = 1 m
+    assert "3000 r_p wide" in face.get_title()
+    titles = [a.get_title(loc="left") for a in plots.timeseries_figure(rec).axes]
+    assert "w_r radial width" in titles and "tau optical depth" in titles
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
