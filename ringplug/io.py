@@ -1,57 +1,92 @@
 """HDF5 output of a ring-patch run; the same file is the run's checkpoint.
 
-Layout (readable with plain h5py or xarray, no ringplug needed)::
+Layout (format_version 3; readable with plain h5py, and with xarray:
+``xarray.open_dataset(path, group="timeseries", engine="h5netcdf")`` gives every
+series against its time coordinate ``t``, ``group="snapshots"`` the particles against
+``(t, particle)``, ``group="summary"`` the summary values)::
 
-    /                     attrs: format = "ringplug-run", format_version = 2,
+    /                     attrs: format = "ringplug-run", format_version = 3 (int),
                                  ringplug_version, rebound_version, reboundx_version,
-                                 seed, config_toml (the full configuration as TOML),
-                                 complete (1 once the run reached t_end), written (UTC),
-                                 error (why the run stopped, if it did), sha256,
-                                 sha256_config, sha256_checkpoint (see Integrity)
-    /config               attrs: every configuration key (SI units)
-    /timeseries/<name>    1-D float64, one entry per output time; /timeseries/t (s)
-                          first.  Each dataset has a "units" attribute; those with
-                          more than one accepted definition (c_x and c_x_box, t_v
-                          and t_v_centred, omega_c and omega_c_both, ...) also a
-                          "definition" (ringplug.diagnostics.DEFINITIONS).
-    /snapshots/t          (n_snapshots,) s
-    /snapshots/<q>        (n_snapshots, N) for q in x, y, z (m), vx, vy, vz (m/s)
-    /summary              attrs: t_steady (s, start of the averaging window, NaN if
-                          no steady state was found), and for each time-series
-                          quantity <name>_mean, <name>_err (1-sigma, block averaging),
-                          <name>_definition where the definition is labelled
+                                 seed (int), config_toml (the full configuration as
+                                 TOML), complete (bool: the run reached t_end),
+                                 written (UTC), error (why the run stopped, only if it
+                                 did), sha256, sha256_config, sha256_checkpoint
+                                 (see Integrity)
+    /config               attrs: every configuration key that is set, typed (numbers,
+                          strings, float arrays; unset keys are absent), SI units
+    /timeseries/t         (n_outputs,) s: an HDF5 dimension scale
+    /timeseries/<name>    (n_outputs,) float64, its dimension attached to t
+    /snapshots/t          (n_snapshots,) s: dimension scale
+    /snapshots/particle   (N,) particle index: dimension scale
+    /snapshots/<q>        (n_snapshots, N): x, y, z (m), vx, vy, vz (m/s), r (m),
+                          m (kg) float64 and id (int64, the particle's index)
+    /snapshots/sha256     (n_snapshots,) SHA-256 (hex) of each snapshot row
+    /summary/<name>       scalars: t_steady (s), steady (bool), steady_reason,
+                          steady_tested, steady_window_outputs, and for each averaged
+                          series <name>_mean, <name>_err (1-sigma, block averaging),
+                          <name>_definition where it has more than one definition,
+                          the contact scheme and its measured restitution and
+                          duration; empty until the run is complete
     /checkpoint/simulation   uint8: REBOUND's binary of the simulation at the last
                              checkpoint (load with rebound.Simulation after writing
                              the bytes to a file; ringplug must be imported first so
                              its integrators are registered)
-    /checkpoint/<name>       arrays of ringplug's own state (contact history, ...)
+    /checkpoint/<name>       arrays of ringplug's own state (contact history,
+                             streaming sums, the last measurement's time and impacts)
+
+Every dataset has ``units`` and ``long_name`` attributes
+(`ringplug.recorder.QUANTITIES`: UDUNITS strings, ``"1"`` for a dimensionless
+number, ``"rp"`` for particle radii; text values have a long_name only); a series
+with more than one accepted definition (c_x and c_x_box, t_v and t_v_centred,
+omega_c and omega_c_both, ...) also a ``definition``
+(`ringplug.diagnostics.DEFINITIONS`).
 
 Resume (`ringplug.Patch.resume`) continues from /checkpoint with the stored
 configuration; only the run length (orbits or t_end) may change, to extend the run.
 
-Integrity (format_version 2).  Every dataset carries HDF5's Fletcher-32 checksum
-filter, so plain h5py reading a damaged chunk fails instead of returning wrong
-numbers.  Attributes have no filter, so the root also holds three SHA-256 digests
-(hex strings), each over a canonical serialisation (name, dtype, shape, bytes) of
-what it covers, computed from the file as written:
+Appending.  A run writes its file once (`write_run`) and then, at each checkpoint,
+appends (`append_run`): the new outputs and snapshots go to the end of resizable
+datasets, and only the checkpoint, the attributes and the summary are rewritten, so a
+checkpoint costs the same after 10 outputs as after 10,000.
+
+Crash safety.  An append changes the file in place under a rollback journal,
+``<path>.journal``: before any byte of the file as it was is overwritten, the old
+bytes go to the journal (with their offset and a CRC), and the journal is removed
+when the append is complete.  A run killed mid-append (Ctrl-C, SIGTERM, kill -9, a
+full disk) leaves the journal; the next writer (`writer_lock`) or reader
+(`read_run`) restores the old bytes and the old length from it, which gives back
+the file of the previous checkpoint exactly.  (This covers the death of the
+process; like the rename of a new file it does not fsync, so it does not promise
+the same across a power failure.)  Readers and an append exclude each other with
+``flock`` on the run file: an append needs the exclusive lock, `read_run` (and
+HDF5's own file locking in any h5py or xarray reader) takes a shared one; when a
+reader holds the file open, the checkpoint is written as a new file renamed over
+the old one instead, which readers do not notice.
+
+Integrity.  Every chunked dataset carries HDF5's Fletcher-32 checksum filter, so
+plain h5py reading a damaged chunk fails instead of returning wrong numbers.
+Attributes and scalars have no filter, so the root also holds three SHA-256
+digests (hex strings), each over a canonical serialisation (name, dtype, shape,
+bytes) of what it covers, computed from the file as written:
 
     sha256_config       /config attributes and the root config_toml
     sha256_checkpoint   every dataset of /checkpoint
-    sha256              everything in the file except these three digests
+    sha256              everything in the file except these three digests and the
+                        snapshot rows, which /snapshots/sha256 covers row by row
 
-`read_run` recomputes all three and refuses a file whose digest differs
+`read_run` recomputes them all and refuses a file whose digest differs
 (`RunFileError`, naming the part: configuration, checkpoint or data), so a stored
 configuration edited after the run was written, or bytes overwritten anywhere in
-the file, are reported instead of resumed or summarised.  Files of format_version 1
-(no digests) are read without this check.
+the file, are reported instead of resumed or summarised.  Files of format_version
+2 (the whole file rewritten at each checkpoint, summary as attributes) are read and
+checked as they were written, and a resumed one is written anew in version 3;
+version 1 files (no digests) are read without the check.
 
-A file is never half-written: every write goes to ``<path>.tmp`` and is then
-renamed over ``<path>`` (atomic on POSIX), so an interrupted run, a full disk or a
-killed process leaves the last complete checkpoint in place.  One process writes a
-given run file at a time: a writer holds an exclusive ``flock`` on ``<path>.lock``
-(`writer_lock`) for as long as it runs, a second writer is refused with
-`RunFileBusy`, and only the lock holder touches ``<path>.tmp``.  The lock dies with
-its process, so a kill -9 never leaves a file locked.
+One process writes a given run file at a time: a writer holds an exclusive
+``flock`` on ``<path>.lock`` (`writer_lock`) for as long as it runs, a second
+writer is refused with `RunFileBusy`, and only the lock holder touches
+``<path>.tmp`` and ``<path>.journal``.  The lock dies with its process, so a kill -9
+never leaves a file locked.
 """
 
 from __future__ import annotations
@@ -61,7 +96,9 @@ import errno
 import hashlib
 import json
 import os
+import struct
 import time
+import zlib
 from collections.abc import Iterator, Mapping
 from typing import Any
 
@@ -75,12 +112,21 @@ try:
 except ImportError:  # pragma: no cover - not POSIX: no locking
     fcntl = None
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "RunFileBusy", "RunFileError", "RunRecord", "read_run",
-           "write_run", "writer_lock"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "RunFileBusy", "RunFileError", "RunRecord", "append_run",
+           "read_run", "roll_back", "save_run", "write_run", "writer_lock"]
 
 FORMAT = "ringplug-run"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 _DIGESTS = ("sha256", "sha256_config", "sha256_checkpoint")
+# Snapshot datasets of one row per snapshot, covered by /snapshots/sha256.
+_SNAP_ROWS = ("x", "y", "z", "vx", "vy", "vz", "r", "m", "id")
+_TS_CHUNK = 256
+_CKPT_CHUNK_BYTES = 1 << 18
+_CKPT_NAMES = {
+    "simulation": "REBOUND binary of the simulation at the checkpoint (bytes)",
+    "measure_t": "time of the last measurement before the checkpoint (s)",
+    "measure_impacts": "impacts counted at the last measurement before the checkpoint",
+}
 
 
 class RunFileError(ValueError):
@@ -93,7 +139,7 @@ class RunFileBusy(RuntimeError):
 
 
 class RunRecord:
-    """Everything one run file holds, in memory.
+    """Everything one run file holds, in memory (what `read_run` returns).
 
     Attributes
     ----------
@@ -106,11 +152,14 @@ class RunRecord:
     units : dict[str, str]
         Units of each time-series quantity.
     snapshots : dict[str, numpy.ndarray]
-        ``"t"`` and the (n_snapshots, N) arrays x, y, z, vx, vy, vz.
+        ``"t"`` and the (n_snapshots, N) arrays x, y, z, vx, vy, vz, r, m, id (files
+        before version 3: x ... vz only).
     summary : dict
         Steady-state means and errors.
     checkpoint : dict[str, numpy.ndarray]
         ``"simulation"`` (REBOUND binary as uint8) and ringplug's own state arrays.
+    format_version : int
+        Of the file read (`FORMAT_VERSION` for one built in memory).
     """
 
     def __init__(self) -> None:
@@ -121,18 +170,24 @@ class RunRecord:
         self.snapshots: dict[str, np.ndarray] = {}
         self.summary: dict[str, Any] = {}
         self.checkpoint: dict[str, np.ndarray] = {}
+        self.format_version = FORMAT_VERSION
 
 
 _JSON_PREFIX = "json:"  # an attribute holding a table, as JSON
 
 
 def _attr_value(v: Any) -> Any:
-    if v is None:
-        return "None"
-    if isinstance(v, (list, tuple)):
-        return np.asarray(v)
+    """A Python value as a typed HDF5 attribute value (None is not stored)."""
     if isinstance(v, dict):  # a table-valued configuration key (size_distribution)
         return _JSON_PREFIX + json.dumps(v, sort_keys=True)
+    if isinstance(v, (bool, np.bool_)):
+        return np.bool_(v)
+    if isinstance(v, (int, np.integer)):
+        return np.int64(v)
+    if isinstance(v, (float, np.floating)):
+        return np.float64(v)
+    if isinstance(v, (list, tuple)):
+        return np.asarray(v, dtype=np.float64)
     return v
 
 
@@ -144,9 +199,15 @@ def _lock_path(path: str) -> str:
     return path + ".lock"
 
 
+def _journal_path(path: str) -> str:
+    return path + ".journal"
+
+
 @contextlib.contextmanager
 def writer_lock(path: str | os.PathLike) -> Iterator[None]:
     """Hold the one-writer lock of run file ``path`` (re-entrant within a process).
+
+    Taking it restores a file left mid-append by a killed writer (`roll_back`).
 
     Raises
     ------
@@ -196,6 +257,7 @@ def writer_lock(path: str | os.PathLike) -> Iterator[None]:
         tmp = p + ".tmp"
         if os.path.exists(tmp):  # left by a killed writer: nobody else can be writing it
             os.remove(tmp)
+        roll_back(p)
         yield
     finally:
         del _HELD[key]
@@ -204,11 +266,187 @@ def writer_lock(path: str | os.PathLike) -> Iterator[None]:
         os.close(fd)
 
 
+def _flock(fd: int, kind: int, wait: float) -> bool:
+    """flock ``fd`` (LOCK_SH or LOCK_EX), retrying for up to ``wait`` seconds."""
+    if fcntl is None:  # pragma: no cover
+        return True
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            fcntl.flock(fd, kind | fcntl.LOCK_NB)
+            return True
+        except OSError as exc:
+            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+
+
+# ------------------------------------------------------------------ journal ---
+_J_MAGIC = b"RPJRNL1\n"
+_J_HEAD = struct.Struct("<QI")      # original size, CRC32 of it
+_J_REC = struct.Struct("<QQI")      # offset, length, CRC32 of the old bytes
+
+
+class _Journal:
+    """The run file opened for an in-place append, as a file object for h5py, keeping
+    a rollback journal of every byte of the original file it overwrites."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.fd = os.open(path, os.O_RDWR)
+        self.jfd = -1
+        try:
+            self.size0 = os.fstat(self.fd).st_size
+            self.jfd = os.open(_journal_path(path), os.O_WRONLY | os.O_CREAT | os.O_TRUNC,
+                               0o644)
+            size = struct.pack("<Q", self.size0)
+            _write_all(self.jfd, _J_MAGIC + _J_HEAD.pack(self.size0, zlib.crc32(size)))
+        except BaseException:
+            self.close()
+            raise
+        self.pos = 0
+        self._saved: list[tuple[int, int]] = []  # sorted, disjoint saved intervals
+
+    # what h5py's fileobj driver calls
+    def seek(self, offset: int, whence: int = 0) -> int:
+        if whence == 0:
+            self.pos = offset
+        elif whence == 1:
+            self.pos += offset
+        else:
+            self.pos = os.fstat(self.fd).st_size + offset
+        return self.pos
+
+    def tell(self) -> int:
+        return self.pos
+
+    def readinto(self, b: Any) -> int:
+        n = os.preadv(self.fd, [b], self.pos)
+        self.pos += n
+        return n
+
+    def read(self, n: int = -1) -> bytes:
+        if n < 0:
+            n = max(0, os.fstat(self.fd).st_size - self.pos)
+        data = os.pread(self.fd, n, self.pos)
+        self.pos += len(data)
+        return data
+
+    def write(self, b: Any) -> int:
+        mv = memoryview(b).cast("B")
+        n = len(mv)
+        if self.pos < self.size0:
+            self._save(self.pos, min(self.pos + n, self.size0))
+        done = 0
+        while done < n:
+            done += os.pwrite(self.fd, mv[done:], self.pos + done)
+        self.pos += n
+        return n
+
+    def truncate(self, size: int | None = None) -> int:
+        size = self.pos if size is None else size
+        if size < self.size0:
+            self._save(size, self.size0)
+        os.ftruncate(self.fd, size)
+        return size
+
+    def flush(self) -> None:
+        pass
+
+    def _save(self, a: int, b: int) -> None:
+        """Journal the original bytes of [a, b) not journaled yet."""
+        gaps, cur = [], a
+        for s, e in self._saved:
+            if e <= cur:
+                continue
+            if s >= b:
+                break
+            if s > cur:
+                gaps.append((cur, s))
+            cur = max(cur, e)
+        if cur < b:
+            gaps.append((cur, b))
+        for s, e in gaps:
+            old = os.pread(self.fd, e - s, s)
+            _write_all(self.jfd, _J_REC.pack(s, len(old), zlib.crc32(old)) + old)
+        if gaps:
+            self._saved = _merge(self._saved + gaps)
+
+    def commit(self) -> None:
+        """The append is complete: drop the journal."""
+        os.close(self.jfd)
+        self.jfd = -1
+        os.remove(_journal_path(self.path))
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+        if self.jfd >= 0:
+            os.close(self.jfd)
+            self.jfd = -1
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    mv = memoryview(data)
+    while mv:
+        mv = mv[os.write(fd, mv):]
+
+
+def _merge(iv: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    out: list[tuple[int, int]] = []
+    for s, e in sorted(iv):
+        if out and s <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], e))
+        else:
+            out.append((s, e))
+    return out
+
+
+def roll_back(path: str | os.PathLike) -> bool:
+    """Restore a run file that an append left half-written (its ``.journal`` exists):
+    the original bytes back in place, the original length; then remove the journal.
+
+    Only the writer-lock holder may call it (`writer_lock` and `read_run` do).
+    Returns True if there was something to undo.
+    """
+    p = os.fspath(path)
+    jp = _journal_path(p)
+    try:
+        with open(jp, "rb") as fh:
+            data = fh.read()
+    except FileNotFoundError:
+        return False
+    head = len(_J_MAGIC) + _J_HEAD.size
+    if len(data) >= head and data.startswith(_J_MAGIC) and os.path.exists(p):
+        size0, crc = _J_HEAD.unpack_from(data, len(_J_MAGIC))
+        if zlib.crc32(struct.pack("<Q", size0)) == crc:
+            fd = os.open(p, os.O_RDWR)
+            try:
+                i = head
+                while i + _J_REC.size <= len(data):
+                    off, n, c = _J_REC.unpack_from(data, i)
+                    old = data[i + _J_REC.size:i + _J_REC.size + n]
+                    if len(old) != n or zlib.crc32(old) != c:
+                        break  # torn last record: its overwrite never started
+                    os.pwrite(fd, old, off)
+                    i += _J_REC.size + n
+                os.ftruncate(fd, size0)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    # a journal without a complete header: the file was not touched yet
+    os.remove(jp)
+    return True
+
+
 # ------------------------------------------------------------------ digests ---
 def _feed_attrs(h: Any, obj: Any, skip: tuple[str, ...] = ()) -> None:
     for k in sorted(obj.attrs):
-        if k in skip:
-            continue
+        if k in skip or k in ("DIMENSION_LIST", "REFERENCE_LIST"):
+            continue  # object references: the dimension scales are fed as datasets
         v = obj.attrs[k]
         h.update(b"A" + k.encode() + b"\0")
         if isinstance(v, str):
@@ -225,26 +463,41 @@ def _feed_attrs(h: Any, obj: Any, skip: tuple[str, ...] = ()) -> None:
         h.update(b"\0")
 
 
-def _feed_tree(h: Any, group: Any, prefix: str) -> None:
+def _feed_tree(h: Any, group: Any, prefix: str, skip: frozenset[str] = frozenset()) -> None:
     _feed_attrs(h, group, skip=_DIGESTS if prefix == "/" else ())
     for name in sorted(group):
         obj = group[name]
         path = prefix + name
+        if path in skip:
+            continue
         if isinstance(obj, h5py.Group):
             h.update(b"G" + path.encode() + b"\0")
-            _feed_tree(h, obj, path + "/")
+            _feed_tree(h, obj, path + "/", skip)
         else:
             a = obj[()]
             a = np.asarray(a)
             h.update(b"D" + path.encode() + b"\0" + a.dtype.str.encode()
                      + repr(a.shape).encode() + b"\0")
-            h.update(np.ascontiguousarray(a).tobytes())
+            if a.dtype.kind == "O":
+                h.update(repr(a.tolist()).encode())
+            else:
+                h.update(np.ascontiguousarray(a).tobytes())
             _feed_attrs(h, obj)
 
 
-def _digests(f: h5py.File) -> dict[str, str]:
+def _row_digest(t: float, rows: Mapping[str, np.ndarray]) -> bytes:
+    """SHA-256 (hex) of one snapshot: its time and every row dataset's row."""
+    h = hashlib.sha256(np.float64(t).tobytes())
+    for q in sorted(rows):
+        a = np.ascontiguousarray(rows[q])
+        h.update(q.encode() + b"\0" + a.dtype.str.encode() + b"\0" + a.tobytes())
+    return h.hexdigest().encode()
+
+
+def _digests(f: h5py.File, version: int = FORMAT_VERSION) -> dict[str, str]:
+    skip = frozenset(f"/snapshots/{q}" for q in _SNAP_ROWS) if version >= 3 else frozenset()
     whole = hashlib.sha256()
-    _feed_tree(whole, f, "/")
+    _feed_tree(whole, f, "/", skip)
     config = hashlib.sha256()
     config.update(str(f.attrs.get("config_toml", "")).encode())
     if "config" in f:
@@ -257,15 +510,159 @@ def _digests(f: h5py.File) -> dict[str, str]:
 
 
 # ------------------------------------------------------------------ writing ---
-def write_run(path: str | os.PathLike, rec: RunRecord) -> None:
-    """Write ``rec`` to ``path`` atomically (temporary file, then rename), with a
-    Fletcher-32 checksum on every dataset and the SHA-256 digests of the module doc.
+def _describe(d: Any, name: str, units: str | None = None) -> None:
+    from .diagnostics import DEFINITIONS
+    from .recorder import quantity
+
+    q = quantity(name)
+    u = q.units if units is None else units
+    if d.dtype.kind not in "OSU":  # text has no units
+        d.attrs["units"] = u if u else "1"
+    d.attrs["long_name"] = q.long_name or name
+    if name in DEFINITIONS:  # a quantity other codes define differently
+        d.attrs["definition"] = DEFINITIONS[name]
+
+
+def _series(g: h5py.Group, name: str, dtype: Any, row: tuple[int, ...], chunk: int,
+            **filters: Any) -> h5py.Dataset:
+    if name in g:
+        return g[name]
+    return g.create_dataset(name, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
+                            chunks=(chunk, *row), fletcher32=True, **filters)
+
+
+def _append_rows(f: h5py.File, rec: Any, n_out0: int, n_snap0: int) -> None:
+    """Write time-series rows from ``n_out0`` and snapshots from ``n_snap0`` on."""
+    from .recorder import SNAPSHOT_QUANTITIES, quantity
+
+    ts = rec.timeseries
+    g = f.require_group("timeseries")
+    if ts:
+        n = len(ts["t"])
+        tscale = _series(g, "t", np.float64, (), _TS_CHUNK)
+        if not tscale.is_scale:
+            tscale.make_scale("t")
+            _describe(tscale, "t", "s")
+        for k in ("t", *[k for k in ts if k != "t"]):
+            d = _series(g, k, np.float64, (), _TS_CHUNK)
+            if k != "t" and not d.attrs.get("long_name"):
+                _describe(d, k, quantity(k).units or getattr(rec, "units", {}).get(k))
+                d.dims[0].attach_scale(tscale)
+            d.resize((n,))
+            if n > n_out0:
+                d[n_out0:n] = np.asarray(ts[k], dtype=np.float64)[n_out0:n]
+    sn = rec.snapshots
+    g = f.require_group("snapshots")
+    if sn and len(sn.get("t", ())):
+        ns = len(sn["t"])
+        rows = [q for q in _SNAP_ROWS if q in sn]
+        npart = sn[rows[0]].shape[1]
+        tscale = _series(g, "t", np.float64, (), 64)
+        if not tscale.is_scale:
+            tscale.make_scale("t")
+            _describe(tscale, "t", "s")
+            tscale.attrs["long_name"] = SNAPSHOT_QUANTITIES["t"].long_name
+            pscale = g.create_dataset("particle", data=np.arange(npart, dtype=np.int64))
+            pscale.make_scale("particle")
+            pscale.attrs["units"] = "1"
+            pscale.attrs["long_name"] = "particle index"
+        pscale = g["particle"]
+        digest = _series(g, "sha256", "S64", (), 64)
+        if not digest.attrs.get("long_name"):
+            digest.attrs["long_name"] = "SHA-256 of each snapshot (its time and rows)"
+            digest.dims[0].attach_scale(tscale)
+        tscale.resize((ns,))
+        digest.resize((ns,))
+        for q in rows:
+            a = np.asarray(sn[q])
+            d = _series(g, q, a.dtype, (npart,), 1, compression="gzip",
+                        compression_opts=1, shuffle=True)
+            if not d.attrs.get("long_name"):
+                q_ = SNAPSHOT_QUANTITIES.get(q)
+                d.attrs["units"] = q_.units if q_ else "1"
+                d.attrs["long_name"] = q_.long_name if q_ else q
+                d.dims[0].attach_scale(tscale)
+                d.dims[1].attach_scale(pscale)
+            d.resize((ns, npart))
+            if ns > n_snap0:
+                d[n_snap0:ns] = a[n_snap0:ns]
+        if ns > n_snap0:
+            tscale[n_snap0:ns] = np.asarray(sn["t"], dtype=np.float64)[n_snap0:ns]
+            digest[n_snap0:ns] = [_row_digest(sn["t"][i], {q: sn[q][i] for q in rows})
+                                  for i in range(n_snap0, ns)]
+
+
+def _write_state(f: h5py.File, rec: Any) -> None:
+    """Rewrite what changes at every checkpoint: attributes, config, summary, checkpoint."""
+    keep = {"format", "format_version", "written", *_DIGESTS}
+    attrs = {k: v for k, v in rec.attrs.items() if k not in _DIGESTS and v is not None}
+    for k in [k for k in f.attrs if k not in keep and k not in attrs]:
+        del f.attrs[k]
+    f.attrs["format"] = FORMAT
+    f.attrs["format_version"] = np.int64(FORMAT_VERSION)
+    f.attrs["written"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    for k, v in attrs.items():
+        f.attrs[k] = _attr_value(v)
+    g = f.require_group("config")
+    for k in list(g.attrs):
+        if rec.config.get(k) is None:
+            del g.attrs[k]
+    for k, v in rec.config.items():
+        if v is not None:
+            g.attrs[k] = _attr_value(v)
+    g = f.require_group("summary")
+    for k in [k for k in g if k not in rec.summary]:
+        del g[k]
+    for k, v in rec.summary.items():
+        val = np.asarray(_attr_value(v)) if not isinstance(v, str) else v
+        if k in g:
+            old = g[k]
+            if isinstance(v, str) == (old.dtype.kind == "O") and (
+                    isinstance(v, str) or old.dtype == val.dtype):
+                old[()] = val
+                continue
+            del g[k]
+        d = g.create_dataset(k, data=val, dtype=h5py.string_dtype() if isinstance(v, str)
+                             else None)
+        _describe(d, k)
+    g = f.require_group("checkpoint")
+    for k in [k for k in g if k not in rec.checkpoint]:
+        del g[k]
+    for k, v in rec.checkpoint.items():
+        a = np.ascontiguousarray(v)
+        if a.ndim == 0:
+            a = a.reshape(1)
+        if k in g and (g[k].dtype != a.dtype or g[k].shape[1:] != a.shape[1:]
+                       or g[k].chunks is None):
+            del g[k]
+        if k not in g:
+            # chunks of at most _CKPT_CHUNK_BYTES, and room to grow for small arrays
+            cap = max(1, _CKPT_CHUNK_BYTES // max(1, a.itemsize * int(np.prod(a.shape[1:]))))
+            chunk = max(min(1024, cap), min(len(a), cap))
+            d = g.create_dataset(k, shape=(0, *a.shape[1:]), maxshape=(None, *a.shape[1:]),
+                                 dtype=a.dtype, chunks=(chunk, *a.shape[1:]), fletcher32=True)
+            d.attrs["units"] = "1"
+            d.attrs["long_name"] = _CKPT_NAMES.get(k, f"checkpoint state {k} (ringplug "
+                                                      "internal, for resume)")
+        d = g[k]
+        d.resize(a.shape)
+        if a.size:
+            d[...] = a
+    f.flush()
+    for k, v in _digests(f).items():
+        f.attrs[k] = v
+
+
+def write_run(path: str | os.PathLike, rec: Any) -> None:
+    """Write ``rec`` to ``path`` as a new file, atomically (temporary file, then rename),
+    with a Fletcher-32 checksum on every chunked dataset and the SHA-256 digests of the
+    module doc.
 
     Parameters
     ----------
     path : str or PathLike
         Destination HDF5 file.
-    rec : RunRecord
+    rec : RunRecord or ringplug.recorder.Recorder
         What to write.
 
     Raises
@@ -276,45 +673,89 @@ def write_run(path: str | os.PathLike, rec: RunRecord) -> None:
         The file cannot be written (directory missing or not writable, disk full);
         an existing ``path`` is then left as it was.
     """
-    from .diagnostics import DEFINITIONS
-
     path = checks.output_file(path, overwrite=True, what="run file")
     tmp = path + ".tmp"
     with writer_lock(path):
         try:
             with h5py.File(tmp, "w") as f:
-                f.attrs["format"] = FORMAT
-                f.attrs["format_version"] = FORMAT_VERSION
-                f.attrs["written"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-                for k, v in rec.attrs.items():
-                    if k not in _DIGESTS:
-                        f.attrs[k] = _attr_value(v)
-                g = f.create_group("config")
-                for k, v in rec.config.items():
-                    g.attrs[k] = _attr_value(v)
-                g = f.create_group("timeseries")
-                for k, v in rec.timeseries.items():
-                    d = g.create_dataset(k, data=np.asarray(v, dtype=float), fletcher32=True)
-                    d.attrs["units"] = rec.units.get(k, "")
-                    if k in DEFINITIONS:  # a quantity other codes define differently
-                        d.attrs["definition"] = DEFINITIONS[k]
-                g = f.create_group("snapshots")
-                for k, v in rec.snapshots.items():
-                    g.create_dataset(k, data=np.asarray(v), compression="gzip", shuffle=True,
-                                     fletcher32=True)
-                g = f.create_group("summary")
-                for k, v in rec.summary.items():
-                    g.attrs[k] = _attr_value(v)
-                g = f.create_group("checkpoint")
-                for k, v in rec.checkpoint.items():
-                    g.create_dataset(k, data=np.asarray(v), fletcher32=True)
-                f.flush()
-                for k, v in _digests(f).items():
-                    f.attrs[k] = v
+                _append_rows(f, rec, 0, 0)
+                _write_state(f, rec)
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):
                 os.remove(tmp)
+    _mark_synced(rec, path)
+
+
+def _mark_synced(rec: Any, path: str) -> None:
+    if hasattr(rec, "synced_outputs"):
+        rec.synced_outputs = len(rec.timeseries.get("t", ()))
+        rec.synced_snapshots = len(rec.snapshots.get("t", ()))
+        rec.file = os.path.realpath(path)
+
+
+class _CannotAppend(Exception):
+    """The file on disk is not the one the record was synced with: write it anew."""
+
+
+def append_run(path: str | os.PathLike, rec: Any) -> None:
+    """Bring the run file ``path`` up to date with ``rec`` in place: append the outputs
+    and snapshots after ``rec.synced_outputs``/``rec.synced_snapshots`` and rewrite the
+    checkpoint, attributes and summary, under a rollback journal (module doc).
+
+    Raises
+    ------
+    RunFileBusy
+        Another process is writing ``path``.
+    OSError
+        The append failed (disk full ...): the file is rolled back to its previous
+        state before the error is raised.
+    """
+    p = os.fspath(path)
+    with writer_lock(p):
+        try:
+            _append_journaled(p, rec)
+        except _CannotAppend:
+            write_run(p, rec)
+            return
+    _mark_synced(rec, p)
+
+
+def _append_journaled(p: str, rec: Any) -> None:
+    if not os.path.isfile(p) or getattr(rec, "file", None) != os.path.realpath(p):
+        raise _CannotAppend
+    j = _Journal(p)
+    try:
+        if not _flock(j.fd, fcntl.LOCK_EX if fcntl else 0, 1.0):
+            raise _CannotAppend  # a reader has it open: replace it instead
+        try:
+            with h5py.File(j, "r+") as f:
+                if int(f.attrs.get("format_version", 0)) != FORMAT_VERSION:
+                    raise _CannotAppend
+                n_out = min(rec.synced_outputs, len(f["timeseries/t"])
+                            if "timeseries/t" in f else 0)
+                n_snap = min(rec.synced_snapshots, len(f["snapshots/t"])
+                             if "snapshots/t" in f else 0)
+                if "timeseries" in f and set(f["timeseries"]) - set(rec.timeseries):
+                    raise _CannotAppend
+                _append_rows(f, rec, n_out, n_snap)
+                _write_state(f, rec)
+        except BaseException:
+            roll_back(p)  # still holding the exclusive lock: no reader sees the damage
+            raise
+        j.commit()
+    finally:
+        j.close()
+
+
+def save_run(path: str | os.PathLike, rec: Any) -> None:
+    """Write the checkpoint of ``rec`` to ``path``: an append to the file it was last
+    saved to (`append_run`), or a new file (`write_run`)."""
+    p = checks.output_file(path, overwrite=True, what="run file")
+    if getattr(rec, "file", None) == os.path.realpath(p) and os.path.isfile(p):
+        append_run(p, rec)
+    else:
+        write_run(p, rec)
 
 
 # ------------------------------------------------------------------ reading ---
@@ -346,20 +787,49 @@ _PARTS = {"sha256_config": "its stored configuration (/config, config_toml)",
           "sha256": "its data"}
 
 
-def _verify(f: h5py.File, where: str) -> None:
+def _verify(f: h5py.File, where: str, version: int) -> None:
     stored = {k: _decode(f.attrs.get(k)) for k in _DIGESTS}
     if any(v is None for v in stored.values()):
-        raise RunFileError(f"{where} has no checksums (format_version 2 files always do): "
-                           "damaged or edited")
-    got = _digests(f)
+        raise RunFileError(f"{where} has no checksums (format_version {version} files "
+                           "always do): damaged or edited")
+    got = _digests(f, version)
     for k in ("sha256_config", "sha256_checkpoint", "sha256"):
         if got[k] != stored[k]:
             raise RunFileError(f"{where} is damaged or was edited after it was written: "
                                f"{_PARTS[k]} does not match its SHA-256 checksum")
 
 
+def _verify_rows(snaps: dict[str, np.ndarray], digests: np.ndarray, where: str) -> None:
+    rows = [q for q in _SNAP_ROWS if q in snaps]
+    if len(digests) != len(snaps.get("t", ())):
+        raise RunFileError(f"{where} is damaged: {len(digests)} snapshot checksums for "
+                           f"{len(snaps.get('t', ()))} snapshots")
+    for i, d in enumerate(digests):
+        if _row_digest(snaps["t"][i], {q: snaps[q][i] for q in rows}) != bytes(d):
+            raise RunFileError(f"{where} is damaged or was edited after it was written: "
+                               f"its snapshot {i} does not match its SHA-256 checksum")
+
+
+def _recover(p: str, where: str) -> None:
+    """Undo an append a killed writer left half-done, before reading."""
+    if not os.path.exists(_journal_path(p)):
+        return
+    try:
+        if os.path.realpath(p) in _HELD:  # this process writes it, and is not appending
+            roll_back(p)
+            return
+        with writer_lock(p):  # rolls back
+            pass
+    except RunFileBusy:
+        return  # a live writer is appending: the shared lock below waits for it
+    except OSError as exc:
+        raise RunFileError(f"{where} was left mid-write by a stopped run and cannot be "
+                           f"restored here ({_one_line(exc)}): open it once with write "
+                           "permission (ringplug run --resume)") from None
+
+
 def read_run(path: str | os.PathLike, *, verify: bool = True) -> RunRecord:
-    """Read a run file written by `write_run`, checking its checksums.
+    """Read a run file written by `write_run`/`append_run`, checking its checksums.
 
     Parameters
     ----------
@@ -374,11 +844,25 @@ def read_run(path: str | os.PathLike, *, verify: bool = True) -> RunRecord:
     FileNotFoundError, IsADirectoryError, PermissionError
         ``path`` missing, a directory, or unreadable.
     RunFileError
-        Not HDF5, truncated, not a ringplug run file, of a newer format version,
-        or damaged (a Fletcher-32 or SHA-256 checksum does not match).
+        Not HDF5, truncated, not a ringplug run file, of a format version this
+        ringplug does not read, or damaged (a Fletcher-32 or SHA-256 checksum does not
+        match).
+    RunFileBusy
+        A writer held the file mid-append for more than half a minute.
     """
     p = checks.input_file(path, "run file")
     where = repr(p)
+    _recover(p, where)
+    fd = os.open(p, os.O_RDONLY)
+    try:
+        if not _flock(fd, fcntl.LOCK_SH if fcntl else 0, 30.0):
+            raise RunFileBusy(f"{where} is being appended to by another process; try again")
+        return _read(p, where, verify)
+    finally:
+        os.close(fd)  # releases the shared lock
+
+
+def _read(p: str, where: str, verify: bool) -> RunRecord:
     try:
         is_hdf5 = h5py.is_hdf5(p)
     except OSError as exc:
@@ -394,20 +878,29 @@ def read_run(path: str | os.PathLike, *, verify: bool = True) -> RunRecord:
             version = f.attrs.get("format_version")
             if not isinstance(version, (int, np.integer)) or not 1 <= int(version):
                 raise RunFileError(f"{where} has an unreadable format_version {version!r}")
-            if int(version) > FORMAT_VERSION:
-                raise RunFileError(f"{where} has format_version {int(version)}; this "
-                                   f"ringplug reads <= {FORMAT_VERSION}")
-            if verify and int(version) >= 2:
-                _verify(f, where)
+            version = int(version)
+            if version > FORMAT_VERSION:
+                raise RunFileError(f"{where} has format_version {version}; this ringplug "
+                                   f"reads format_version 1 to {FORMAT_VERSION}: upgrade "
+                                   "ringplug to read it")
+            if verify and version >= 2:
+                _verify(f, where, version)
+            rec.format_version = version
             rec.attrs = {k: v for k, v in _attrs(f.attrs).items() if k not in _DIGESTS}
-            rec.config = _attrs(f["config"].attrs)
+            rec.config = {k: v for k, v in _attrs(f["config"].attrs).items() if v is not None}
             for k, d in f["timeseries"].items():
                 rec.timeseries[k] = d[()]
                 rec.units[k] = _decode(d.attrs.get("units", ""))
-            rec.snapshots = {k: d[()] for k, d in f["snapshots"].items()}
-            rec.summary = _attrs(f["summary"].attrs)
+            skip = {"particle", "sha256"}
+            rec.snapshots = {k: d[()] for k, d in f["snapshots"].items() if k not in skip}
+            if version >= 3:
+                rec.summary = {k: _decode(d[()]) for k, d in f["summary"].items()}
+                if verify and "sha256" in f["snapshots"]:
+                    _verify_rows(rec.snapshots, f["snapshots/sha256"][()], where)
+            else:
+                rec.summary = _attrs(f["summary"].attrs)
             rec.checkpoint = {k: d[()] for k, d in f["checkpoint"].items()}
-    except RunFileError:
+    except (RunFileError, RunFileBusy):
         raise
     except KeyError as exc:
         raise RunFileError(f"{where} is damaged: {_one_line(exc)}") from None

@@ -681,6 +681,11 @@ class Patch:
         history = Recorder.from_arrays(rec.timeseries, rec.snapshots, sim.t, fill=fill)
         history.attrs, history.config = rec.attrs, rec.config
         history.checkpoint = rec.checkpoint
+        if rec.format_version == io.FORMAT_VERSION:  # appended to from here on
+            history.file = os.path.realpath(path)
+            history.synced_outputs = min(len(rec.timeseries["t"]), history.n_outputs)
+            history.synced_snapshots = min(len(rec.snapshots.get("t", ())),
+                                           history.n_snapshots)
         patch.history = history
         patch._checkpoint_t = sim.t
         # the baseline of the impact frequency: the last measurement before the checkpoint

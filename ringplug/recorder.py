@@ -192,7 +192,8 @@ class Recorder:
     checkpoint : dict[str, numpy.ndarray]
         The state of the last checkpoint (see `ringplug.io`).
     synced_outputs, synced_snapshots : int
-        Rows of the time series and of the snapshots already in the run file.
+        Rows of the time series and of the snapshots already in the run file ``file``
+        (`ringplug.io.append_run` appends the rest).
     """
 
     def __init__(self) -> None:
@@ -204,6 +205,7 @@ class Recorder:
         self._snaps: dict[str, _Grow] = {}
         self.synced_outputs = 0
         self.synced_snapshots = 0
+        self.file: str | None = None  # the run file the synced rows are in (realpath)
 
     # -- time series --------------------------------------------------------
     def record(self, m: dict[str, float]) -> None:

@@ -179,7 +179,7 @@ def stopped_by_error(patch: Patch, output: str | os.PathLike | None,
     if rec.checkpoint:
         # time series so far, with the checkpoint of the last save (resume truncates
         # the series to its time)
-        io.write_run(output, rec)
+        io.save_run(output, rec)
         notes.append(f"the last checkpoint (t = {patch._checkpoint_t:.9g} s) in "
                      f"{os.fspath(output)!r} resumes the run (Patch.resume)")
     return RuntimeError(f"the run stopped with an error at {where}: {err}; "
@@ -199,7 +199,7 @@ def save_patch(patch: Patch, path: str | os.PathLike, complete: bool = False) ->
     """`Patch.save`: write the run file with the checkpoint of the current state."""
     rec = patch.history
     rec.attrs.update(provenance(patch))
-    rec.attrs["complete"] = int(complete)
+    rec.attrs["complete"] = bool(complete)
     rec.config = patch.config.to_dict()
     with tempfile.TemporaryDirectory() as d:
         p = os.path.join(d, "sim.bin")
@@ -211,7 +211,7 @@ def save_patch(patch: Patch, path: str | os.PathLike, complete: bool = False) ->
     rec.checkpoint.update(patch._measure_state())
     rec.checkpoint["ids"] = np.asarray(patch.ids, dtype=np.int64)
     try:
-        io.write_run(path, rec)
+        io.save_run(path, rec)
     except (OSError, RuntimeError) as exc:  # h5py raises either for a failed write
         if isinstance(exc, io.RunFileBusy):
             raise

@@ -25,7 +25,8 @@ def test_run_file_round_trips(tmp_path) -> None:
     path = tmp_path / "run.h5"
     io.write_run(path, record())
     back = io.read_run(path)
-    assert back.config["t_contact"] is None and back.config["frequencies"] == [1.0, 2.0, 3.0]
+    # an unset key is not stored (no 'None' strings); a list is a float array
+    assert "t_contact" not in back.config and back.config["frequencies"] == [1.0, 2.0, 3.0]
     assert back.config["box"] == "T1" and back.attrs["seed"] == 3
     np.testing.assert_array_equal(back.timeseries["T_g"], np.linspace(1, 2, 5))
     assert back.units["T_g"] == "m^2/s^2"
