@@ -308,6 +308,7 @@ class _Journal:
             raise
         self.pos = 0
         self._saved: list[tuple[int, int]] = []  # sorted, disjoint saved intervals
+        self.failed: OSError | None = None
 
     # what h5py's fileobj driver calls
     def seek(self, offset: int, whence: int = 0) -> int:
@@ -334,22 +335,33 @@ class _Journal:
         self.pos += len(data)
         return data
 
+    # A failed write (disk full) is not raised into HDF5, whose file-object driver
+    # cannot pass it on: it is kept in ``failed``, later writes are skipped, and the
+    # append raises it and rolls back once HDF5 returns.
     def write(self, b: Any) -> int:
         mv = memoryview(b).cast("B")
         n = len(mv)
-        if self.pos < self.size0:
-            self._save(self.pos, min(self.pos + n, self.size0))
-        done = 0
-        while done < n:
-            done += os.pwrite(self.fd, mv[done:], self.pos + done)
+        if self.failed is None:
+            try:
+                if self.pos < self.size0:
+                    self._save(self.pos, min(self.pos + n, self.size0))
+                done = 0
+                while done < n:
+                    done += os.pwrite(self.fd, mv[done:], self.pos + done)
+            except OSError as exc:
+                self.failed = exc
         self.pos += n
         return n
 
     def truncate(self, size: int | None = None) -> int:
         size = self.pos if size is None else size
-        if size < self.size0:
-            self._save(size, self.size0)
-        os.ftruncate(self.fd, size)
+        if self.failed is None:
+            try:
+                if size < self.size0:
+                    self._save(size, self.size0)
+                os.ftruncate(self.fd, size)
+            except OSError as exc:
+                self.failed = exc
         return size
 
     def flush(self) -> None:
@@ -595,7 +607,7 @@ def _append_rows(f: h5py.File, rec: Any, n_out0: int, n_snap0: int) -> None:
 def _write_state(f: h5py.File, rec: Any) -> None:
     """Rewrite what changes at every checkpoint: attributes, config, summary, checkpoint."""
     keep = {"format", "format_version", "written", *_DIGESTS}
-    attrs = {k: v for k, v in rec.attrs.items() if k not in _DIGESTS and v is not None}
+    attrs = {k: v for k, v in rec.attrs.items() if k not in keep and v is not None}
     for k in [k for k in f.attrs if k not in keep and k not in attrs]:
         del f.attrs[k]
     f.attrs["format"] = FORMAT
@@ -740,8 +752,12 @@ def _append_journaled(p: str, rec: Any) -> None:
                     raise _CannotAppend
                 _append_rows(f, rec, n_out, n_snap)
                 _write_state(f, rec)
-        except BaseException:
+            if j.failed is not None:
+                raise j.failed
+        except BaseException as exc:
             roll_back(p)  # still holding the exclusive lock: no reader sees the damage
+            if j.failed is not None and exc is not j.failed:
+                raise j.failed from exc  # what HDF5 made of a failed write: the cause
             raise
         j.commit()
     finally:

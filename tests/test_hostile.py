@@ -99,7 +99,7 @@ def _edit(path: Path, how: str) -> None:
         elif how == "config_toml":
             f.attrs["config_toml"] = f.attrs["config_toml"].replace("dt = 2.5", "dt = 2.0")
         elif how == "summary":
-            f["summary"].attrs["T_g_mean"] = 1.0
+            f["summary/T_g_mean"][()] = 1.0
         elif how == "no_checkpoint":
             del f["checkpoint"]
         elif how == "no_digest":

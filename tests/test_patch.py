@@ -202,3 +202,78 @@ def test_file_from_before_contact_schemes_resumes_with_the_force_scheme(tmp_path
     a, b = io.read_run(full), io.read_run(part)
     for q in ("x", "vy"):
         assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
+
+
+# ------------------------------------------------------------------ summary ---
+def _series(y: np.ndarray) -> dict[str, np.ndarray]:
+    t = 8067.5 * np.arange(len(y))
+    return {"t": t, "T_g": y, "c_x": np.sqrt(y), "impacts": np.arange(len(y), dtype=float)}
+
+
+def test_summary_averages_the_steady_window_after_a_transient() -> None:
+    from ringplug.diagnostics import block_average, summarize
+
+    rng = np.random.default_rng(1)
+    n = 400
+    # a relaxation (e-folding in 8 outputs, 50x the noise) then white noise about 1
+    y = 1.0 + 0.01 * rng.standard_normal(n)
+    y[:120] += 0.5 * np.exp(-np.arange(120) / 8.0)
+    s = summarize(_series(y))
+    assert s["steady"] is True and s["steady_tested"] == "T_g"
+    i0 = int(np.searchsorted(_series(y)["t"], s["t_steady"]))
+    assert 0 < i0 <= n // 2  # the transient is cut off, at most half the run
+    assert s["steady_window_outputs"] == n - i0
+    mean, err = block_average(y[i0:])
+    assert (s["T_g_mean"], s["T_g_err"]) == (mean, err)
+    assert s["c_x_mean"] == block_average(np.sqrt(y)[i0:]).mean
+    # the transient would bias the whole-run mean by far more than the error
+    assert abs(y.mean() - mean) > 5 * err
+    assert "impacts_mean" not in s and "t_mean" not in s  # bookkeeping, not averaged
+    assert s["T_g_definition"].startswith("paper")
+
+
+def test_summary_without_a_steady_state_averages_the_last_half_and_says_so() -> None:
+    from ringplug.diagnostics import block_average, summarize
+
+    rng = np.random.default_rng(2)
+    n = 200
+    y = np.linspace(2.0, 1.0, n) + 0.001 * rng.standard_normal(n)  # still cooling
+    s = summarize(_series(y))
+    assert s["steady"] is False and math.isnan(s["t_steady"])
+    assert s["steady_reason"].startswith("not steady: trend")
+    assert s["steady_window_outputs"] == n - n // 2
+    assert s["T_g_mean"] == block_average(y[n // 2:]).mean
+    few = summarize(_series(y[:10]))
+    assert few["steady"] is False and few["steady_reason"] == "only 10 outputs, 16 needed"
+    assert few["T_g_mean"] == block_average(y[5:10]).mean
+
+
+# ------------------------------------------------------- gravity through run ---
+@pytest.mark.parametrize("gravity, box", [("cutoff", "T2"), ("tree", "T1")])
+def test_gravity_runs_round_the_cadences_to_whole_gravity_intervals(tmp_path, gravity,
+                                                                    box) -> None:
+    every = 7
+    cfg = {"box": box, "box_x": 200.0 if box == "T2" else 50.0, "box_y": 50.0,
+           "strip": 50.0 if box == "T2" else None, "N": 120, "gravity": gravity,
+           "gravity_every": every, "gravity_cutoff": 20.0, "orbits": 0.25,
+           "output_every": 1000.0, "snapshot_every": 2600.0, "checkpoint_every": 2600.0,
+           "seed": 4}
+    p = Patch(progress=False, **cfg)
+    p.run(tmp_path / "g.h5", progress=False)
+    rec = io.read_run(tmp_path / "g.h5")
+    # 1000 s = 400 steps -> 399 (57 x 7); 2600 s = 1040 steps -> 1043 (149 x 7) ->
+    # rounded again to whole outputs: 3 x 399
+    n_out = 399
+    steps = np.round(rec.timeseries["t"] / p.config.dt).astype(int)
+    assert np.all(np.diff(steps) == n_out)
+    assert steps[-1] == n_out * round(p.t_end / p.config.dt / n_out)
+    snap_steps = np.round(rec.snapshots["t"] / p.config.dt).astype(int)
+    assert np.all(snap_steps % (3 * n_out) == 0) and len(snap_steps) >= 2
+    assert p.sim.steps_done == steps[-1]
+    # the gravitational stress is measured with gravity (and only then)
+    ts = rec.timeseries
+    assert np.all(np.isfinite(ts["nu_grav"][1:])) and np.all(np.isfinite(ts["p_z_grav"][1:]))
+    assert np.all(np.isfinite(ts["Q"]))
+    if box == "T2":  # T2's areas use the ring's width w_r, not the box
+        assert ts["tau"][0] == pytest.approx(120 * math.pi / (
+            ts["w_r"][0] * 50.0), rel=1e-12)
