@@ -119,7 +119,12 @@ class PatchConfig:
         Run length in orbital periods when ``t_end`` is None.
     output_every, snapshot_every, checkpoint_every : float or None
         Cadences (s) of the time series, snapshots and checkpoints; defaults: 1/4 orbit,
-        5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval.
+        5 orbits, 5 orbits.  Rounded to whole multiples of the gravity refresh interval;
+        snapshots and checkpoints then to whole output intervals (they fall on output
+        times).  A snapshot is every particle's position, velocity, radius, mass and id
+        (the frames of ``ringplug movie``: for a smooth movie of wakes forming, set
+        ``snapshot_every`` to the output interval or a few of them, at 9 x 8 bytes per
+        particle per frame before compression).
     seed : int
         Seed of the initial conditions.
     sort_every : int

@@ -474,7 +474,8 @@ class Patch:
         last measurement: the contact force's sums and the streaming flux summed
         at every step in C (`ringplug.streaming`), with ``n_cross_z``/``n_cross_x`` the
         crossings they saw; ``omega_c`` counts the impacts since then.  All are NaN at
-        the first measurement (nothing summed).  Each call starts a new interval.
+        the first measurement (nothing summed; and ``omega_c`` with no time elapsed).
+        Each call starts a new interval.
         """
         sim = self.sim
         state = particle_state(sim)
@@ -490,7 +491,7 @@ class Patch:
         if not flux.steps:
             d.update({"n_cross_z": math.nan, "n_cross_x": math.nan})
         impacts = self.contacts.impacts
-        if self._last_measure is not None:
+        if self._last_measure is not None and sim.t > self._last_measure[0]:
             t0, n0 = self._last_measure
             d["omega_c"] = impact_frequency(impacts - n0, sim.N, sim.t - t0)
             d["omega_c_both"] = impact_frequency(impacts - n0, sim.N, sim.t - t0,
