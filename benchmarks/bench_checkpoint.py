@@ -24,8 +24,6 @@ import os
 import tempfile
 import time
 
-import numpy as np
-
 
 def _patch(n_particles: int):
     from ringplug.patch import Patch

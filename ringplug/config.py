@@ -15,7 +15,8 @@ from typing import Any
 
 from . import checks
 
-__all__ = ["PatchConfig", "config_body", "config_from_mapping", "load_config"]
+__all__ = ["PatchConfig", "config_body", "config_frequencies", "config_from_mapping",
+           "load_config"]
 
 SATURN_MASS = 5.68e26  # kg, reference study Table 1
 SATURN_DENSITY = 687.0  # kg/m^3
@@ -343,3 +344,20 @@ def config_body(c: PatchConfig) -> Any:
     except TypeError as exc:  # a configuration file's wrong type is a bad value
         raise ValueError(str(exc)) from None
 
+
+
+def config_frequencies(c: PatchConfig, body: Any = None) -> Any:
+    """Ω, κ, ν (a `ringplug.Frequencies`) at ``r_gc`` that the configuration describes.
+
+    ``body`` is `config_body` of ``c``, if already built.
+    """
+    from .body import Frequencies
+
+    if c.frequencies is not None:
+        return Frequencies(*map(float, c.frequencies))
+    body = body if body is not None else config_body(c)
+    if c.scaled_frequencies is not None:
+        ref = body.equivalent_sphere().frequencies(c.r_gc)
+        ks, os_, ns = map(float, c.scaled_frequencies)
+        return Frequencies.from_scaled(ks, os_, ns, ref)
+    return body.frequencies(c.r_gc)

@@ -57,6 +57,7 @@ import rebound
 
 from . import checks
 from .body import Frequencies
+from .config import config_frequencies
 from .contact import bridges_restitution
 from .diagnostics import (
     DEFINITIONS,
@@ -116,9 +117,7 @@ _STOCK_GRAVITY = {"tree": "tree", "basic": "basic", "cutoff": "tree"}
 
 def _frequencies(cfg: PatchConfig) -> Frequencies:
     # The Patch's own rule for the body's frequencies, without placing particles.
-    holder = object.__new__(Patch)
-    holder.config = cfg
-    return holder._body_frequencies()
+    return config_frequencies(cfg)
 
 
 def unsupported(config: PatchConfig | Mapping[str, Any]) -> list[str]:

@@ -37,7 +37,13 @@ import scipy.constants
 from . import checks, io
 from ._lib import lib, reboundx  # noqa: F401  (loaded after ringplug's C library: see _lib.py)
 from .body import Frequencies
-from .config import PatchConfig, config_body, config_from_mapping, load_config
+from .config import (
+    PatchConfig,
+    config_body,
+    config_frequencies,
+    config_from_mapping,
+    load_config,
+)
 from .diagnostics import Box, impact_frequency, particle_state, snapshot
 from .gravity import CUTOFF_RP, check_cutoff
 from .hill import attach
@@ -205,16 +211,8 @@ class Patch:
     # -- set-up -----------------------------------------------------------
     def _body_frequencies(self) -> Frequencies:
         """Ω, κ, ν of the configuration (before the Hill terms hold them)."""
-        c = self.config
-        self.body = config_body(c)  # None when frequencies are given directly
-        if c.frequencies is not None:
-            return Frequencies(*map(float, c.frequencies))
-        body = self.body
-        if c.scaled_frequencies is not None:
-            ref = body.equivalent_sphere().frequencies(c.r_gc)
-            ks, os_, ns = map(float, c.scaled_frequencies)
-            return Frequencies.from_scaled(ks, os_, ns, ref)
-        return body.frequencies(c.r_gc)
+        self.body = config_body(self.config)  # None when frequencies are given directly
+        return config_frequencies(self.config, self.body)
 
     def _box_size(self) -> tuple[float, float]:
         c = self.config

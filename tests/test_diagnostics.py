@@ -612,5 +612,6 @@ def test_patch_summary_and_run_file_carry_both_definitions_labelled(tmp_path) ->
         assert f["timeseries/c_x_box"].attrs["definition"] == DEFINITIONS["c_x_box"]
         assert f["timeseries/c_x"].attrs["definition"] == DEFINITIONS["c_x"]
         assert f["timeseries/t_v_centred"].attrs["units"] == "rp"
-        assert f["summary"].attrs["omega_c_both_definition"] == DEFINITIONS["omega_c_both"]
+        assert (f["summary/omega_c_both_definition"].asstr()[()]
+                == DEFINITIONS["omega_c_both"])
         assert "definition" not in f["timeseries/tau"].attrs  # one accepted definition
