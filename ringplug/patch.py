@@ -168,7 +168,6 @@ class Patch:
         self.config = config
         self._progress = progress
         self._freqs0 = self._body_frequencies()
-        self._period = self._freqs0.period
         try:
             self.mass_particle = (4.0 / 3.0 * math.pi * config.radius**3
                                   * config.particle_density)
@@ -306,12 +305,18 @@ class Patch:
     @property
     def period(self) -> float:
         """Orbital period 2π/Ω (s)."""
-        return self._period
+        hill = self.__dict__.get("hill")
+        return hill.frequencies.period if hill is not None else self._freqs0.period
 
     @property
     def frequencies(self) -> Frequencies:
-        """Ω, κ, ν at the guiding centre: those the Hill terms use (`HillTerms.frequencies`)."""
+        """Ω, κ, ν at the guiding centre: those the Hill terms use (`HillTerms.frequencies`;
+        setting it sets theirs)."""
         return self.hill.frequencies
+
+    @frequencies.setter
+    def frequencies(self, freqs: Frequencies) -> None:
+        self.hill.frequencies = freqs
 
     def _initial_simulation(self) -> rebound.Simulation:
         c = self.config

@@ -371,7 +371,7 @@ def run_file_data(path) -> dict[str, np.ndarray]:
     with h5py.File(path) as f:
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()]
+                out[name] = np.asarray(obj[()])  # text scalars come back as bytes
         f.visititems(visit)
     return out
 
