@@ -126,6 +126,7 @@ _CKPT_NAMES = {
     "simulation": "REBOUND binary of the simulation at the checkpoint (bytes)",
     "measure_t": "time of the last measurement before the checkpoint (s)",
     "measure_impacts": "impacts counted at the last measurement before the checkpoint",
+    "ids": "particle id (initial index) of each particle in the simulation's order",
 }
 
 
