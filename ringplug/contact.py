@@ -737,27 +737,50 @@ class Contacts:
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
-        """Restore what `get_state` returned (after reloading the simulation)."""
+        """Restore what `get_state` returned (after reloading the simulation).
+
+        Raises
+        ------
+        ValueError
+            A key missing, an array of the wrong shape or type, pairs that are not
+            distinct index pairs i < j of this simulation's particles, or a history
+            or spins that do not fit them.  Everything is checked before anything
+            is written, so a refused state leaves the handle as it was.
+        """
         try:
-            pairs = np.ascontiguousarray(state["pairs"], dtype=np.uint32).reshape(-1, 2)
-            u = np.asarray(state["counters_u64"], dtype=np.uint64)
+            raw_pairs = np.asarray(state["pairs"])
+            u = np.asarray(state["counters_u64"])
             f = np.asarray(state["counters_f64"], dtype=float)
         except KeyError as e:
             raise ValueError(f"contact state lacks {e.args[0]!r}") from None
+        except (TypeError, ValueError):
+            raise ValueError("contact state arrays must be numeric") from None
         # 12 entries: a checkpoint written before contact_time existed
         if u.shape != (9,) or f.shape not in ((12,), (13,)):
-            raise ValueError("contact state arrays have the wrong shape")
-        c, s = self._c.counters, self._c.sums
-        (c.impacts, c.overlapping, c.evaluations, c.samples, c.builds, c.last_step,
-         c.have_sampled, c.memory_valid, s.samples) = (int(x) for x in u)
-        c.max_overlap, s.Fz_cross, s.Fx_cross = float(f[0]), float(f[1]), float(f[2])
-        s.virial[:] = [float(x) for x in f[3:12]]
-        c.contact_time = float(f[12]) if f.shape == (13,) else 0.0
-        if c.memory_valid:
-            if lib.rp_contacts_set_memory(self._address, pairs.ctypes.data, len(pairs),
-                                          self.sim.N) != 0:
-                raise ValueError(f"contact state has pairs outside 0..{self.sim.N - 1}")
-        if self._c.params.eps_law or self.friction > 0.0:
+            raise ValueError(f"contact state arrays have the wrong shape: counters_u64 "
+                             f"{u.shape} (needs (9,)), counters_f64 {f.shape} (needs (13,))")
+        if not (np.issubdtype(u.dtype, np.integer) and np.all(u >= 0)):
+            raise ValueError("contact state counters_u64 must be integers >= 0")
+        N = self.sim.N
+        if raw_pairs.size == 0:
+            pairs = np.zeros((0, 2), dtype=np.uint32)
+        elif (raw_pairs.ndim != 2 or raw_pairs.shape[1] != 2
+              or not np.issubdtype(raw_pairs.dtype, np.integer)):
+            raise ValueError(f"contact state pairs must be integer index pairs of shape (n, 2), "
+                             f"got {raw_pairs.dtype} of shape {raw_pairs.shape}")
+        else:
+            i, j = raw_pairs[:, 0].astype(np.int64), raw_pairs[:, 1].astype(np.int64)
+            bad = np.flatnonzero(~((i >= 0) & (i < j) & (j < N)))
+            if bad.size:
+                k = int(bad[0])
+                raise ValueError(f"contact state pair {k} is ({int(i[k])}, {int(j[k])}): "
+                                 f"pairs must be i < j in 0..{N - 1}")
+            if len(np.unique(i * N + j)) != len(i):
+                raise ValueError("contact state has the same pair twice")
+            pairs = np.ascontiguousarray(raw_pairs, dtype=np.uint32)
+        memory_valid = bool(u[7])
+        history = self._c.params.eps_law or self.friction > 0.0
+        if history:
             try:
                 flags = np.ascontiguousarray(state["pair_flags"], dtype=np.uint8)
                 st = np.ascontiguousarray(state["pair_state"], dtype=float)
@@ -766,13 +789,29 @@ class Contacts:
                                  "or friction)") from None
             if flags.shape != (len(pairs),) or st.shape != (len(pairs), _PAIR_STATE_DOUBLES):
                 raise ValueError("contact history arrays have the wrong shape")
-            if len(pairs) and (not c.memory_valid or lib.rp_contacts_set_history(
-                    self._address, flags.ctypes.data, st.ctypes.data, len(pairs)) != 0):
+            if len(pairs) and not memory_valid:
                 raise ValueError("contact history does not match its pairs")
         if self.friction > 0.0:
             if "spins" not in state:
                 raise ValueError("contact state lacks 'spins' (friction)")
-            self.set_spins(state["spins"])
+            spins = np.asarray(state["spins"], dtype=float)
+            if spins.shape != (N, 3) or not np.all(np.isfinite(spins)):
+                raise ValueError(f"spins must be finite, of shape ({N}, 3), got shape "
+                                 f"{spins.shape}")
+        c, s = self._c.counters, self._c.sums
+        (c.impacts, c.overlapping, c.evaluations, c.samples, c.builds, c.last_step,
+         c.have_sampled, c.memory_valid, s.samples) = (int(x) for x in u)
+        c.max_overlap, s.Fz_cross, s.Fx_cross = float(f[0]), float(f[1]), float(f[2])
+        s.virial[:] = [float(x) for x in f[3:12]]
+        c.contact_time = float(f[12]) if f.shape == (13,) else 0.0
+        if c.memory_valid:
+            if lib.rp_contacts_set_memory(self._address, pairs.ctypes.data, len(pairs), N) != 0:
+                raise MemoryError("ringplug could not restore the contact memory")
+        if history and len(pairs) and lib.rp_contacts_set_history(
+                self._address, flags.ctypes.data, st.ctypes.data, len(pairs)) != 0:
+            raise ValueError("contact history does not match its pairs")
+        if self.friction > 0.0:
+            self.set_spins(spins)
 
     def __repr__(self) -> str:
         if not self._ref.alive():

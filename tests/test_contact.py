@@ -869,3 +869,76 @@ def test_box_too_small_for_the_grid_is_refused():
     sim.add(m=1.0, r=1.0)
     with pytest.raises(ValueError, match="too small for contacts of range 3 m"):
         ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
+# ------------------------------------------------------- set_state refusals ---
+def _packed_contacts(friction: float = 0.0) -> tuple[rebound.Simulation, ringplug.Contacts]:
+    """A 10 x 10 layer of touching spheres in a shear box, 30 steps in: contacts held."""
+    rng = np.random.default_rng(5)
+    sim = shear_sim(KEPLER, 20.4, dt=2.5)
+    for x in np.arange(-9.18, 10.0, 2.04):
+        for y in np.arange(-9.18, 10.0, 2.04):
+            v = rng.normal(0, 0.01, 3)
+            sim.add(m=sphere_mass(1.0), r=1.0, x=x, y=y, vx=v[0],
+                    vy=KEPLER.Psi * x + v[1], vz=v[2])
+    if friction:
+        contacts = ringplug.add_contacts(sim, 0.3, friction=friction)
+    else:
+        contacts = ringplug.add_contacts(sim, 0.3)
+    sim.steps(30)
+    return sim, contacts
+
+
+def _edit(state: dict, key: str, value: object) -> dict:
+    out = dict(state)
+    if value is None:
+        del out[key]
+    else:
+        out[key] = value
+    return out
+
+
+@pytest.mark.parametrize("key,value,words", [
+    ("pairs", None, "lacks 'pairs'"),
+    ("counters_u64", None, "lacks 'counters_u64'"),
+    ("counters_f64", None, "lacks 'counters_f64'"),
+    ("counters_u64", np.zeros(8, np.uint64), r"counters_u64 \(8,\) \(needs \(9,\)\)"),
+    ("counters_f64", np.zeros(14), r"counters_f64 \(14,\)"),
+    ("counters_u64", np.full(9, -1, np.int64), "integers >= 0"),
+    ("counters_f64", np.array(["a"] * 13), "numeric"),
+    ("pairs", np.array([[0.0, 1.0]]), "integer index pairs"),
+    ("pairs", np.array([0, 1, 2], np.uint32), "integer index pairs"),
+    ("pairs", np.array([[3, 2]], np.uint32), r"pair 0 is \(3, 2\): pairs must be i < j"),
+    ("pairs", np.array([[0, 1], [4, 100]], np.uint32), r"pair 1 is \(4, 100\).* in 0..99"),
+    ("pairs", np.array([[-1, 2]], np.int64), r"pair 0 is \(-1, 2\)"),
+    ("pairs", np.array([[0, 1], [0, 1]], np.uint32), "the same pair twice"),
+])
+def test_set_state_refuses_a_bad_state_and_writes_nothing(key, value, words) -> None:
+    sim, contacts = _packed_contacts()
+    state = contacts.get_state()
+    assert len(state["pairs"]) > 0 and state["counters_u64"][7] == 1   # memory held
+    sim.steps(5)
+    now = contacts.get_state()
+    with pytest.raises(ValueError, match=words):
+        contacts.set_state(_edit(state, key, value))
+    after = contacts.get_state()
+    for k in now:                                       # nothing half-written
+        assert np.array_equal(now[k], after[k]), k
+    contacts.set_state(state)                           # the good state still loads
+    assert np.array_equal(contacts.get_state()["pairs"], state["pairs"])
+
+
+def test_set_state_refuses_history_and_spins_that_do_not_fit() -> None:
+    sim, contacts = _packed_contacts(friction=0.5)
+    state = contacts.get_state()
+    n = len(state["pairs"])
+    assert n > 0
+    for key, value, words in (
+            ("pair_flags", None, "lacks 'pair_flags'"),
+            ("pair_state", np.zeros((n + 1, state["pair_state"].shape[1])), "wrong shape"),
+            ("spins", None, "lacks 'spins'"),
+            ("spins", np.zeros((sim.N, 2)), r"spins must be finite, of shape \(100, 3\)"),
+            ("spins", np.full((sim.N, 3), np.nan), "spins must be finite")):
+        with pytest.raises(ValueError, match=words):
+            contacts.set_state(_edit(state, key, value))
+    contacts.set_state(state)
