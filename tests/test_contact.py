@@ -496,8 +496,8 @@ def test_simultaneous_contacts_compose_to_second_order(eps):
     assert np.abs(cradle("ghill", 0.625, eps) - ref).max() < 1.2e-4
 
 
-@pytest.mark.filterwarnings("ignore:You have to reset function pointers")
-def test_exact_scheme_checkpoint_resumes_bit_for_bit(tmp_path):
+def touching_layer() -> rebound.Simulation:
+    """A 10 x 10 layer of touching spheres (2.04 m apart) in a 20.4 m shear box, ghill."""
     rng = np.random.default_rng(5)
     sim = shear_sim(KEPLER, 20.4, dt=2.5)
     for x in np.arange(-9.18, 10.0, 2.04):
@@ -505,6 +505,12 @@ def test_exact_scheme_checkpoint_resumes_bit_for_bit(tmp_path):
             v = rng.normal(0, 0.01, 3)
             sim.add(m=sphere_mass(1.0), r=1.0, x=x, y=y, vx=v[0],
                     vy=KEPLER.Psi * x + v[1], vz=v[2])
+    return sim
+
+
+@pytest.mark.filterwarnings("ignore:You have to reset function pointers")
+def test_exact_scheme_checkpoint_resumes_bit_for_bit(tmp_path):
+    sim = touching_layer()
     contacts = ringplug.add_contacts(sim, 0.3)
     sim.steps(57)
     path = str(tmp_path / "sim.bin")
@@ -873,14 +879,8 @@ def test_box_too_small_for_the_grid_is_refused():
 
 # ------------------------------------------------------- set_state refusals ---
 def _packed_contacts(friction: float = 0.0) -> tuple[rebound.Simulation, ringplug.Contacts]:
-    """A 10 x 10 layer of touching spheres in a shear box, 30 steps in: contacts held."""
-    rng = np.random.default_rng(5)
-    sim = shear_sim(KEPLER, 20.4, dt=2.5)
-    for x in np.arange(-9.18, 10.0, 2.04):
-        for y in np.arange(-9.18, 10.0, 2.04):
-            v = rng.normal(0, 0.01, 3)
-            sim.add(m=sphere_mass(1.0), r=1.0, x=x, y=y, vx=v[0],
-                    vy=KEPLER.Psi * x + v[1], vz=v[2])
+    """The touching layer 30 steps in: contacts held."""
+    sim = touching_layer()
     if friction:
         contacts = ringplug.add_contacts(sim, 0.3, friction=friction)
     else:
