@@ -20,7 +20,9 @@ series against its time coordinate ``t``, ``group="snapshots"`` the particles ag
     /snapshots/particle   (N,) particle index: dimension scale
     /snapshots/<q>        (n_snapshots, N): x, y, z (m), vx, vy, vz (m/s), r (m),
                           m (kg) float64 and id (int64, the particle's index)
-    /snapshots/sha256     (n_snapshots,) SHA-256 (hex) of each snapshot row
+    /integrity/timeseries (n_blocks,) SHA-256 (hex) of the time series' rows, in blocks
+                          of 256 outputs
+    /integrity/snapshots  (n_snapshots,) SHA-256 (hex) of each snapshot
     /summary/<name>       scalars: t_steady (s), steady (bool), steady_reason,
                           steady_tested, steady_window_outputs, and for each averaged
                           series <name>_mean, <name>_err (1-sigma, block averaging),
@@ -72,7 +74,9 @@ bytes) of what it covers, computed from the file as written:
     sha256_config       /config attributes and the root config_toml
     sha256_checkpoint   every dataset of /checkpoint
     sha256              everything in the file except these three digests and the
-                        snapshot rows, which /snapshots/sha256 covers row by row
+                        rows of the time series and the snapshots, which /integrity
+                        covers block by block and snapshot by snapshot (so a
+                        checkpoint hashes only what it appends)
 
 `read_run` recomputes them all and refuses a file whose digest differs
 (`RunFileError`, naming the part: configuration, checkpoint or data), so a stored
@@ -476,16 +480,21 @@ def _feed_attrs(h: Any, obj: Any, skip: tuple[str, ...] = ()) -> None:
         h.update(b"\0")
 
 
-def _feed_tree(h: Any, group: Any, prefix: str, skip: frozenset[str] = frozenset()) -> None:
+def _feed_tree(h: Any, group: Any, prefix: str, rows: Any = ()) -> None:
+    """Feed ``group`` and everything below it; of the datasets named in ``rows`` (or
+    whose group is) only the name, dtype, shape and attributes: their rows have
+    digests of their own in /integrity."""
     _feed_attrs(h, group, skip=_DIGESTS if prefix == "/" else ())
     for name in sorted(group):
         obj = group[name]
         path = prefix + name
-        if path in skip:
-            continue
         if isinstance(obj, h5py.Group):
             h.update(b"G" + path.encode() + b"\0")
-            _feed_tree(h, obj, path + "/", skip)
+            _feed_tree(h, obj, path + "/", rows)
+        elif path in rows or prefix in rows:
+            h.update(b"R" + path.encode() + b"\0" + obj.dtype.str.encode()
+                     + repr(obj.shape).encode() + b"\0")
+            _feed_attrs(h, obj)
         else:
             a = obj[()]
             a = np.asarray(a)
@@ -507,10 +516,28 @@ def _row_digest(t: float, rows: Mapping[str, np.ndarray]) -> bytes:
     return h.hexdigest().encode()
 
 
+def _block_digests(ts: Mapping[str, np.ndarray], b0: int, n: int) -> list[bytes]:
+    """SHA-256 (hex) of the time series' rows in blocks of _TS_CHUNK, from block b0."""
+    out = []
+    keys = sorted(ts)
+    for b in range(b0, -(-n // _TS_CHUNK)):
+        h = hashlib.sha256()
+        for k in keys:
+            a = np.ascontiguousarray(ts[k][b * _TS_CHUNK:min(n, (b + 1) * _TS_CHUNK)],
+                                     dtype=np.float64)
+            h.update(k.encode() + b"\0" + a.tobytes())
+        out.append(h.hexdigest().encode())
+    return out
+
+
+# Datasets whose rows /integrity covers (format_version 3): all of /timeseries, and the
+# per-snapshot datasets of /snapshots.
+_ROWS = frozenset({"/timeseries/", "/snapshots/t", *(f"/snapshots/{q}" for q in _SNAP_ROWS)})
+
+
 def _digests(f: h5py.File, version: int = FORMAT_VERSION) -> dict[str, str]:
-    skip = frozenset(f"/snapshots/{q}" for q in _SNAP_ROWS) if version >= 3 else frozenset()
     whole = hashlib.sha256()
-    _feed_tree(whole, f, "/", skip)
+    _feed_tree(whole, f, "/", _ROWS if version >= 3 else ())
     config = hashlib.sha256()
     config.update(str(f.attrs.get("config_toml", "")).encode())
     if "config" in f:
@@ -550,6 +577,7 @@ def _append_rows(f: h5py.File, rec: Any, n_out0: int, n_snap0: int) -> None:
 
     ts = rec.timeseries
     g = f.require_group("timeseries")
+    integrity = f.require_group("integrity")
     if ts:
         n = len(ts["t"])
         tscale = _series(g, "t", np.float64, (), _TS_CHUNK)
@@ -561,9 +589,19 @@ def _append_rows(f: h5py.File, rec: Any, n_out0: int, n_snap0: int) -> None:
             if k != "t" and not d.attrs.get("long_name"):
                 _describe(d, k, quantity(k).units or getattr(rec, "units", {}).get(k))
                 d.dims[0].attach_scale(tscale)
-            d.resize((n,))
+            if d.shape != (n,):
+                d.resize((n,))
             if n > n_out0:
                 d[n_out0:n] = np.asarray(ts[k], dtype=np.float64)[n_out0:n]
+        blocks = _series(integrity, "timeseries", "S64", (), 64)
+        if not blocks.attrs.get("long_name"):
+            blocks.attrs["long_name"] = (f"SHA-256 of the time series' rows in blocks of "
+                                         f"{_TS_CHUNK} outputs")
+        b0 = min(n_out0 // _TS_CHUNK, len(blocks))
+        new = _block_digests(ts, b0, n)
+        blocks.resize((b0 + len(new),))
+        if new:
+            blocks[b0:] = new
     sn = rec.snapshots
     g = f.require_group("snapshots")
     if sn and len(sn.get("t", ())):
@@ -580,12 +618,12 @@ def _append_rows(f: h5py.File, rec: Any, n_out0: int, n_snap0: int) -> None:
             pscale.attrs["units"] = "1"
             pscale.attrs["long_name"] = "particle index"
         pscale = g["particle"]
-        digest = _series(g, "sha256", "S64", (), 64)
+        digest = _series(integrity, "snapshots", "S64", (), 64)
         if not digest.attrs.get("long_name"):
             digest.attrs["long_name"] = "SHA-256 of each snapshot (its time and rows)"
-            digest.dims[0].attach_scale(tscale)
-        tscale.resize((ns,))
-        digest.resize((ns,))
+        if tscale.shape != (ns,):
+            tscale.resize((ns,))
+            digest.resize((ns,))
         for q in rows:
             a = np.asarray(sn[q])
             d = _series(g, q, a.dtype, (npart,), 1, compression="gzip",
@@ -596,7 +634,8 @@ def _append_rows(f: h5py.File, rec: Any, n_out0: int, n_snap0: int) -> None:
                 d.attrs["long_name"] = q_.long_name if q_ else q
                 d.dims[0].attach_scale(tscale)
                 d.dims[1].attach_scale(pscale)
-            d.resize((ns, npart))
+            if d.shape != (ns, npart):
+                d.resize((ns, npart))
             if ns > n_snap0:
                 d[n_snap0:ns] = a[n_snap0:ns]
         if ns > n_snap0:
@@ -816,6 +855,19 @@ def _verify(f: h5py.File, where: str, version: int) -> None:
                                f"{_PARTS[k]} does not match its SHA-256 checksum")
 
 
+def _verify_blocks(ts: dict[str, np.ndarray], digests: np.ndarray, where: str) -> None:
+    n = len(ts.get("t", ()))
+    got = _block_digests(ts, 0, n) if ts else []
+    if len(got) != len(digests):
+        raise RunFileError(f"{where} is damaged: {len(digests)} time-series checksums for "
+                           f"{n} outputs")
+    for i, (a, b) in enumerate(zip(got, digests, strict=True)):
+        if a != bytes(b):
+            raise RunFileError(f"{where} is damaged or was edited after it was written: "
+                               f"its outputs {i * _TS_CHUNK} to {(i + 1) * _TS_CHUNK - 1} "
+                               "do not match their SHA-256 checksum")
+
+
 def _verify_rows(snaps: dict[str, np.ndarray], digests: np.ndarray, where: str) -> None:
     rows = [q for q in _SNAP_ROWS if q in snaps]
     if len(digests) != len(snaps.get("t", ())):
@@ -908,12 +960,14 @@ def _read(p: str, where: str, verify: bool) -> RunRecord:
             for k, d in f["timeseries"].items():
                 rec.timeseries[k] = d[()]
                 rec.units[k] = _decode(d.attrs.get("units", ""))
-            skip = {"particle", "sha256"}
-            rec.snapshots = {k: d[()] for k, d in f["snapshots"].items() if k not in skip}
+            rec.snapshots = {k: d[()] for k, d in f["snapshots"].items() if k != "particle"}
             if version >= 3:
                 rec.summary = {k: _decode(d[()]) for k, d in f["summary"].items()}
-                if verify and "sha256" in f["snapshots"]:
-                    _verify_rows(rec.snapshots, f["snapshots/sha256"][()], where)
+                if verify:
+                    _verify_blocks(rec.timeseries, f["integrity/timeseries"][()]
+                                   if "integrity/timeseries" in f else np.empty(0), where)
+                    _verify_rows(rec.snapshots, f["integrity/snapshots"][()]
+                                 if "integrity/snapshots" in f else np.empty(0), where)
             else:
                 rec.summary = _attrs(f["summary"].attrs)
             rec.checkpoint = {k: d[()] for k, d in f["checkpoint"].items()}
