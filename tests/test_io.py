@@ -302,3 +302,23 @@ def _write_v2(path, rec) -> None:
         f.attrs["sha256"] = whole.hexdigest()
         f.attrs["sha256_config"] = config.hexdigest()
         f.attrs["sha256_checkpoint"] = ckpt.hexdigest()
+
+
+@pytest.mark.parametrize("where, words", [
+    ("timeseries/T_g", "outputs 0 to 255"), ("timeseries/t", "outputs 0 to 255"),
+    ("snapshots/x", "snapshot 1"), ("snapshots/t", "snapshot 1"),
+])
+def test_an_edited_row_is_refused_by_its_own_checksum(tmp_path, where, words) -> None:
+    """Rows are outside the whole-file digest (so a checkpoint need not hash them): an
+    edit made through HDF5 (Fletcher-32 recomputed) must still be caught, by the row's
+    or block's own SHA-256."""
+    path = tmp_path / "run.h5"
+    _run(path)
+    with h5py.File(path, "r+") as f:
+        d = f[where]
+        if d.ndim == 2:
+            d[1, 3] = d[1, 3] + 1e-9
+        else:
+            d[1] = d[1] * (1 + 1e-15)
+    with pytest.raises(io.RunFileError, match=words):
+        io.read_run(path)
