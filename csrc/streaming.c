@@ -39,6 +39,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include "ringplug.h"
+#include "threads.h"
+
+#define RP_STREAMING_BLOCK 8192   /* particles per block of the crossing sums */
 #include "streaming.h"
 
 /* The state shared by the two operators, freed when both are (each holds a
@@ -81,6 +84,8 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
     }
     const struct reb_particle* ps = r->particles;
     double* q = s->start;
+    const int nt = rp_threads_for(rp_sim_threads(r), N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         q[4*i] = ps[i].x;
         q[4*i + 1] = ps[i].z;
@@ -104,20 +109,44 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     const struct reb_particle* ps = r->particles;
     const double* q = s->start;
     const size_t N = s->N_start;
-    double qz = 0., qx = 0.;
-    uint64_t nz = 0, nx = 0;
-    for (size_t i = 0; i < N; i++){
-        const double* a = q + 4*i;
-        const struct reb_particle* p = &ps[i];
-        if (signbit(a[1]) != signbit(p->z) && fabs(p->z - a[1]) < half_Lz){
-            qz += p->m*fabs(0.5*(a[3] + p->vz));
-            nz++;
-        }
-        if (signbit(a[0]) != signbit(p->x) && fabs(p->x - a[0]) < half_Lx){
-            qx += p->m*fabs(0.5*(a[2] + p->vx));
-            nx++;
-        }
+    /* Sums per block of RP_STREAMING_BLOCK particles, then over the blocks in
+     * order: the same bits for any thread count (and, up to one block, the
+     * plain sum in particle order). */
+    const size_t nb = N ? (N + RP_STREAMING_BLOCK - 1)/RP_STREAMING_BLOCK : 0;
+    double local[2*64];
+    double* part = nb <= 64 ? local : malloc(2*nb*sizeof(double));
+    if (part == NULL){
+        rp_fail(r, "ringplug: out of memory in the streaming flux.");
+        return;
     }
+    uint64_t nz = 0, nx = 0;
+    const int nt = rp_threads_for(rp_sim_threads(r), N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1 && nb > 1) \
+        reduction(+:nz, nx)
+    for (size_t b = 0; b < nb; b++){
+        double bz = 0., bx = 0.;
+        const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
+        for (size_t i = b*RP_STREAMING_BLOCK; i < end; i++){
+            const double* a = q + 4*i;
+            const struct reb_particle* p = &ps[i];
+            if (signbit(a[1]) != signbit(p->z) && fabs(p->z - a[1]) < half_Lz){
+                bz += p->m*fabs(0.5*(a[3] + p->vz));
+                nz++;
+            }
+            if (signbit(a[0]) != signbit(p->x) && fabs(p->x - a[0]) < half_Lx){
+                bx += p->m*fabs(0.5*(a[2] + p->vx));
+                nx++;
+            }
+        }
+        part[2*b] = bz;
+        part[2*b + 1] = bx;
+    }
+    double qz = 0., qx = 0.;
+    for (size_t b = 0; b < nb; b++){
+        qz += part[2*b];
+        qx += part[2*b + 1];
+    }
+    if (part != local) free(part);
     s->pub.sums.q_z += qz;
     s->pub.sums.q_x += qx;
     s->pub.sums.n_cross_z += nz;

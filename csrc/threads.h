@@ -31,6 +31,10 @@
 /* The thread count of a setting (0: the default above), at least 1. */
 int rp_threads_resolve(int setting);
 
+/* The resolved thread count of a simulation's ringplug states (threads.c). */
+struct reb_simulation;
+int rp_sim_threads(struct reb_simulation* r);
+
 /* 1 if this library was built with OpenMP. */
 int rp_openmp_enabled(void);
 

@@ -42,13 +42,15 @@ def _run(threads: int, steps: int = 60, **kw) -> tuple[np.ndarray, ringplug.Patc
 ], ids=["ghill-exact-cutoff", "ghill-force", "rk4-cutoff"])
 def test_same_bits_for_any_thread_count(kw):
     """A ring patch (contacts, cut-off self-gravity) after 60 steps: 1, 2 and 3 threads
-    give bit-identical positions, velocities and contact counters."""
+    give bit-identical positions, velocities, contact counters and streaming sums."""
     one, p1 = _run(1, **kw)
     for nt in (2, 3):
         other, p = _run(nt, **kw)
         assert np.array_equal(one, other), f"{nt} threads differ from 1"
         assert p.contacts.impacts == p1.contacts.impacts
         assert p.contacts.builds == p1.contacts.builds
+        for k, v in p1.streaming.get_state().items():   # the per-step crossing sums
+            assert np.array_equal(v, p.streaming.get_state()[k]), k
 
 
 def test_threads_setting_and_default(monkeypatch):
