@@ -8,9 +8,13 @@ cannot show, CPU time otherwise):
   and 2 threads, alternating repeats (best of --repeats).  Target: 2 threads
   >= 1.8x one.  Needs an otherwise idle machine.
 * ``setup``: wall time of `ringplug.Patch` placing N = 1e6 particles (target < 10 s).
-* ``large``: N = 1e6 at tau0 = 0.05 (7.9 km square box) and a T2-like box at
-  tau = 0.5 (N ~ 2e5), with the cut-off gravity and with REBOUND's tree (2 x 2
-  ghost boxes, opening angle 0.5 rad) refreshed every 50 steps: --large-steps
+* ``tree``: the CPU cost of one refresh of REBOUND's tree against its ghost
+  boxes (1 or 2 per side) and opening angle (0.5, 0.7, 1.0 rad), and of the
+  cut-off gravity, at N = 1e5.
+* ``large``: N = 1e6 at tau0 = 0.05 (7.9 km square box) and the paper's T2 box
+  (3000 x 300 rp) filled at tau = 0.5 (N = 143,239), with the cut-off gravity
+  and with REBOUND's tree (2 x 2 ghost boxes, opening angle 0.5 rad) refreshed
+  every 50 steps: --large-steps
   steps (a multiple of 50), the refresh steps timed apart from the others, the
   cost per orbit extrapolated, and the peak memory of the process.
 
@@ -75,13 +79,20 @@ def part_setup(n: int) -> list[str]:
             f"target < 10 s: {'met' if t.wall < 10 else 'not met'}."]
 
 
+def t2_filled(tau0: float, **kw) -> ringplug.Patch:
+    """The paper's T2 box (3000 x 300 rp) filled at optical depth tau0."""
+    return ringplug.Patch(box="T2", tau0=tau0, strip=3000.0, dt=2.5, seed=1, progress=False,
+                          **kw)
+
+
 def part_large(cases: list[tuple[str, int, float]], steps: int, threads: int) -> list[str]:
     rows = ["| box | N | gravity | s per step, refresh steps | s per step, others | "
             "CPU s per orbit (extrapolated) | peak RSS (GB) |", "|---|---|---|---|---|---|---|"]
     for label, n, tau0 in cases:
         for grav in ("cutoff", "tree"):
-            p = square(n, tau0, gravity=grav, gravity_every=50, ghost_boxes=2,
-                       opening_angle=0.5, threads=threads)
+            kw = {"gravity": grav, "gravity_every": 50, "ghost_boxes": 2,
+                  "opening_angle": 0.5, "threads": threads}
+            p = t2_filled(tau0, **kw) if n == 0 else square(n, tau0, **kw)
             p.steps(1)   # the first refresh (and list build) outside the timing
             p.steps(49)
             t_ref = t_oth = 0.0
@@ -107,11 +118,38 @@ def part_large(cases: list[tuple[str, int, float]], steps: int, threads: int) ->
     return rows
 
 
+def part_tree(n: int, refreshes: int) -> list[str]:
+    """CPU seconds of one gravity refresh of REBOUND's tree against its ghost boxes and
+    opening angle, and of the cut-off gravity, at the same N (tau0 = 0.05)."""
+    rows = ["| gravity | ghost boxes per side | opening angle (rad) | CPU s per refresh | "
+            "per particle (us) |", "|---|---|---|---|---|"]
+    settings = [("tree", 1, 0.5), ("tree", 2, 0.5), ("tree", 2, 0.7), ("tree", 2, 1.0),
+                ("cutoff", 0, 0.0)]
+    for grav, ghosts, theta in settings:
+        kw = {"gravity": grav, "gravity_every": 1}
+        if grav == "tree":
+            kw.update(ghost_boxes=ghosts, opening_angle=theta)
+        p = square(n, **kw)
+        p.steps(1)
+        with Timer() as t:
+            p.steps(refreshes)   # gravity_every = 1: a refresh at every step
+        q = square(n)
+        q.steps(1)
+        with Timer() as t0:
+            q.steps(refreshes)
+        per = max(t.cpu - t0.cpu, 0.0) / refreshes
+        print(f"tree-params N={n} {grav} ghosts={ghosts} theta={theta}: {per:.3f} s per "
+              "refresh", flush=True)
+        rows.append(f"| {grav} | {ghosts if grav == 'tree' else '-'} | "
+                    f"{theta if grav == 'tree' else '-'} | {per:.3f} | {per / n * 1e6:.2f} |")
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter timings, smaller boxes")
-    ap.add_argument("--parts", nargs="+", default=["threads", "setup", "large"],
-                    choices=["threads", "setup", "large"])
+    ap.add_argument("--parts", nargs="+", default=["threads", "setup", "large", "tree"],
+                    choices=["threads", "setup", "large", "tree"])
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--large-steps", type=int, default=None)
     ap.add_argument("--threads", type=int, default=1, help="threads of the 'large' part")
@@ -131,13 +169,19 @@ def main() -> None:
     if "large" in args.parts:
         steps = args.large_steps or (50 if args.quick else 100)
         steps = max(50, steps // 50 * 50)
-        cases = ([("T2-like, tau0 = 0.5", 50_000, 0.5), ("square, tau0 = 0.05", 100_000, TAU0)]
+        # n = 0: the T2 box filled (N = 143,239 at tau0 = 0.5)
+        cases = ([("square, tau0 = 0.5", 30_000, 0.5), ("square, tau0 = 0.05", 100_000, TAU0)]
                  if args.quick else
-                 [("T2-like, tau0 = 0.5", 200_000, 0.5), ("square, tau0 = 0.05", 1_000_000, TAU0)])
+                 [("T2 filled, tau0 = 0.5", 0, 0.5), ("square, tau0 = 0.05", 1_000_000, TAU0)])
         out += [f"Large self-gravitating patches ({args.threads} thread(s), {steps} steps after "
                 "50 of warm-up, gravity refreshed every 50 steps; CPU time; cost per orbit = "
                 "P/dt steps at the measured mix):", ""]
         out += part_large(cases, steps, args.threads)
+    if "tree" in args.parts:
+        n = 30_000 if args.quick else 100_000
+        out += ["", f"What a refresh costs (N = {n}, tau0 = 0.05, one thread; a step with the "
+                "refresh minus a step without, CPU time):", ""]
+        out += part_tree(n, 2 if args.quick else 3)
     print(f"total {time.perf_counter() - t0:.0f} s wall", flush=True)
     text = "\n".join(out)
     if args.no_write:

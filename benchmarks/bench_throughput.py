@@ -24,7 +24,7 @@ CPU time of this process is the primary measure on this shared 2-core machine
 of each ringplug row is against the faster stock REBOUND collision search at
 the same N and gravity.  Targets (issue 7): >= 20x stock non-gravitating at both
 N; >= 1x with the tree refreshed every step; >= 20x for refresh-50 self-gravity
-against stock self-gravitating REBOUND.
+against stock self-gravitating REBOUND; issue 15: >= 60x non-gravitating, one thread.
 
     python benchmarks/bench_throughput.py [--quick] [--steps S] [--repeats R]
 
@@ -133,6 +133,8 @@ def scenario(n: int, gravity: bool, args: argparse.Namespace) -> list[dict]:
     patches = {}
     for label, grav, every in rp_cases:
         p = ringplug_patch(n, grav, every, seed)
+        if p.sort_every:   # what Patch.run does at its first step (cache order, N >= 1e4)
+            p.sort()
         patches[label] = p
         cases[label] = p.sim
         # gravity every step is ~REBOUND's speed: fewer steps keep the repeat short
@@ -173,7 +175,7 @@ def scenario(n: int, gravity: bool, args: argparse.Namespace) -> list[dict]:
 
 
 TARGETS = {  # (N, gravity, ringplug label) -> (target ratio, what)
-    ("none", "ringplug"): (20.0, ">= 20x stock non-gravitating"),
+    ("none", "ringplug"): (60.0, ">= 60x stock non-gravitating (issue 15)"),
     ("grav", "ringplug, tree every step"): (1.0, ">= 1x with the tree at the same work"),
     ("grav", "ringplug, tree every 50"): (20.0, ">= 20x, refresh 50 vs stock self-gravitating"),
     ("grav", "ringplug, cut-off every 50"): (20.0, ">= 20x, refresh 50 vs stock self-gravitating"),
