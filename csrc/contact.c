@@ -414,33 +414,44 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     const double* const ref = s->ref;
     struct rp_body* const body = s->body;
     const int nt = rp_threads_for(s->threads, N);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) \
+    const struct rp_box box_shared = *box;
+    #pragma omp parallel num_threads(nt) if(nt > 1) \
         reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
+    {
+    /* Private copies: the loop must not reload shared state through pointers. */
+    const struct rp_box bx = box_shared;
+    const struct reb_particle* const pp = ps;
+    const double* const rf = ref;
+    struct rp_body* const bd = body;
+    const int with_window = window > 0., with_list = have_list;
+    const double psi = Psi, psi_dt = Psi_dt;
+    #pragma omp for schedule(static)
     for (size_t i = 0; i < N; i++){
-        const struct reb_particle* p = &ps[i];
+        const struct reb_particle* p = &pp[i];
         struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
         ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX) & (fabs(b.z) < RP_POS_MAX)   /* false for NaN */
             & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
             & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
-        rp_box_wrap(box, &b);
+        rp_box_wrap(&bx, &b);
         rmax = b.r > rmax ? b.r : rmax;
-        if (window > 0.){
+        if (with_window){
             /* speed relative to the shear flow: bounds every pair's approach speed */
-            const double wy = b.vy - Psi*b.x;
+            const double wy = b.vy - psi*b.x;
             const double v2 = b.vx*b.vx + wy*wy + b.vz*b.vz;
             v2max = v2 > v2max ? v2 : v2max;
         }
-        if (have_list){
-            const double* q = ref + 4*i;
+        if (with_list){
+            const double* q = rf + 4*i;
             const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
             double dx, dy, dz, dvy;
-            rp_box_separation(box, &rb, &b, &dx, &dy, &dz, &dvy);
-            dy -= Psi_dt*q[0];
+            rp_box_separation(&bx, &rb, &b, &dx, &dy, &dz, &dvy);
+            dy -= psi_dt*q[0];
             const double u2 = dx*dx + dy*dy + dz*dz;
             u2max = u2 > u2max ? u2 : u2max;
             radius_changed |= (b.r != q[3]);
         }
-        body[i] = b;
+        bd[i] = b;
+    }
     }
     if (!ok){
         rp_report_particle(r, ps, N);
