@@ -1,8 +1,8 @@
 """Make the README's figures (docs/figures/): one of each kind ringplug draws.
 
 * ``default-snapshot.png``, ``default-timeseries.png``: ``ringplug plot`` of the built-in
-  default scene (30 orbits, a snapshot every orbit);
-* ``default-movie.gif``: ``ringplug movie`` of the same run (31 frames; every second one
+  default scene (40 orbits, a snapshot every orbit);
+* ``default-movie.gif``: ``ringplug movie`` of the same run (41 frames; every second one
   is kept, in four grey levels, to keep the file small);
 * ``theta-scan.png``: ``ringplug compare --x theta`` of the default scene at
   theta = 0.5, 1, 2 (20 orbits each: steady from a few orbits on);
@@ -52,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="directory of the figures (default: docs/figures)")
     ap.add_argument("--work", default=None, help="directory for the run files (default: "
                                                  "a temporary one)")
-    ap.add_argument("--orbits", type=float, default=30.0, help="default-scene run length")
+    ap.add_argument("--orbits", type=float, default=cli.DEFAULT_SCENE["orbits"],
+                    help="default-scene run length")
     ap.add_argument("--scan-orbits", type=float, default=20.0, help="theta-scan run length")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)

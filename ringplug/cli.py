@@ -405,11 +405,12 @@ def _check_figure_path(path: str, flag: str) -> None:
 # spheroid of Saturn's mass and density, theta = 1, r = 100,000 km, r_p = 1 m, eps_n = 0.1,
 # dt = 2.5 s, no self-gravity) with these keys changed, so that it reaches a detected
 # steady state within a minute: the paper's other optical depth (tau0 = 0.5) in a
-# 100 x 100 r_p T1 box (N = 1592), 30 orbits.  Measured (seeds 0, 1): T_g is steady from
-# 3-7 orbits on and detected so in every run of 15-60 orbits, at 1.3-1.5 CPU s an orbit;
-# the paper's T1 box at tau0 = 0.05 (N = 1432) is not detected steady before ~130 orbits
-# (T_g correlated over ~16 orbits), even when started at its steady dispersion.
-DEFAULT_SCENE: dict[str, Any] = {"tau0": 0.5, "box_x": 100.0, "box_y": 100.0, "orbits": 30.0}
+# 100 x 100 r_p T1 box (N = 1592), 40 orbits.  Measured: T_g relaxes within 3-7 orbits;
+# runs of 40 orbits were detected steady for 7 of seeds 0-7 (seed 7 from 45 orbits on; of
+# 30 or 35 orbits for 3 of 8), at about 0.95 CPU s an orbit.  The paper's T1 box at
+# tau0 = 0.05 (N = 1432) is not detected steady before ~130 orbits (T_g correlated over
+# many orbits), even when started at its steady dispersion.
+DEFAULT_SCENE: dict[str, Any] = {"tau0": 0.5, "box_x": 100.0, "box_y": 100.0, "orbits": 40.0}
 DEFAULT_OUTPUT = "ringplug-run.h5"
 
 
@@ -422,7 +423,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
             "optionally grouped in tables) and write one HDF5 file: time series of the "
             "Appendix C diagnostics, snapshots, steady-state summary and a checkpoint.  "
             "Without CONFIG, runs the built-in default scene (PatchConfig's defaults with "
-            "tau0 = 0.5, box_x = box_y = 100 m, orbits = 30: a non-gravitating Saturn T1 "
+            "tau0 = 0.5, box_x = box_y = 100 m, orbits = 40: a non-gravitating Saturn T1 "
             "patch of 1592 particles that is steady within a minute).  Keys a CONFIG does "
             "not give take PatchConfig's defaults (README: Configuration).  With --resume, "
             "the run in OUTPUT continues from its last checkpoint with its stored "

@@ -344,3 +344,17 @@ def test_t2_snapshot_shows_the_ring_not_the_empty_box(tmp_path):
     import matplotlib.pyplot as plt
 
     plt.close("all")
+
+
+def test_steady_summary_names_the_window_in_orbits(runs):
+    # the same record, its summary marked steady from the 17th output on (a unit test of
+    # the text; whether a run is steady is ringplug.diagnostics' business)
+    rec = io.read_run(runs["scene"])
+    t = np.asarray(rec.timeseries["t"])
+    rec.summary = {**rec.summary, "steady": True, "t_steady": float(t[16]),
+                   "steady_reason": "stationary"}
+    text = report.format_summary(rec, "x.h5")
+    assert f"from {t[16] / PERIOD:.3g} orbits" in text and "NOT" not in text
+    assert f"means over {t[16] / PERIOD:.3g}-{t[-1] / PERIOD:.3g} orbits" in text
+    d = report.summary_dict(rec)
+    assert d["steady"]["window_start"] == t[16] and "advice" not in d["steady"]
