@@ -136,7 +136,7 @@ def test_run_without_config_runs_the_default_scene(tmp_path, capsys):
     text = _stdout(capsys, ["run", "-o", str(out), "--orbits", "0.25", "--no-progress"])
     assert "the built-in default scene" in text and "N = 1592" in text
     stored = io.read_run(out).config
-    assert config_from_mapping({**stored, "orbits": 30.0}) == \
+    assert config_from_mapping({**stored, "orbits": cli.DEFAULT_SCENE["orbits"]}) == \
         config_from_mapping(cli.DEFAULT_SCENE)
 
 
