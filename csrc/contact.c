@@ -770,6 +770,13 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     const int sample = !cnt->have_sampled || r->steps_done != cnt->last_step;
     if (sample && rp_contacts_check_dt(r, prm, 0)) return;
     const int friction = prm->mu > 0.;
+    if (friction && !rp_is_ghill(r)){
+        /* add_contacts refuses this; the integrator was changed afterwards */
+        rp_fail(r, "ringplug contacts: friction needs the ghill integrator (spins are "
+                "kicked with its one force evaluation per step), not '%s'.",
+                r->integrator.name ? r->integrator.name : "?");
+        return;
+    }
     if (friction && rp_contacts_spin_ready(r, s, N)) return;
 
     /* The pair loop, in two passes.  First (threaded, one row per iteration,

@@ -82,6 +82,7 @@ __all__ = [
 ]
 
 QUANTITIES = ("c_x_box", "c_y_box", "c_z_box", "T_g_box", "Q_box",
+              "c_x_box_mw", "c_z_box_mw", "T_g_box_mw",
               "c_x", "c_y", "c_z", "T_g", "Q",
               "t_v", "t_v_centred", "omega_c", "omega_c_both")
 """The quantities compared, in table order (definitions: `DEFINITIONS`)."""
@@ -99,6 +100,8 @@ SYSTEMATIC: dict[str, float] = {
     "c_x_box": 0.04, "c_y_box": 0.04, "c_z_box": 0.04, "T_g_box": 0.07, "Q_box": 0.04,
     "c_x": 0.04, "c_y": 0.04, "c_z": 0.04, "T_g": 0.07, "Q": 0.04,
     "t_v": 0.04, "t_v_centred": 0.04,
+    # The same dispersions mass-weighted (equal to the above for identical particles).
+    "c_x_box_mw": 0.04, "c_z_box_mw": 0.04, "T_g_box_mw": 0.07,
     # The dashpot slows a pair between touch and the first sample of its overlap
     # (by up to ~30 % within one 2.5 s step), so ringplug sees lower approach speeds
     # and misses impacts just above the threshold: 15 %, measured 0.9-1.0 in
@@ -442,7 +445,9 @@ class CrosscheckResult:
 
 
 _LABELS = {"c_x_box": "box RMS", "c_y_box": "box RMS", "c_z_box": "box RMS",
-           "T_g_box": "box RMS", "Q_box": "box RMS c_x", "c_x": "paper: local RVE",
+           "T_g_box": "box RMS", "Q_box": "box RMS c_x", "c_x_box_mw": "box RMS, by mass",
+           "c_z_box_mw": "box RMS, by mass", "T_g_box_mw": "box RMS, by mass",
+           "c_x": "paper: local RVE",
            "c_y": "paper: local RVE", "c_z": "paper: local RVE", "T_g": "paper: local RVE",
            "Q": "paper: local RVE c_x", "t_v": "paper: about z = 0",
            "t_v_centred": "about mean z", "omega_c": "paper: each impact once",

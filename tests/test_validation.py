@@ -48,7 +48,8 @@ def run_ringplug(patch: Patch) -> dict[str, np.ndarray]:
 # -- 1. spherical body, non-gravitating: soft spheres vs stock REBOUND hard spheres -----
 
 
-def compare_with_stock_rebound(box: float, orbits: float, seed: int) -> None:
+def compare_with_stock_rebound(box: float, orbits: float, seed: int,
+                               extra: dict[str, Any] | None = None) -> None:
     """Run both codes from the same initial state and compare the steady state.
 
     The stock-REBOUND side (sei, shear box, tree collision search, hard spheres with
@@ -71,10 +72,11 @@ def compare_with_stock_rebound(box: float, orbits: float, seed: int) -> None:
     # its block errors say (benchmarks/BENCHMARKS.md, "Contact accuracy: rings").
     cfg = dict(box_x=box, box_y=box, tau0=0.25, eps_n=EPS_N, orbits=orbits, seed=seed,
                output_every=period / 4, contact_scheme="force")
+    cfg.update(extra or {})
     runs = [run_code(cfg, code, impact_threshold=0.1) for code in ("ringplug", "rebound")]
     assert runs[0]["initial_digest"] == runs[1]["initial_digest"]  # the same particles
     rows, window = compare(runs, t_start=0.5)
-    print(f"\nnon-gravitating, tau = 0.25, {box:g} x {box:g} m, N = {runs[0]['N']}, "
+    print(f"\nnon-gravitating, tau = 0.25, {box:g} x {box:g} m, N = {runs[0]['N']}, {extra}, "
           f"{orbits:g} orbits, averages over t >= {window['t_start_s'] / period:g} orbits")
     for r in rows:
         print(f"  {r['quantity']:12s} ringplug {r['ringplug']:.4g} +- {r['ringplug_err']:.2g}"
@@ -102,6 +104,30 @@ def test_non_gravitating_soft_spheres_match_stock_rebound_hard_spheres() -> None
 @pytest.mark.slow
 def test_non_gravitating_soft_spheres_match_stock_rebound_hard_spheres_large() -> None:
     compare_with_stock_rebound(box=120.0, orbits=24.0, seed=4)
+
+
+# -- 1b. size distribution and Bridges restitution: soft vs stock REBOUND hard spheres ----
+#
+# The same non-gravitating tau = 0.25 ring with radii q = 3 between 0.5 and 2 m (both
+# codes start from the same drawn radii and positions), with the constant eps_n = 0.1 and
+# with the Bridges et al. (1984) law (REBOUND: a coefficient_of_restitution callback of
+# the normal approach speed; ringplug: each contact's damping chosen at its onset).  The
+# allowances are the identical-particle ones (ringplug.crosscheck.SYSTEMATIC), on the
+# number- and the mass-weighted dispersions alike.
+
+SIZES = {"size_distribution": {"q": 3.0, "r_min": 0.5, "r_max": 2.0}}
+
+
+@pytest.mark.parametrize("eps_n", [EPS_N, "bridges"])
+def test_size_distribution_matches_stock_rebound(eps_n) -> None:
+    compare_with_stock_rebound(box=60.0, orbits=12.0, seed=3, extra={**SIZES, "eps_n": eps_n})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("eps_n", [EPS_N, "bridges"])
+def test_size_distribution_matches_stock_rebound_large(eps_n) -> None:
+    compare_with_stock_rebound(box=120.0, orbits=24.0, seed=4,
+                               extra={**SIZES, "eps_n": eps_n})
 
 
 # -- 2. spherical, self-gravitating: Salo (1995) as in the paper's Appendix B -----------
