@@ -326,3 +326,35 @@ def test_friction_is_refused_where_spins_cannot_be_carried() -> None:
     assert "pair_state" not in c.get_state()
     on = add_contacts(sim_with("ghill"), 0.5, t_contact=10.0, friction=0.5)
     assert on.scheme == "force"
+
+
+def test_sheared_rough_ring_reaches_rotational_equipartition() -> None:
+    """A non-gravitating sheared ring of perfectly rough spheres (eps_t = 1, sticking,
+    mu = 1000) heats its spins until the random rotational energy equals the random
+    translational one: the analytic prediction 2(1 + b)/(14 - 5(1 + b)) for the ratio
+    (Morishima & Salo 2004 confirm it in optically thin N-body rings; the same as the
+    rough-sphere kinetic theory of Luding et al. 1998) is 1 at b = 1.  tau = 0.05 (thin),
+    40 orbits (~7 s), averaged over the second half.  Measured 1.005 +- 0.017; allowed
+    3 block errors plus 2 % for the force scheme's 13 steps per contact (the oblique
+    impact's eps_t is 0.25 % off at 200 steps).  The second and last quarters agree (an
+    equilibrium, not a drift)."""
+    from ringplug.diagnostics import block_average
+    from ringplug.particles import luding_rotational_ratio
+
+    p = Patch(box_x=150.0, box_y=150.0, tau0=0.05, eps_n=0.5, friction=1000.0, eps_t=1.0,
+              orbits=40.0, seed=3, progress=False)
+    p.run(progress=False)
+    ts = p.history.timeseries
+    t = np.asarray(ts["t"]) / p.period
+    ratio = np.asarray(ts["rot_trans_ratio"])
+    mean, err = block_average(ratio[t >= 20.0])
+    expect = luding_rotational_ratio(1.0)
+    assert expect == pytest.approx(2 * 2.0 / (14 - 5 * 2.0), rel=1e-12)
+    assert abs(mean - expect) < 3 * err + 0.02 * expect, (mean, err)
+    q3, e3 = block_average(ratio[(t >= 20.0) & (t < 30.0)])
+    q4, e4 = block_average(ratio[t >= 30.0])
+    assert abs(q3 - q4) < 3 * math.hypot(e3, e4), (q3, e3, q4, e4)
+    # the rough spheres roll with the shear flow: a negative mean spin about z in the
+    # rotating frame, prograde (> 0) in the inertial one (half the vorticity is -0.75 Omega)
+    spin = np.asarray(ts["spin_z_per_Omega"])[t >= 20.0]
+    assert -1.0 < spin.mean() < 0.0
