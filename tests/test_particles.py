@@ -358,3 +358,19 @@ def test_sheared_rough_ring_reaches_rotational_equipartition() -> None:
     # rotating frame, prograde (> 0) in the inertial one (half the vorticity is -0.75 Omega)
     spin = np.asarray(ts["spin_z_per_Omega"])[t >= 20.0]
     assert -1.0 < spin.mean() < 0.0
+
+
+def test_patch_with_sizes_bridges_and_friction_resumes_bit_identically(tmp_path) -> None:
+    """A Patch run with all three features, stopped at half its length and resumed from
+    the run file, ends bit for bit where the uninterrupted run ends (spins, each pair's
+    law and spring, and the radii all come back from the checkpoint)."""
+    from conftest import full_and_resumed
+
+    cfg = {"box_x": 60.0, "box_y": 60.0, "tau0": 0.25, "orbits": 1.0, "seed": 2,
+           "output_every": 8067.5, "checkpoint_every": 8067.5, "snapshot_every": 16135.0,
+           "size_distribution": SD, "eps_n": "bridges", "friction": 0.5, "eps_t": 0.5}
+    a, b = full_and_resumed(tmp_path, cfg)
+    for q in ("x", "vx", "vz", "r"):
+        assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
+    for k in ("T_g", "impacts", "rot_trans_ratio", "spin_z", "c_x_box_mw"):
+        assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
