@@ -76,6 +76,7 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=None)
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--no-write", action="store_true", help="print, do not touch BENCHMARKS.md")
     args = ap.parse_args()
     sizes = args.sizes or ([1000, 3000, 10000, 30000] if args.quick
                            else [1000, 3000, 10000, 30000, 100000, 300000, 1000000])
@@ -100,7 +101,6 @@ def main() -> None:
             print(f"T2/T1 gravity={gravity:6s} N={n:6d}: T1 {r1['cpu'] * 1e9:.1f} ns, T2 "
                   f"{r2['cpu'] * 1e9:.1f} ns per particle-step (CPU): ratio "
                   f"{r2['cpu'] / r1['cpu']:.2f}", flush=True)
-    plot(scaling, os.path.join(HERE, "scaling.png"))
     lines = [
         "`Patch` (ghill, contacts eps_n = 0.1, t_contact = 32.3 s, streaming sums), dt = 2.5 s, "
         f"spherical Saturn at 100,000 km; scaling in square shear boxes at tau0 = {TAU0} (side "
@@ -124,6 +124,10 @@ def main() -> None:
         lines.append(f"| {r['gravity']} | {r['N']} | {r['T1']['cpu'] * 1e9:.1f} | "
                      f"{r['T2']['cpu'] * 1e9:.1f} | {r['T2']['cpu'] / r['T1']['cpu']:.2f} |")
     lines += ["", "![scaling](scaling.png)"]
+    if args.no_write:
+        print("\n".join(lines))
+        return
+    plot(scaling, os.path.join(HERE, "scaling.png"))
     write_section("Scaling with N, and T2 against T1 (bench_scaling.py)", "\n".join(lines))
 
 

@@ -12,6 +12,12 @@ Results do not depend on the thread count: every loop either writes only its own
 particle's data or sums in an order fixed by the particles alone, so a run with
 4 threads gives the same bits as a run with 1 (tests/test_threads.py).
 
+Threads need cores of their own.  With GNU libgomp's default wait policy a thread
+that finishes a loop first spins for the other; on a machine whose cores are busy with
+other processes (load above the core count) 2 threads were measured 15-30x slower in
+wall time than 1 (N = 1e5, load 8), and as fast as 1 with ``OMP_WAIT_POLICY=passive``
+(set before Python starts).  Hence the default of one thread.
+
 Built without OpenMP (the compiler had none) everything runs on one thread;
 `openmp_info` says so.  A process forked from one that already ran threads
 (``multiprocessing`` with the fork start method) runs its loops on one thread:
