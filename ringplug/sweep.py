@@ -293,12 +293,18 @@ def _duration(seconds: float) -> str:
 
 
 def _running(client: Any, keys: set[str]) -> int:
-    """How many of ``keys`` a worker is executing now (the scheduler's view)."""
+    """How many of ``keys`` the workers are executing now (the scheduler's view).
+
+    The scheduler's ``processing`` lists the tasks assigned to a worker, queued ones
+    included; a worker executes at most its thread count of them at once.
+    """
     try:
         busy = client.processing()
+        threads = client.nthreads()
     except Exception:  # the scheduler went away: the next wait says so
         return 0
-    return sum(1 for ks in busy.values() for k in ks if k in keys)
+    return sum(min(threads.get(w, 1), sum(1 for k in ks if k in keys))
+               for w, ks in busy.items())
 
 
 def _row(spec: SweepSpec, fut: Any, config: dict[str, Any], path: str) -> dict[str, Any]:

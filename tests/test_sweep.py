@@ -113,3 +113,26 @@ def test_sweep_file_is_read_and_checked(tmp_path) -> None:
     path.write_text("oops = 1\n")
     with pytest.raises(ValueError, match="oops"):
         load_sweep(path)
+
+
+def test_progress_counts_as_running_only_what_a_worker_can_execute() -> None:
+    # One single-threaded worker holding three tasks executes one of them; the scheduler
+    # lists all three as assigned to it, which the progress line once counted as running.
+    # Without the scheduler's queuing (worker-saturation inf) every task is assigned to
+    # the worker at once, the case the count has to get right.
+    import dask
+
+    from ringplug.sweep import _running
+
+    with dask.config.set({"distributed.scheduler.worker-saturation": "inf"}), \
+            distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                     dashboard_address=":0") as cluster, \
+            distributed.Client(cluster) as client:
+        futs = [client.submit(time.sleep, 1.0, pure=False) for _ in range(3)]
+        deadline = time.monotonic() + 10
+        while sum(len(v) for v in client.processing().values()) < 3:
+            assert time.monotonic() < deadline, "the scheduler never assigned the tasks"
+            time.sleep(0.05)
+        assert _running(client, {f.key for f in futs}) == 1
+        assert _running(client, set()) == 0
+        client.gather(futs)
