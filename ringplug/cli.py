@@ -634,7 +634,7 @@ def _add_compare(sub: argparse._SubParsersAction) -> None:
                 keys = a.quantity or (["T_g", "t_v", "omega_c"] + (
                     ["Q"] if any(r.config.get("gravity", "none") != "none" for r in recs)
                     else []))
-                fig = scan_figure(recs, a.x, keys)
+                fig = scan_figure(recs, a.x, keys, si=a.si)
             else:
                 fig = compare_figure(recs, a.runs, a.quantity)
             save_figure(fig, a.plot, dpi=a.dpi)

@@ -441,7 +441,7 @@ def compare_figure(records: Sequence[Any], names: Sequence[str],
 
 
 def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
-                group_by: str | None = None) -> Any:
+                group_by: str | None = None, si: bool = False) -> Any:
     """Quantities against a configuration key, one point per run with its error bar.
 
     Parameters
@@ -455,6 +455,10 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
     group_by : str, optional
         A configuration key whose values give separate series (``gravity``); default:
         the one non-numeric key that differs between the runs, if any.
+    si : bool
+        Plot in SI units.  In ring units each run is scaled by its own Ω (and r_p):
+        when those differ between the runs (a θ scan at fixed mass changes Ω) the axis
+        says so, and ratios between runs differ from the SI ones.
 
     Returns
     -------
@@ -493,7 +497,7 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
             x, y, e, steady = [], [], [], []
             for i in idx:
                 rec = records[i]
-                f = report.ring_units(rec).factor(q.scale) if q.ring_unit else 1.0
+                f = report.ring_units(rec).factor(q.scale) if q.ring_unit and not si else 1.0
                 if q.scale == "rp" and not q.ring_unit:
                     f = 1.0
                 m, er = rec.summary.get(f"{key}_mean"), rec.summary.get(f"{key}_err")
@@ -510,7 +514,13 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
                 ax.plot([x[k] for k in open_], [y[k] for k in open_], "o", ms=7, mfc="white",
                         mec=color, label=None)
         ax.set_title(q.label, fontsize=9, loc="left")
-        ax.set_ylabel(q.ring_unit or ("" if q.si_unit == "1" else q.si_unit))
+        si_label = "" if q.si_unit == "1" else q.si_unit
+        if si or not q.ring_unit:
+            ax.set_ylabel(si_label)
+        else:
+            omegas = [report.ring_units(r).Omega for r in records]
+            own = max(omegas) - min(omegas) > 1e-9 * max(omegas)
+            ax.set_ylabel(q.ring_unit + (", each run's own Omega" if own else ""))
         ax.set_xlabel(x_key)
         if min(xs) > 0 and max(xs) / min(xs) > 3:
             from matplotlib.ticker import FuncFormatter, NullFormatter

@@ -124,7 +124,8 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
                 rec.record(m)
                 if sim.steps_done % n_snap == 0:
                     patch._take_snapshot()
-                bar.update(n * orbits)
+                # the float sum of the increments may pass the total by an ulp
+                bar.update(min(n * orbits, bar.total - bar.n))
                 bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts))
                 if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
                     save_patch(patch, output)

@@ -222,6 +222,15 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
     assert ax.get_xlabel() == "theta" and len(ax.containers) >= 1  # error bars
     xs = sorted(x for c in ax.containers for x in c.lines[0].get_xdata())
     assert xs == [1.0, 2.0]
+    # theta changes Omega: ring units are each run's own, and the axis says so; in SI
+    # the points are the summary's own numbers
+    assert "own Omega" in ax.get_ylabel()
+    si = plots.scan_figure(recs, "theta", ["T_g"], si=True).axes[0]
+    assert si.get_ylabel() == "m^2/s^2"
+    by_x = {float(x): float(y) for c in si.containers
+            for x, y in zip(c.lines[0].get_xdata(), c.lines[0].get_ydata(), strict=True)}
+    for r in recs:
+        assert by_x[float(r.config["theta"])] == r.summary["T_g_mean"]
     import matplotlib.pyplot as plt
 
     plt.close("all")
@@ -358,3 +367,15 @@ def test_steady_summary_names_the_window_in_orbits(runs):
     assert f"means over {t[16] / PERIOD:.3g}-{t[-1] / PERIOD:.3g} orbits" in text
     d = report.summary_dict(rec)
     assert d["steady"]["window_start"] == t[16] and "advice" not in d["steady"]
+
+
+def test_progress_bar_ends_at_its_total(tmp_path):
+    # The bar's increments (steps x dt / period) summed in floating point passed the
+    # total by an ulp on this 3-orbit scene, and tqdm warned "clamping frac to range".
+    import warnings
+
+    from tqdm import TqdmWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TqdmWarning)
+        ringplug.Patch(cli.DEFAULT_SCENE, orbits=3).run(progress=True)
