@@ -610,7 +610,9 @@ def format_compare(records: Sequence[Any], names: Sequence[str], *,
         diff = ", ".join(f"{k} = {v}" for k, v in r["differs"].items())
         lines.append(f"[{i + 1}] {r['file']}: {steady}" + (f"; {diff}" if diff else ""))
     lines.append(f"scene of [1]: {d['runs'][0]['scene']}")
-    labw = max((len(q["label"]) for q in d["quantities"]), default=0) + 2
+    labw = max((len(q["label"]) for q in d["quantities"]), default=0) + 4
+    no_gravity = [i + 1 for i, r in enumerate(records)
+                  if r.config.get("gravity", "none") == "none"]
     unitw = max((len(q["ring_unit"] if ring and q["ring_unit"] else q["unit"])
                  for q in d["quantities"]), default=0) + 2
     colw = 26
@@ -618,8 +620,14 @@ def format_compare(records: Sequence[Any], names: Sequence[str], *,
     for q in d["quantities"]:
         if q["group"] != group:
             group = q["group"]
+            title = group
+            if group == _G and no_gravity:
+                title = ("Q (no self-gravity in these runs: for reference)"
+                         if len(no_gravity) == len(records) else
+                         f"{group} (Q of {', '.join(f'[{i}]' for i in no_gravity)}, "
+                         "runs without self-gravity: for reference)")
             lines.append("")
-            lines.append(f"{group:<{labw}}{'unit':<{unitw}}" + "".join(
+            lines.append(f"{title:<{labw}}{'unit':<{unitw}}" + "".join(
                 f"{f'[{i + 1}]':<{colw}}" for i in range(len(d["runs"]))))
         use_ring = ring and q["ring_unit"]
         unit = q["ring_unit"] if use_ring else (q["unit"] if q["unit"] != "1" else "")

@@ -203,6 +203,15 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
     a, b = str(runs["scene"]), str(runs["other"])
     text = _stdout(capsys, ["compare", a, b])
     assert "[1]" in text and "[2]" in text and "theta = 2.0" in text
+    # [1] has no self-gravity: its Q is marked as for reference, as `show` does
+    assert "Q of [1], runs without self-gravity: for reference" in text
+    # every label keeps a gap before its unit (the longest once ran into it)
+    labels = {q.label for q in report.QUANTITIES}
+    for line in text.splitlines():
+        lab = next((x for x in sorted(labels, key=len, reverse=True)
+                    if line.startswith("  " + x)), None)
+        if lab is not None and len(line) > len(lab) + 2:
+            assert line[2 + len(lab):4 + len(lab)] == "  ", line
     d = json.loads(_stdout(capsys, ["compare", a, b, "--json"]))
     assert "theta" in d["differ"] and len(d["quantities"][0]["runs"]) == 2
     # gravity terms: NaN for the run without gravity, a number for the other
