@@ -268,6 +268,10 @@ def stock_rebound(patch: Patch, *, min_impact_speed: float = 0.0,
         sim.gravity = "none"
     sim.collision = collision
     sim.collision_resolve = "hardsphere"
+    # REBOUND resolves each step's collisions in a random order drawn from rand_seed,
+    # which it seeds from the clock and pid: seeded from the run's seed, the stock run
+    # repeats bit for bit (unseeded, one 12-orbit run's c_y varied by 2-4 % between runs).
+    sim.rand_seed = int(c.seed) & 0xFFFFFFFF
     # minimum_collision_velocity stays 0: it would add energy to the slowest impacts,
     # which the soft-sphere law does not.
     sim.dt = c.dt
