@@ -27,7 +27,11 @@ def _find_library() -> str:
     if not candidates:
         if os.path.exists(os.path.join(os.path.dirname(here), "csrc")):
             # The bare source tree, found first because Python looks in the current
-            # directory (the repository root) before the installed package.
+            # directory (the repository root) before the installed package: use the
+            # library of that installed package when it is this very version.
+            installed = _installed_library()
+            if installed is not None:
+                return installed
             raise ImportError(
                 f"this is ringplug's source tree ({here}), imported because the current "
                 "directory is the repository root, and it has no compiled library: run "
@@ -40,6 +44,27 @@ def _find_library() -> str:
             "source tree)."
         )
     return candidates[0]
+
+
+def _installed_library() -> str | None:
+    """The compiled library of the installed ringplug distribution of this version."""
+    from importlib import metadata
+
+    from ._version import __version__
+
+    try:
+        dist = metadata.distribution("ringplug")
+    except metadata.PackageNotFoundError:
+        return None
+    if dist.version != __version__:
+        return None
+    for f in dist.files or ():
+        if f.parent.name == "ringplug" and f.name.startswith("_libringplug") \
+                and f.name.endswith(".so"):
+            path = str(dist.locate_file(f))
+            if os.path.exists(path):
+                return path
+    return None
 
 
 _REINSTALL_REBOUNDX = (

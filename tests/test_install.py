@@ -85,13 +85,26 @@ def test_version_has_one_source():
     assert ringplug.__version__ == importlib.metadata.version("ringplug")
 
 
-def test_importing_the_uncompiled_source_tree_says_what_happened(tmp_path) -> None:
+def test_importing_the_uncompiled_source_tree_uses_the_installed_library(tmp_path) -> None:
     # A user who installed with 'pip install .' and runs Python from the clone imports
-    # the bare source tree: the error must say so, not ask for an install.
+    # the bare source tree: it uses the installed library of the same version, and
+    # says what happened when there is none of that version.
     tree = tmp_path / "clone"
     shutil.copytree(os.path.join(ROOT, "ringplug"), tree / "ringplug",
                     ignore=shutil.ignore_patterns("*.so", "__pycache__"))
     (tree / "csrc").mkdir()
+    code = "import ringplug, ringplug._lib as L; print(ringplug.__file__); print(L.lib._name)"
+    res = subprocess.run([sys.executable, "-c", code], cwd=tree, capture_output=True,
+                         text=True)
+    installed = importlib.metadata.distribution("ringplug")
+    editable = not any(f.name.startswith("_libringplug") for f in installed.files or ())
+    if editable:  # a development install has no library of its own in site-packages
+        assert res.returncode != 0 and "source tree" in res.stderr, res.stderr
+    else:
+        assert res.returncode == 0, res.stderr
+        here, libname = res.stdout.split()
+        assert here.startswith(str(tree)) and not libname.startswith(str(tree))
+    (tree / "ringplug" / "_version.py").write_text('__version__ = "0.0.0.other"\n')
     res = subprocess.run([sys.executable, "-c", "import ringplug"], cwd=tree,
                          capture_output=True, text=True)
     assert res.returncode != 0
