@@ -52,18 +52,17 @@ def _installed_library() -> str | None:
 
     from ._version import __version__
 
-    try:
-        dist = metadata.distribution("ringplug")
-    except metadata.PackageNotFoundError:
-        return None
-    if dist.version != __version__:
-        return None
-    for f in dist.files or ():
-        if f.parent.name == "ringplug" and f.name.startswith("_libringplug") \
-                and f.name.endswith(".so"):
-            path = str(dist.locate_file(f))
-            if os.path.exists(path):
-                return path
+    # Every distribution of the name: 'pip install .' also leaves a ringplug.egg-info in
+    # the repository root, which the current directory on sys.path finds first.
+    for dist in metadata.distributions(name="ringplug"):
+        if dist.version != __version__:
+            continue
+        for f in dist.files or ():
+            if f.parent.name == "ringplug" and f.name.startswith("_libringplug") \
+                    and f.name.endswith(".so"):
+                path = str(dist.locate_file(f))
+                if os.path.exists(path):
+                    return path
     return None
 
 

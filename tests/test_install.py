@@ -93,6 +93,12 @@ def test_importing_the_uncompiled_source_tree_uses_the_installed_library(tmp_pat
     shutil.copytree(os.path.join(ROOT, "ringplug"), tree / "ringplug",
                     ignore=shutil.ignore_patterns("*.so", "__pycache__"))
     (tree / "csrc").mkdir()
+    # 'pip install .' leaves this in the clone; the current directory finds it first
+    egg = tree / "ringplug.egg-info"
+    egg.mkdir()
+    (egg / "PKG-INFO").write_text(f"Metadata-Version: 2.1\nName: ringplug\n"
+                                  f"Version: {ringplug.__version__}\n")
+    (egg / "SOURCES.txt").write_text("ringplug/__init__.py\n")
     code = "import ringplug, ringplug._lib as L; print(ringplug.__file__); print(L.lib._name)"
     res = subprocess.run([sys.executable, "-c", code], cwd=tree, capture_output=True,
                          text=True)
