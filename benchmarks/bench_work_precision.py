@@ -421,8 +421,8 @@ def branch(config: dict, start: str, integrator: str, dt: float, orbits: float,
         cfg["gravity_every"] = every
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # few steps per contact: intended
-        p = ringplug.Patch(ringplug.PatchConfig(**cfg, dt=dt, integrator=integrator,
-                                                orbits=orbits), _sim=sim)
+        p = ringplug.Patch._from_checkpoint(ringplug.PatchConfig(
+            **cfg, dt=dt, integrator=integrator, orbits=orbits), sim)
         with Timer() as t:
             summary = p.run(progress=False)
     row = {"integrator": integrator, "dt": dt, "every": every, "orbits": orbits,
@@ -754,7 +754,7 @@ def ring_branch(cfg: dict, blob: bytes, integrator: str, scheme: str, dt: float,
         c["gravity_every"] = max(1, round(every * 2.5 / dt))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # few steps per contact: intended
-        p = ringplug.Patch(ringplug.PatchConfig(**c, orbits=orbits), _sim=sim)
+        p = ringplug.Patch._from_checkpoint(ringplug.PatchConfig(**c, orbits=orbits), sim)
     P = p.period
     n_out = int(round(orbits * 8))
     steps = int(round(P / 8 / dt))
@@ -775,9 +775,25 @@ def ring_branch(cfg: dict, blob: bytes, integrator: str, scheme: str, dt: float,
     span = n_out * steps * dt
     return {"integrator": integrator, "scheme": scheme, "dt": dt, "cx": float(np.mean(cx)),
             "Tg": float(np.mean(tg)), "cpu_per_orbit": t.cpu / (span / P),
+            # the samples, for paired and blocked errors in rings-report
+            "cx_series": [float(f"{x:.6g}") for x in cx],
+            "Tg_series": [float(f"{x:.6g}") for x in tg],
+            "builds": p.contacts.builds,
             "impact_rate": (p.contacts.impacts - imp0) / span / sim.N,
             "max_overlap": p.contacts.max_overlap,
             "eps_effective": p.contacts.effective.eps_mean if p.contacts.effective else None}
+
+
+def _parse_setting(text: str) -> tuple[str, str, float]:
+    """'ghill:exact:2.5' -> ('ghill', 'exact', 2.5)."""
+    try:
+        integ, scheme, dt = text.split(":")
+        if integ not in ("ghill", "rk4") or scheme not in ("exact", "force"):
+            raise ValueError
+        return integ, scheme, float(dt)
+    except ValueError:
+        raise SystemExit(f"--ring-settings: {text!r} is not integrator:scheme:dt with "
+                         "integrator ghill or rk4, scheme exact or force, dt in s") from None
 
 
 def run_rings(args: argparse.Namespace) -> None:
@@ -789,11 +805,15 @@ def run_rings(args: argparse.Namespace) -> None:
         spin_orbits = 3
     out = {"ring": args.ring, "label": label, "orbits": orbits, "skip": skip,
            "spin_orbits": spin_orbits, "replicas": []}
-    settings = RING_SETTINGS if args.with_rk4_reference else RING_SETTINGS[:-1]
+    if args.ring_settings:
+        settings = [_parse_setting(x) for x in args.ring_settings]
+    else:
+        settings = RING_SETTINGS if args.with_rk4_reference else RING_SETTINGS[:-1]
+    out["spin_dt"] = args.spin_dt
     for seed in range(args.first_seed, args.first_seed + args.replicas):
         import tempfile
 
-        p = ringplug.Patch(**ring_cfg, dt=2.5, integrator="ghill", seed=seed,
+        p = ringplug.Patch(**ring_cfg, dt=args.spin_dt, integrator="ghill", seed=seed,
                            orbits=spin_orbits)
         with Timer() as t:
             p.sim.integrate(p.sim.t + spin_orbits * p.period, exact_finish_time=0)
@@ -818,66 +838,139 @@ def run_rings(args: argparse.Namespace) -> None:
         out["replicas"].append({"seed": seed, "N": p.sim.N, "rows": rows})
 
 
+def _blocking_error(x: np.ndarray, block: int) -> float:
+    """Standard error of the mean of a correlated series from means of ``block`` samples."""
+    nb = len(x) // block
+    if nb < 2:
+        return math.nan
+    m = x[:nb * block].reshape(nb, block).mean(axis=1)
+    return float(m.std(ddof=1) / math.sqrt(nb))
+
+
+def _mean_se(v: list[float]) -> tuple[float, float]:
+    a = np.asarray(v, dtype=float)
+    return float(a.mean()), (float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1
+                             else math.nan)
+
+
 def rings_report(args: argparse.Namespace) -> None:
-    """The BENCHMARKS.md section from the JSON files of run_rings."""
+    """The BENCHMARKS.md section from the JSON files of run_rings.
+
+    Two errors per setting: unpaired (the replica means' scatter, pooled over the
+    settings, as a difference of two independent settings) and paired (the scatter
+    over replicas of each replica's relative difference from the reference branch of
+    the same spin-up: what sharing the start cancels, it cancels).  The verdict uses
+    the paired error when there are at least 3 paired replicas.
+    """
     import json
 
     lines = []
     by_ring: dict[str, dict] = {}
     for path in args.ring_json:   # several files of one ring (other seeds) are merged
         res = json.load(open(path))
+        for rep in res["replicas"]:
+            rep.setdefault("orbits", res["orbits"])
+            rep.setdefault("skip", res["skip"])
         if res["ring"] in by_ring:
             by_ring[res["ring"]]["replicas"] += res["replicas"]
+            by_ring[res["ring"]].setdefault("machines", []).append(res.get("machine", ""))
         else:
+            res["machines"] = [res.get("machine", "")]
             by_ring[res["ring"]] = res
     for res in by_ring.values():
-        # replicas whose every setting finished
-        n_set = max(len(rep["rows"]) for rep in res["replicas"])
-        reps = [rep for rep in res["replicas"] if len(rep["rows"]) == n_set]
-        R = len(reps)
-        keys = [(r["integrator"], r["scheme"], r["dt"]) for r in reps[0]["rows"]]
-        stats = {}
-        for k in keys:
-            vals = {q: np.array([next(r[q] for r in rep["rows"]
-                                      if (r["integrator"], r["scheme"], r["dt"]) == k)
-                                 for rep in reps]) for q in ("cx", "Tg", "cpu_per_orbit",
-                                                             "impact_rate")}
-            stats[k] = {q: (float(v.mean()), float(v.std(ddof=1) / math.sqrt(R)) if R > 1
-                            else math.nan) for q, v in vals.items()}
-        # The scatter of one replica's mean, pooled over the settings (they differ by
-        # less than it): a steadier estimate than each setting's own R values give.
-        pooled = {q: math.sqrt(float(np.mean([stats[k][q][1] ** 2 for k in keys]))) for q in
-                  ("cx", "Tg")}
-        ref_key = ("rk4", "force", 0.625) if ("rk4", "force", 0.625) in stats else (
-            "ghill", "exact", 0.625)
+        reps = res["replicas"]
+
+        def key(r: dict) -> tuple[str, str, float]:
+            return (r["integrator"], r["scheme"], r["dt"])
+
+        keys: list[tuple[str, str, float]] = []
+        for rep in reps:
+            keys += [key(r) for r in rep["rows"] if key(r) not in keys]
+        keys.sort(key=lambda k: (-k[2], k[0] != "ghill", k[1] != "exact"))
+        have = {k: [rep for rep in reps if any(key(r) == k for r in rep["rows"])]
+                for k in keys}
+
+        def row_of(rep: dict, k: tuple[str, str, float]) -> dict:
+            return next(r for r in rep["rows"] if key(r) == k)
+
+        stats = {k: {q: _mean_se([row_of(rep, k)[q] for rep in have[k]])
+                     for q in ("cx", "Tg", "cpu_per_orbit", "impact_rate")} for k in keys}
+        ref_key = ("rk4", "force", 0.625)
+        if len(have.get(ref_key, [])) < 3:
+            ref_key = ("ghill", "exact", 0.625)
         ref = stats[ref_key]
-        lines += [f"**Ring {res['ring']}: {res['label']}**, N = {reps[0]['N']}, {R} replicas "
-                  f"(seeds 1..{R}: spin-up {res['spin_orbits']} orbits with ghill exact at "
-                  f"2.5 s, then {res['orbits']} orbits per setting from the same state, the "
-                  f"first {res['skip']} not averaged); box-RMS c_x and T_g sampled every 1/8 "
-                  "orbit; mean of the replica means +- their standard error; dev. = "
-                  "deviation from the reference in units of the standard error of a "
-                  "difference, sqrt(2) x the replica scatter pooled over the settings "
-                  f"(c_x {pooled['cx'] / ref['cx'][0]:.1%}, T_g {pooled['Tg'] / ref['Tg'][0]:.1%} "
-                  "of the reference). Reference: "
-                  f"{ref_key[0]} ({ref_key[1]}) at 0.625 s. {res.get('machine', '')}", "",
-                  "| integrator | scheme | dt (s) | c_x (m/s) | dev. (sigma) | T_g (m^2/s^2) "
-                  "| dev. (sigma) | impacts per particle per s | CPU s/orbit | within 1 sigma |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        # The scatter of one setting's replica mean, pooled over the settings (they
+        # differ by less than it): a steadier estimate than each setting's own.
+        pooled = {q: math.sqrt(float(np.nanmean([stats[k][q][1] ** 2 * len(have[k])
+                                                 for k in keys]))) for q in ("cx", "Tg")}
+        # Blocking error of one branch mean (blocks of 2 orbits) against the replica
+        # scatter: if the first is much smaller, branch means wander on longer times.
+        block = [_blocking_error(np.asarray(row_of(rep, ref_key)["Tg_series"]), 16)
+                 / row_of(rep, ref_key)["Tg"] for rep in have[ref_key]
+                 if "Tg_series" in row_of(rep, ref_key)]
+        seeds = sorted(rep["seed"] for rep in reps)
+        orbits = sorted({rep["orbits"] for rep in reps})
+        skip = sorted({rep["skip"] for rep in reps})
+        lines += [
+            f"**Ring {res['ring']}: {res['label']}**, N = {reps[0]['N']}, {len(reps)} replicas "
+            f"(seeds {', '.join(map(str, seeds))}: spin-up {res['spin_orbits']} orbits with "
+            f"ghill exact at {res.get('spin_dt', 2.5):g} s, then "
+            f"{'/'.join(f'{o:g}' for o in orbits)} orbits per setting from the same state, "
+            f"the first {'/'.join(f'{x:g}' for x in skip)} not averaged); box-RMS c_x and "
+            "T_g sampled every 1/8 orbit. Reference: "
+            f"{ref_key[0]} ({ref_key[1]}) at 0.625 s. Columns: mean of the replica means "
+            "+- their standard error; 'unpaired': deviation from the reference in units of "
+            "the standard error of a difference of independent settings, sqrt(2/R) x the "
+            "scatter of one replica mean pooled over the settings (T_g: "
+            f"{pooled['Tg'] / ref['Tg'][0]:.1%} per replica, c_x "
+            f"{pooled['cx'] / ref['cx'][0]:.1%}); 'paired': mean over replicas of each "
+            "replica's relative difference from its own reference branch +- its standard "
+            "error (sigma); 'halves': the paired T_g difference over the first and the "
+            "second half of the averaged window. The blocking error (2-orbit blocks) of "
+            "one reference branch's T_g mean is "
+            f"{np.nanmean(block) if block else math.nan:.1%}.", "",
+            "| integrator | scheme | dt (s) | R | c_x (m/s) | unpaired | paired c_x "
+            "| T_g (m^2/s^2) | unpaired | paired T_g | halves T_g | impacts per particle "
+            "per s | CPU s/orbit | within 1 sigma |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for k in keys:
             s = stats[k]
             cells, ok = [], True
+            paired_reps = [rep for rep in have[k] if rep in have[ref_key]]
             for q in ("cx", "Tg"):
                 m, e = s[q]
-                mr, er = ref[q]
-                sig = math.sqrt(2.0) * pooled[q]   # of a difference of two settings
+                mr, _er = ref[q]
+                sig = pooled[q] * math.sqrt(1.0 / len(have[k]) + 1.0 / len(have[ref_key]))
                 dev = (m - mr) / sig if k != ref_key else 0.0
-                ok &= abs(dev) <= 1.0
                 cells.append(f"{m:.4g} +- {e:.2g} | {m / mr - 1:+.1%} ({dev:+.1f})")
-            lines.append(f"| {k[0]} | {k[1]} | {k[2]:g} | " + " | ".join(cells)
-                         + f" | {s['impact_rate'][0]:.4g} | {s['cpu_per_orbit'][0]:.2f} | "
+                if k == ref_key:
+                    cells.append("ref.")
+                    continue
+                d = [row_of(rep, k)[q] / row_of(rep, ref_key)[q] - 1.0 for rep in paired_reps]
+                dm, de = _mean_se(d)
+                pdev = dm / de if de > 0 else math.nan
+                cells.append(f"{dm:+.2%} +- {de:.2%} ({pdev:+.1f})")
+                ok &= (abs(pdev) <= 1.0) if len(d) >= 3 else (abs(dev) <= 1.0)
+            halves = "ref."
+            if k != ref_key:
+                hs = []
+                for part in (0, 1):
+                    d = []
+                    for rep in paired_reps:
+                        a_, b_ = (np.asarray(row_of(rep, kk).get("Tg_series", []))
+                                  for kk in (k, ref_key))
+                        n = min(len(a_), len(b_)) // 2
+                        if n:
+                            sl = slice(part * n, (part + 1) * n)
+                            d.append(a_[sl].mean() / b_[sl].mean() - 1.0)
+                    hs.append(f"{_mean_se(d)[0]:+.1%} +- {_mean_se(d)[1]:.1%}" if len(d) > 1
+                              else "-")
+                halves = " / ".join(hs)
+            lines.append(f"| {k[0]} | {k[1]} | {k[2]:g} | {len(have[k])} | " + " | ".join(cells)
+                         + f" | {halves} | {s['impact_rate'][0]:.4g} | "
+                         f"{s['cpu_per_orbit'][0]:.2f} | "
                          + ("ref." if k == ref_key else ("yes" if ok else "no")) + " |")
-        lines.append("")
+        lines += ["", "Machines: " + "; ".join(sorted(set(res["machines"]))), ""]
     write_section("Contact accuracy: rings at the paper's step (bench_work_precision.py)",
                   "\n".join(lines))
 
@@ -900,6 +993,11 @@ def main() -> None:
                     help="'rings': seeds first-seed .. first-seed + replicas - 1")
     ap.add_argument("--with-rk4-reference", action="store_true",
                     help="'rings': also rk4 at 0.625 s (the most expensive branch)")
+    ap.add_argument("--ring-settings", nargs="+", default=[],
+                    help="'rings': the branches as integrator:scheme:dt (default: all of "
+                         "RING_SETTINGS)")
+    ap.add_argument("--spin-dt", type=float, default=2.5,
+                    help="'rings': dt of the ghill (exact) spin-up (s)")
     ap.add_argument("--json", default="rings.json", help="'rings': where to write the results")
     ap.add_argument("--ring-json", nargs="+", default=[],
                     help="'rings-report': the JSON files to tabulate")
