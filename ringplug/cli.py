@@ -501,8 +501,9 @@ def _run_run(args: argparse.Namespace) -> int:
             _print("ringplug run: the built-in default scene (ringplug.cli.DEFAULT_SCENE; "
                    "README: The default scene)")
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
-               f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}, nu2 = {f.nu2:.6g}, "
-               f"{patch.t_end / patch.period:g} orbits (~{_duration(e['cpu_seconds'])}, "
+               f"Omega = {f.Omega:.6g} rad/s, kappa = {f.kappa:.6g} rad/s, "
+               f"nu^2 = {f.nu2:.6g} s^-2, {_orbits(patch.t_end / patch.period)} "
+               f"(~{_duration(e['cpu_seconds'])}, "
                f"~{e['memory'] / 1e6:.0f} MB) -> {out}"
                + (f", resumed at t = {patch.sim.t:.6g} s" if args.resume else ""))
         try:
@@ -519,6 +520,11 @@ def _run_run(args: argparse.Namespace) -> int:
             return 130
     _print(_summary_table(out))
     return 0
+
+
+def _orbits(n: float) -> str:
+    """A run length in orbits, in words: "1 orbit", "0.5 orbits", "40 orbits"."""
+    return f"{n:g} orbit" + ("" if f"{n:g}" == "1" else "s")
 
 
 def _duration(seconds: float) -> str:
@@ -724,6 +730,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 # ---------------------------------------------------------------------------
 
 
+# Stock REBOUND's CPU time over ringplug's for the same scene, as `ringplug crosscheck`
+# measured it (31.6-36.9x on the default and self-gravitating scenes, docs/crosscheck/).
+_STOCK_SLOWDOWN = 35.0
+
+
 def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "crosscheck",
@@ -775,8 +786,13 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
             raise ValueError(f"--seeds must be an integer >= 1, got {a.seeds}")
         if a.workers is not None and a.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {a.workers}")
-        print(f"ringplug crosscheck: {a.config or 'default scene'}, {a.seeds} seed(s) -> {out}",
-              file=sys.stderr)
+        from .patch import Patch
+
+        est = Patch(config, progress=False).estimate["cpu_seconds"]
+        print(f"ringplug crosscheck: {a.config or 'default scene'}, {a.seeds} seed(s) -> {out}"
+              f" (about {_duration(est * a.seeds)} of CPU in ringplug and "
+              f"{_duration(_STOCK_SLOWDOWN * est * a.seeds)} in stock REBOUND, which runs "
+              f"~{_STOCK_SLOWDOWN:g}x slower)", file=sys.stderr)
         result = crosscheck(config, out, seeds=a.seeds, scheduler=a.scheduler,
                             n_workers=a.workers, impact_threshold=a.impact_threshold,
                             collision=a.collision, t_start=a.t_start)

@@ -73,7 +73,15 @@ _MAX_ROOT_BOXES = 10_000
 # memory, diagnostics work arrays), and the CPU time per particle-step of a
 # non-gravitating T1 run (benchmarks/BENCHMARKS.md: 1432 particles, 1e7 steps in
 # 8.8 minutes = 3.7e-8 s, rounded up for slower machines).
+# Peak resident memory of a run, measured (ru_maxrss) on Linux/CPython 3.11 for
+# tau0 = 0.5 patches of N = 1592 to 2e5 without gravity: ~105 MB for the interpreter with
+# numpy, h5py, REBOUND and ringplug loaded, ~960 B per particle (REBOUND's particles,
+# the contact grid and lists, the recorder's buffers) and 72 B per particle per snapshot
+# kept (8 floats and an id).  The per-particle figure is doubled to cover contact-dense
+# patches and the gravity tree; the estimate came out 1.1-1.3x the measured peak.
+_BYTES_BASE = 1.2e8
 _BYTES_PER_PARTICLE = 2000.0
+_BYTES_PER_SNAPSHOT_PARTICLE = 72.0
 _SECONDS_PER_PARTICLE_STEP = 5.0e-8
 _WARN_CPU_SECONDS = 24 * 3600.0
 _MAX_CPU_SECONDS = 10 * 3.15e7
@@ -266,8 +274,8 @@ class Patch:
         snap_every = c.snapshot_every if c.snapshot_every is not None else 5.0 * self.period
         n_out = self.t_end / max(out_every, c.dt) + 2
         n_snap = self.t_end / max(snap_every, out_every, c.dt) + 2
-        memory = (n * (_BYTES_PER_PARTICLE + 68.0 * n_snap) + n_out * 8.0 * len(UNITS) * 2
-                  + 3.0e8)  # + the interpreter, numpy, REBOUND
+        memory = (n * (_BYTES_PER_PARTICLE + _BYTES_PER_SNAPSHOT_PARTICLE * n_snap)
+                  + n_out * 8.0 * len(UNITS) * 2 + _BYTES_BASE)
         cost = _SECONDS_PER_PARTICLE_STEP * (3.0 if c.gravity != "none" else 1.0)
         return {"memory": memory, "cpu_seconds": n * steps * cost, "steps": steps,
                 "fill": fill, "output_every": max(out_every, c.dt)}

@@ -492,6 +492,7 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
             raise ValueError(f"unknown quantity {key!r}; one of "
                              f"{', '.join(q.key for q in report.QUANTITIES)}")
         q = by_key[key]
+        any_open = False
         for j, (g, idx) in enumerate(groups.items()):
             idx = sorted(idx, key=lambda i: xs[i])
             x, y, e, steady = [], [], [], []
@@ -511,8 +512,13 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
                         label=lab)
             open_ = [k for k, s_ in enumerate(steady) if not s_]
             if open_:
-                ax.plot([x[k] for k in open_], [y[k] for k in open_], "o", ms=7, mfc="white",
-                        mec=color, label=None)
+                # a hollow ring with a thick edge over the filled point: at the default
+                # size a thin-edged open marker was hard to tell from a filled one
+                any_open = True
+                ax.plot([x[k] for k in open_], [y[k] for k in open_], "o", ms=9, mfc="white",
+                        mec=color, mew=1.8, label=None, zorder=3)
+        if any_open:
+            ax.plot([], [], "o", ms=9, mfc="white", mec="0.3", mew=1.8, label="not steady")
         ax.set_title(q.label, fontsize=9, loc="left")
         si_label = "" if q.si_unit == "1" else q.si_unit
         if si or not q.ring_unit:
@@ -531,7 +537,7 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
             ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _p: f"{v:g}"))
             ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3)
-        if group_by:
+        if group_by or any_open:
             ax.legend(fontsize=7)
     for ax in axes[n:]:
         ax.set_visible(False)

@@ -91,8 +91,9 @@ QUANTITIES: dict[str, Quantity] = {
     "omega_c_both": _q("1/s", "impact frequency per particle, each impact counted twice"),
     "impacts": _q("1", "impacts since the start of the run"),
     "overlapping": _q("1", "overlapping pairs at the output time"),
-    "max_overlap": _q("min(Ri,Rj)", "largest overlap since the last output, in the "
-                                     "smaller radius of the pair"),
+    "max_overlap": _q("min(Ri,Rj)", "largest overlap since the start of the run (a "
+                                     "running maximum), in the smaller radius of the "
+                                     "pair"),
     "Omega": _q("rad/s", "orbital frequency at the guiding centre"),
 }
 """Units and long name of every time-series quantity, by key."""

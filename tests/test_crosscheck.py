@@ -96,8 +96,12 @@ def test_cli_with_a_given_scheduler_runs_and_prints_the_table(tmp_path, capsys) 
         code = cli.main(["crosscheck", str(cfg), "--scheduler", cluster.scheduler_address,
                          "--impact-threshold", "0.2"])
     assert code == 0
-    out = capsys.readouterr().out
+    cap = capsys.readouterr()
+    out = cap.out
     assert "omega_c_both" in out and "0.2 Omega rp" in out
+    # before it starts, the cost of both codes (a bare crosscheck once ran ~25 CPU-min
+    # without saying so)
+    assert "of CPU in ringplug and" in cap.err and "in stock REBOUND" in cap.err
     assert (tmp_path / "tiny-crosscheck" / "crosscheck.png").exists()
 
 

@@ -277,3 +277,30 @@ def test_gravity_runs_round_the_cadences_to_whole_gravity_intervals(tmp_path, gr
     if box == "T2":  # T2's areas use the ring's width w_r, not the box
         assert ts["tau"][0] == pytest.approx(120 * math.pi / (
             ts["w_r"][0] * 50.0), rel=1e-12)
+
+
+def test_memory_estimate_covers_the_measured_peak_without_tripling_it(tmp_path) -> None:
+    """The size guard refuses runs that would not fit in memory, so its estimate must
+    not be below the real peak; a new user read "~304 MB" for a run that peaked at
+    115 MB, so it must not be far above either.  A fresh interpreter runs a 20,000-particle
+    tau0 = 0.5 patch with 20 snapshots kept and reports its peak resident memory
+    (ru_maxrss); the estimate came out 1.1-1.3x that peak on Linux (the allowance 2x
+    leaves room for other platforms' allocators and libraries)."""
+    import subprocess
+    import sys
+
+    code = f"""
+import resource, ringplug
+side = (20000 * 3.141592653589793 / 0.5) ** 0.5
+p = ringplug.Patch(ringplug.PatchConfig(tau0=0.5, box_x=side, box_y=side, orbits=0.02,
+                   output_every=30.0, snapshot_every=30.0), progress=False)
+est = p.estimate["memory"]
+p.run({str(tmp_path / "m.h5")!r}, progress=False)
+print(est, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024.0)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path).stdout.split()
+    est, peak = float(out[0]), float(out[1])
+    if sys.platform != "linux":
+        pytest.skip("ru_maxrss is in kilobytes on Linux only")
+    assert peak <= est <= 2.0 * peak, (est, peak)

@@ -135,6 +135,9 @@ def test_run_without_config_runs_the_default_scene(tmp_path, capsys):
     out = tmp_path / "d.h5"
     text = _stdout(capsys, ["run", "-o", str(out), "--orbits", "0.25", "--no-progress"])
     assert "the built-in default scene" in text and "N = 1592" in text
+    # the header gives the frequencies with their units, and the length in good English
+    assert "rad/s, kappa = " in text and " s^-2, " in text and "0.25 orbits (~" in text
+    assert cli._orbits(1.0) == "1 orbit" and cli._orbits(40.0) == "40 orbits"
     stored = io.read_run(out).config
     assert config_from_mapping({**stored, "orbits": cli.DEFAULT_SCENE["orbits"]}) == \
         config_from_mapping(cli.DEFAULT_SCENE)
@@ -231,6 +234,10 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
     assert ax.get_xlabel() == "theta" and len(ax.containers) >= 1  # error bars
     xs = sorted(x for c in ax.containers for x in c.lines[0].get_xdata())
     assert xs == [1.0, 2.0]
+    # runs that are not steady are drawn hollow with a thick edge, and the legend says so
+    labels = [h.get_label() for h in ax.get_legend_handles_labels()[0]]
+    steady = [bool(r.summary.get("steady")) for r in recs]
+    assert ("not steady" in labels) == (not all(steady))
     # theta changes Omega: ring units are each run's own, and the axis says so; in SI
     # the points are the summary's own numbers
     assert "own Omega" in ax.get_ylabel()
