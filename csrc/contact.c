@@ -378,11 +378,16 @@ static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_para
 
 /* Wrapped, checked copies of the particles and an up-to-date Verlet list.
  * `window` > 0 (s): the list must also hold every pair that may touch within
- * +-window/2 of now in free flight (the exact operator's window).  Returns 0,
- * or -1 after reporting an error. */
+ * +-window/2 of now in free flight (the exact operator's window).  `kick` != 0
+ * (s): first give every particle the kick v += a kick (ghill's half kick before
+ * the exact operator), in the same loop: one pass over REBOUND's particles and
+ * one threaded region fewer per step, the same operations per particle.
+ * *kicked (may be NULL) is set to 1 once the kick is given.  Returns 0, or -1
+ * after reporting an error (before the kick for the errors found before the
+ * copy loop). */
 static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
-                               const struct reb_particle* ps, size_t N, struct rp_box* box,
-                               double window){
+                               struct reb_particle* ps, size_t N, struct rp_box* box,
+                               double window, double kick, int* kicked){
     struct rp_contact_params* const prm = &s->pub.params;
     if (N >= UINT32_MAX){
         rp_fail(r, "ringplug contacts: more than 2^32 - 2 particles.");
@@ -415,19 +420,25 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     struct rp_body* const body = s->body;
     const int nt = rp_threads_for(s->threads, N);
     const struct rp_box box_shared = *box;
+    if (kicked) *kicked = 1;
     #pragma omp parallel num_threads(nt) if(nt > 1) \
         reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
     {
     /* Private copies: the loop must not reload shared state through pointers. */
     const struct rp_box bx = box_shared;
-    const struct reb_particle* const pp = ps;
+    struct reb_particle* const pp = ps;
     const double* const rf = ref;
     struct rp_body* const bd = body;
-    const int with_window = window > 0., with_list = have_list;
-    const double psi = Psi, psi_dt = Psi_dt;
+    const int with_window = window > 0., with_list = have_list, with_kick = kick != 0.;
+    const double psi = Psi, psi_dt = Psi_dt, kk = kick;
     #pragma omp for schedule(static)
     for (size_t i = 0; i < N; i++){
-        const struct reb_particle* p = &pp[i];
+        struct reb_particle* p = &pp[i];
+        if (with_kick){
+            p->vx += p->ax*kk;
+            p->vy += p->ay*kk;
+            p->vz += p->az*kk;
+        }
         struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
         ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX) & (fabs(b.z) < RP_POS_MAX)   /* false for NaN */
             & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
@@ -766,7 +777,7 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     if (prm->scheme == RP_CONTACT_SCHEME_EXACT && rp_is_ghill(r)) return;
     const size_t N = N_in > 0 ? (size_t)N_in : 0;
     struct rp_box box;
-    if (rp_contacts_prepare(r, s, ps, N, &box, 0.)) return;
+    if (rp_contacts_prepare(r, s, ps, N, &box, 0., 0., NULL)) return;
     const int sample = !cnt->have_sampled || r->steps_done != cnt->last_step;
     if (sample && rp_contacts_check_dt(r, prm, 0)) return;
     const int friction = prm->mu > 0.;
@@ -1122,18 +1133,19 @@ int rp_contacts_operator_pending(struct reb_simulation* r){
     return rp_contacts_exact_state(r) != NULL;
 }
 
-void rp_contacts_operator(struct reb_simulation* r, double dt){
+int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
+    int kicked = 0;
     struct rp_contacts* s = rp_contacts_exact_state(r);
-    if (s == NULL) return;
+    if (s == NULL) return kicked;
     struct rp_contact_params* const prm = &s->pub.params;
     struct rp_contact_counters* const cnt = &s->pub.counters;
     const size_t N = r->N > 0 ? (size_t)r->N : 0;
     struct reb_particle* const ps = r->particles;
     const double h = fabs(dt);
     struct rp_box box;
-    if (rp_contacts_check_dt(r, prm, 1)) return;
-    if (rp_contacts_prepare(r, s, ps, N, &box, h)) return;
-    if (!(h > 0.)) return;
+    if (rp_contacts_check_dt(r, prm, 1)) return kicked;
+    if (rp_contacts_prepare(r, s, ps, N, &box, h, kick, &kicked)) return kicked;
+    if (!(h > 0.)) return kicked;
     struct rp_osc osc_cal;
     const struct rp_osc* osc = NULL;
     if (prm->omega0 > 0.){
@@ -1148,7 +1160,7 @@ void rp_contacts_operator(struct reb_simulation* r, double dt){
     const size_t n_list = N ? row[N] : 0;
     if (rp_reserve_marks(s, n_list, N)){
         rp_fail(r, "ringplug contacts: out of memory.");
-        return;
+        return kicked;
     }
     /* The free-flight rejection of rp_op_pair, for every entry at the state the
      * operator starts from (threaded: each row writes its own entries).  A pair
@@ -1182,7 +1194,7 @@ void rp_contacts_operator(struct reb_simulation* r, double dt){
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
             if (rej[p] && !moved[i] && !moved[col[p]]) continue;
             const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc);
-            if (m < 0) return;
+            if (m < 0) return kicked;
             if (m) moved[i] = moved[col[p]] = 1;
         }
     }
@@ -1193,13 +1205,14 @@ void rp_contacts_operator(struct reb_simulation* r, double dt){
                 continue;
             }
             const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc);
-            if (m < 0) return;
+            if (m < 0) return kicked;
             if (m) moved[i] = moved[col[p]] = 1;
         }
     }
     cnt->max_overlap = acc.max_rel;
     cnt->contact_time += acc.contact_time;
     rp_record_sample(r, s, acc.impacts, acc.in_contact, acc.Fz, acc.Fx, acc.W);
+    return kicked;
 }
 
 struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct rebx_force* force,

@@ -128,10 +128,13 @@ double rp_zeta_for_eps(double eps);
 
 /* The exact pair-contact operator, for ghill (hill.c).  Pending: 1 if the
  * simulation has a contact force with the EXACT scheme (ghill then splits its
- * kick in two halves around rp_contacts_operator).  Operator: apply it over the
- * step dt centred on the current (mid-step) time; errors are reported through
- * reb_simulation_error and r->status, as from the force. */
+ * kick in two halves around rp_contacts_operator).  Operator: give every
+ * particle the first half kick v += a kick, then apply the operator over the
+ * step dt centred on the current (mid-step) time; returns 1 if it gave the kick
+ * (0 only after an error found first, or without an EXACT contact force: the
+ * caller kicks then).  Errors are reported through reb_simulation_error and
+ * r->status, as from the force. */
 int rp_contacts_operator_pending(struct reb_simulation* r);
-void rp_contacts_operator(struct reb_simulation* r, double dt);
+int rp_contacts_operator(struct reb_simulation* r, double dt, double kick);
 
 #endif

@@ -298,13 +298,15 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     double kick = dt;
     if (rp_contacts_operator_pending(r)){
         kick = 0.5*dt;
-        #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
-        for (size_t i = 0; i < N; i++){
-            ps[i].vx += ps[i].ax*kick;
-            ps[i].vy += ps[i].ay*kick;
-            ps[i].vz += ps[i].az*kick;
+        /* The operator gives the first half kick in its own particle loop. */
+        if (!rp_contacts_operator(r, dt, kick)){
+            #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+            for (size_t i = 0; i < N; i++){
+                ps[i].vx += ps[i].ax*kick;
+                ps[i].vy += ps[i].ay*kick;
+                ps[i].vz += ps[i].az*kick;
+            }
         }
-        rp_contacts_operator(r, dt);
     }
     int sane = 1;
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) reduction(&:sane)
