@@ -17,10 +17,23 @@ instruction counts (valgrind), which do not depend on the load of a shared machi
   (`Patch.sort`, as ``sort_every`` does from N = 1e4 on): the memory traffic
   that makes the cost per particle-step grow with N at a flat instruction count.
 
-    python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache] [--no-write]
+* ``serial``: the serial fraction of a two-thread step (tau0 = 0.05 square boxes,
+  N = 14324 and 1e5, ghill, exact contacts, streaming sums, no gravity; and N =
+  14324 with the cut-off gravity every 50 steps): callgrind with
+  ``--separate-threads=yes`` under OMP_NUM_THREADS=2 and OMP_WAIT_POLICY=passive
+  (a waiting thread sleeps, so it executes next to nothing), S and 2S steps after
+  the same warm-up.  What the main thread executes beyond what the worker does
+  is serial work (REBOUND's own loops, ringplug's serial sweeps and builds, load
+  imbalance): the serial fraction is f = (T_main - T_worker)/(T_main + T_worker)
+  and Amdahl's bound for two threads (T_main + T_worker)/T_main.  The functions
+  of that excess are listed.  Instructions are not time: memory traffic and the
+  cost of waking a thread are not in them (see bench_threads.py's ceiling).
+
+    python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache serial] [--no-write]
 
 Results: section "Instruction counts (bench_callgrind.py)" of BENCHMARKS.md.
-Run time: --quick ~4 min, full ~12 min (valgrind runs 30-100x slower).
+Run time: --quick ~4 min, full ~12 min (valgrind runs 30-100x slower); serial
+alone ~6 min.
 """
 
 from __future__ import annotations
@@ -44,6 +57,14 @@ def child(case: str, n: int, steps: int, warmup: int, sort: int) -> None:
 
     import ringplug
 
+    if case.startswith("serial"):
+        side = math.sqrt(n * math.pi / 0.05)
+        kw = {"gravity": "cutoff", "gravity_every": 50} if case == "serial-cutoff" else {}
+        p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1,
+                           progress=False, threads=2, **kw)
+        p.steps(warmup)
+        p.steps(steps)
+        return
     if case == "cache":
         side = math.sqrt(n * math.pi / 0.05)
         p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1,
@@ -90,6 +111,52 @@ def valgrind(tool: str, case: str, n: int, steps: int, warmup: int, sort: int = 
     return dict(zip(events, map(int, totals), strict=False))
 
 
+def thread_functions(path: str) -> dict[str, int]:
+    """Exclusive instructions per function of one callgrind output file."""
+    out = subprocess.run(["callgrind_annotate", "--inclusive=no", "--threshold=100",
+                          "--auto=no", path], capture_output=True, text=True,
+                         check=True).stdout
+    funcs: dict[str, int] = {}
+    for line in out.splitlines():
+        m = re.match(r"\s*([\d,]+)\s+(?:\([^)]*\)\s+)?(\S.*)$", line)
+        if not m or ":" not in m.group(2) or "PROGRAM TOTALS" in line:
+            continue
+        name = m.group(2).split(" [")[0].rsplit(":", 1)[-1]
+        funcs[name] = funcs.get(name, 0) + int(m.group(1).replace(",", ""))
+    return funcs
+
+
+def threads_run(case: str, n: int, steps: int, warmup: int) -> list[dict[str, int]]:
+    """Per-thread function counts (callgrind, two OpenMP threads, passive waits)."""
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "out")
+        env = dict(os.environ, OMP_NUM_THREADS="2", OMP_WAIT_POLICY="passive")
+        cmd = ["valgrind", "--tool=callgrind", "--separate-threads=yes",
+               f"--callgrind-out-file={out}", sys.executable, os.path.abspath(__file__),
+               "--child", case, str(n), str(steps), str(warmup), "0"]
+        subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=d, env=env)
+        files = sorted(f for f in os.listdir(d) if f.startswith("out-"))
+        return [thread_functions(os.path.join(d, f)) for f in files]
+
+
+def serial_fraction(case: str, n: int, steps: int, warmup: int) -> dict:
+    """Main-thread and worker instructions per particle-step, the serial excess by
+    function, from the difference of S and 2S steps."""
+    a = threads_run(case, n, steps, warmup)
+    b = threads_run(case, n, 2 * steps, warmup)
+    per = []
+    for fa, fb in zip(a, b, strict=True):
+        diff = {k: (fb.get(k, 0) - fa.get(k, 0)) / (steps * n) for k in set(fa) | set(fb)}
+        per.append(diff)
+    per.sort(key=lambda d: -sum(d.values()))
+    main_t, worker = per[0], per[1]    # the others (Python's helper threads) do ~nothing
+    t_main, t_work = sum(main_t.values()), sum(worker.values())
+    excess = {k: main_t.get(k, 0.0) - worker.get(k, 0.0) for k in set(main_t) | set(worker)}
+    return {"main": t_main, "worker": t_work,
+            "f": (t_main - t_work) / (t_main + t_work), "bound": (t_main + t_work) / t_main,
+            "excess": sorted(excess.items(), key=lambda kv: -kv[1])}
+
+
 def per_step(tool: str, case: str, n: int, steps: int, warmup: int, key: str,
              sort: int = 0) -> float:
     a = valgrind(tool, case, n, steps, warmup, sort)
@@ -105,7 +172,8 @@ def main() -> None:
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--parts", nargs="+", default=["ratio", "cache"], choices=["ratio", "cache"])
+    ap.add_argument("--parts", nargs="+", default=["ratio", "cache", "serial"],
+                    choices=["ratio", "cache", "serial"])
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     from _report import machine, write_section
@@ -154,6 +222,26 @@ def main() -> None:
                   f"-> {row[1][1]:.0f} per particle-step", flush=True)
             lines.append(f"| {n} | {row[0][0]:.2f} | {row[1][0]:.2f} | {row[0][1]:.0f} | "
                          f"{row[1][1]:.0f} |")
+    if "serial" in args.parts:
+        lines += ["", "Serial fraction of a two-thread step (callgrind --separate-threads=yes, "
+                  "OMP_NUM_THREADS=2, OMP_WAIT_POLICY=passive; instructions per particle-step "
+                  "of the main thread and of the worker; f = (main - worker)/(main + worker); "
+                  "tau0 = 0.05 square boxes, ghill, exact contacts, streaming sums):", "",
+                  "| case | N | main thread | worker | serial fraction f | Amdahl bound, "
+                  "2 threads | largest serial parts (Ir per particle-step) |",
+                  "|---|---|---|---|---|---|---|"]
+        cases = [("no gravity", "serial", 14324, 100, 100),
+                 ("cut-off gravity every 50", "serial-cutoff", 14324, 100, 100)]
+        if not args.quick:
+            cases.append(("no gravity", "serial", 100_000, 50, 20))
+        for label, case, n, steps, warm in cases:
+            r = serial_fraction(case, n, steps, warm)
+            top = ", ".join(f"{k} {v:.1f}" for k, v in r["excess"][:6] if v > 0.3)
+            print(f"serial {label} N={n}: main {r['main']:.1f}, worker {r['worker']:.1f} Ir "
+                  f"per particle-step, f = {r['f']:.3f}, bound x{r['bound']:.2f}; {top}",
+                  flush=True)
+            lines.append(f"| {label} | {n} | {r['main']:.1f} | {r['worker']:.1f} | "
+                         f"{r['f']:.3f} | {r['bound']:.2f} | {top} |")
     text = "\n".join(lines)
     if args.no_write:
         print(text)

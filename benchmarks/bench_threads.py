@@ -7,6 +7,12 @@ cannot show, CPU time otherwise):
   1e5), ghill with contacts, no gravity: particle-steps per wall second with 1
   and 2 threads, alternating repeats (best of --repeats).  Target: 2 threads
   >= 1.8x one.  Needs an otherwise idle machine.
+* ``ceiling`` (with ``threads``): the same patch stepped on one thread by one
+  process alone, then by two processes at once (started together), particle-steps
+  per wall second summed over the processes.  Two independent processes share
+  nothing but the machine (its memory bandwidth, caches, a host's SMT sibling), so
+  their summed speed-up is the most two threads of this code could reach on it:
+  a low ceiling says the machine, not the serial fraction, limits the threads.
 * ``setup``: wall time of `ringplug.Patch` placing N = 1e6 particles (target < 10 s).
 * ``tree``: the CPU cost of one refresh of REBOUND's tree against its ghost
   boxes (1 or 2 per side) and opening angle (0.5, 0.7, 1.0 rad), and of the
@@ -18,7 +24,7 @@ cannot show, CPU time otherwise):
   steps (a multiple of 50), the refresh steps timed apart from the others, the
   cost per orbit extrapolated, and the peak memory of the process.
 
-    python benchmarks/bench_threads.py [--quick] [--parts threads setup large]
+    python benchmarks/bench_threads.py [--quick] [--parts threads ceiling setup large tree]
 
 Results go to the section "Threads, cache order, large patches (bench_threads.py)"
 of benchmarks/BENCHMARKS.md (not with --no-write).  Full run: ~6 min on an idle
@@ -31,6 +37,7 @@ import argparse
 import math
 import os
 import resource
+import subprocess
 import sys
 import time
 
@@ -68,6 +75,49 @@ def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]
               f"wall: x{ratio:.2f}", flush=True)
         rows.append(f"| {n} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | "
                     f"{'met' if ratio >= 1.8 else 'not met'} |")
+    return rows
+
+
+def child_rate(n: int, steps: int) -> None:
+    """Child of the ceiling part: set up, say ready, wait for 'go', time, print."""
+    p = square(n)
+    ringplug.set_threads(p.sim, 1)
+    p.steps(20)
+    print("ready", flush=True)
+    sys.stdin.readline()
+    with Timer() as t:
+        p.steps(steps)
+    print(f"{n * steps / t.wall:.6e}", flush=True)
+
+
+def rates_together(n: int, steps: int, k: int) -> float:
+    """Summed particle-steps per wall second of k single-thread processes run at once."""
+    cmd = [sys.executable, os.path.abspath(__file__), "--child-rate", str(n), str(steps)]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                              env=env) for _ in range(k)]
+    for q in procs:
+        assert q.stdout.readline().strip() == "ready"
+    for q in procs:
+        q.stdin.write("go\n")
+        q.stdin.flush()
+    total = 0.0
+    for q in procs:
+        total += float(q.stdout.readline())
+        q.wait()
+    return total
+
+
+def part_ceiling(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
+    rows = ["| N | 1 process (particle-steps/s, wall) | 2 processes at once (sum) | "
+            "ceiling for 2 threads |", "|---|---|---|---|"]
+    for n in sizes:
+        steps = max(10, int(steps_work / n))
+        one = max(rates_together(n, steps, 1) for _ in range(repeats))
+        two = max(rates_together(n, steps, 2) for _ in range(repeats))
+        print(f"ceiling N={n}: 1 process {one:.3e}, 2 processes {two:.3e} p-steps/s: "
+              f"x{two / one:.2f}", flush=True)
+        rows.append(f"| {n} | {one:.3e} | {two:.3e} | {two / one:.2f} |")
     return rows
 
 
@@ -146,10 +196,13 @@ def part_tree(n: int, refreshes: int) -> list[str]:
 
 
 def main() -> None:
+    if len(sys.argv) == 4 and sys.argv[1] == "--child-rate":
+        child_rate(int(sys.argv[2]), int(sys.argv[3]))
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter timings, smaller boxes")
-    ap.add_argument("--parts", nargs="+", default=["threads", "setup", "large", "tree"],
-                    choices=["threads", "setup", "large", "tree"])
+    ap.add_argument("--parts", nargs="+", default=["threads", "ceiling", "setup", "large", "tree"],
+                    choices=["threads", "ceiling", "setup", "large", "tree"])
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--large-steps", type=int, default=None)
     ap.add_argument("--threads", type=int, default=1, help="threads of the 'large' part")
@@ -164,6 +217,10 @@ def main() -> None:
         out += ["Thread scaling (ghill, contacts, no gravity, tau0 = 0.05 square boxes; wall "
                 "time, alternating repeats):", ""]
         out += part_threads([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
+    if "ceiling" in args.parts:
+        out += ["What the machine allows two threads (one-thread processes, alone and two at "
+                "once, summed; wall time):", ""]
+        out += part_ceiling([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
     if "setup" in args.parts:
         out += part_setup(300_000 if args.quick else 1_000_000) + [""]
     if "large" in args.parts:

@@ -133,6 +133,15 @@ struct rp_contacts {
     size_t cap_mark;
     uint8_t* pmark;
     size_t cap_pmark;
+    /* Exact operator: a state byte per row (RP_ROW_*), and the list's transpose
+     * (for each particle j, the rows i < j that hold j), made for the list of
+     * generation t_gen; list_gen counts the lists (builds and loads). */
+    uint8_t* rstate;
+    size_t cap_rstate;
+    uint32_t* trow;
+    uint32_t* tcol;
+    size_t cap_trow, cap_tcol;
+    uint64_t list_gen, t_gen;
 };
 
 static void rp_contacts_free(void* p){
@@ -155,6 +164,9 @@ static void rp_contacts_free(void* p){
     free(s->ref);
     free(s->mark);
     free(s->pmark);
+    free(s->rstate);
+    free(s->trow);
+    free(s->tcol);
     free(s);
 }
 
@@ -293,6 +305,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     struct rp_pair_state* tp = s->pst; s->pst = s->pst_b; s->pst_b = tp;
     tc = s->cap_list; s->cap_list = s->cap_list_b; s->cap_list_b = tc;
     s->N_list = N;
+    s->list_gen++;
     for (size_t i = 0; i < N; i++){
         double* q = s->ref + 4*i;
         q[0] = s->body[i].x; q[1] = s->body[i].y; q[2] = s->body[i].z; q[3] = s->body[i].r;
@@ -1129,6 +1142,43 @@ static struct rp_contacts* rp_contacts_exact_state(struct reb_simulation* r){
     return NULL;
 }
 
+/* Row states of the exact operator's sweeps: the row has an entry the threaded
+ * free-flight test did not reject; has an entry with a non-zero flag; holds a
+ * body some pair has moved in this step (set by the sweeps). */
+#define RP_ROW_LIVE 1u
+#define RP_ROW_FLAGGED 2u
+#define RP_ROW_DIRTY 4u
+
+/* The transpose of the current list (see struct rp_contacts), if it is not made
+ * for this list yet.  Returns 0, or -1 (no memory). */
+static int rp_list_transpose(struct rp_contacts* s, size_t N){
+    if (s->t_gen == s->list_gen && s->t_gen != 0) return 0;
+    const size_t n_list = N ? s->row[N] : 0;
+    if (rp_grow((void**)&s->trow, &s->cap_trow, N + 1, sizeof(uint32_t))
+        || rp_grow((void**)&s->tcol, &s->cap_tcol, n_list ? n_list : 1, sizeof(uint32_t))){
+        return -1;
+    }
+    uint32_t* const trow = s->trow;
+    memset(trow, 0, (N + 1)*sizeof(*trow));
+    for (size_t p = 0; p < n_list; p++) trow[s->col[p] + 1]++;
+    for (size_t j = 0; j < N; j++) trow[j + 1] += trow[j];
+    for (size_t j = 0; j < N; j++) s->cursor[j] = trow[j];
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++) s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
+    }
+    s->t_gen = s->list_gen;
+    return 0;
+}
+
+/* Body b has been moved by a pair: every row holding it (its own, and through
+ * the transpose the rows i < b) must be swept entry by entry from now on. */
+static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, uint32_t b){
+    if (moved[b]) return;
+    moved[b] = 1;
+    s->rstate[b] |= RP_ROW_DIRTY;
+    for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++) s->rstate[s->tcol[q]] |= RP_ROW_DIRTY;
+}
+
 int rp_contacts_operator_pending(struct reb_simulation* r){
     return rp_contacts_exact_state(r) != NULL;
 }
@@ -1158,7 +1208,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     const uint32_t* const row = s->row;
     const uint32_t* const col = s->col;
     const size_t n_list = N ? row[N] : 0;
-    if (rp_reserve_marks(s, n_list, N)){
+    if (rp_reserve_marks(s, n_list, N) || rp_list_transpose(s, N)
+        || rp_grow((void**)&s->rstate, &s->cap_rstate, N ? N : 1, 1)){
         rp_fail(r, "ringplug contacts: out of memory.");
         return kicked;
     }
@@ -1167,9 +1218,15 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
      * rejected there whose two bodies no pair has moved yet is rejected again
      * when the sweep reaches it (same state, same test), so the serial sweeps
      * below skip it: the same operations in the same order as testing every
-     * pair, whatever the threads. */
+     * pair, whatever the threads.  The sweeps skip whole rows the same way: a
+     * row with every entry rejected (not LIVE) none of whose bodies has moved
+     * (not DIRTY: rp_mark_moved marks every row holding a moved body) would
+     * skip each entry; in the second sweep skipping an entry zeroes its flag,
+     * which a row without non-zero flags (not FLAGGED) already has. */
     uint8_t* const rej = s->mark;
     uint8_t* const moved = s->pmark;
+    uint8_t* const rstate = s->rstate;
+    const uint8_t* const flag = s->flag;
     const struct rp_body* const body = s->body;
     const double hh = 0.5*h;   /* the expressions of rp_op_pair's test, bit for bit */
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
@@ -1177,6 +1234,7 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     for (size_t i = 0; i < N; i++){
         const struct rp_body* bi = &body[i];
         moved[i] = 0;
+        uint8_t live = 0, flagged = 0;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
             const struct rp_body* bj = &body[col[p]];
             double dx, dy, dz, dvy;
@@ -1188,17 +1246,29 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
                 out = gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh;
             }
             rej[p] = out;
+            live |= !out;
+            flagged |= flag[p] != 0;
         }
+        rstate[i] = (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
     }
     for (size_t i = 0; i < N; i++){
+        if (!(rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY))) continue;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
             if (rej[p] && !moved[i] && !moved[col[p]]) continue;
             const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc);
             if (m < 0) return kicked;
-            if (m) moved[i] = moved[col[p]] = 1;
+            if (m){
+                rp_mark_moved(s, moved, (uint32_t)i);
+                rp_mark_moved(s, moved, col[p]);
+            }
         }
     }
     for (size_t i = N; i-- > 0;){
+        const uint8_t st = rstate[i];
+        if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
+            if (st & RP_ROW_FLAGGED) memset(s->flag + row[i], 0, row[i + 1] - row[i]);
+            continue;
+        }
         for (uint32_t p = row[i + 1]; p-- > row[i];){
             if (rej[p] && !moved[i] && !moved[col[p]]){
                 s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
@@ -1206,7 +1276,10 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
             }
             const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc);
             if (m < 0) return kicked;
-            if (m) moved[i] = moved[col[p]] = 1;
+            if (m){
+                rp_mark_moved(s, moved, (uint32_t)i);
+                rp_mark_moved(s, moved, col[p]);
+            }
         }
     }
     cnt->max_overlap = acc.max_rel;
@@ -1318,6 +1391,7 @@ static int rp_contacts_load(struct rp_contacts* s, const uint32_t* pairs, const 
         }
     }
     s->N_list = N;
+    s->list_gen++;
     s->need_build = 1;
     s->pub.counters.memory_valid = 1;
     return 0;
