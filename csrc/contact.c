@@ -1251,7 +1251,20 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         }
         rstate[i] = (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
     }
+    /* Most rows need nothing: eight row states are tested at once (a group with
+     * none set is skipped; marks only appear while a row is processed, and each
+     * row's state is read again when the sweep reaches it). */
+    const uint64_t any0 = 0x0101010101010101ull*(RP_ROW_LIVE | RP_ROW_DIRTY);
+    const uint64_t any1 = 0x0101010101010101ull*(RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED);
     for (size_t i = 0; i < N; i++){
+        if ((i & 7u) == 0 && i + 8 <= N){
+            uint64_t w;
+            memcpy(&w, rstate + i, sizeof w);
+            if (!(w & any0)){
+                i += 7;
+                continue;
+            }
+        }
         if (!(rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY))) continue;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
             if (rej[p] && !moved[i] && !moved[col[p]]) continue;
@@ -1264,6 +1277,14 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         }
     }
     for (size_t i = N; i-- > 0;){
+        if ((i & 7u) == 7u){
+            uint64_t w;
+            memcpy(&w, rstate + i - 7, sizeof w);
+            if (!(w & any1)){
+                i -= 7;
+                continue;
+            }
+        }
         const uint8_t st = rstate[i];
         if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
             if (st & RP_ROW_FLAGGED) memset(s->flag + row[i], 0, row[i + 1] - row[i]);
