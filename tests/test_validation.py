@@ -113,20 +113,27 @@ def test_non_gravitating_soft_spheres_match_stock_rebound_hard_spheres_large() -
 # with the Bridges et al. (1984) law (REBOUND: a coefficient_of_restitution callback of
 # the normal approach speed; ringplug: each contact's damping chosen at its onset).  The
 # allowances are the identical-particle ones (ringplug.crosscheck.SYSTEMATIC), on the
-# number- and the mass-weighted dispersions alike.  Only the long run is a test: the
-# 60 m, 12-orbit version (N = 387) misses them by 1-4 block errors in either direction
-# (force scheme, eps 0.1: c_x_box 1.066, T_g_box 1.12; Bridges: c_x_box 0.947; exact
-# scheme: 1.041 and 1.046), the single-seed scatter between settings the identical-particle
-# test above also notes.
+# number- and the mass-weighted dispersions alike.  Each case runs with the scheme it was
+# measured with (docs/particles.md, "Measured against stock REBOUND"): the Bridges ring
+# with ghill's exact pair operator, its default (every quantity within 0.1-1.5 block
+# errors of REBOUND, c_x 0.992 +- 0.011; the force scheme's ring was 3-4 % cooler, 3.4-4.9
+# errors, its restitution deficit at 13 steps per contact), the eps = 0.1 ring with the
+# force scheme (within 1.2-1.7 errors).  Only the long run is a test: the 60 m, 12-orbit
+# version (N = 387) misses the allowances by 1-4 block errors in either direction (force
+# scheme, eps 0.1: c_x_box 1.066, T_g_box 1.12; Bridges: c_x_box 0.947; exact scheme: 1.041
+# and 1.046), the single-seed scatter between settings the identical-particle test above
+# also notes; and nothing shorter is a test of the codes' agreement: a 40 m, 2-orbit
+# version (N = 172, 4 s of CPU) gives c_x_box 1.06 against REBOUND with the Bridges law
+# and 0.95 against REBOUND with a constant eps = 0.5 in place of the law: both pass.
 
 SIZES = {"size_distribution": {"q": 3.0, "r_min": 0.5, "r_max": 2.0}}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("eps_n", [EPS_N, "bridges"])
-def test_size_distribution_matches_stock_rebound_large(eps_n) -> None:
+@pytest.mark.parametrize("eps_n, scheme", [(EPS_N, "force"), ("bridges", "exact")])
+def test_size_distribution_matches_stock_rebound_large(eps_n, scheme) -> None:
     compare_with_stock_rebound(box=120.0, orbits=24.0, seed=4,
-                               extra={**SIZES, "eps_n": eps_n})
+                               extra={**SIZES, "eps_n": eps_n, "contact_scheme": scheme})
 
 
 # -- 2. spherical, self-gravitating: Salo (1995) as in the paper's Appendix B -----------
