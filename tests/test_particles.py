@@ -236,15 +236,17 @@ def test_bridges_keys_are_checked_and_refused_where_they_do_not_combine() -> Non
 
 
 def oblique(vn: float, vt: float, mu: float, eps_t: float, eps_n: float = 0.5,
-            dt: float = 0.05, t_contact: float = 10.0) -> dict[str, np.ndarray]:
+            dt: float = 0.05, t_contact: float = 10.0,
+            phase: float = 0.37) -> dict[str, np.ndarray]:
     """Two 1 m, 1 kg spheres meeting along x at relative normal speed vn and tangential
-    (y) speed vt, no spin; their state after the contact."""
+    (y) speed vt, no spin, touching ``phase`` of a step into the third step; their state
+    after the contact."""
     sim = rebound.Simulation()
     sim.G = G
     sim.gravity = "none"
     attach(sim, Frequencies(1e-9, 1e-9, 1e-9), "ghill")
     sim.dt = dt
-    gap = vn * dt * 2.37
+    gap = vn * dt * (2.0 + phase)
     sim.add(m=1.0, r=1.0, x=-1.0 - gap / 2, vx=vn / 2, vy=vt / 2)
     sim.add(m=1.0, r=1.0, x=1.0 + gap / 2, vx=-vn / 2, vy=-vt / 2)
     c = add_contacts(sim, eps_n, t_contact=t_contact, friction=mu, eps_t=eps_t)
@@ -276,6 +278,24 @@ def test_oblique_sticking_impact_has_the_tangential_restitution_and_spin_of_the_
     # angular momentum about the pair's centre of mass is conserved: spins and orbital
     # motion exchange it (L_orb = m* (d x v), spins I w each)
     assert o["w"][0][2] == o["w"][1][2]
+
+
+def test_tangential_restitution_is_unbiased_at_the_rings_13_steps_per_contact() -> None:
+    """The force scheme's tangential dashpot sees the velocity half a kick late; at the
+    ring's 12.9 steps per contact (dt = 2.5 s, t_contact = 1e-3 orbit) an eps_n = 0.5
+    sticking impact's eps_t scatters with the touch phase (+-0.028 measured) but its mean
+    over phases is that of the resolved impact: measured 0.5019 against 0.5023 at 200
+    steps (both 0.002 above eps_t: the line of centres turns during the finite contact,
+    ~ (1 + eps_n) vn t_contact / (4 R)).  1 % on the mean over ten touch phases; the
+    spread below 0.05 (0.028).  So the spin-ratio excess of eps_t = 0.5 rings is not
+    the step's (docs/particles.md)."""
+    steps = 12.9
+    coarse = np.array([-oblique(1e-3, 5e-4, 1e3, 0.5, dt=10.0 / steps, phase=k / 10.0)
+                       ["vt_contact"][1] / 5e-4 for k in range(10)])
+    fine = np.mean([-oblique(1e-3, 5e-4, 1e3, 0.5, dt=0.05, phase=k / 2.0)["vt_contact"][1]
+                    / 5e-4 for k in range(2)])
+    assert coarse.mean() == pytest.approx(fine, rel=0.01)
+    assert coarse.std() < 0.05
 
 
 def test_oblique_sliding_impact_takes_the_coulomb_impulse() -> None:
@@ -358,6 +378,36 @@ def test_sheared_rough_ring_reaches_rotational_equipartition() -> None:
     # rotating frame, prograde (> 0) in the inertial one (half the vorticity is -0.75 Omega)
     spin = np.asarray(ts["spin_z_per_Omega"])[t >= 20.0]
     assert -1.0 < spin.mean() < 0.0
+
+
+@pytest.mark.slow
+def test_sheared_ring_spin_ratio_follows_the_rotational_energy_balance_of_its_impacts():
+    """At eps_t = 0.5 a cool non-gravitating ring (tau = 0.05, eps_n = 0.5, c ~ 1.8 R Omega)
+    sits ~15 % above the rough-sphere ratio 2(1 + b)/(14 - 5(1 + b)): that formula is the
+    balance of rotational energy over impacts for an isotropic Maxwellian gas, and the
+    ring's impacts are not that gas's.  Every impact recorded (benchmarks/spin_balance.py,
+    ~35 s): the ring is in equilibrium (mean dE_rot over impacts 0 within 3 bootstrap
+    errors; measured -0.007 +- 0.009 of the tangential contact energy); the tangential
+    restitution per impact is eps_t (0.495; 2 % allowed, the scheme's phase-averaged
+    impact is within 0.5 %, test above); the impacts' translational tangential velocity
+    exceeds the isotropic gas's 4 T_trans by more than 3 errors (a = 1.27 +- 0.035: the
+    mean shear across a pair and the anisotropic velocity ellipsoid); and the balance
+    evaluated with the measured impact statistics gives the measured ratio within 3
+    combined errors (0.518 +- 0.019 against 0.536 +- 0.019), while the formula does not
+    (0.459 at the measured beta, 4 errors below)."""
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "spin_balance.py"
+    spec = importlib.util.spec_from_file_location("spin_balance", path)
+    sb = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sb)
+    r = sb.analyse(sb.record_impacts(sb.CASES["t05"], seed=3))
+    assert abs(r["dE_rot/E_t"]) < 3 * r["dE_rot/E_t_err"], r
+    assert r["beta_eff"] == pytest.approx(0.5, rel=0.02), r
+    assert r["a"] > 1.0 + 3 * r["a_err"], r
+    assert abs(r["implied"] - r["ratio"]) < 3 * math.hypot(r["implied_err"], r["ratio_err"]), r
+    assert r["ratio"] > r["ratio_KT(beta_eff)"] + 3 * r["ratio_err"], r
 
 
 def test_patch_with_sizes_bridges_and_friction_resumes_bit_identically(tmp_path) -> None:
