@@ -244,9 +244,13 @@ def luding_rotational_ratio(eps_t: float, inertia: float = 0.4) -> float:
 
     Kinetic theory of rough inelastic spheres (Luding, Huthmann, McNamara & Zippelius
     1998, Phys. Rev. E 58, 3416): with q = I/(m r²) and η = q(1 + β)/(2(1 + q)) the
-    rotational temperature relaxes to T_rot/T_trans = η/(1 − η/q), whatever the normal
-    restitution and whatever heats the translation (here the shear): 1 for β = 1
-    (equipartition), 0.4615 for β = 0.5 (q = 2/5).
+    rotational temperature of a homogeneous, isotropic (Maxwellian) gas relaxes to
+    T_rot/T_trans = η/(1 − η/q), whatever the normal restitution and whatever heats the
+    translation: 1 for β = 1 (equipartition), 0.4615 for β = 0.5 (q = 2/5).  A cool
+    sheared ring (velocity dispersion of a few R Ω) is not such a gas: the mean shear
+    across a pair and its anisotropic velocity ellipsoid give its impacts more tangential
+    velocity, and its ratio is higher (docs/particles.md, "Why: the formula's isotropic
+    gas is not a sheared ring").
     """
     eta = inertia * (1.0 + eps_t) / (2.0 * (1.0 + inertia))
     return eta / (1.0 - eta / inertia)
