@@ -784,16 +784,17 @@ def ring_branch(cfg: dict, blob: bytes, integrator: str, scheme: str, dt: float,
             "eps_effective": p.contacts.effective.eps_mean if p.contacts.effective else None}
 
 
-def _parse_setting(text: str) -> tuple[str, str, float]:
-    """'ghill:exact:2.5' -> ('ghill', 'exact', 2.5)."""
+def _parse_setting(text: str) -> tuple[str, str, float, float | None]:
+    """'ghill:exact:2.5' -> ('ghill', 'exact', 2.5, None); an optional fourth field
+    replaces the ring's eps_n in that branch ('ghill:exact:2.5:0.4944')."""
     try:
-        integ, scheme, dt = text.split(":")
-        if integ not in ("ghill", "rk4") or scheme not in ("exact", "force"):
+        integ, scheme, dt, *eps = text.split(":")
+        if integ not in ("ghill", "rk4") or scheme not in ("exact", "force") or len(eps) > 1:
             raise ValueError
-        return integ, scheme, float(dt)
+        return integ, scheme, float(dt), (float(eps[0]) if eps else None)
     except ValueError:
-        raise SystemExit(f"--ring-settings: {text!r} is not integrator:scheme:dt with "
-                         "integrator ghill or rk4, scheme exact or force, dt in s") from None
+        raise SystemExit(f"--ring-settings: {text!r} is not integrator:scheme:dt[:eps_n] "
+                         "with integrator ghill or rk4, scheme exact or force, dt in s") from None
 
 
 def run_rings(args: argparse.Namespace) -> None:
@@ -808,7 +809,8 @@ def run_rings(args: argparse.Namespace) -> None:
     if args.ring_settings:
         settings = [_parse_setting(x) for x in args.ring_settings]
     else:
-        settings = RING_SETTINGS if args.with_rk4_reference else RING_SETTINGS[:-1]
+        settings = [(*x, None) for x in
+                    (RING_SETTINGS if args.with_rk4_reference else RING_SETTINGS[:-1])]
     out["spin_dt"] = args.spin_dt
     for seed in range(args.first_seed, args.first_seed + args.replicas):
         import tempfile
@@ -824,9 +826,11 @@ def run_rings(args: argparse.Namespace) -> None:
         print(f"ring {args.ring} seed {seed}: N = {p.sim.N}, spin-up {spin_orbits} orbits "
               f"cpu {t.cpu:.0f} s", flush=True)
         rows = []
-        for integ, scheme, dt in settings:
-            r = ring_branch({**ring_cfg, **({"gravity_every": 50} if "gravity" in ring_cfg
-                                            else {})}, blob, integ, scheme, dt, orbits, skip)
+        for integ, scheme, dt, eps in settings:
+            cfg = {**ring_cfg, **({"gravity_every": 50} if "gravity" in ring_cfg else {}),
+                   **({"eps_n": eps} if eps is not None else {})}
+            r = ring_branch(cfg, blob, integ, scheme, dt, orbits, skip)
+            r["eps_n"] = eps
             rows.append(r)
             print(f"  {integ:5s} {scheme:5s} dt {dt:6.3f}: c_x {r['cx']:.5g} T_g {r['Tg']:.5g} "
                   f"impacts/particle/s {r['impact_rate']:.4g} cpu/orbit "
@@ -880,13 +884,13 @@ def rings_report(args: argparse.Namespace) -> None:
     for res in by_ring.values():
         reps = res["replicas"]
 
-        def key(r: dict) -> tuple[str, str, float]:
-            return (r["integrator"], r["scheme"], r["dt"])
+        def key(r: dict) -> tuple[str, str, float, float | None]:
+            return (r["integrator"], r["scheme"], r["dt"], r.get("eps_n"))
 
         keys: list[tuple[str, str, float]] = []
         for rep in reps:
             keys += [key(r) for r in rep["rows"] if key(r) not in keys]
-        keys.sort(key=lambda k: (-k[2], k[0] != "ghill", k[1] != "exact"))
+        keys.sort(key=lambda k: (-k[2], k[0] != "ghill", k[1] != "exact", k[3] or 0.0))
         have = {k: [rep for rep in reps if any(key(r) == k for r in rep["rows"])]
                 for k in keys}
 
@@ -895,9 +899,9 @@ def rings_report(args: argparse.Namespace) -> None:
 
         stats = {k: {q: _mean_se([row_of(rep, k)[q] for rep in have[k]])
                      for q in ("cx", "Tg", "cpu_per_orbit", "impact_rate")} for k in keys}
-        ref_key = ("rk4", "force", 0.625)
+        ref_key = ("rk4", "force", 0.625, None)
         if len(have.get(ref_key, [])) < 3:
-            ref_key = ("ghill", "exact", 0.625)
+            ref_key = ("ghill", "exact", 0.625, None)
         ref = stats[ref_key]
         # The scatter of one setting's replica mean, pooled over the settings (they
         # differ by less than it): a steadier estimate than each setting's own.
@@ -966,7 +970,8 @@ def rings_report(args: argparse.Namespace) -> None:
                     hs.append(f"{_mean_se(d)[0]:+.1%} +- {_mean_se(d)[1]:.1%}" if len(d) > 1
                               else "-")
                 halves = " / ".join(hs)
-            lines.append(f"| {k[0]} | {k[1]} | {k[2]:g} | {len(have[k])} | " + " | ".join(cells)
+            scheme = k[1] + (f" (eps_n = {k[3]:g})" if k[3] is not None else "")
+            lines.append(f"| {k[0]} | {scheme} | {k[2]:g} | {len(have[k])} | " + " | ".join(cells)
                          + f" | {halves} | {s['impact_rate'][0]:.4g} | "
                          f"{s['cpu_per_orbit'][0]:.2f} | "
                          + ("ref." if k == ref_key else ("yes" if ok else "no")) + " |")

@@ -29,7 +29,13 @@ Like with like
   The threshold keeps REBOUND's re-detections of slowly separating, still
   overlapping pairs (tidal and shear drifts ~3 Omega^2 rp dt) and soft-contact
   chatter out of both counts.  Reported as omega_c (each impact once, the paper)
-  and omega_c_both (for both partners, 2x).
+  and omega_c_both (for both partners, 2x).  REBOUND also resolves, and so counts,
+  a pair again when it is found approaching while it still overlaps from an earlier
+  step (in aggregates: pushed back by a third particle or by gravity); ringplug
+  counts a pair only when it comes into contact.  omega_c_onset counts in REBOUND
+  only the pairs that did not overlap one step earlier (their relative motion over
+  the step taken back in free flight): ringplug's rule in both codes (in ringplug
+  it equals omega_c).
 * Averages over the same window in both codes (the last ``1 - t_start`` of the
   run, second half by default) with blocking errors (`block_average`); with
   several seeds the mean over seeds, its error the larger of the propagated
@@ -43,6 +49,7 @@ Scenes stock REBOUND cannot represent are refused (`unsupported`) with the reaso
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import math
@@ -84,7 +91,7 @@ __all__ = [
 QUANTITIES = ("c_x_box", "c_y_box", "c_z_box", "T_g_box", "Q_box",
               "c_x_box_mw", "c_z_box_mw", "T_g_box_mw",
               "c_x", "c_y", "c_z", "T_g", "Q",
-              "t_v", "t_v_centred", "omega_c", "omega_c_both")
+              "t_v", "t_v_centred", "omega_c", "omega_c_both", "omega_c_onset")
 """The quantities compared, in table order (definitions: `DEFINITIONS`)."""
 
 SYSTEMATIC: dict[str, float] = {
@@ -107,12 +114,18 @@ SYSTEMATIC: dict[str, float] = {
     # and misses impacts just above the threshold: 15 %, measured 0.9-1.0 in
     # non-gravitating tau = 0.25 rings.  (Self-gravitating rings count 0.79 +- 0.03 of
     # REBOUND's impacts with this rule, an open difference: it is reported, not hidden.)
-    "omega_c": 0.15, "omega_c_both": 0.15,
+    "omega_c": 0.15, "omega_c_both": 0.15, "omega_c_onset": 0.15,
 }
 """Systematic allowance (fraction of the REBOUND value) for soft vs hard spheres, per quantity."""
 
 _KAPPA_RTOL = 1e-6  # kappa = Omega of a sphere is exact up to the closed forms' round-off
 _STOCK_GRAVITY = {"tree": "tree", "basic": "basic", "cutoff": "tree"}
+
+# REBOUND's hard-sphere resolver, called from the cross-check's collision_resolve
+# wrapper (stock_rebound) with the arguments REBOUND passed to the wrapper.
+_HARDSPHERE = rebound.clibrebound.reb_collision_resolve_hardsphere
+_HARDSPHERE.restype = ctypes.c_int
+_HARDSPHERE.argtypes = [ctypes.POINTER(rebound.Simulation), rebound.simulation.CollisionS]
 
 
 # ------------------------------------------------------------------ the scene
@@ -206,18 +219,25 @@ class StockRebound:
     min_impact_speed : float
         Normal approach speed (m/s) from which a resolved collision counts as an impact.
     counts : list of int
-        ``[impacts]``: collisions resolved at or above ``min_impact_speed`` so far
-        (updated by the restitution callback).
+        ``[impacts, onset_impacts]``: collisions resolved at or above
+        ``min_impact_speed`` so far, all of them and those of pairs that did not
+        overlap one step earlier (updated by the callbacks).
     """
 
     sim: rebound.Simulation
     min_impact_speed: float
-    counts: list[int] = field(default_factory=lambda: [0])
+    counts: list[int] = field(default_factory=lambda: [0, 0])
 
     @property
     def impacts(self) -> int:
-        """Impacts counted so far (each once)."""
+        """Impacts counted so far (each once), every resolved approach: REBOUND's rule."""
         return self.counts[0]
+
+    @property
+    def onset_impacts(self) -> int:
+        """Impacts of pairs that did not overlap at the previous step (each once):
+        ringplug's rule, a pair counts when it comes into contact."""
+        return self.counts[1]
 
 
 def stock_rebound(patch: Patch, *, min_impact_speed: float = 0.0,
@@ -281,15 +301,35 @@ def stock_rebound(patch: Patch, *, min_impact_speed: float = 0.0,
     bridges = c.eps_n == "bridges"
     eps = 1.0 if bridges else float(c.eps_n)
 
+    # REBOUND's search reports the pairs that overlap and approach at the end of a
+    # step.  A reported pair is an onset if it did not overlap one step earlier,
+    # taking back its relative motion in free flight over the step (gravity and Hill
+    # terms change it by ~1e-6 m there, far below a step's approach v_n dt);
+    # otherwise REBOUND is resolving, again, a pair it left overlapping.  REBOUND's
+    # own resolver does the work (same calls, same order: the same bits).
+    seen = {"onset": False}
+
     def restitution(_sim: Any, v_n: float) -> float:
         if abs(v_n) >= v_min:
             counts[0] += 1
+            counts[1] += seen["onset"]
         if bridges:   # REBOUND passes the normal approach speed (m/s)
             return bridges_restitution(v_n, c.eps_v_c, c.eps_p)
         return eps
 
+    def resolve(sim_p: Any, col: Any) -> int:
+        s = sim_p.contents
+        a, b, g, h = s._particles[col.p1], s._particles[col.p2], col.gb, s.dt
+        x = a.x + g.x - b.x - (a.vx + g.vx - b.vx) * h
+        y = a.y + g.y - b.y - (a.vy + g.vy - b.vy) * h
+        z = a.z + g.z - b.z - (a.vz + g.vz - b.vz) * h
+        seen["onset"] = x * x + y * y + z * z >= (a.r + b.r) ** 2
+        return _HARDSPHERE(sim_p, col)
+
     sim.coefficient_of_restitution = restitution
-    out._restitution = restitution  # keep the ctypes callback alive with the simulation
+    sim.collision_resolve = resolve
+    # keep the ctypes callbacks alive with the simulation
+    out._callbacks = (restitution, resolve)
     for i in range(src.n):
         sim.add(m=src.m[i], r=src.r[i], x=src.x[i], y=src.y[i], z=src.z[i],
                 vx=src.vx[i], vy=src.vy[i], vz=src.vz[i])
@@ -335,6 +375,8 @@ def run_code(config: Mapping[str, Any], code: str, *, impact_threshold: float = 
         def impacts() -> int:
             return patch.contacts.impacts
 
+        onset_impacts = impacts   # ringplug counts a pair when it comes into contact
+
         def measure() -> dict[str, float]:
             return patch.measure()
     elif code == "rebound":
@@ -344,6 +386,9 @@ def run_code(config: Mapping[str, Any], code: str, *, impact_threshold: float = 
 
         def impacts() -> int:
             return stock.impacts
+
+        def onset_impacts() -> int:
+            return stock.onset_impacts
 
         def measure() -> dict[str, float]:
             d = snapshot(particle_state(sim), box, f, G=sim.G, ring_width=ring_width)
@@ -356,20 +401,21 @@ def run_code(config: Mapping[str, Any], code: str, *, impact_threshold: float = 
     n_total = n_out * max(1, round(patch.t_end / cfg.dt / n_out))
     series: dict[str, list[float]] = {}
     cpu_steps = 0.0
-    last_impacts, last_t = impacts(), sim.t
+    last_impacts, last_onsets, last_t = impacts(), onset_impacts(), sim.t
 
     def record() -> None:
-        nonlocal last_impacts, last_t
+        nonlocal last_impacts, last_onsets, last_t
         d = measure()
-        n_imp = impacts()
+        n_imp, n_on = impacts(), onset_impacts()
         span = sim.t - last_t
         if span > 0:
             d["omega_c"] = impact_frequency(n_imp - last_impacts, sim.N, span)
             d["omega_c_both"] = impact_frequency(n_imp - last_impacts, sim.N, span,
                                                  count="both")
+            d["omega_c_onset"] = impact_frequency(n_on - last_onsets, sim.N, span)
         else:
-            d["omega_c"] = d["omega_c_both"] = math.nan
-        last_impacts, last_t = n_imp, sim.t
+            d["omega_c"] = d["omega_c_both"] = d["omega_c_onset"] = math.nan
+        last_impacts, last_onsets, last_t = n_imp, n_on, sim.t
         for k in ("t", *QUANTITIES, "collisions_log_n"):
             if k in d:
                 series.setdefault(k, []).append(float(d[k]))
@@ -455,7 +501,8 @@ _LABELS = {"c_x_box": "box RMS", "c_y_box": "box RMS", "c_z_box": "box RMS",
            "c_y": "paper: local RVE", "c_z": "paper: local RVE", "T_g": "paper: local RVE",
            "Q": "paper: local RVE c_x", "t_v": "paper: about z = 0",
            "t_v_centred": "about mean z", "omega_c": "paper: each impact once",
-           "omega_c_both": "both partners (2x)"}
+           "omega_c_both": "both partners (2x)",
+           "omega_c_onset": "once, onsets only"}
 _UNITS = {"c": "m/s", "T": "m^2/s^2", "Q": "", "t": "rp", "o": "1/s"}
 
 

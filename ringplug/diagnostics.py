@@ -146,6 +146,9 @@ DEFINITIONS: dict[str, str] = {
                "impact counted once",
     "omega_c_both": "impacts per second per particle, each impact counted for both "
                     "partners (2 omega_c): the rate at which one particle is hit",
+    "omega_c_onset": "omega_c counting a pair only when it comes into contact (in a "
+                     "hard-sphere code: not when it is resolved again while it still "
+                     "overlaps from an earlier step); ringplug's omega_c is this",
 }
 """How each quantity with more than one accepted definition is defined, by key."""
 

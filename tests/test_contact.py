@@ -530,7 +530,8 @@ def test_exact_scheme_checkpoint_resumes_bit_for_bit(tmp_path):
 
 
 # ------------------------------------------------------------- 3. x faces ---
-def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float) -> tuple[np.ndarray, int]:
+def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float,
+             dt: float = 0.5) -> tuple[np.ndarray, int]:
     """Two particles about to collide, particle 1 at radial position x1.
 
     Both particles get the shear-flow velocity Psi x of where they are, so the
@@ -539,7 +540,7 @@ def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float) -> tuple[np.ndar
     Returns the final relative velocity (vx, vy - Psi x, vz) and the impacts.
     """
     L = 60.0
-    sim = shear_sim(freqs, L, dt=0.5, t0=t0)
+    sim = shear_sim(freqs, L, dt=dt, t0=t0)
     Psi = freqs.Psi
     r1 = np.array([x1, 3.0, 0.05])
     v1 = np.array([0.012, Psi * x1, 0.0])
@@ -555,8 +556,8 @@ def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float) -> tuple[np.ndar
     sim.add(m=sphere_mass(1.2), r=1.2, x=r2[0], y=r2[1], z=r2[2], vx=v2[0], vy=v2[1], vz=v2[2])
     contacts = ringplug.add_contacts(sim, 0.5, t_contact=20.0)
     crossed = False
-    for _ in range(40):
-        sim.steps(20)
+    for _ in range(40):                           # 400 s in 10 s chunks
+        sim.steps(max(1, round(10.0 / dt)))
         crossed |= sim.particles[0].x < 0.0 < x1
     assert crossed or x1 == 0.0
     a, b = sim.particles[0], sim.particles[1]
@@ -564,14 +565,18 @@ def pair_run(freqs: ringplug.Frequencies, x1: float, t0: float) -> tuple[np.ndar
     return w, contacts.impacts
 
 
+# dt = 0.5 s is 40 steps per contact; 2.5 s (8) and 10 s (2) put the touch, the face
+# crossing and the end of the contact inside the exact operator's steps, whose ghost
+# slip and velocity offset are taken at the mid-step.
+@pytest.mark.parametrize("dt", [0.5, 2.5, 10.0])
 @pytest.mark.parametrize("freqs", [KEPLER, PSI_POSITIVE], ids=["keplerian", "Psi>0"])
-def test_pair_straddling_sheared_x_face_evolves_like_pair_in_box_middle(freqs):
+def test_pair_straddling_sheared_x_face_evolves_like_pair_in_box_middle(freqs, dt):
     t0 = 12345.6                    # slip Psi Lx t0 = -216 m (Keplerian): 2.4 box lengths
     assert abs(math.remainder(freqs.Psi * 60.0 * t0, 60.0)) > 5.0
-    middle, n_middle = pair_run(freqs, 0.0, t0)
+    middle, n_middle = pair_run(freqs, 0.0, t0, dt)
     # particle 1 0.2 m inside the +x face, moving out: its partner starts beyond the
     # face (wrapped to the -x side) and particle 1 itself crosses during the contact
-    face, n_face = pair_run(freqs, 29.8, t0)
+    face, n_face = pair_run(freqs, 29.8, t0, dt)
     assert n_middle == n_face == 1
     # Same relative state, evolved in coordinates ~30 m larger: round-off of those
     # coordinates (3e-15 m) over a contact, far inside 1e-9.

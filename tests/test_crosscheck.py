@@ -83,6 +83,10 @@ def test_both_codes_start_from_the_same_particles_and_then_evolve(tiny) -> None:
     # omega_c_both counts every impact for both partners: exactly twice omega_c
     assert rows["omega_c_both"]["ringplug"] == pytest.approx(2 * rows["omega_c"]["ringplug"])
     assert rows["omega_c_both"]["rebound"] == pytest.approx(2 * rows["omega_c"]["rebound"])
+    # ringplug counts a pair when it comes into contact: its onset rate is omega_c;
+    # REBOUND's onsets are the resolutions that do not re-resolve an overlapping pair
+    assert rows["omega_c_onset"]["ringplug"] == pytest.approx(rows["omega_c"]["ringplug"])
+    assert 0 < rows["omega_c_onset"]["rebound"] <= rows["omega_c"]["rebound"]
 
 
 def test_cli_with_a_given_scheduler_runs_and_prints_the_table(tmp_path, capsys) -> None:
@@ -168,11 +172,44 @@ def test_stock_rebound_counts_impacts_above_the_threshold_with_the_restitution()
     assert -(rel_v() @ n) / (before @ n) == pytest.approx(0.3, rel=1e-3)
     sim.steps(500)
     assert stock.impacts == 1  # separating: no second count
+    assert stock.onset_impacts == 1  # a pair coming into contact: onset in both rules
     # 1e-6 m/s, below the 1e-5 m/s threshold: REBOUND resolves it (collisions_log_n)
     # but the cross-check does not count it as an impact.
     slow = head_on(0.3, gap=1e-3, speed=5e-7, threshold=1e-5)
     slow.sim.steps(2000)
     assert slow.sim.collisions_log_n >= 1 and slow.impacts == 0
+
+
+def bound_pair(threshold: float, wrapper: bool = True):
+    """Two spheres 1 mm apart closing at 2 mm/s (they touch in the first 1 s step), held
+    together by a gravity strong enough (G = 1e-7, 1500 x Newton's) to pull them back
+    before they separate."""
+    stock = head_on(0.1, gap=1e-3, speed=1e-3, threshold=threshold)
+    sim = stock.sim
+    sim.gravity = "basic"
+    sim.G = 1e-7
+    if not wrapper:
+        sim.collision_resolve = "hardsphere"   # REBOUND's resolver, no counting wrapper
+    return stock
+
+
+def test_rebound_resolving_a_still_overlapping_pair_again_is_not_an_onset() -> None:
+    # Resolved at the first step (approaching at 2 mm/s, an onset), the pair leaves
+    # at 0.2 mm/s, still 1 mm deep; the mutual pull (2 G m / d^2 = 1.9e-4 m/s^2 for
+    # 3.8 t at 2 m) turns it round within about a 1 s step, and REBOUND resolves it
+    # again whenever it is found approaching while it overlaps: REBOUND's count grows,
+    # the onsets stay 1.
+    stock = bound_pair(threshold=1e-6)
+    stock.sim.steps(100)
+    assert stock.onset_impacts == 1
+    assert stock.impacts >= 5
+    # The counting wrapper calls REBOUND's own resolver: the run is bit-identical to
+    # one with collision_resolve = "hardsphere".
+    plain = bound_pair(threshold=1e-6, wrapper=False)
+    plain.sim.steps(100)
+    a, b = particle_state(stock.sim), particle_state(plain.sim)
+    for k in ("x", "y", "z", "vx", "vy", "vz"):
+        assert np.array_equal(getattr(a, k), getattr(b, k))
 
 
 @pytest.mark.parametrize("gravity, stock", [("tree", "tree"), ("basic", "basic"),
