@@ -25,9 +25,11 @@ instruction counts (valgrind), which do not depend on the load of a shared machi
   the same warm-up.  What the main thread executes beyond what the worker does
   is serial work (REBOUND's own loops, ringplug's serial sweeps and builds, load
   imbalance): the serial fraction is f = (T_main - T_worker)/(T_main + T_worker)
-  and Amdahl's bound for two threads (T_main + T_worker)/T_main.  The functions
-  of that excess are listed.  Instructions are not time: memory traffic and the
-  cost of waking a thread are not in them (see bench_threads.py's ceiling).
+  and Amdahl's bound for two threads (T_main + T_worker)/T_main; also the share of
+  the functions only the main thread runs (serial by construction, robust where a
+  loop's schedule is dynamic).  The functions of the excess are listed.  Instructions
+  are not time: memory traffic and the cost of waking a thread are not in them (see
+  bench_threads.py's ceiling).
 
     python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache serial] [--no-write]
 
@@ -152,8 +154,14 @@ def serial_fraction(case: str, n: int, steps: int, warmup: int) -> dict:
     main_t, worker = per[0], per[1]    # the others (Python's helper threads) do ~nothing
     t_main, t_work = sum(main_t.values()), sum(worker.values())
     excess = {k: main_t.get(k, 0.0) - worker.get(k, 0.0) for k in set(main_t) | set(worker)}
-    return {"main": t_main, "worker": t_work,
+    # Work only the main thread does (functions the worker never runs): serial by
+    # construction.  main - worker adds the imbalance of the threaded loops, which for
+    # a dynamic schedule (the cut-off gravity's strips) is valgrind's: it runs one
+    # thread at a time, so the running one takes more chunks.
+    only = sum(v for k, v in main_t.items() if abs(worker.get(k, 0.0)) < 1e-9 and v > 0)
+    return {"main": t_main, "worker": t_work, "only": only,
             "f": (t_main - t_work) / (t_main + t_work), "bound": (t_main + t_work) / t_main,
+            "f_only": only / (t_main + t_work),
             "excess": sorted(excess.items(), key=lambda kv: -kv[1])}
 
 
@@ -228,8 +236,9 @@ def main() -> None:
                   "of the main thread and of the worker; f = (main - worker)/(main + worker); "
                   "tau0 = 0.05 square boxes, ghill, exact contacts, streaming sums):", "",
                   "| case | N | main thread | worker | serial fraction f | Amdahl bound, "
-                  "2 threads | largest serial parts (Ir per particle-step) |",
-                  "|---|---|---|---|---|---|---|"]
+                  "2 threads | main-thread-only functions: fraction | largest serial parts "
+                  "(Ir per particle-step) |",
+                  "|---|---|---|---|---|---|---|---|"]
         cases = [("no gravity", "serial", 14324, 100, 100),
                  ("cut-off gravity every 50", "serial-cutoff", 14324, 100, 100)]
         if not args.quick:
@@ -238,10 +247,10 @@ def main() -> None:
             r = serial_fraction(case, n, steps, warm)
             top = ", ".join(f"{k} {v:.1f}" for k, v in r["excess"][:6] if v > 0.3)
             print(f"serial {label} N={n}: main {r['main']:.1f}, worker {r['worker']:.1f} Ir "
-                  f"per particle-step, f = {r['f']:.3f}, bound x{r['bound']:.2f}; {top}",
-                  flush=True)
+                  f"per particle-step, f = {r['f']:.3f}, bound x{r['bound']:.2f}, main-only "
+                  f"{r['only']:.1f} ({r['f_only']:.3f}); {top}", flush=True)
             lines.append(f"| {label} | {n} | {r['main']:.1f} | {r['worker']:.1f} | "
-                         f"{r['f']:.3f} | {r['bound']:.2f} | {top} |")
+                         f"{r['f']:.3f} | {r['bound']:.2f} | {r['f_only']:.3f} | {top} |")
     text = "\n".join(lines)
     if args.no_write:
         print(text)

@@ -27,8 +27,8 @@ cannot show, CPU time otherwise):
     python benchmarks/bench_threads.py [--quick] [--parts threads ceiling setup large tree]
 
 Results go to the section "Threads, cache order, large patches (bench_threads.py)"
-of benchmarks/BENCHMARKS.md (not with --no-write).  Full run: ~6 min on an idle
-2-core machine; --quick: ~2 min.
+of benchmarks/BENCHMARKS.md (not with --no-write).  Full run: ~7 min on an idle
+2-core machine; --quick: ~2.5 min.
 """
 
 from __future__ import annotations
