@@ -113,8 +113,8 @@ def report(paths: list[str]) -> None:
         "",
         "| seed | ringplug | REBOUND all | REBOUND onsets | re-resolved while overlapping | "
         "chatter | ringplug / REBOUND all | ringplug / REBOUND onsets | median v_n / v_min: "
-        "onsets, re-resolved | CPU s: REBOUND, ringplug |",
-        "|---|---|---|---|---|---|---|---|---|---|"]
+        "onsets, re-resolved | REBOUND all, per orbit | CPU s: REBOUND, ringplug |",
+        "|---|---|---|---|---|---|---|---|---|---|---|"]
     tot = {"rp": 0, "all": 0, "on": 0}
     for r in runs:
         L = np.array(r["log"], dtype=float).reshape(-1, 5)
@@ -131,11 +131,14 @@ def report(paths: list[str]) -> None:
         a, ea = ratio(r["ringplug"], n_all)
         b, eb = ratio(r["ringplug"], n_on)
         vm = r["v_min"]
+        per_orbit = np.bincount((L[:, 0] * r["dt"] / r["period"]).astype(int))
+        per_orbit = per_orbit[:int(round(r["steps"] * r["dt"] / r["period"]))]
         lines.append(
             f"| {r['seed']} | {r['ringplug']} | {n_all} | {n_on} | "
             f"{n_all - n_on} ({(n_all - n_on) / n_all:.1%}) | {chatter} ({chatter / n_all:.1%}) | "
             f"{a:.3f} +- {ea:.3f} | {b:.3f} +- {eb:.3f} | "
             f"{np.median(L[onset, 3]) / vm:.1f}, {np.median(L[~onset, 3]) / vm:.1f} | "
+            f"{' / '.join(str(int(x)) for x in per_orbit)} | "
             f"{r['cpu_rebound']:.0f}, {r['cpu_ringplug']:.1f} |")
         tot["rp"] += r["ringplug"]
         tot["all"] += n_all
@@ -145,7 +148,7 @@ def report(paths: list[str]) -> None:
         b, eb = ratio(tot["rp"], tot["on"])
         lines.append(f"| all | {tot['rp']} | {tot['all']} | {tot['on']} | "
                      f"{tot['all'] - tot['on']} ({(tot['all'] - tot['on']) / tot['all']:.1%}) | | "
-                     f"{a:.3f} +- {ea:.3f} | {b:.3f} +- {eb:.3f} | | |")
+                     f"{a:.3f} +- {ea:.3f} | {b:.3f} +- {eb:.3f} | | | |")
     write_section(SECTION, "\n".join(lines))
 
 

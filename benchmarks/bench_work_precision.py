@@ -975,6 +975,26 @@ def rings_report(args: argparse.Namespace) -> None:
                          + f" | {halves} | {s['impact_rate'][0]:.4g} | "
                          f"{s['cpu_per_orbit'][0]:.2f} | "
                          + ("ref." if k == ref_key else ("yes" if ok else "no")) + " |")
+        # Each setting against ghill exact (eps_n of the ring) at the same dt, paired: what
+        # the scheme, or the changed eps_n, does at that step.
+        same = []
+        for k in keys:
+            base = ("ghill", "exact", k[2], None)
+            pr = [rep for rep in have[k] if base != k and rep in have.get(base, [])]
+            if len(pr) < 2:
+                continue
+            cells = []
+            for q in ("cx", "Tg"):
+                dm, de = _mean_se([row_of(rep, k)[q] / row_of(rep, base)[q] - 1.0
+                                   for rep in pr])
+                cells.append(f"{dm:+.2%} +- {de:.2%}")
+            same.append(f"| {k[0]} | {k[1]}" + (f" (eps_n = {k[3]:g})" if k[3] is not None
+                                                 else "") + f" | {k[2]:g} | {len(pr)} | "
+                        + " | ".join(cells) + " |")
+        if same:
+            lines += ["", "Paired against ghill exact with the ring's eps_n at the same dt:", "",
+                      "| integrator | scheme | dt (s) | R | c_x | T_g |",
+                      "|---|---|---|---|---|---|", *same]
         lines += ["", "Machines: " + "; ".join(sorted(set(res["machines"]))), ""]
     write_section("Contact accuracy: rings at the paper's step (bench_work_precision.py)",
                   "\n".join(lines))

@@ -113,7 +113,10 @@ SYSTEMATIC: dict[str, float] = {
     # (by up to ~30 % within one 2.5 s step), so ringplug sees lower approach speeds
     # and misses impacts just above the threshold: 15 %, measured 0.9-1.0 in
     # non-gravitating tau = 0.25 rings.  (Self-gravitating rings count 0.79 +- 0.03 of
-    # REBOUND's impacts with this rule, an open difference: it is reported, not hidden.)
+    # REBOUND's impacts with this rule, mostly REBOUND's re-resolutions of pairs still
+    # overlapping from an earlier step, 12-21 % of its count there; omega_c_onset
+    # leaves them out, and ringplug was then 0.79-0.96 of REBOUND over 3-orbit
+    # comparisons: reported, not hidden.)
     "omega_c": 0.15, "omega_c_both": 0.15, "omega_c_onset": 0.15,
 }
 """Systematic allowance (fraction of the REBOUND value) for soft vs hard spheres, per quantity."""
