@@ -222,7 +222,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     const double range = 2.*rmax + skin;
     size_t np = 0;
     const int err = rp_grid_pairs(&s->grid, box, s->body, N, range, skin,
-                                  &s->pairs, &s->cap_pairs, &np);
+                                  &s->pairs, &s->cap_pairs, &np, s->threads);
     if (err){
         if (err == RP_GRID_BOX_TOO_SMALL){
             rp_fail(r, "ringplug contacts: the periodic box (%g x %g x %g m) is too small for "

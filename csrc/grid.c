@@ -26,6 +26,10 @@
 #include <stdlib.h>
 #include <string.h>
 #include "grid.h"
+#include "threads.h"
+
+/* Most threads the grid's sweep uses (more are not asked for on 2-64 cores). */
+#define RP_GRID_MAX_THREADS 64
 
 #define RP_EMPTY UINT32_MAX
 
@@ -326,9 +330,47 @@ static void rp_sort_by_z(double* z, uint32_t* o, size_t n){
     }
 }
 
+/* The half-stencil sweep of columns [c0, c1): itself, (0, +1), (+1, -1..1);
+ * pairs appended to pb.  Returns RP_GRID_OK or RP_GRID_NOMEM. */
+static int rp_grid_sweep(const struct rp_grid* g, const struct rp_box* box, const struct rp_body* b,
+                         const struct rp_axis* ax_, const struct rp_axis* ay_, size_t mask,
+                         uint32_t c0, uint32_t c1, double range, double skin,
+                         struct rp_pairbuf* pb_){
+    const struct rp_axis ax = *ax_, ay = *ay_;
+    struct rp_pairbuf pb = *pb_;
+    const double f_slip = box->sheared ? box->slip*ay.inv_h : 0.;
+    for (uint32_t c = c0; c < c1; c++){
+        const int64_t ix = g->cell_key[2*(size_t)c], iy = g->cell_key[2*(size_t)c + 1];
+        if (rp_self_pairs(g, box, b, c, range, skin, &pb)) return RP_GRID_NOMEM;
+        uint32_t nb = rp_grid_find(g, mask, ix, rp_axis_wrap1(&ay, iy + 1));
+        if (nb != RP_EMPTY && rp_column_pairs(g, box, b, c, nb, range, skin, &pb)) return RP_GRID_NOMEM;
+        if (ax.periodic && ix == ax.n - 1){
+            /* Across the x face: columns iy' of the first x column whose image,
+             * spanning (iy' + f, iy' + 1 + f) in column units, meets (iy - 1, iy + 2). */
+            const int64_t y_lo = rp_floor((double)iy - 2. - f_slip) + 1;
+            const int64_t y_hi = -rp_floor(-((double)iy + 2. - f_slip)) - 1;
+            for (int64_t jy = y_lo; jy <= y_hi; jy++){
+                nb = rp_grid_find(g, mask, 0, rp_axis_wrap(&ay, jy));
+                if (nb != RP_EMPTY && rp_column_pairs(g, box, b, c, nb, range, skin, &pb)){
+                    return RP_GRID_NOMEM;
+                }
+            }
+        }else{
+            for (int64_t dy = -1; dy <= 1; dy++){
+                nb = rp_grid_find(g, mask, ix + 1, rp_axis_wrap1(&ay, iy + dy));
+                if (nb != RP_EMPTY && rp_column_pairs(g, box, b, c, nb, range, skin, &pb)){
+                    return RP_GRID_NOMEM;
+                }
+            }
+        }
+    }
+    pb_->n = pb.n;
+    return RP_GRID_OK;
+}
+
 int rp_grid_pairs(struct rp_grid* g, const struct rp_box* box, const struct rp_body* b,
                   size_t N, double range, double skin,
-                  struct rp_pair** pairs, size_t* cap, size_t* n_pairs){
+                  struct rp_pair** pairs, size_t* cap, size_t* n_pairs, int threads){
     *n_pairs = 0;
     if (N < 2) return RP_GRID_OK;
     if (N >= RP_EMPTY) return RP_GRID_NOMEM;
@@ -366,39 +408,69 @@ int rp_grid_pairs(struct rp_grid* g, const struct rp_box* box, const struct rp_b
     }
     for (uint32_t c = n_cells; c > 0; c--) g->cell_start[c] = g->cell_start[c - 1];
     g->cell_start[0] = 0;
-    for (uint32_t c = 0; c < n_cells; c++){
-        const uint32_t s0 = g->cell_start[c];
-        rp_sort_by_z(g->zs + s0, g->order + s0, g->cell_start[c + 1] - s0);
+    /* The sort by z within each column and the half-stencil sweep: threaded over
+     * contiguous ranges of columns (static schedule), each thread into its own
+     * pair buffer, the buffers then joined in thread order -- the pairs in the
+     * order of the serial sweep, whatever the threads. */
+    const int nt = rp_threads_for(threads, n_cells);
+    if (nt <= 1){
+        for (uint32_t c = 0; c < n_cells; c++){
+            const uint32_t s0 = g->cell_start[c];
+            rp_sort_by_z(g->zs + s0, g->order + s0, g->cell_start[c + 1] - s0);
+        }
+        struct rp_pairbuf pb = {pairs, cap, 0};
+        if (rp_grid_sweep(g, box, b, &ax, &ay, mask, 0, n_cells, range, skin, &pb)) return RP_GRID_NOMEM;
+        *n_pairs = pb.n;
+        return RP_GRID_OK;
     }
-
-    /* Half-stencil sweep over occupied columns: itself, (0, +1), (+1, -1..1). */
-    struct rp_pairbuf pb = {pairs, cap, 0};
-    const double f_slip = box->sheared ? box->slip*ay.inv_h : 0.;
-    for (uint32_t c = 0; c < n_cells; c++){
-        const int64_t ix = g->cell_key[2*(size_t)c], iy = g->cell_key[2*(size_t)c + 1];
-        if (rp_self_pairs(g, box, b, c, range, skin, &pb)) return RP_GRID_NOMEM;
-        uint32_t nb = rp_grid_find(g, mask, ix, rp_axis_wrap1(&ay, iy + 1));
-        if (nb != RP_EMPTY && rp_column_pairs(g, box, b, c, nb, range, skin, &pb)) return RP_GRID_NOMEM;
-        if (ax.periodic && ix == ax.n - 1){
-            /* Across the x face: columns iy' of the first x column whose image,
-             * spanning (iy' + f, iy' + 1 + f) in column units, meets (iy - 1, iy + 2). */
-            const int64_t y_lo = rp_floor((double)iy - 2. - f_slip) + 1;
-            const int64_t y_hi = -rp_floor(-((double)iy + 2. - f_slip)) - 1;
-            for (int64_t jy = y_lo; jy <= y_hi; jy++){
-                nb = rp_grid_find(g, mask, 0, rp_axis_wrap(&ay, jy));
-                if (nb != RP_EMPTY && rp_column_pairs(g, box, b, c, nb, range, skin, &pb)){
-                    return RP_GRID_NOMEM;
-                }
-            }
-        }else{
-            for (int64_t dy = -1; dy <= 1; dy++){
-                nb = rp_grid_find(g, mask, ix + 1, rp_axis_wrap1(&ay, iy + dy));
-                if (nb != RP_EMPTY && rp_column_pairs(g, box, b, c, nb, range, skin, &pb)){
-                    return RP_GRID_NOMEM;
-                }
-            }
+#ifdef RP_OPENMP
+    struct rp_pair* part[RP_GRID_MAX_THREADS] = {0};
+    size_t part_cap[RP_GRID_MAX_THREADS] = {0}, part_n[RP_GRID_MAX_THREADS] = {0};
+    const int nth = nt < RP_GRID_MAX_THREADS ? nt : RP_GRID_MAX_THREADS;
+    int failed = 0, used = 1;
+    #pragma omp parallel num_threads(nth)
+    {
+        #pragma omp for schedule(static)
+        for (uint32_t c = 0; c < n_cells; c++){
+            const uint32_t s0 = g->cell_start[c];
+            rp_sort_by_z(g->zs + s0, g->order + s0, g->cell_start[c + 1] - s0);
+        }
+        const int t = omp_get_thread_num(), team = omp_get_num_threads();
+        #pragma omp single
+        used = team;
+        /* the static schedule of the loop above, by hand: range t of team */
+        const uint32_t q = n_cells/(uint32_t)team, rem = n_cells%(uint32_t)team;
+        const uint32_t c0 = (uint32_t)t*q + ((uint32_t)t < rem ? (uint32_t)t : rem);
+        const uint32_t c1 = c0 + q + ((uint32_t)t < rem ? 1u : 0u);
+        struct rp_pairbuf pb = {&part[t], &part_cap[t], 0};
+        if (rp_grid_sweep(g, box, b, &ax, &ay, mask, c0, c1, range, skin, &pb)){
+            #pragma omp atomic write
+            failed = 1;
+        }
+        part_n[t] = pb.n;
+    }
+    size_t total = 0;
+    for (int t = 0; t < used; t++) total += part_n[t];
+    if (!failed && *cap < total){
+        size_t c = *cap ? *cap : 1024;
+        while (c < total) c *= 2;
+        struct rp_pair* p = realloc(*pairs, c*sizeof(*p));
+        if (p == NULL) failed = 1;
+        else{
+            *pairs = p;
+            *cap = c;
         }
     }
-    *n_pairs = pb.n;
+    size_t at = 0;
+    for (int t = 0; t < used; t++){
+        if (!failed && part_n[t]) memcpy(*pairs + at, part[t], part_n[t]*sizeof(**pairs));
+        at += part_n[t];
+        free(part[t]);
+    }
+    if (failed) return RP_GRID_NOMEM;
+    *n_pairs = total;
     return RP_GRID_OK;
+#else
+    return RP_GRID_NOMEM;   /* unreachable: without OpenMP nt is 1 */
+#endif
 }

@@ -140,11 +140,13 @@ enum {
  * O(N + pairs checked), independent of the box volume: only occupied columns
  * are stored (in a hash table), so an empty 90% of the box costs nothing, and
  * a thick layer costs no more than a thin one of the same volume density.
+ * `threads`: the thread setting (threads.h) of the sort within columns and the
+ * sweep; the pairs come in the same order for any thread count.
  * Returns RP_GRID_OK, or RP_GRID_BOX_TOO_SMALL when a periodic side is shorter
  * than three ranges (four along y for a sheared box), or RP_GRID_NOMEM. */
 int rp_grid_pairs(struct rp_grid* g, const struct rp_box* box, const struct rp_body* b,
                   size_t N, double range, double skin,
-                  struct rp_pair** pairs, size_t* cap, size_t* n_pairs);
+                  struct rp_pair** pairs, size_t* cap, size_t* n_pairs, int threads);
 
 /* The smallest periodic box side (m) rp_grid_pairs accepts for an interaction
  * range `range`, along x, y (sheared or not) and z. */
