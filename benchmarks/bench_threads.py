@@ -12,7 +12,9 @@ cannot show, CPU time otherwise):
   per wall second summed over the processes.  Two independent processes share
   nothing but the machine (its memory bandwidth, caches, a host's SMT sibling), so
   their summed speed-up is the most two threads of this code could reach on it:
-  a low ceiling says the machine, not the serial fraction, limits the threads.
+  a low ceiling says the machine, not the serial fraction, limits the threads.  The
+  same for a pure-compute loop (no memory traffic) tells shared memory bandwidth
+  (compute scales, ringplug does not) from shared cores (neither scales).
 * ``setup``: wall time of `ringplug.Patch` placing N = 1e6 particles (target < 10 s).
 * ``tree``: the CPU cost of one refresh of REBOUND's tree against its ghost
   boxes (1 or 2 per side) and opening angle (0.5, 0.7, 1.0 rad), and of the
@@ -90,9 +92,23 @@ def child_rate(n: int, steps: int) -> None:
     print(f"{n * steps / t.wall:.6e}", flush=True)
 
 
+def child_busy() -> None:
+    """Child of the ceiling part: a pure-compute loop (no memory traffic), timed."""
+    print("ready", flush=True)
+    sys.stdin.readline()
+    with Timer() as t:
+        x = 0
+        for i in range(10_000_000):
+            x += i ^ 3
+    print(f"{1e7 / t.wall:.6e}", flush=True)
+
+
 def rates_together(n: int, steps: int, k: int) -> float:
-    """Summed particle-steps per wall second of k single-thread processes run at once."""
+    """Summed particle-steps per wall second of k single-thread processes run at once
+    (n = 0: loop iterations per second of the pure-compute loop)."""
     cmd = [sys.executable, os.path.abspath(__file__), "--child-rate", str(n), str(steps)]
+    if n == 0:
+        cmd = [sys.executable, os.path.abspath(__file__), "--child-busy"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                               env=env) for _ in range(k)]
@@ -118,6 +134,12 @@ def part_ceiling(sizes: list[int], steps_work: float, repeats: int) -> list[str]
         print(f"ceiling N={n}: 1 process {one:.3e}, 2 processes {two:.3e} p-steps/s: "
               f"x{two / one:.2f}", flush=True)
         rows.append(f"| {n} | {one:.3e} | {two:.3e} | {two / one:.2f} |")
+    one = max(rates_together(0, 0, 1) for _ in range(repeats))
+    two = max(rates_together(0, 0, 2) for _ in range(repeats))
+    print(f"ceiling pure compute: 1 process {one:.3e}, 2 processes {two:.3e} iterations/s: "
+          f"x{two / one:.2f}", flush=True)
+    rows.append(f"| pure compute (a Python loop, iterations/s) | {one:.3e} | {two:.3e} | "
+                f"{two / one:.2f} |")
     return rows
 
 
@@ -198,6 +220,9 @@ def part_tree(n: int, refreshes: int) -> list[str]:
 def main() -> None:
     if len(sys.argv) == 4 and sys.argv[1] == "--child-rate":
         child_rate(int(sys.argv[2]), int(sys.argv[3]))
+        return
+    if len(sys.argv) == 2 and sys.argv[1] == "--child-busy":
+        child_busy()
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter timings, smaller boxes")
