@@ -287,6 +287,6 @@ def test_cli_run_of_a_toml_multipole_body_writes_and_resumes(tmp_path, capsys):
     assert main(["run", str(cfg), "-o", str(out), "--no-progress"]) == 0
     body = Multipole(GM=3.7931e16, R=6.033e7, J=[0.01629, -9.35e-4, 8.6e-5])
     f = body.frequencies(1.3e8)
-    assert f"Omega = {f.Omega:.6g}, kappa = {f.kappa:.6g}" in capsys.readouterr().out
+    assert f"Omega = {f.Omega:.6g} rad/s, kappa = {f.kappa:.6g} rad/s" in capsys.readouterr().out
     again = Patch.resume(out)  # the body keys survive the HDF5 round trip
     assert again.config.J == [0.01629, -9.35e-4, 8.6e-5] and again.frequencies == f

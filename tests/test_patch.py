@@ -284,23 +284,26 @@ def test_memory_estimate_covers_the_measured_peak_without_tripling_it(tmp_path) 
     not be below the real peak; a new user read "~304 MB" for a run that peaked at
     115 MB, so it must not be far above either.  A fresh interpreter runs a 20,000-particle
     tau0 = 0.5 patch with 20 snapshots kept and reports its peak resident memory
-    (ru_maxrss); the estimate came out 1.1-1.3x that peak on Linux (the allowance 2x
-    leaves room for other platforms' allocators and libraries)."""
+    (VmHWM, the high-water mark of its own address space: ru_maxrss would not do, since
+    Linux carries it over exec from the forking parent, here the whole test session's
+    400 MB); the estimate came out 1.1-1.3x that peak on Linux (the allowance 2x leaves
+    room for other allocators and library versions)."""
     import subprocess
     import sys
 
     code = f"""
-import resource, ringplug
+import ringplug
 side = (20000 * 3.141592653589793 / 0.5) ** 0.5
 p = ringplug.Patch(ringplug.PatchConfig(tau0=0.5, box_x=side, box_y=side, orbits=0.02,
                    output_every=30.0, snapshot_every=30.0), progress=False)
 est = p.estimate["memory"]
 p.run({str(tmp_path / "m.h5")!r}, progress=False)
-print(est, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024.0)
+hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM:")][0].split()
+print(est, float(hwm[1]) * 1024.0)
 """
+    if not os.path.exists("/proc/self/status"):
+        pytest.skip("needs Linux's /proc/self/status (VmHWM)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=tmp_path).stdout.split()
     est, peak = float(out[0]), float(out[1])
-    if sys.platform != "linux":
-        pytest.skip("ru_maxrss is in kilobytes on Linux only")
     assert peak <= est <= 2.0 * peak, (est, peak)
