@@ -69,6 +69,7 @@ import numpy as np
 import rebound
 from numpy.typing import ArrayLike, NDArray
 from scipy.constants import G as G_CODATA
+from scipy.stats import norm
 
 from . import checks
 from ._lib import lib
@@ -1114,19 +1115,48 @@ class SteadyState:
 _HEAD_FRACTIONS = (0.125, 0.25)
 
 
+def _head_differs(y: NDArray[np.float64], q: int, g: float, var: float) -> tuple[float, float]:
+    """Mean of the first ``q`` samples minus that of the rest, and its error."""
+    # Errors from the window's statistical inefficiency g: the head alone may be too
+    # short for blocking of its own.
+    e = math.sqrt(g * var * (1.0 / q + 1.0 / (y.size - q)))
+    return float(y[:q].mean() - y[q:].mean()), e
+
+
 def _transient_at_start(y: NDArray[np.float64], g: float, n_sigma: float) -> str:
-    """Why the head of ``y`` differs from the rest beyond ``n_sigma`` errors, or ''."""
+    """Why the head of ``y`` differs from the rest beyond ``n_sigma`` errors, or ''.
+
+    The first eighth and quarter are tested at ``n_sigma``.  In a long window a
+    transient can be far shorter than an eighth (a few orbits of a 775-orbit run) and
+    move the mean by about its error, so shorter heads are tested too, halving down to
+    ``max(16, 2 g)`` samples (shorter heads have no independent samples to speak of).
+    They are tested at the threshold that gives the whole family of short heads the
+    false-alarm probability of a single ``n_sigma`` test (Sidak), so that a stationary
+    long series is not refused more often than a short one.
+    """
     var = float(y.var(ddof=1))
     for h in _HEAD_FRACTIONS:
         q = int(h * y.size)
         if q < 2:
             continue
-        # Errors from the window's statistical inefficiency g: the head alone may be
-        # too short for blocking of its own.
-        e = math.sqrt(g * var * (1.0 / q + 1.0 / (y.size - q)))
-        d = float(y[:q].mean() - y[q:].mean())
+        d, e = _head_differs(y, q, g, var)
         if abs(d) > n_sigma * e:
             return f"its first {h:g} differs from the rest by {d:.3g} +- {e:.3g}"
+    shorter = []
+    h = _HEAD_FRACTIONS[0] / 2
+    while int(h * y.size) >= max(16, math.ceil(2.0 * g)):
+        shorter.append(h)
+        h /= 2
+    if not shorter:
+        return ""
+    p_one = 2.0 * norm.sf(n_sigma)
+    threshold = float(norm.isf(-math.expm1(math.log1p(-p_one) / len(shorter)) / 2))
+    for h in shorter:
+        d, e = _head_differs(y, int(h * y.size), g, var)
+        if abs(d) > threshold * e:
+            return (f"its first {h:g} differs from the rest by {d:.3g} +- {e:.3g} "
+                    f"({abs(d) / e:.2f} > {threshold:.2f} sigma, the threshold for "
+                    f"{len(shorter)} short heads)")
     return ""
 
 
@@ -1147,7 +1177,10 @@ def steady_state(t: ArrayLike, series: ArrayLike, *, n_sigma: float = 2.0,
     3. no transient left at its start: the means of its first eighth and of its
        first quarter each agree with the mean of the rest within ``n_sigma``
        combined errors (errors from the window's statistical inefficiency), which
-       catches a decay that has flattened but not finished;
+       catches a decay that has flattened but not finished; in a long window the
+       shorter heads (halving down to 16 samples or two correlation times) are
+       tested too, together at the false-alarm probability of one ``n_sigma``
+       test, which catches a transient of a few orbits in a run of hundreds;
 
     is the steady state; the time average is that window's block average.  A series
     that still trends by more than its error (for instance a dilute non-gravitating

@@ -551,6 +551,36 @@ def test_steady_state_of_a_stationary_series_starts_early_and_averages_honestly(
         steady_state(t[::-1], y)
 
 
+def test_steady_state_finds_a_transient_much_shorter_than_an_eighth_of_a_long_run() -> None:
+    # A long run (3000 outputs, noise correlated over g ~ 19 outputs, like the 775-orbit
+    # runs) whose first 1 % relaxes from 10 noise sigma: the first eighth's mean is
+    # barely moved, so a test of the first eighth and quarter alone accepted the whole
+    # run in 39 of 100 seeds (measured), the transient inside its mean (up to 1.2 errors
+    # of bias).  The halving short-head test catches it in all 100; 20 seeds here.
+    n, phi = 3000, 0.9
+    sd = 1 / math.sqrt(1 - phi**2)
+    t = np.arange(n) * 10.0
+    transient = 10 * sd * np.exp(-np.arange(n) / (0.01 * n))
+    for seed in range(1000, 1020):
+        ss = steady_state(t, 5.0 + ar1(n, phi, seed) + transient)
+        assert ss.steady, ss.reason
+        assert ss.i_start > 0, f"seed {seed}: window from the start, {ss.reason}"
+        # What the transient still adds to the mean is well below the error.
+        assert transient[ss.i_start:].mean() < 0.5 * ss.error
+        assert abs(ss.mean - 5.0) < 4 * ss.error  # 4 sigma
+
+
+def test_short_head_tests_do_not_refuse_stationary_long_runs_more_often() -> None:
+    # The short heads share one false-alarm probability (Sidak): over 40 stationary
+    # series of 3000 outputs the detector still starts the window at the first output
+    # as often as the eighth-and-quarter test alone (measured 182 vs 184 of 200 seeds;
+    # 32 of 40 is 3 binomial sigma below the old rate of 0.92).
+    n, phi = 3000, 0.9
+    t = np.arange(n) * 10.0
+    from_start = sum(steady_state(t, ar1(n, phi, seed)).i_start == 0 for seed in range(40))
+    assert from_start >= 32
+
+
 def test_spreading_rate_recovers_linear_growth_of_w_r_squared_and_its_viscosity() -> None:
     # w_r^2 = w0^2 + a t with noise; for a Keplerian disk <nu> = d<x^2>/dt / 6.
     t = np.linspace(0.0, 1e6, 500)
