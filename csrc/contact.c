@@ -83,6 +83,7 @@
 #include "contact.h"
 #include "grid.h"
 #include "threads.h"
+#include "prof.h"
 
 struct rp_contacts {
     struct rp_contacts_public pub;   /* first: mapped from Python */
@@ -434,9 +435,11 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     const int nt = rp_threads_for(s->threads, N);
     const struct rp_box box_shared = *box;
     if (kicked) *kicked = 1;
+    RP_PROF(3, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) \
         reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
     {
+    RP_PROF(3, 1);
     /* Private copies: the loop must not reload shared state through pointers. */
     const struct rp_box bx = box_shared;
     struct reb_particle* const pp = ps;
@@ -444,7 +447,7 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     struct rp_body* const bd = body;
     const int with_window = window > 0., with_list = have_list, with_kick = kick != 0.;
     const double psi = Psi, psi_dt = Psi_dt, kk = kick;
-    #pragma omp for schedule(static)
+    #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         struct reb_particle* p = &pp[i];
         if (with_kick){
@@ -476,7 +479,9 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
         }
         bd[i] = b;
     }
+    RP_PROF(3, 2);
     }
+    RP_PROF(3, 3);
     if (!ok){
         rp_report_particle(r, ps, N);
         return -1;
@@ -494,7 +499,9 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     int build = s->need_build || N != s->N_list || prm->skin == 0. || prm->skin != s->skin_param_build
                 || !rp_box_same(box, &s->box_build);
     if (!build) build = radius_changed || rp_contacts_list_stale(r, s, box, u2max, margin);
+    RP_PROF(12, 0);
     if (build && rp_contacts_build(r, s, box, N, rmax, skin)) return -1;
+    RP_PROF(12, 3);
     return 0;
 }
 
@@ -821,7 +828,7 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     uint8_t* const row_ov = s->pmark;
     const int ext = s->has_pst;
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
-    #pragma omp parallel for schedule(static, 256) num_threads(nt) if(nt > 1)
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         const struct rp_body bi = body[i];
         uint8_t any = 0;
@@ -1230,7 +1237,11 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     const struct rp_body* const body = s->body;
     const double hh = 0.5*h;   /* the expressions of rp_op_pair's test, bit for bit */
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
-    #pragma omp parallel for schedule(static, 256) num_threads(nt) if(nt > 1)
+    RP_PROF(4, 0);
+    #pragma omp parallel num_threads(nt) if(nt > 1)
+    {
+    RP_PROF(4, 1);
+    #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         const struct rp_body* bi = &body[i];
         moved[i] = 0;
@@ -1251,6 +1262,10 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         }
         rstate[i] = (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
     }
+    RP_PROF(4, 2);
+    }
+    RP_PROF(4, 3);
+    RP_PROF(10, 0);
     /* Most rows need nothing: eight row states are tested at once (a group with
      * none set is skipped; marks only appear while a row is processed, and each
      * row's state is read again when the sweep reaches it). */
@@ -1303,6 +1318,7 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
             }
         }
     }
+    RP_PROF(10, 3);
     cnt->max_overlap = acc.max_rel;
     cnt->contact_time += acc.contact_time;
     rp_record_sample(r, s, acc.impacts, acc.in_contact, acc.Fz, acc.Fx, acc.W);

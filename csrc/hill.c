@@ -50,6 +50,7 @@
 #include "ringplug.h"
 #include "contact.h"   /* the exact pair-contact operator hook of ghill */
 #include "threads.h"
+#include "prof.h"
 
 int rp_hill_invalid(const struct rp_hill* h){
     if (!(isfinite(h->Omega) && isfinite(h->kappa) && isfinite(h->nu2))) return 1;
@@ -159,6 +160,31 @@ static void rp_hill_report_blowup(struct reb_simulation* r, const char* integrat
         p->x = p->y = p->z = NAN;
     }
     r->status = REB_STATUS_GENERIC_ERROR;
+}
+
+/* Cache ownership and REBOUND's acceleration update.  With gravity "none",
+ * REBOUND 5.2.2's reb_simulation_update_acceleration sets every acceleration
+ * to 0 in a serial loop, then calls the additional forces (REBOUNDx).  That
+ * loop writes a cache line of every particle from the calling thread, so with
+ * two threads each step the other thread's half of REBOUND's particle array
+ * went to the calling core and back (in the next threaded loop): measured at
+ * N = 14324, the reset took 25 us on one thread and 134 us with two, and the
+ * other thread's halves of the following loops ran at half speed.  The
+ * integrators therefore zero the accelerations in their own threaded loop
+ * before the update (each particle by the thread that owns it in every
+ * static-scheduled loop of the step) and then call only the additional
+ * forces: the same values in the same order, so the same bits.  Any other
+ * gravity goes through REBOUND's update unchanged. */
+static inline int rp_own_reset(const struct reb_simulation* r){
+    return r->gravity == REB_GRAVITY_NONE && r->N_var == 0;
+}
+
+static void rp_update_acceleration(struct reb_simulation* r, int reset_done){
+    if (!reset_done){
+        reb_simulation_update_acceleration(r);
+        return;
+    }
+    if (r->additional_forces) r->additional_forces(r);
 }
 
 /* ------------------------------------------------- integrator states --- */
@@ -286,13 +312,25 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     /* Each iteration touches its own particle only: any thread count gives
      * the same bits. */
     const int nt = rp_threads_for(g->own.threads, N);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+    const int reset = rp_own_reset(r);
+    RP_PROF(8, 0);
+    RP_PROF(2, 0);
+    #pragma omp parallel num_threads(nt) if(nt > 1)
+    {
+    RP_PROF(2, 1);
+    #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         rp_flow_apply(&f, &ps[i]);
+        if (reset) ps[i].ax = ps[i].ay = ps[i].az = 0.;
     }
+    RP_PROF(2, 2);
+    }
+    RP_PROF(2, 3);
     /* Forces see the mid-step time: ghost-box slips are computed from r->t. */
     r->t += 0.5*dt;
-    reb_simulation_update_acceleration(r);
+    RP_PROF(13, 0);
+    rp_update_acceleration(r, reset);
+    RP_PROF(13, 3);
     /* Contacts with the exact pair operator (contact.c) act between two half
      * kicks of the other forces; without them the kick is the usual one. */
     double kick = dt;
@@ -309,7 +347,11 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         }
     }
     int sane = 1;
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1) reduction(&:sane)
+    RP_PROF(5, 0);
+    #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane)
+    {
+    RP_PROF(5, 1);
+    #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         ps[i].vx += ps[i].ax*kick;
         ps[i].vy += ps[i].ay*kick;
@@ -317,6 +359,10 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         rp_flow_apply(&f, &ps[i]);
         sane &= rp_particle_sane(&ps[i]);
     }
+    RP_PROF(5, 2);
+    }
+    RP_PROF(5, 3);
+    RP_PROF(8, 3);
     r->t += 0.5*dt;
     r->dt_last_done = dt;
     if (!sane) rp_hill_report_blowup(r, "ghill");
@@ -380,12 +426,14 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
     double* const y0 = s->y0;
     double* const ks = s->ksum;
     const int nt = rp_threads_for(s->own.threads, N);
+    const int reset = rp_own_reset(r);
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         double* y = y0 + 6*i;
         y[0] = ps[i].x;  y[1] = ps[i].y;  y[2] = ps[i].z;
         y[3] = ps[i].vx; y[4] = ps[i].vy; y[5] = ps[i].vz;
         memset(ks + 6*i, 0, 6*sizeof(double));
+        if (reset) ps[i].ax = ps[i].ay = ps[i].az = 0.;
     }
     const double t0 = r->t;
     /* Stage k is evaluated at t0 + c[k] dt from y0 + c[k] dt k_{k-1}. */
@@ -393,7 +441,7 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
     static const double c_next[4] = {0.5, 0.5, 1., 0.};
     for (int stage = 0; stage < 4; stage++){
         r->t = stage == 0 ? t0 : (stage < 3 ? t0 + 0.5*dt : (t0 + 0.5*dt) + 0.5*dt);
-        reb_simulation_update_acceleration(r);
+        rp_update_acceleration(r, reset);
         const double w = weight[stage];
         const double h = c_next[stage]*dt;
         #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
@@ -408,6 +456,7 @@ static void rp_rk4_step(struct reb_simulation* r, void* state){
             if (stage < 3){
                 p->x  = y[0] + h*k[0]; p->y  = y[1] + h*k[1]; p->z  = y[2] + h*k[2];
                 p->vx = y[3] + h*k[3]; p->vy = y[4] + h*k[4]; p->vz = y[5] + h*k[5];
+                if (reset) p->ax = p->ay = p->az = 0.;   /* for the next stage's update */
             }else{
                 const double d6 = dt/6.;
                 p->x  = y[0] + d6*kk[0]; p->y  = y[1] + d6*kk[1]; p->z  = y[2] + d6*kk[2];

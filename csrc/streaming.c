@@ -43,6 +43,7 @@
 
 #define RP_STREAMING_BLOCK 8192   /* particles per block of the crossing sums */
 #include "streaming.h"
+#include "prof.h"
 
 /* The state shared by the two operators, freed when both are (each holds a
  * reference, so removing one leaves the other harmless).  The first member is
@@ -69,6 +70,7 @@ static struct rp_streaming* rp_streaming_of(struct reb_simulation* r, struct reb
 }
 
 static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* op, const double dt){
+    RP_PROF(15, 0);
     struct rp_streaming* s = rp_streaming_of(r, op);
     if (s == NULL) return;
     s->armed = 0;
@@ -85,13 +87,20 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
     const struct reb_particle* ps = r->particles;
     double* q = s->start;
     const int nt = rp_threads_for(rp_sim_threads(r), N);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+    RP_PROF(1, 0);
+    #pragma omp parallel num_threads(nt) if(nt > 1)
+    {
+    RP_PROF(1, 1);
+    #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         q[4*i] = ps[i].x;
         q[4*i + 1] = ps[i].z;
         q[4*i + 2] = ps[i].vx;
         q[4*i + 3] = ps[i].vz;
     }
+    RP_PROF(1, 2);
+    }
+    RP_PROF(1, 3);
     s->N_start = N;
     s->armed_step = r->steps_done;
     s->armed = 1;
@@ -121,8 +130,11 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     }
     uint64_t nz = 0, nx = 0;
     const int nt = rp_threads_for(rp_sim_threads(r), N);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1 && nb > 1) \
-        reduction(+:nz, nx)
+    RP_PROF(6, 0);
+    #pragma omp parallel num_threads(nt) if(nt > 1 && nb > 1) reduction(+:nz, nx)
+    {
+    RP_PROF(6, 1);
+    #pragma omp for schedule(static) nowait
     for (size_t b = 0; b < nb; b++){
         double bz = 0., bx = 0.;
         const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
@@ -141,6 +153,9 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
         part[2*b] = bz;
         part[2*b + 1] = bx;
     }
+    RP_PROF(6, 2);
+    }
+    RP_PROF(6, 3);
     double qz = 0., qx = 0.;
     for (size_t b = 0; b < nb; b++){
         qz += part[2*b];
@@ -153,6 +168,7 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     s->pub.sums.n_cross_x += nx;
     s->pub.sums.steps++;
     s->pub.sums.time += r->dt_last_done;
+    RP_PROF(14, 0);
 }
 
 static void rp_streaming_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){

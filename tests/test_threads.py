@@ -53,6 +53,31 @@ def test_same_bits_for_any_thread_count(kw):
             assert np.array_equal(v, p.streaming.get_state()[k]), k
 
 
+@pytest.mark.parametrize("kw", [
+    {"integrator": "ghill"},                                # exact operator (zero forces)
+    {"integrator": "ghill", "contact_scheme": "force"},     # the contact force accumulates
+    {"integrator": "rk4"},                                  # four updates per step
+], ids=["ghill-exact", "ghill-force", "rk4"])
+def test_own_acceleration_reset_same_bits_as_rebound(kw):
+    """With REBOUND's gravity "none" the integrators zero the accelerations in their
+    own threaded loop and call only the additional forces (csrc/hill.c); with any
+    other gravity REBOUND's reb_simulation_update_acceleration runs.  Its "basic"
+    module with G = 0 sets every acceleration to +0.0 (0 - 0*dx*m is +0.0 for finite
+    separations), exactly what the own reset writes, so the two paths must give the
+    same bits: contacts (exact operator or force) then act on the same zeros."""
+    kw = {**kw, "gravity": "none", "N": N, "tau0": 0.3, "seed": 4, "threads": 2,
+          "progress": False}
+    own = ringplug.Patch(**kw)
+    ref = ringplug.Patch(**kw)
+    ref.sim.gravity = "basic"
+    ref.sim.G = 0.0
+    own.sim.steps(12)
+    ref.sim.steps(12)
+    assert ref.sim.gravity == "basic" and own.sim.gravity == "none"
+    assert np.array_equal(_state(own.sim), _state(ref.sim))
+    assert own.contacts.impacts == ref.contacts.impacts > 0
+
+
 def test_threads_setting_and_default(monkeypatch):
     """The setting reaches the simulation; 0 is OMP_NUM_THREADS if set, else 1."""
     p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
