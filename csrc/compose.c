@@ -179,6 +179,10 @@ static void rp_guard_end(struct reb_simulation* r, struct rebx_operator* op, con
     g->tripped = 0;
 }
 
+int rp_guard_is_end(const struct rebx_operator* op){
+    return op != NULL && op->step_function == rp_guard_end;
+}
+
 static void rp_guard_free(void* p){
     struct rp_guard* g = p;
     if (--g->references > 0) return;

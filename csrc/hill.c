@@ -187,6 +187,89 @@ static void rp_update_acceleration(struct reb_simulation* r, int reset_done){
     if (r->additional_forces) r->additional_forces(r);
 }
 
+/* The boundary hand-over.  After every step REBOUND runs its shear-periodic
+ * wrap (reb_boundary_check) serially over the whole particle array: it reads a
+ * cache line of every particle on the calling thread, so with two threads the
+ * other thread's half of the array went to the calling core every step and
+ * back in the next step's first loops -- measured at N = 14324 the wrap took
+ * 32 us on one thread and 56 us with two, and the other thread's first two
+ * loops of the next step took 2-2.5x the calling thread's time (the step 296
+ * us with two threads; 224 us without REBOUND's pass).  When nothing between
+ * ghill's step and REBOUND's wrap can tell, ghill therefore wraps each particle
+ * in its own final threaded loop, with REBOUND 5.2.2's operations in REBOUND's
+ * order at the time REBOUND would use (the same bits: REBOUND would then find
+ * nothing left to wrap), and sets r->boundary to none until the step is over,
+ * so REBOUND's pass does nothing.  The boundary is set back to shear by ghill's
+ * synchronize callback, which REBOUND calls before the next step's pre-step
+ * operators and at the end of every steps()/integrate() call (but also before
+ * the post-step operators of this very step: hence the step count), and at the
+ * start of ghill's next step.  "Nothing can tell": the boundary is shear; no
+ * REBOUND collision search (it reads the boundary for its ghost boxes), no
+ * heartbeat, Simulationarchive, display or server (they run between steps);
+ * no ODEs; no post-step function but REBOUNDx's, and no REBOUNDx post-step
+ * operator but ringplug's guard and streaming sums (which read the box at the
+ * start of the step; an x wrap, a jump of one box length, is no crossing for
+ * them wrapped or not). */
+struct rp_rebound_wrap {
+    double Lx, Ly, Lz;       /* box size (m) */
+    double offp1, offm1;     /* y shifts of a crossing through +x / -x (m) */
+    double OMEGA;            /* r->OMEGA (1/s) */
+};
+
+static struct rp_rebound_wrap rp_rebound_wrap_make(const struct reb_simulation* r, double t){
+    struct rp_rebound_wrap w;
+    w.Lx = r->root_size*(double)r->N_root_x;
+    w.Ly = r->root_size*(double)r->N_root_y;
+    w.Lz = r->root_size*(double)r->N_root_z;
+    w.OMEGA = r->OMEGA;
+    w.offp1 = -fmod(-1.5*w.OMEGA*w.Lx*t+w.Ly/2.,w.Ly)-w.Ly/2.;
+    w.offm1 = -fmod( 1.5*w.OMEGA*w.Lx*t-w.Ly/2.,w.Ly)+w.Ly/2.;
+    return w;
+}
+
+static inline void rp_rebound_wrap_apply(const struct rp_rebound_wrap* w, struct reb_particle* p){
+    while (p->x > w->Lx/2.){
+        p->x -= w->Lx;
+        p->y += w->offp1;
+        p->vy += 3./2.*w->OMEGA*w->Lx;
+    }
+    while (p->x < -w->Lx/2.){
+        p->x += w->Lx;
+        p->y += w->offm1;
+        p->vy -= 3./2.*w->OMEGA*w->Lx;
+    }
+    while (p->y > w->Ly/2.) p->y -= w->Ly;
+    while (p->y < -w->Ly/2.) p->y += w->Ly;
+    while (p->z > w->Lz/2.) p->z -= w->Lz;
+    while (p->z < -w->Lz/2.) p->z += w->Lz;
+}
+
+/* REBOUNDx 5.1.0's post-step walk, which it sets as r->post_timestep_modifications
+ * (exported by libreboundx; declared in its internal core.h, not reboundx.h). */
+void rebx_post_timestep_modifications(struct reb_simulation* const r);
+
+/* 1 if ghill may take REBOUND's wrap over for the step ending now (above). */
+static int rp_handover_allowed(const struct reb_simulation* r){
+    if (r->boundary != REB_BOUNDARY_SHEAR || r->collision != REB_COLLISION_NONE
+        || r->heartbeat != NULL || r->simulationarchive_filename != NULL
+        || r->display_data != NULL || r->server_data != NULL || r->N_odes != 0
+        || r->status == REB_STATUS_GENERIC_ERROR){
+        return 0;
+    }
+    if (r->post_timestep_modifications == NULL) return 1;
+    const struct rebx_extras* rebx = r->extras;
+    if (r->post_timestep_modifications != rebx_post_timestep_modifications || rebx == NULL){
+        return 0;
+    }
+    for (const struct rebx_node* n = rebx->post_timestep_modifications; n; n = n->next){
+        const struct rebx_step* st = n->object;
+        if (st == NULL || !(rp_guard_is_end(st->operator) || rp_streaming_is_end(st->operator))){
+            return 0;
+        }
+    }
+    return 1;
+}
+
 /* ------------------------------------------------- integrator states --- */
 
 /* First member of the state of both integrators.  The record is saved and
@@ -202,6 +285,9 @@ struct rp_own_head {
     size_t record_size;   /* a byte array rather than REBOUND's string type, which
                              reloads a NULL string as a zero-byte allocation */
     int threads;          /* thread setting (threads.h); 0 after a reload: the default */
+    int handed_over;      /* r->boundary set to none by the boundary hand-over */
+    uint64_t handover_step;   /* r->steps_done of that step */
+    uint64_t handovers;       /* steps handed over since the state was made */
 };
 
 static void rp_ghill_step(struct reb_simulation* r, void* state);
@@ -259,6 +345,12 @@ static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head
     return 1;
 }
 
+/* Steps whose boundary wrap ghill took over (for tests and benchmarks). */
+uint64_t rp_integrator_handovers(struct reb_simulation* r){
+    struct rp_own_head* h = rp_own_state(r);
+    return h ? h->handovers : 0;
+}
+
 int* rp_integrator_threads_slot(struct reb_simulation* r){
     struct rp_own_head* h = rp_own_state(r);
     return h ? &h->threads : NULL;
@@ -283,6 +375,15 @@ int rp_integrator_set_record(struct reb_simulation* r, const char* record){
     return 0;
 }
 
+/* Set the boundary back after a hand-over, unless REBOUND is still inside the
+ * step that made it (its post-step synchronize; steps_done counts the step
+ * after the post-step operators); force: at the start of the next step. */
+static void rp_handover_restore(struct reb_simulation* r, struct rp_own_head* h, int force){
+    if (!h->handed_over || (!force && r->steps_done == h->handover_step)) return;
+    if (r->boundary == REB_BOUNDARY_NONE) r->boundary = REB_BOUNDARY_SHEAR;
+    h->handed_over = 0;
+}
+
 /* ---------------------------------------------------------------- ghill --- */
 
 struct rp_ghill_state {
@@ -300,8 +401,14 @@ static void rp_ghill_free(void* p){
     free(g);
 }
 
+static void rp_ghill_synchronize(struct reb_simulation* r, void* state){
+    struct rp_ghill_state* g = state;
+    rp_handover_restore(r, &g->own, 0);
+}
+
 static void rp_ghill_step(struct reb_simulation* r, void* state){
     struct rp_ghill_state* g = state;
+    rp_handover_restore(r, &g->own, 1);
     if (rp_hill_step_refused(r, &g->own.hill) || rp_extras_replaced(r, &g->own)) return;
     if (rp_operators_adopt(r) != 0) return;
     r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
@@ -347,6 +454,9 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         }
     }
     int sane = 1;
+    const int handover = rp_handover_allowed(r);
+    /* REBOUND wraps at the time after the step: r->t as the two half steps make it. */
+    const struct rp_rebound_wrap wrap = rp_rebound_wrap_make(r, r->t + 0.5*dt);
     RP_PROF(5, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane)
     {
@@ -358,6 +468,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         ps[i].vz += ps[i].az*kick;
         rp_flow_apply(&f, &ps[i]);
         sane &= rp_particle_sane(&ps[i]);
+        if (handover) rp_rebound_wrap_apply(&wrap, &ps[i]);
     }
     RP_PROF(5, 2);
     }
@@ -366,6 +477,12 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     r->t += 0.5*dt;
     r->dt_last_done = dt;
     if (!sane) rp_hill_report_blowup(r, "ghill");
+    else if (handover){
+        r->boundary = REB_BOUNDARY_NONE;
+        g->own.handed_over = 1;
+        g->own.handover_step = r->steps_done;
+        g->own.handovers++;
+    }
 }
 
 
@@ -375,6 +492,7 @@ static const struct reb_integrator rp_integrator_ghill = {
         "flow of the Hill equations with independent Omega, kappa, nu as the drift, "
         "one force evaluation per step.",
     .step = rp_ghill_step,
+    .synchronize = rp_ghill_synchronize,
     .create = rp_ghill_create,
     .free = rp_ghill_free,
     .field_descriptor_list = rp_own_fields,

@@ -109,6 +109,7 @@ uint64_t rp_integrator_token(struct reb_simulation* r);
 int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void* extras);
 const char* rp_integrator_record(struct reb_simulation* r);
 int rp_integrator_set_record(struct reb_simulation* r, const char* record);
+uint64_t rp_integrator_handovers(struct reb_simulation* r);
 
 /* REBOUNDx operators under ringplug's integrators (compose.c): give every
  * updater operator that REBOUNDx left without a step (it does so for
@@ -116,5 +117,11 @@ int rp_integrator_set_record(struct reb_simulation* r, const char* record);
  * Called at the start of a ghill/ghill_rk4 step; returns 0, or -1 after
  * reporting an error. */
 int rp_operators_adopt(struct reb_simulation* r);
+
+/* 1 if op is the after-step operator of ringplug's guard (compose.c) or of its
+ * streaming sums (streaming.c): the post-step operators that ghill's boundary
+ * hand-over (hill.c) knows to read nothing it changes. */
+int rp_guard_is_end(const struct rebx_operator* op);
+int rp_streaming_is_end(const struct rebx_operator* op);
 
 #endif

@@ -56,6 +56,7 @@ struct rp_streaming {
     size_t N_start;         /* particles at the start */
     size_t N_allocated;
     double* start;          /* 4 per particle: x, z, vx, vz at the start of the step */
+    double half_Lx, half_Lz;   /* half the periodic box at the start (INFINITY: none) */
 };
 
 static void rp_streaming_free(void* p){
@@ -101,6 +102,11 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
     RP_PROF(1, 2);
     }
     RP_PROF(1, 3);
+    /* Read here, not after the step: ghill may hand REBOUND's boundary wrap over
+     * to its own loop and set the boundary to none until the step ends (hill.c). */
+    const int periodic = r->boundary == REB_BOUNDARY_PERIODIC || r->boundary == REB_BOUNDARY_SHEAR;
+    s->half_Lx = periodic ? 0.5*r->root_size*(double)r->N_root_x : INFINITY;
+    s->half_Lz = periodic ? 0.5*r->root_size*(double)r->N_root_z : INFINITY;
     s->N_start = N;
     s->armed_step = r->steps_done;
     s->armed = 1;
@@ -112,9 +118,7 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     const int armed = s->armed && s->armed_step == r->steps_done && s->N_start == (size_t)r->N;
     s->armed = 0;
     if (!armed) return;
-    const int periodic = r->boundary == REB_BOUNDARY_PERIODIC || r->boundary == REB_BOUNDARY_SHEAR;
-    const double half_Lx = periodic ? 0.5*r->root_size*(double)r->N_root_x : INFINITY;
-    const double half_Lz = periodic ? 0.5*r->root_size*(double)r->N_root_z : INFINITY;
+    const double half_Lx = s->half_Lx, half_Lz = s->half_Lz;
     const struct reb_particle* ps = r->particles;
     const double* q = s->start;
     const size_t N = s->N_start;
@@ -169,6 +173,10 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     s->pub.sums.steps++;
     s->pub.sums.time += r->dt_last_done;
     RP_PROF(14, 0);
+}
+
+int rp_streaming_is_end(const struct rebx_operator* op){
+    return op != NULL && op->step_function == rp_streaming_end;
 }
 
 static void rp_streaming_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){

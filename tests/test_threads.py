@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import warnings
 
 import numpy as np
 import pytest
@@ -76,6 +77,101 @@ def test_own_acceleration_reset_same_bits_as_rebound(kw):
     assert ref.sim.gravity == "basic" and own.sim.gravity == "none"
     assert np.array_equal(_state(own.sim), _state(ref.sim))
     assert own.contacts.impacts == ref.contacts.impacts > 0
+
+
+def _handovers(sim) -> int:
+    import ctypes
+
+    from ringplug._lib import lib
+    lib.rp_integrator_handovers.restype = ctypes.c_uint64
+    lib.rp_integrator_handovers.argtypes = [ctypes.c_void_p]
+    return lib.rp_integrator_handovers(ctypes.addressof(sim))
+
+
+def _wrap_jumps(ref, axis: int, steps: int) -> int:
+    """Step ``ref`` with a heartbeat (which keeps REBOUND's own wrap on) and count the
+    particles that jumped by more than half the box along ``axis`` (wrapped)."""
+    L = ref.root_size * (ref.N_root_x if axis == 0 else ref.N_root_y)
+    prev = [_state(ref)[:, axis]]
+    jumps = [0]
+
+    def beat(_sim_p):
+        now = _state(ref)[:, axis]
+        jumps[0] += int(np.sum(np.abs(now - prev[0]) > 0.5 * L))
+        prev[0] = now
+
+    ref.heartbeat = beat
+    ref.steps(steps)
+    return jumps[0]
+
+
+def test_boundary_handover_same_bits_as_rebound_wrap():
+    """ghill wraps the particles into the shear-periodic box in its own threaded loop
+    and sets REBOUND's boundary to none until the step is over (csrc/hill.c), so that
+    REBOUND's serial wrap does nothing.  A heartbeat (which could see the boundary
+    between steps) turns that off: REBOUND then wraps as ever.  A ring patch with
+    contacts (exact operator) and streaming sums on 2 threads must give the same bits
+    both ways, with azimuthal wraps in the run, and the boundary must read "shear"
+    after steps() and integrate()."""
+    kw = {"N": N, "tau0": 0.3, "seed": 6, "threads": 2, "progress": False}
+    own, ref = ringplug.Patch(**kw), ringplug.Patch(**kw)
+    steps = 60
+    own.sim.steps(steps)
+    assert _wrap_jumps(ref.sim, 1, steps) > 0
+    assert _handovers(own.sim) == steps and _handovers(ref.sim) == 0
+    assert own.sim.boundary == "shear" == ref.sim.boundary
+    assert np.array_equal(_state(own.sim), _state(ref.sim))
+    assert own.contacts.impacts == ref.contacts.impacts
+    for k, v in ref.streaming.get_state().items():
+        assert np.array_equal(v, own.streaming.get_state()[k]), k
+    own.sim.integrate(own.sim.t + 10 * own.sim.dt)
+    assert own.sim.boundary == "shear" and _handovers(own.sim) == steps + 10
+
+
+def test_boundary_handover_radial_wrap_same_bits():
+    """Radial wraps (x through a face: y shifted by the shear slip, vy by the shear
+    velocity across the box, both time dependent): free particles with radial speeds
+    that carry them through the x faces several times, ghill's wrap against REBOUND's
+    (the heartbeat run), bit for bit, and the streaming sums with them."""
+    import rebound
+
+    def sim_free():
+        sim = rebound.Simulation()
+        sim.G = 6.67430e-11
+        sim.gravity = "none"
+        sim.root_size = 200.0
+        sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
+        sim.boundary = "shear"
+        rng = np.random.default_rng(8)
+        for _ in range(40):
+            sim.add(m=1.0, r=1.0, x=rng.uniform(-90, 90), y=rng.uniform(-90, 90),
+                    z=rng.uniform(-1, 1), vx=rng.uniform(-3, 3), vy=rng.uniform(-1, 1))
+        ringplug.attach(sim, ringplug.Frequencies(1.9470496655196e-4, 1.9e-4,
+                                                  nu=2.0e-4), "ghill")
+        sim.dt = 2.5
+        return sim, ringplug.add_streaming_flux(sim)
+
+    (own, own_flux), (ref, ref_flux) = sim_free(), sim_free()
+    steps = 200
+    own.steps(steps)
+    assert _wrap_jumps(ref, 0, steps) > 20
+    assert _handovers(own) == steps and _handovers(ref) == 0
+    assert np.array_equal(_state(own), _state(ref))
+    assert own.boundary == "shear"
+    # the x = 0 crossings, not the wraps through the x faces (which the sums ignore
+    # because they come after REBOUND's wrap, or as a jump of a box length)
+    mine, theirs = own_flux.peek(), ref_flux.peek()
+    assert mine.n_cross_x == theirs.n_cross_x > 0 and mine.steps == theirs.steps == steps
+    assert mine.q_x == theirs.q_x and mine.q_z == theirs.q_z
+    # a REBOUNDx post-step operator other than ringplug's may read the boundary: then
+    # REBOUND keeps its own wrap
+    other, _ = sim_free()
+    rebx = ringplug.extras_for(other)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # REBOUNDx cannot place it under ghill; ghill does
+        rebx.add_operator(rebx.load_operator("modify_mass"))
+    other.steps(3)
+    assert _handovers(other) == 0 and other.boundary == "shear"
 
 
 def test_threads_setting_and_default(monkeypatch):
