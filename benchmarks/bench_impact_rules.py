@@ -20,6 +20,17 @@ pair within one soft contact time (hard spheres chattering where a soft contact 
     python benchmarks/bench_impact_rules.py --report a.json b.json
 
 About 90 CPU s per seed and 3 orbits (REBOUND ~25 s per orbit).
+
+``--t-contact-factors 1 0.25 0.125`` instead measures ringplug alone: how its impact rate
+(same rule) changes as its contacts are made stiffer, t_contact times each factor at the
+same dt (the exact operator is exact for any dt <= t_contact), each seed and factor spun
+up on its own for ``--spin`` orbits and counted over ``--orbits``.  As t_contact -> 0 a
+soft sphere approaches a hard one, so the trend says how much of the gap to REBOUND is
+the contacts' softness (~3.5 CPU s per orbit and run).
+
+    python benchmarks/bench_impact_rules.py --t-contact-factors 1 0.25 0.125 \
+        --seeds 11 12 13 14 15 16 17 18 19 20 --orbits 20 --json tc.json
+    python benchmarks/bench_impact_rules.py --report-t-contact tc.json
 """
 
 from __future__ import annotations
@@ -42,6 +53,7 @@ from ringplug.crosscheck import stock_rebound  # noqa: E402
 
 SCENE = dict(box_x=100.0, box_y=100.0, tau0=0.1, eps_n=0.1, gravity="tree", dt=2.5)
 SECTION = "Self-gravitating impact-rate gap (bench_impact_rules.py)"
+SECTION_TC = "Impact rate against the soft contact's duration (bench_impact_rules.py)"
 
 
 def run_seed(seed: int, orbits: float, spin: float) -> dict:
@@ -85,6 +97,53 @@ def run_seed(seed: int, orbits: float, spin: float) -> dict:
             "rebound_all": stock.impacts, "rebound_onsets": stock.onset_impacts,
             "ringplug": p.contacts.impacts - imp0, "cpu_rebound": cpu_reb,
             "cpu_ringplug": cpu_rp, "log": log}
+
+
+def run_t_contact(seed: int, factor: float, orbits: float, spin: float) -> dict:
+    """ringplug's impact rate (impacts per particle and orbit) at t_contact * factor."""
+    tc0 = ringplug.Patch(**SCENE, seed=seed, orbits=1).contacts.t_contact
+    p = ringplug.Patch(**SCENE, seed=seed, orbits=spin + orbits, t_contact=factor * tc0)
+    P, dt, k = p.period, p.config.dt, p.config.gravity_every
+    p.contacts.min_impact_speed = 0.1 * p.frequencies.Omega * p.config.radius
+    p.sim.steps(k * round(spin * P / dt / k))
+    i0 = p.contacts.impacts
+    n = k * round(orbits * P / dt / k)
+    t0 = time.process_time()
+    p.sim.steps(n)
+    imp = p.contacts.impacts - i0
+    return {"seed": seed, "factor": factor, "t_contact": factor * tc0, "dt": dt,
+            "impacts": imp, "N": p.sim.N, "orbits": n * dt / P,
+            "rate": imp / (p.sim.N * n * dt / P), "cpu": time.process_time() - t0}
+
+
+def report_t_contact(paths: list[str]) -> None:
+    rows, machines = [], []
+    for path in paths:
+        res = json.load(open(path))
+        rows += res["runs"]
+        machines.append(res["machine"])
+    base = {r["seed"]: r["rate"] for r in rows if r["factor"] == 1}
+    r0 = rows[0]
+    lines = [
+        "ringplug alone in the self-gravitating cross-check's scene (100 x 100 m, tau = 0.1, "
+        "eps_n = 0.1, N = 318, tree gravity, ghill exact at dt = "
+        f"{r0['dt']:g} s): impacts above 0.1 Omega rp per particle and orbit over "
+        f"{r0['orbits']:.3g} orbits after an 8-orbit spin-up, with the contacts made stiffer "
+        "(t_contact times a factor, same restitution). Each seed and factor is its own run; "
+        "the ratio is to the same seed at factor 1. Errors: the scatter over seeds / sqrt(n). "
+        + "; ".join(sorted(set(machines))), "",
+        "| t_contact factor | t_contact (s) | runs | impacts per particle and orbit | "
+        "ratio to factor 1 (same seed) | CPU s per run |", "|---|---|---|---|---|---|"]
+    for f in sorted({r["factor"] for r in rows}, reverse=True):
+        sel = [r for r in rows if r["factor"] == f]
+        rate = np.array([r["rate"] for r in sel])
+        q = np.array([r["rate"] / base[r["seed"]] for r in sel if r["seed"] in base])
+        qs = (f"{q.mean():.3f} +- {q.std(ddof=1) / math.sqrt(q.size):.3f}"
+              if f != 1 and q.size > 1 else "1")
+        lines.append(f"| {f:g} | {sel[0]['t_contact']:.3g} | {len(sel)} | "
+                     f"{rate.mean():.3f} +- {rate.std(ddof=1) / math.sqrt(rate.size):.3f} | {qs} | "
+                     f"{np.mean([r['cpu'] for r in sel]):.1f} |")
+    write_section(SECTION_TC, "\n".join(lines))
 
 
 def ratio(a: float, b: float) -> tuple[float, float]:
@@ -160,9 +219,29 @@ def main() -> None:
     ap.add_argument("--json", default="impact_rules.json")
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="tabulate these JSON files into BENCHMARKS.md instead of running")
+    ap.add_argument("--t-contact-factors", type=float, nargs="+", default=None, metavar="F",
+                    help="measure ringplug's impact rate at t_contact times each factor")
+    ap.add_argument("--report-t-contact", nargs="+", default=None, metavar="JSON",
+                    help="tabulate --t-contact-factors JSON files into BENCHMARKS.md")
     args = ap.parse_args()
     if args.report:
         report(args.report)
+        return
+    if args.report_t_contact:
+        report_t_contact(args.report_t_contact)
+        return
+    if args.t_contact_factors:
+        out = {"machine": machine(), "runs": []}
+        for seed in args.seeds:
+            for f in args.t_contact_factors:
+                if not 0 < f <= 1:
+                    sys.exit(f"--t-contact-factors: each factor must be in (0, 1], got {f:g}")
+                out["runs"].append(run_t_contact(seed, f, args.orbits, args.spin))
+                r = out["runs"][-1]
+                print(f"seed {seed}, t_contact x {f:g}: {r['rate']:.3f} impacts per particle "
+                      f"and orbit (cpu {r['cpu']:.1f} s)", flush=True)
+                with open(args.json, "w") as fh:
+                    json.dump(out, fh)
         return
     out = {"machine": machine(), "runs": []}
     for seed in args.seeds:
