@@ -738,9 +738,11 @@ def box_rms(sim: rebound.Simulation, Psi: float) -> tuple[float, float, float]:
 
 
 def ring_branch(cfg: dict, blob: bytes, integrator: str, scheme: str, dt: float,
-                orbits: float, skip: float) -> dict:
+                orbits: float, skip: float, velocity_factor: float = 1.0) -> dict:
     """``orbits`` from a spun-up state (bytes of a saved simulation); box-RMS c_x, T_g
-    sampled every 1/8 orbit after the first ``skip`` orbits."""
+    sampled every 1/8 orbit after the first ``skip`` orbits.  ``velocity_factor``
+    scales every velocity relative to the mean shear flow at the start (a T_g
+    perturbation, to measure how the ring relaxes)."""
     import tempfile
 
     with tempfile.NamedTemporaryFile(suffix=".bin") as f:
@@ -755,6 +757,13 @@ def ring_branch(cfg: dict, blob: bytes, integrator: str, scheme: str, dt: float,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # few steps per contact: intended
         p = ringplug.Patch._from_checkpoint(ringplug.PatchConfig(**c, orbits=orbits), sim)
+    if velocity_factor != 1.0:
+        psi = p.frequencies.Psi
+        for q in sim.particles:
+            shear = psi * q.x
+            q.vx *= velocity_factor
+            q.vz *= velocity_factor
+            q.vy = shear + velocity_factor * (q.vy - shear)
     P = p.period
     n_out = int(round(orbits * 8))
     steps = int(round(P / 8 / dt))
