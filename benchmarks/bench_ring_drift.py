@@ -143,16 +143,16 @@ def run(args: argparse.Namespace) -> None:
     # The ring's response to a T_g perturbation, from the first start, with the spin-up's
     # step (a property of the ring, not of the step).
     blob = _blob(p.sim)
-    base = ring_branch(_cfg(ring_cfg, None), blob, "ghill", "exact", args.spin_dt,
-                       args.relax_orbits, 0.0)
     resp: dict[str, list[list[float]]] = {"Tg": [], "cx": []}
-    for f in FACTORS:
+    base = (ring_branch(_cfg(ring_cfg, None), blob, "ghill", "exact", args.spin_dt,
+                        args.relax_orbits, 0.0) if args.relax_orbits > 0 else {})
+    for f in FACTORS if args.relax_orbits > 0 else ():
         r = ring_branch(_cfg(ring_cfg, None), blob, "ghill", "exact", args.spin_dt,
                         args.relax_orbits, 0.0, velocity_factor=f)
         for q, power in (("Tg", 2), ("cx", 1)):
             a, b = np.asarray(r[q + "_series"]), np.asarray(base[q + "_series"])
             resp[q].append(list((a / b - 1.0) / (f**power - 1.0)))
-    out["response"] = {q: list(np.mean(v, axis=0)) for q, v in resp.items()}
+    out["response"] = {q: list(np.mean(v, axis=0)) if v else [] for q, v in resp.items()}
     out["episodes"] = [episodes(ring_cfg, blob, dt, args.episode_orbits)
                        for dt in sorted({args.spin_dt, settings[-1][2]}, reverse=True)
                        if args.episode_orbits > 0]
@@ -193,7 +193,8 @@ def report(paths: list[str]) -> None:
             res = json.load(fh)
         machines.append(res["machine"])
         n = int(round(8 * res["window"]))
-        g = {q: 1.0 - float(np.mean(res["response"][q][:n])) for q in ("Tg", "cx")}
+        g = {q: 1.0 - float(np.mean(res["response"][q][:n])) if res["response"][q] else math.nan
+             for q in ("Tg", "cx")}
         resp_orbit = {q: [float(np.mean(res["response"][q][8 * i:8 * i + 8]))
                           for i in range(len(res["response"][q]) // 8)] for q in ("Tg", "cx")}
         starts = res["starts"]
