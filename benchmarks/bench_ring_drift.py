@@ -156,6 +156,8 @@ def run(args: argparse.Namespace) -> None:
     out["episodes"] = [episodes(ring_cfg, blob, dt, args.episode_orbits)
                        for dt in sorted({args.spin_dt, settings[-1][2]}, reverse=True)
                        if args.episode_orbits > 0]
+    with open(args.json, "w") as fh:
+        json.dump(out, fh, indent=1)
     for k in range(args.starts):
         rows = []
         for integ, scheme, dt, eps in settings:
