@@ -50,3 +50,17 @@ def full_and_resumed(tmp_path, config: dict):
     resumed.config.orbits = config["orbits"]
     resumed.run(part, progress=False)
     return io.read_run(full), io.read_run(part)
+
+
+def shear_box_sim(size: float = 200.0):
+    """An empty REBOUND simulation in SI units: a shear-periodic box of one ``size`` m
+    root box, REBOUND's gravity off (ringplug's tests add particles and effects)."""
+    import rebound
+
+    sim = rebound.Simulation()
+    sim.G = 6.67430e-11
+    sim.gravity = "none"
+    sim.root_size = size
+    sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
+    sim.boundary = "shear"
+    return sim

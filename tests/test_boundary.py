@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 import pytest
 import rebound
+from conftest import shear_box_sim
 
 import ringplug
 from ringplug import Frequencies, StaleHandleError, _cstruct
@@ -101,12 +102,7 @@ def test_a_wrong_struct_size_is_refused() -> None:
 
 # ------------------------------------------------------ handle lifetimes ---
 def _ring(n: int = 20) -> rebound.Simulation:
-    sim = rebound.Simulation()
-    sim.G = 6.67430e-11
-    sim.gravity = "none"
-    sim.root_size = 200.0
-    sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
-    sim.boundary = "shear"
+    sim = shear_box_sim(200.0)
     rng = np.random.default_rng(3)
     for _ in range(n):
         sim.add(m=1000.0, r=1.0, x=rng.uniform(-90, 90), y=rng.uniform(-90, 90),

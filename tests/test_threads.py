@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import shear_box_sim
 
 import ringplug
 from ringplug import diagnostics
@@ -133,15 +134,8 @@ def test_boundary_handover_radial_wrap_same_bits():
     velocity across the box, both time dependent): free particles with radial speeds
     that carry them through the x faces several times, ghill's wrap against REBOUND's
     (the heartbeat run), bit for bit, and the streaming sums with them."""
-    import rebound
-
     def sim_free():
-        sim = rebound.Simulation()
-        sim.G = 6.67430e-11
-        sim.gravity = "none"
-        sim.root_size = 200.0
-        sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
-        sim.boundary = "shear"
+        sim = shear_box_sim(200.0)
         rng = np.random.default_rng(8)
         for _ in range(40):
             sim.add(m=1.0, r=1.0, x=rng.uniform(-90, 90), y=rng.uniform(-90, 90),
