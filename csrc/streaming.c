@@ -57,11 +57,13 @@ struct rp_streaming {
     size_t N_allocated;
     double* start;          /* 4 per particle: x, z, vx, vz at the start of the step */
     double half_Lx, half_Lz;   /* half the periodic box at the start (INFINITY: none) */
+    uint8_t* mark;          /* 1 per particle: bit 0 crossed z = 0, bit 1 crossed x = 0 */
 };
 
 static void rp_streaming_free(void* p){
     struct rp_streaming* s = p;
     free(s->start);
+    free(s->mark);
     free(s);
 }
 
@@ -78,11 +80,13 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
     const size_t N = (size_t)r->N;
     if (s->N_allocated < N){
         double* a = realloc(s->start, 4*N*sizeof(double));
-        if (a == NULL){
+        if (a) s->start = a;
+        uint8_t* m = realloc(s->mark, N);
+        if (m) s->mark = m;
+        if (a == NULL || m == NULL){
             rp_fail(r, "ringplug: out of memory in the streaming flux.");
             return;
         }
-        s->start = a;
         s->N_allocated = N;
     }
     const struct reb_particle* ps = r->particles;
@@ -124,48 +128,55 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     const size_t N = s->N_start;
     /* Sums per block of RP_STREAMING_BLOCK particles, then over the blocks in
      * order: the same bits for any thread count (and, up to one block, the
-     * plain sum in particle order). */
+     * plain sum in particle order).  The crossing tests, which read every
+     * particle, run on the threads with the static split of every other loop of
+     * the step (each thread reads the particles it wrote: a split by blocks
+     * would move part of the other thread's particles between the cores); the
+     * sums then add the few crossing particles' terms, block by block in
+     * particle order, serially: the additions of summing while testing. */
     const size_t nb = N ? (N + RP_STREAMING_BLOCK - 1)/RP_STREAMING_BLOCK : 0;
-    double local[2*64];
-    double* part = nb <= 64 ? local : malloc(2*nb*sizeof(double));
-    if (part == NULL){
-        rp_fail(r, "ringplug: out of memory in the streaming flux.");
-        return;
-    }
+    uint8_t* const mark = s->mark;
     uint64_t nz = 0, nx = 0;
     const int nt = rp_threads_for(rp_sim_threads(r), N);
     RP_PROF(6, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1 && nb > 1) reduction(+:nz, nx)
+    #pragma omp parallel num_threads(nt) if(nt > 1) reduction(+:nz, nx)
     {
     RP_PROF(6, 1);
     #pragma omp for schedule(static) nowait
-    for (size_t b = 0; b < nb; b++){
-        double bz = 0., bx = 0.;
-        const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
-        for (size_t i = b*RP_STREAMING_BLOCK; i < end; i++){
-            const double* a = q + 4*i;
-            const struct reb_particle* p = &ps[i];
-            if (signbit(a[1]) != signbit(p->z) && fabs(p->z - a[1]) < half_Lz){
-                bz += p->m*fabs(0.5*(a[3] + p->vz));
-                nz++;
-            }
-            if (signbit(a[0]) != signbit(p->x) && fabs(p->x - a[0]) < half_Lx){
-                bx += p->m*fabs(0.5*(a[2] + p->vx));
-                nx++;
-            }
-        }
-        part[2*b] = bz;
-        part[2*b + 1] = bx;
+    for (size_t i = 0; i < N; i++){
+        const double* a = q + 4*i;
+        const struct reb_particle* p = &ps[i];
+        const unsigned cz = signbit(a[1]) != signbit(p->z) && fabs(p->z - a[1]) < half_Lz;
+        const unsigned cx = signbit(a[0]) != signbit(p->x) && fabs(p->x - a[0]) < half_Lx;
+        mark[i] = (uint8_t)(cz | cx << 1);
+        nz += cz;
+        nx += cx;
     }
     RP_PROF(6, 2);
     }
     RP_PROF(6, 3);
     double qz = 0., qx = 0.;
     for (size_t b = 0; b < nb; b++){
-        qz += part[2*b];
-        qx += part[2*b + 1];
+        double bz = 0., bx = 0.;
+        const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
+        for (size_t i = b*RP_STREAMING_BLOCK; i < end; i++){
+            if (i + 8 <= end && (i & 7u) == 0){
+                uint64_t w;
+                memcpy(&w, mark + i, sizeof w);
+                if (w == 0){   /* eight particles without a crossing */
+                    i += 7;
+                    continue;
+                }
+            }
+            if (mark[i] == 0) continue;
+            const double* a = q + 4*i;
+            const struct reb_particle* p = &ps[i];
+            if (mark[i] & 1u) bz += p->m*fabs(0.5*(a[3] + p->vz));
+            if (mark[i] & 2u) bx += p->m*fabs(0.5*(a[2] + p->vx));
+        }
+        qz += bz;
+        qx += bx;
     }
-    if (part != local) free(part);
     s->pub.sums.q_z += qz;
     s->pub.sums.q_x += qx;
     s->pub.sums.n_cross_z += nz;
