@@ -212,8 +212,9 @@ static void rp_update_acceleration(struct reb_simulation* r, int reset_done){
  * them wrapped or not). */
 struct rp_rebound_wrap {
     double Lx, Ly, Lz;       /* box size (m) */
+    double hx, hy, hz;       /* REBOUND's boxsize/2. (m) */
     double offp1, offm1;     /* y shifts of a crossing through +x / -x (m) */
-    double OMEGA;            /* r->OMEGA (1/s) */
+    double dvy;              /* REBOUND's 3./2.*OMEGA*boxsize.x (m/s) */
 };
 
 static struct rp_rebound_wrap rp_rebound_wrap_make(const struct reb_simulation* r, double t){
@@ -221,27 +222,40 @@ static struct rp_rebound_wrap rp_rebound_wrap_make(const struct reb_simulation* 
     w.Lx = r->root_size*(double)r->N_root_x;
     w.Ly = r->root_size*(double)r->N_root_y;
     w.Lz = r->root_size*(double)r->N_root_z;
-    w.OMEGA = r->OMEGA;
-    w.offp1 = -fmod(-1.5*w.OMEGA*w.Lx*t+w.Ly/2.,w.Ly)-w.Ly/2.;
-    w.offm1 = -fmod( 1.5*w.OMEGA*w.Lx*t-w.Ly/2.,w.Ly)+w.Ly/2.;
+    w.hx = w.Lx/2.;
+    w.hy = w.Ly/2.;
+    w.hz = w.Lz/2.;
+    const double OMEGA = r->OMEGA;
+    w.offp1 = -fmod(-1.5*OMEGA*w.Lx*t+w.Ly/2.,w.Ly)-w.Ly/2.;
+    w.offm1 = -fmod( 1.5*OMEGA*w.Lx*t-w.Ly/2.,w.Ly)+w.Ly/2.;
+    w.dvy = 3./2.*OMEGA*w.Lx;
     return w;
 }
 
-static inline void rp_rebound_wrap_apply(const struct rp_rebound_wrap* w, struct reb_particle* p){
-    while (p->x > w->Lx/2.){
+/* The particles outside the box: REBOUND's loops (rare, so kept out of line). */
+static void rp_rebound_wrap_slow(const struct rp_rebound_wrap* w, struct reb_particle* p){
+    while (p->x > w->hx){
         p->x -= w->Lx;
         p->y += w->offp1;
-        p->vy += 3./2.*w->OMEGA*w->Lx;
+        p->vy += w->dvy;
     }
-    while (p->x < -w->Lx/2.){
+    while (p->x < -w->hx){
         p->x += w->Lx;
         p->y += w->offm1;
-        p->vy -= 3./2.*w->OMEGA*w->Lx;
+        p->vy -= w->dvy;
     }
-    while (p->y > w->Ly/2.) p->y -= w->Ly;
-    while (p->y < -w->Ly/2.) p->y += w->Ly;
-    while (p->z > w->Lz/2.) p->z -= w->Lz;
-    while (p->z < -w->Lz/2.) p->z += w->Lz;
+    while (p->y > w->hy) p->y -= w->Ly;
+    while (p->y < -w->hy) p->y += w->Ly;
+    while (p->z > w->hz) p->z -= w->Lz;
+    while (p->z < -w->hz) p->z += w->Lz;
+}
+
+/* 1 if REBOUND's wrap has something to do for a particle at x, y, z: one of its
+ * loop conditions (x > h or x < -h, ...; h = boxsize/2.) holds, i.e. |x| > h
+ * (negation is exact; a NaN coordinate holds neither). */
+static inline int rp_rebound_wrap_needed(double x, double y, double z,
+                                         double hx, double hy, double hz){
+    return (fabs(x) > hx) | (fabs(y) > hy) | (fabs(z) > hz);
 }
 
 /* REBOUNDx 5.1.0's post-step walk, which it sets as r->post_timestep_modifications
@@ -461,6 +475,8 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane)
     {
     RP_PROF(5, 1);
+    /* in registers: the stores to the particles cannot alias them */
+    const double hx = wrap.hx, hy = wrap.hy, hz = wrap.hz;
     #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         ps[i].vx += ps[i].ax*kick;
@@ -468,7 +484,9 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         ps[i].vz += ps[i].az*kick;
         rp_flow_apply(&f, &ps[i]);
         sane &= rp_particle_sane(&ps[i]);
-        if (handover) rp_rebound_wrap_apply(&wrap, &ps[i]);
+        if (handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
+            rp_rebound_wrap_slow(&wrap, &ps[i]);
+        }
     }
     RP_PROF(5, 2);
     }

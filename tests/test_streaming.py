@@ -45,6 +45,39 @@ def test_one_step_sums_equal_the_two_state_estimator_exactly(integrator: str) ->
     assert n_z > 100 and n_x > 5  # both planes were crossed
 
 
+def test_sums_above_one_block_are_block_sums_in_particle_order() -> None:
+    # Above 8192 particles the C sums go block by block (8192 particles each, in
+    # particle order, from 0.0), then over the blocks in order, whatever the threads:
+    # recomputed here in exactly that order from the states before and after each step,
+    # the sums must be equal bit for bit (a different order changes the last bits).
+    n = 20000
+    p = Patch(box="T1", N=n, box_x=1120.0, box_y=1120.0, dt=2.5, seed=2, threads=2)
+    sim = p.sim
+    half = 0.5 * sim.root_size * sim.N_root_x
+    block = 8192
+    p.streaming.read_accumulators()
+    crossings, blocks = 0, set()
+    for _ in range(24):
+        b = particle_state(sim)
+        sim.steps(1)
+        a = particle_state(sim)
+        s = p.streaming.read_accumulators()
+        for coord, vel, got in (("z", "vz", s.q_z), ("x", "vx", s.q_x)):
+            c0, c1 = getattr(b, coord), getattr(a, coord)
+            # the crossing test of csrc/streaming.c, with the box read before the step
+            hit = (np.signbit(c0) != np.signbit(c1)) & (np.abs(c1 - c0) < half)
+            total = 0.0
+            for start in range(0, n, block):
+                part = 0.0
+                for i in np.flatnonzero(hit[start:start + block]) + start:
+                    part += a.m[i] * abs(0.5 * (getattr(b, vel)[i] + getattr(a, vel)[i]))
+                total += part
+            assert got == total, coord
+            crossings += int(hit.sum())
+            blocks |= set((np.flatnonzero(hit) // block).tolist())
+    assert crossings > 20 and len(blocks) >= 2   # terms in several blocks
+
+
 def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossings() -> None:
     # A run sampled every 10 steps by the two-state estimator (what Patch.measure did
     # once per output) and summed at every step.  They estimate the same p_z,str;
