@@ -200,18 +200,6 @@ def report(paths: list[str]) -> None:
         resp_orbit = {q: [float(np.mean(res["response"][q][8 * i:8 * i + 8]))
                           for i in range(len(res["response"][q]) // 8)] for q in ("Tg", "cx")}
         starts = res["starts"]
-        for e in res.get("episodes", []):
-            lines.append(
-                f"Contact episodes over {e['orbits']:g} orbits at dt = {e['dt']:g} s (from "
-                f"the first start): {e['episodes']}, mean {e['mean_duration']:.0f} s, "
-                f"median {e['median_duration']:.1f} s; {e['long']} lasting >= 1000 s hold "
-                f"{e['long_time_share']:.1%} of the contact time and dissipate "
-                f"{e['long_dissipation_share']:.2%} of the energy, {e['short']} shorter "
-                f"than 40 s dissipate {e['short_dissipation_share']:.1%}; total "
-                f"dissipation {e['dissipation']:.5g} J; particle-steps in contact with "
-                f"two or more partners: {e['multi_share']:.2%}.")
-        if res.get("episodes"):
-            lines.append("")
         lines += [f"**Ring {res['ring']}: {res['label']}**, N = {res['N']}, seed "
                   f"{res['seed']}, K = {len(starts)} starts {res['gap']:g} orbits apart, "
                   f"windows of {res['window']:g} orbits; g(T_g) = {g['Tg']:.3f}, "
@@ -238,6 +226,18 @@ def report(paths: list[str]) -> None:
                           f"{m / g[q]:+.2%} +- {e / g[q]:.2%}"]
             lines.append(f"| {r0['integrator']} | {scheme} | {r0['dt']:g} | "
                          + " | ".join(cells) + f" | {cpu:.2f} |")
+        if res.get("episodes"):
+            lines.append("")
+        for e in res.get("episodes", []):
+            lines.append(
+                f"Contact episodes over {e['orbits']:g} orbits at dt = {e['dt']:g} s (from "
+                f"the first start): {e['episodes']}, mean {e['mean_duration']:.0f} s, "
+                f"median {e['median_duration']:.1f} s; {e['long']} lasting >= 1000 s hold "
+                f"{e['long_time_share']:.1%} of the contact time and dissipate "
+                f"{e['long_dissipation_share']:.2%} of the energy, {e['short']} shorter "
+                f"than 40 s dissipate {e['short_dissipation_share']:.1%}; total "
+                f"dissipation {e['dissipation']:.5g} J; particle-steps in contact with "
+                f"two or more partners: {e['multi_share']:.2%}.")
         lines.append("")
     lines.append("Machines: " + "; ".join(machines))
     write_section("Contact accuracy: step bias from short paired branches (bench_ring_drift.py)",
