@@ -585,25 +585,37 @@ def test_pair_straddling_sheared_x_face_evolves_like_pair_in_box_middle(freqs, d
     assert np.abs(middle[0] + 0.01) > 1e-3
 
 
+def _relative_hill_energy(sim: rebound.Simulation) -> float:
+    """Energy of the pair's relative motion per reduced mass (m^2/s^2), conserved by the
+    Hill flow between contacts: 1/2 |dv|^2 + 1/2 (kappa^2 - 4 Omega^2) dx^2 + 1/2 nu^2 dz^2."""
+    a, q = sim.particles[0], sim.particles[1]
+    w = np.array([q.vx - a.vx, q.vy - a.vy, q.vz - a.vz])
+    dx, dz = q.x - a.x, q.z - a.z
+    return float(0.5 * w @ w + 0.5 * (KEPLER.kappa**2 - 4 * KEPLER.Omega**2) * dx**2
+                 + 0.5 * KEPLER.nu2 * dz**2)
+
+
 def sustained_same_orbit_contact(dt: float, scheme: str = "exact",
-                                 integrator: str = "ghill") -> tuple[np.ndarray, float, int]:
+                                 integrator: str = "ghill") -> tuple[np.ndarray, float, float, int]:
     """A pair meeting nearly on the same orbit in the Hill flow (Saturn at 100,000 km,
     eps = 0.1, the paper's t_contact = 32.3 s): the partner 2 m behind and 0.2 m inside
     is overtaken by the shear at 5.8e-5 m/s, and the shear and the Coriolis force keep
     the pair pressed together for ~30 contact durations, the long contacts of the
     paper's T1 ring (there 87 % of the contact time, one in 16 contacts).  Returns the
-    shear-relative velocity (m/s) 3000 s later, the contact time (s) and the impacts."""
+    shear-relative velocity (m/s) 3000 s later, the contact time (s), the energy the
+    contact dissipated per reduced mass (m^2/s^2) and the impacts."""
     sim = shear_sim(KEPLER, 400.0, dt=dt, integrator=integrator)
     m = sphere_mass(1.0)
     b = -0.2
     sim.add(m=m, r=1.0)
     sim.add(m=m, r=1.0, x=b, y=-(math.sqrt(4.0 - b * b) + 0.002), vy=KEPLER.Psi * b)
+    e0 = _relative_hill_energy(sim)
     contacts = ringplug.add_contacts(sim, 0.1, t_contact=KEPLER.period / 1000, scheme=scheme)
     sim.steps(round(3000.0 / dt))
     a, q = sim.particles[0], sim.particles[1]
     w = np.array([q.vx - a.vx, (q.vy - KEPLER.Psi * q.x) - (a.vy - KEPLER.Psi * a.x),
                   q.vz - a.vz])
-    return w, contacts.contact_time, contacts.impacts
+    return w, contacts.contact_time, e0 - _relative_hill_energy(sim), contacts.impacts
 
 
 def test_sustained_contact_in_the_hill_flow_is_second_order_at_the_papers_step():
@@ -611,21 +623,25 @@ def test_sustained_contact_in_the_hill_flow_is_second_order_at_the_papers_step()
     # leaves the Hill terms (shear, Coriolis, tide) to the drifts around it, an error
     # second order in dt that a contact of ~1000 s accumulates.  Measured |dw|/|w|:
     # 9.6e-7 at 0.625 s, 2.9e-6 at 1.25 s, 1.2e-5 at 2.5 s, 1.8e-4 at 10 s; contact time
-    # -4e-5, -5.6e-4, -7.6e-3 (relative).  Bounds with 2.5-4x margin; the force scheme
-    # (8.3e-5, contact +2.8 %) and rk4 (5.5e-4, -5.3 %) at 2.5 s fail them.
-    ref, t_ref, n_ref = sustained_same_orbit_contact(0.078125)
+    # -4e-5, -5.6e-4, -7.6e-3 and dissipated energy -1.1e-6, -1.5e-5, -3.7e-4 (relative,
+    # at 0.625, 2.5, 10 s).  Bounds with 2.5-4x margin; the force scheme at 2.5 s
+    # (|dw|/|w| 8.3e-5, contact +2.8 %, dissipation +4.3e-4) fails them.
+    ref, t_ref, e_ref, n_ref = sustained_same_orbit_contact(0.078125)
     assert t_ref > 25 * KEPLER.period / 1000      # sustained: ~1000 s
     assert np.linalg.norm(ref) > 1e-4             # and it moved the pair
+    assert e_ref > 0.0                            # dissipating
     err = {}
     for dt in (0.625, 2.5, 10.0):
-        w, t_c, n = sustained_same_orbit_contact(dt)
+        w, t_c, e, n = sustained_same_orbit_contact(dt)
         assert n == n_ref
-        err[dt] = (np.linalg.norm(w - ref) / np.linalg.norm(ref), abs(t_c / t_ref - 1.0))
-    assert err[2.5][0] < 3e-5 and err[2.5][1] < 2e-3
-    assert err[10.0][0] < 6e-4 and err[10.0][1] < 3e-2
+        err[dt] = (np.linalg.norm(w - ref) / np.linalg.norm(ref), abs(t_c / t_ref - 1.0),
+                   abs(e / e_ref - 1.0))
+    assert err[2.5][0] < 3e-5 and err[2.5][1] < 2e-3 and err[2.5][2] < 5e-5
+    assert err[10.0][0] < 6e-4 and err[10.0][1] < 3e-2 and err[10.0][2] < 1e-3
     assert err[0.625][0] < err[2.5][0] / 4        # converging faster than first order
-    w, t_c, _ = sustained_same_orbit_contact(2.5, scheme="force")
-    assert np.linalg.norm(w - ref) / np.linalg.norm(ref) > 3e-5 or abs(t_c / t_ref - 1) > 2e-3
+    w, t_c, e, _ = sustained_same_orbit_contact(2.5, scheme="force")
+    assert (np.linalg.norm(w - ref) / np.linalg.norm(ref) > 3e-5 and abs(t_c / t_ref - 1) > 2e-3
+            and abs(e / e_ref - 1.0) > 5e-5)
 
 
 # --------------------------------------------------------- 4. packed layer ---
