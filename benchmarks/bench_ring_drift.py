@@ -19,7 +19,8 @@ setting; ring A: eps_n = 0.4944 gave T_g -3.9 +- 0.9 % in long paired branches).
     python benchmarks/bench_ring_drift.py --ring B --json drift_B.json
     python benchmarks/bench_ring_drift.py --report drift_A.json drift_B.json
 
-Cost (CPU, one thread): ring B with the default settings ~6 min, ring A ~4 min.
+Cost (CPU, one thread): ring B with the default settings ~8 min, ring A (``--starts 24
+--window 1 --gap 1``, as in BENCHMARKS.md) ~4 min.
 """
 
 from __future__ import annotations
@@ -42,10 +43,11 @@ import ringplug  # noqa: E402
 
 #: settings per ring (the last is the reference); controls carry a changed eps_n
 DEFAULT_SETTINGS = {
-    "A": ["ghill:exact:10", "ghill:exact:5", "ghill:exact:2.5", "ghill:force:2.5",
+    "A": ["ghill:exact:20", "ghill:exact:10", "ghill:exact:5", "ghill:exact:2.5", "ghill:force:2.5",
           "rk4:force:2.5", "ghill:exact:2.5:0.494416", "ghill:exact:0.625"],
-    "B": ["ghill:exact:10", "ghill:exact:5", "ghill:exact:2.5", "ghill:exact:1.25",
-          "ghill:force:2.5", "ghill:exact:2.5:0.2", "ghill:exact:0.3125", "ghill:exact:0.625"],
+    "B": ["ghill:exact:20", "ghill:exact:10", "ghill:exact:5", "ghill:exact:2.5",
+          "ghill:exact:1.25", "ghill:force:2.5", "ghill:exact:2.5:0.2", "ghill:exact:0.3125",
+          "ghill:exact:0.625"],
 }
 FACTORS = (1.15, 0.87)
 
