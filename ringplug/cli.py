@@ -495,6 +495,7 @@ def _run_run(args: argparse.Namespace) -> int:
             elif args.t_end is not None:
                 config.t_end = args.t_end
             patch = Patch(config, progress=not args.no_progress)
+        from .report import orbits_text
         f = patch.frequencies
         e = patch.estimate
         if config is not None and not args.config:
@@ -502,7 +503,7 @@ def _run_run(args: argparse.Namespace) -> int:
                    "README: The default scene)")
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
                f"Omega = {f.Omega:.6g} rad/s, kappa = {f.kappa:.6g} rad/s, "
-               f"nu^2 = {f.nu2:.6g} s^-2, {_orbits(patch.t_end / patch.period)} "
+               f"nu^2 = {f.nu2:.6g} s^-2, {orbits_text(patch.t_end / patch.period)} "
                f"(~{_duration(e['cpu_seconds'])}, "
                f"~{e['memory'] / 1e6:.0f} MB) -> {out}"
                + (f", resumed at t = {patch.sim.t:.6g} s" if args.resume else ""))
@@ -520,11 +521,6 @@ def _run_run(args: argparse.Namespace) -> int:
             return 130
     _print(_summary_table(out))
     return 0
-
-
-def _orbits(n: float) -> str:
-    """A run length in orbits, in words: "1 orbit", "0.5 orbits", "40 orbits"."""
-    return f"{n:g} orbit" + ("" if f"{n:g}" == "1" else "s")
 
 
 def _duration(seconds: float) -> str:

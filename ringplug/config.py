@@ -324,12 +324,19 @@ def config_body(c: PatchConfig) -> Any:
     from .multipole import Multipole, preset
 
     multipole = {k: getattr(c, k) for k in ("GM", "R", "J") if getattr(c, k) is not None}
+    spheroid = [k for k in ("mass", "density", "theta")
+                if getattr(c, k) != PatchConfig.__dataclass_fields__[k].default]
     if c.preset is None and not multipole:
+        if c.frequencies is not None and spheroid:
+            # a theta scan over runs that all use the given frequencies would be
+            # identical runs under different names
+            raise ValueError("frequencies = [Omega, kappa, nu] set the ring's frequencies "
+                             f"directly, so {', '.join(spheroid)} would be ignored: drop "
+                             f"{'it' if len(spheroid) == 1 else 'them'}, or drop frequencies")
         return None if c.frequencies is not None else Spheroid(
             mass=c.mass, density=c.density, theta=c.theta)
     what = f"preset = {c.preset!r}" if c.preset is not None else "GM, R, J"
-    clash = [k for k in ("mass", "density", "theta")
-             if getattr(c, k) != PatchConfig.__dataclass_fields__[k].default]
+    clash = list(spheroid)
     clash += ["frequencies"] if c.frequencies is not None else []
     clash += list(multipole) if c.preset is not None else []
     if clash:
@@ -354,7 +361,12 @@ def config_frequencies(c: PatchConfig, body: Any = None) -> Any:
     from .body import Frequencies
 
     if c.frequencies is not None:
-        return Frequencies(*map(float, c.frequencies))
+        config_body(c)  # refuses spheroid keys given beside the frequencies
+        f = Frequencies(*map(float, c.frequencies))
+        # typed by hand, like scaled ones (Frequencies.from_scaled warns for those);
+        # rtol 1e-2: frequencies typed with 3 significant digits pass
+        f._warn_unless_laplace(1e-2, "frequencies = [Omega, kappa, nu]: ", stacklevel=5)
+        return f
     body = body if body is not None else config_body(c)
     if c.scaled_frequencies is not None:
         ref = body.equivalent_sphere().frequencies(c.r_gc)

@@ -77,6 +77,7 @@ from .diagnostics import (
     steady_state,
 )
 from .patch import Patch, PatchConfig, config_from_mapping
+from .report import eps_text
 
 __all__ = [
     "QUANTITIES",
@@ -181,7 +182,7 @@ def _check_scene(config: PatchConfig) -> None:
 
 def _eps_text(c: PatchConfig) -> str:
     if c.eps_n == "bridges":
-        return f"min(1, (v_n/{c.eps_v_c:g} m/s)^-{c.eps_p:g}) (Bridges)"
+        return eps_text(c.eps_n, c.eps_v_c, c.eps_p)
     return f"{c.eps_n:g} (constant)"
 
 
@@ -778,7 +779,7 @@ def crosscheck(config: PatchConfig | Mapping[str, Any], output_dir: str | os.Pat
     cpu["speedup"] = cpu["rebound_s"] / cpu["ringplug_s"] if cpu["ringplug_s"] > 0 else math.nan
     r0 = runs[0]
     header = (f"ringplug crosscheck: N = {r0['N']}, box {probe.lx:g} x {probe.ly:g} m, "
-              f"tau0 = {cfg.tau0:g}, eps_n = {cfg.eps_n:g}, gravity = {cfg.gravity}, "
+              f"tau0 = {cfg.tau0:g}, eps_n = {_eps_text(cfg)}, gravity = {cfg.gravity}, "
               f"{r0['steps']} steps of {cfg.dt:g} s ({r0['steps'] * cfg.dt / r0['period']:.3g} "
               f"orbits), seeds {cfg.seed}..{cfg.seed + seeds - 1}")
     result = CrosscheckResult(rows=rows, cpu=cpu, notes=notes, runs=list(runs), window=window)

@@ -233,8 +233,8 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
     if sim.boundary == "shear" and sim.OMEGA < 0 and module == "tree" and max(ghost_boxes) > 0:
         raise ValueError(
             "tree gravity with shear ghost boxes is wrong in REBOUND 5.2 when the shear "
-            f"rate Psi > 0 (sim.OMEGA = {sim.OMEGA:.3g} < 0): use module='cutoff' or 'basic', "
-            "or no ghost boxes"
+            f"rate Psi > 0 (sim.OMEGA = {sim.OMEGA:.3g} < 0): use module='cutoff' or 'basic' "
+            "(in a configuration: gravity = \"cutoff\"), or no ghost boxes"
         )
     if module == "cutoff":
         if sim.boundary not in ("none", "open", "periodic", "shear"):

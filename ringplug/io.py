@@ -23,6 +23,10 @@ series against its time coordinate ``t``, ``group="snapshots"`` the particles ag
     /integrity/timeseries (n_blocks,) SHA-256 (hex) of the time series' rows, in blocks
                           of 256 outputs
     /integrity/snapshots  (n_snapshots,) SHA-256 (hex) of each snapshot
+    /body/<name>          scalars: the frequencies at the guiding centre the run used
+                          (Omega, kappa in rad/s; nu2 in rad^2/s^2, which may be < 0;
+                          Psi, the shear rate, in rad/s; period = 2 pi/Omega in s),
+                          with units and long_name (absent in files written before)
     /summary/<name>       scalars: t_steady (s), steady (bool), steady_reason,
                           steady_tested, steady_window_outputs, and for each averaged
                           series <name>_mean, <name>_err (1-sigma, block averaging),
@@ -122,6 +126,17 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "RunFileBusy", "RunFileError", "RunRecord
 FORMAT = "ringplug-run"
 FORMAT_VERSION = 3
 _DIGESTS = ("sha256", "sha256_config", "sha256_checkpoint")
+
+#: /body: the run's frequencies, name -> (units, long_name).
+BODY = {
+    "Omega": ("rad/s", "circular (orbital) frequency at the guiding centre"),
+    "kappa": ("rad/s", "epicyclic frequency at the guiding centre"),
+    "nu2": ("rad^2/s^2", "square of the vertical frequency at the guiding centre "
+                         "(negative: vertically unstable)"),
+    "Psi": ("rad/s", "shear rate (kappa^2 - 4 Omega^2)/(2 Omega); -1.5 Omega for a "
+                     "Keplerian disk"),
+    "period": ("s", "orbital period 2 pi/Omega"),
+}
 # Snapshot datasets of one row per snapshot, covered by /snapshots/sha256.
 _SNAP_ROWS = ("x", "y", "z", "vx", "vy", "vz", "r", "m", "id")
 _TS_CHUNK = 256
@@ -161,6 +176,9 @@ class RunRecord:
         before version 3: x ... vz only).
     summary : dict
         Steady-state means and errors.
+    body : dict[str, float]
+        The run's frequencies (`BODY`: Omega, kappa, nu2, Psi, period; SI); empty for
+        files written before ringplug stored them.
     checkpoint : dict[str, numpy.ndarray]
         ``"simulation"`` (REBOUND binary as uint8) and ringplug's own state arrays.
     format_version : int
@@ -174,6 +192,7 @@ class RunRecord:
         self.units: dict[str, str] = {}
         self.snapshots: dict[str, np.ndarray] = {}
         self.summary: dict[str, Any] = {}
+        self.body: dict[str, float] = {}
         self.checkpoint: dict[str, np.ndarray] = {}
         self.format_version = FORMAT_VERSION
 
@@ -662,6 +681,14 @@ def _write_state(f: h5py.File, rec: Any) -> None:
     for k, v in rec.config.items():
         if v is not None:
             g.attrs[k] = _attr_value(v)
+    if rec.body:
+        g = f.require_group("body")
+        for k, v in rec.body.items():
+            if k in g:
+                g[k][()] = float(v)
+                continue
+            d = g.create_dataset(k, data=np.float64(v))
+            d.attrs["units"], d.attrs["long_name"] = BODY[k]
     g = f.require_group("summary")
     for k in [k for k in g if k not in rec.summary]:
         del g[k]
@@ -971,6 +998,8 @@ def _read(p: str, where: str, verify: bool) -> RunRecord:
             else:
                 rec.summary = _attrs(f["summary"].attrs)
             rec.checkpoint = {k: d[()] for k, d in f["checkpoint"].items()}
+            if "body" in f:
+                rec.body = {k: float(d[()]) for k, d in f["body"].items()}
     except (RunFileError, RunFileBusy):
         raise
     except KeyError as exc:

@@ -47,7 +47,7 @@ def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float
     ValueError
         The spheres could not be placed (the layer is too full).
     """
-    from tqdm.auto import tqdm
+    from .runner import progress_bar
 
     d = 2.0 * radius
     side = d / math.sqrt(3.0) * (1.0 - 1e-9)
@@ -74,7 +74,7 @@ def random_positions(n: int, radius: float, lx: float, ly: float, x_range: float
     acc = np.empty((n, 3))
     n_acc = 0
     rate = 1.0  # acceptance fraction of the last batch
-    bar = tqdm(total=n, desc="placing particles", unit="particle", delay=1.0,
+    bar = progress_bar(total=n, desc="placing particles", unit="particle", delay=1.0,
                disable=not progress, leave=False)
     try:
         for _ in range(max_rounds):

@@ -190,6 +190,9 @@ class Recorder:
         The configuration (`PatchConfig.to_dict`).
     summary : dict
         The steady-state summary, once computed.
+    body : dict[str, float]
+        The frequencies the Hill terms used (`ringplug.io.BODY`: Omega, kappa, nu2,
+        Psi, period; SI).
     checkpoint : dict[str, numpy.ndarray]
         The state of the last checkpoint (see `ringplug.io`).
     synced_outputs, synced_snapshots : int
@@ -201,6 +204,7 @@ class Recorder:
         self.attrs: dict[str, Any] = {}
         self.config: dict[str, Any] = {}
         self.summary: dict[str, Any] = {}
+        self.body: dict[str, float] = {}
         self.checkpoint: dict[str, np.ndarray] = {}
         self._series: dict[str, _Grow] = {}
         self._snaps: dict[str, _Grow] = {}

@@ -254,15 +254,44 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
     if short:
         theta = f"theta = {c['theta']:g}, " if c.get("frequencies") is None and not \
             c.get("preset") and c.get("GM") is None else ""
-        return (f"{theta}tau0 = {c.get('tau0', math.nan):g}, eps = {c.get('eps_n'):g}, "
+        eps = "Bridges" if c.get("eps_n") == "bridges" else eps_text(c.get("eps_n"))
+        return (f"{theta}tau0 = {c.get('tau0', math.nan):g}, eps = {eps}, "
                 f"{grav_text}" + (f", N = {n}" if n is not None else ""))
     lx, ly = box_size(c)
     length = orbits if orbits is not None else c.get("orbits")
     return (f"{_body_text(c)}; {c.get('box', 'T1')} box {lx / rp:g} x {ly / rp:g} r_p, "
             f"r_p = {rp:g} m, tau0 = {c.get('tau0', math.nan):g}"
             + (f" (N = {n})" if n is not None else "")
-            + f", eps_n = {c.get('eps_n'):g}, {grav_text}, dt = {c.get('dt'):g} s"
-            + (f", {length:.4g} orbits" if length is not None else ""))
+            + f", eps_n = {eps_text(c.get('eps_n'), c.get('eps_v_c'), c.get('eps_p'))}, "
+              f"{grav_text}, dt = {c.get('dt'):g} s"
+            + (f", {orbits_text(length)}" if length is not None else ""))
+
+
+def orbits_text(n: float) -> str:
+    """A run length in orbits, in words: "1 orbit", "0.5 orbits", "40 orbits"."""
+    return f"{n:.4g} orbit" + ("" if f"{n:.4g}" == "1" else "s")
+
+
+def eps_text(eps_n: float | str | None, v_c: float | None = None,
+             p: float | None = None) -> str:
+    """The normal restitution as text: a number, or Bridges' law with its constants.
+
+    Parameters
+    ----------
+    eps_n : float or "bridges"
+        The configuration's ``eps_n``.
+    v_c, p : float, optional
+        ``eps_v_c`` (m/s) and ``eps_p`` of the Bridges law.
+    """
+    if isinstance(eps_n, str):
+        if eps_n == "bridges":
+            law = "min(1, (v_n/v_c)^-p)" if v_c is None or p is None else \
+                f"min(1, (v_n/{v_c:g} m/s)^-{p:g})"
+            return f"{law} (Bridges)"
+        return eps_n
+    if eps_n is None:
+        return "?"
+    return f"{float(eps_n):g}"
 
 
 # -------------------------------------------------------- not steady: how long ---
@@ -531,7 +560,7 @@ def format_summary(rec: Any, path: str = "") -> str:
     if "contacts" in d:
         k = d["contacts"]
         lines.append(f"contacts: {k['scheme']} scheme; an isolated impact at this dt has "
-                     f"eps = {k['eps_effective']:.6g} (asked {k['eps_n']:g}), duration "
+                     f"eps = {k['eps_effective']:.6g} (asked {eps_text(k['eps_n'])}), duration "
                      f"{k['t_contact_effective']:.4g} s")
     if not d["groups"]:
         lines.append("no means: the run is too short to average anything")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import sys
 import tempfile
 import threading
 from typing import TYPE_CHECKING, Any
@@ -74,6 +75,29 @@ class _StopSignals:
         self._old.clear()
 
 
+#: Seconds between progress-bar refreshes when stderr is not a terminal (a batch log).
+LOG_PROGRESS_INTERVAL = 60.0
+
+
+def progress_bar(**kwargs: Any) -> Any:
+    """A tqdm bar that refreshes as usual on a terminal but only every
+    `LOG_PROGRESS_INTERVAL` seconds when stderr goes to a file or pipe, so that a
+    batch job's log gets a line a minute instead of ten a second."""
+    from tqdm.auto import tqdm
+
+    if not stderr_is_tty():
+        kwargs.setdefault("mininterval", LOG_PROGRESS_INTERVAL)
+    return tqdm(**kwargs)
+
+
+def stderr_is_tty() -> bool:
+    """Whether stderr is a terminal (progress bars then refresh freely)."""
+    try:
+        return os.isatty(sys.stderr.fileno())
+    except (AttributeError, OSError, ValueError):  # a captured or replaced stderr
+        return False
+
+
 def cadences(patch: Patch) -> tuple[int, int, int]:
     """Steps between outputs, snapshots and checkpoints; snapshots and checkpoints fall
     on output times."""
@@ -86,8 +110,6 @@ def cadences(patch: Patch) -> tuple[int, int, int]:
 
 def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any]:
     """The loop of `Patch.run` (``output`` already checked and locked)."""
-    from tqdm.auto import tqdm
-
     sim = patch.sim
     n_out, n_snap, n_ckpt = cadences(patch)
     n_total = patch._n_total()
@@ -104,9 +126,10 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
             # first checkpoint still leaves a state to resume from.
             save_patch(patch, output)
     orbits = patch.config.dt / patch.period  # per step
-    bar = tqdm(total=n_total * orbits, unit="orbit", disable=not progress, dynamic_ncols=True,
-               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
-                          "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
+    bar = progress_bar(total=n_total * orbits, unit="orbit", disable=not progress,
+                       dynamic_ncols=True,
+                       bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
+                                  "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
     bar.update(sim.steps_done * orbits)
     stop = _StopSignals()
     try:
@@ -126,7 +149,8 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
                     patch._take_snapshot()
                 # the float sum of the increments may pass the total by an ulp
                 bar.update(min(n * orbits, bar.total - bar.n))
-                bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts))
+                bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts),
+                                refresh=False)  # the bar refreshes at its own interval
                 if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
                     save_patch(patch, output)
                 if stop.signum:
@@ -202,6 +226,9 @@ def save_patch(patch: Patch, path: str | os.PathLike, complete: bool = False) ->
     rec.attrs.update(provenance(patch))
     rec.attrs["complete"] = bool(complete)
     rec.config = patch.config.to_dict()
+    f = patch.frequencies
+    rec.body = {"Omega": f.Omega, "kappa": f.kappa, "nu2": f.nu2, "Psi": f.Psi,
+                "period": f.period}
     with tempfile.TemporaryDirectory() as d:
         p = os.path.join(d, "sim.bin")
         patch.sim.save_to_file(p)

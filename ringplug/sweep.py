@@ -204,7 +204,9 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         ``file``, and every summary mean/error).
     """
     from dask.distributed import Client, LocalCluster, wait
-    from tqdm.auto import tqdm
+
+    from .runner import progress_bar as _bar
+    from .runner import stderr_is_tty
 
     checks.creatable_dir(spec.output_dir, what="sweep output_dir")
     if n_workers is not None:
@@ -233,9 +235,10 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
             fut = client.submit(run_one, config, path, key=f"ringplug-{spec.run_name(config)}",
                                 retries=spec.retries, pure=False)
             futures[fut] = (i, config, path)
-        progress_bar = tqdm(total=len(futures), disable=not progress, unit="run",
+        progress_bar = _bar(total=len(futures), disable=not progress, unit="run",
                             bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}{postfix}]")
         tracker = _Progress(len(futures))
+        tty = stderr_is_tty()
         pending = set(futures)
         try:
             while pending:
@@ -249,7 +252,8 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
                     tracker.finished(rows[i]["status"] == "ok")
                     progress_bar.update(1)
                 tracker.running = _running(client, {f.key for f in pending})
-                progress_bar.set_postfix_str(tracker.text(), refresh=True)
+                # every 2 s on a terminal; in a log only when a run ends or a minute passed
+                progress_bar.set_postfix_str(tracker.text(), refresh=tty)
         finally:
             progress_bar.close()
     finally:

@@ -100,6 +100,27 @@ def test_xarray_reads_the_time_series_against_t_and_the_snapshots_against_partic
         assert bool(s["steady"].values) is rec.summary["steady"]
 
 
+def test_the_run_file_stores_the_frequencies_it_ran_with(tmp_path) -> None:
+    # kappa, nu and the shear rate are what sets a non-spherical body's ring apart: the
+    # file must hold them as values with units, not only a configuration to recompute
+    # them from.  An oblate body (theta = 0.6) has kappa != Omega != nu.
+    from ringplug.patch import Patch
+
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    path = tmp_path / "oblate.h5"
+    p = Patch(**TINY, theta=0.6, progress=False)
+    p.run(path, progress=False)
+    f = p.frequencies
+    body = io.read_run(path).body
+    assert body == {"Omega": f.Omega, "kappa": f.kappa, "nu2": f.nu2, "Psi": f.Psi,
+                    "period": f.period}
+    assert body["kappa"] < body["Omega"]  # an oblate body's epicycles are slower
+    with xr.open_dataset(path, group="body", engine="h5netcdf") as b:
+        assert float(b["kappa"]) == f.kappa and b["kappa"].attrs["units"] == "rad/s"
+        assert b["nu2"].attrs["units"] == "rad^2/s^2" and "shear" in b["Psi"].attrs["long_name"]
+
+
 def test_every_dataset_and_summary_value_has_units_and_a_long_name(tmp_path) -> None:
     path = tmp_path / "run.h5"
     _run(path)

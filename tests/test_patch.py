@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -73,6 +74,23 @@ def test_body_choices_give_the_expected_frequencies() -> None:
     with pytest.warns(ringplug.LaplaceWarning):
         scaled = Patch(N=10, box_x=50.0, box_y=50.0, scaled_frequencies=[1.1, 1.0, 1.0])
     assert scaled.frequencies.kappa == pytest.approx(1.1 * sphere.kappa)
+
+
+def test_frequencies_given_directly_refuse_spheroid_keys_and_warn_off_laplace() -> None:
+    # theta beside frequencies would be ignored: a theta scan would run one ring many
+    # times under different names.
+    with pytest.raises(ValueError, match="theta would be ignored"):
+        Patch(N=10, box_x=50.0, box_y=50.0, theta=0.5, frequencies=[2e-4, 2e-4, 2e-4])
+    with pytest.raises(ValueError, match="mass, density would be ignored"):
+        Patch(N=10, box_x=50.0, box_y=50.0, mass=1e20, density=1000.0,
+              frequencies=[2e-4, 2e-4, 2e-4])
+    # kappa = 5 Omega is no body's field (kappa^2 + nu^2 = 2 Omega^2 outside any body)
+    with pytest.warns(ringplug.LaplaceWarning, match="frequencies = "):
+        Patch(N=10, box_x=50.0, box_y=50.0, frequencies=[2e-4, 1e-3, 2e-4])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ringplug.LaplaceWarning)
+        # README's example, typed with 3-4 digits (residual -0.4 %), passes
+        Patch(N=10, box_x=50.0, box_y=50.0, frequencies=[1.947e-4, 1.80e-4, 2.08e-4])
 
 
 @pytest.mark.parametrize(

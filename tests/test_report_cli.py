@@ -137,7 +137,7 @@ def test_run_without_config_runs_the_default_scene(tmp_path, capsys):
     assert "the built-in default scene" in text and "N = 1592" in text
     # the header gives the frequencies with their units, and the length in good English
     assert "rad/s, kappa = " in text and " s^-2, " in text and "0.25 orbits (~" in text
-    assert cli._orbits(1.0) == "1 orbit" and cli._orbits(40.0) == "40 orbits"
+    assert report.orbits_text(1.0) == "1 orbit" and report.orbits_text(40.0) == "40 orbits"
     stored = io.read_run(out).config
     assert config_from_mapping({**stored, "orbits": cli.DEFAULT_SCENE["orbits"]}) == \
         config_from_mapping(cli.DEFAULT_SCENE)
@@ -247,6 +247,24 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
             for x, y in zip(c.lines[0].get_xdata(), c.lines[0].get_ydata(), strict=True)}
     for r in recs:
         assert by_x[float(r.config["theta"])] == r.summary["T_g_mean"]
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def test_a_bridges_run_is_shown_plotted_and_compared(runs, capsys, tmp_path):
+    # eps_n = "bridges" is a documented key: every reporting command must read such a
+    # file (they once formatted eps_n as a number and failed with a format error).
+    br = tmp_path / "bridges.h5"
+    ringplug.Patch(eps_n="bridges", box_x=50.0, box_y=50.0, tau0=0.25, orbits=0.25,
+                   seed=3, progress=False).run(br, progress=False)
+    text = _stdout(capsys, ["show", str(br)])
+    assert "eps_n = min(1, (v_n/7.7e-05 m/s)^-0.234) (Bridges)" in text
+    assert "0.25 orbits" in text
+    json.loads(_stdout(capsys, ["show", str(br), "--json"]))
+    _stdout(capsys, ["plot", str(br), "--prefix", str(tmp_path / "br")])
+    text = _stdout(capsys, ["compare", str(runs["scene"]), str(br)])
+    assert "[2]" in text and "eps_n = bridges" in text
     import matplotlib.pyplot as plt
 
     plt.close("all")
