@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import statistics
 import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -69,7 +70,6 @@ import numpy as np
 import rebound
 from numpy.typing import ArrayLike, NDArray
 from scipy.constants import G as G_CODATA
-from scipy.stats import norm
 
 from . import checks
 from ._lib import lib
@@ -1149,8 +1149,10 @@ def _transient_at_start(y: NDArray[np.float64], g: float, n_sigma: float) -> str
         h /= 2
     if not shorter:
         return ""
-    p_one = 2.0 * norm.sf(n_sigma)
-    threshold = float(norm.isf(-math.expm1(math.log1p(-p_one) / len(shorter)) / 2))
+    # the standard library's normal distribution: scipy.stats costs ~25 MB on import
+    gauss = statistics.NormalDist()
+    p_one = 2.0 * (1.0 - gauss.cdf(n_sigma))
+    threshold = gauss.inv_cdf(1.0 + math.expm1(math.log1p(-p_one) / len(shorter)) / 2)
     for h in shorter:
         d, e = _head_differs(y, int(h * y.size), g, var)
         if abs(d) > threshold * e:
