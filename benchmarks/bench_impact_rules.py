@@ -116,12 +116,18 @@ def run_t_contact(seed: int, factor: float, orbits: float, spin: float) -> dict:
             "rate": imp / (p.sim.N * n * dt / P), "cpu": time.process_time() - t0}
 
 
-def report_t_contact(paths: list[str]) -> None:
-    rows, machines = [], []
+def load(paths: list[str]) -> tuple[list[dict], list[str]]:
+    """The runs and machine lines of these JSON files, in order."""
+    runs, machines = [], []
     for path in paths:
         res = json.load(open(path))
-        rows += res["runs"]
+        runs += res["runs"]
         machines.append(res["machine"])
+    return runs, machines
+
+
+def report_t_contact(paths: list[str]) -> None:
+    rows, machines = load(paths)
     base = {r["seed"]: r["rate"] for r in rows if r["factor"] == 1}
     r0 = rows[0]
     lines = [
@@ -153,11 +159,7 @@ def ratio(a: float, b: float) -> tuple[float, float]:
 
 
 def report(paths: list[str]) -> None:
-    runs, machines = [], []
-    for path in paths:
-        res = json.load(open(path))
-        runs += res["runs"]
-        machines.append(res["machine"])
+    runs, machines = load(paths)
     span = runs[0]["steps"] * runs[0]["dt"] / runs[0]["period"]
     lines = [
         "The self-gravitating cross-check's scene (100 x 100 m, tau = 0.1, eps_n = 0.1, "
