@@ -96,7 +96,7 @@ def _title(rec: Any) -> str:
         saturn = abs(float(c.get("mass", 0)) - 5.68e26) < 1e21
         body = f"{'Saturn-mass ' if saturn else ''}spheroid, theta = {c.get('theta'):g}"
     grav = c.get("gravity", "none")
-    eps = "Bridges" if c.get("eps_n") == "bridges" else report.eps_text(c.get("eps_n"))
+    eps = report.eps_text(c.get("eps_n"), short=True)
     return (f"{body}, tau0 = {c.get('tau0', math.nan):g}, eps = {eps}, "
             + ("no self-gravity" if grav == "none" else f"gravity {grav}"))
 

@@ -254,7 +254,7 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
     if short:
         theta = f"theta = {c['theta']:g}, " if c.get("frequencies") is None and not \
             c.get("preset") and c.get("GM") is None else ""
-        eps = "Bridges" if c.get("eps_n") == "bridges" else eps_text(c.get("eps_n"))
+        eps = eps_text(c.get("eps_n"), short=True)
         return (f"{theta}tau0 = {c.get('tau0', math.nan):g}, eps = {eps}, "
                 f"{grav_text}" + (f", N = {n}" if n is not None else ""))
     lx, ly = box_size(c)
@@ -273,7 +273,7 @@ def orbits_text(n: float) -> str:
 
 
 def eps_text(eps_n: float | str | None, v_c: float | None = None,
-             p: float | None = None) -> str:
+             p: float | None = None, *, short: bool = False) -> str:
     """The normal restitution as text: a number, or Bridges' law with its constants.
 
     Parameters
@@ -282,8 +282,12 @@ def eps_text(eps_n: float | str | None, v_c: float | None = None,
         The configuration's ``eps_n``.
     v_c, p : float, optional
         ``eps_v_c`` (m/s) and ``eps_p`` of the Bridges law.
+    short : bool
+        A title-length version: "Bridges" for the law.
     """
     if isinstance(eps_n, str):
+        if eps_n == "bridges" and short:
+            return "Bridges"
         if eps_n == "bridges":
             law = "min(1, (v_n/v_c)^-p)" if v_c is None or p is None else \
                 f"min(1, (v_n/{v_c:g} m/s)^-{p:g})"
