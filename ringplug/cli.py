@@ -507,6 +507,10 @@ def _run_run(args: argparse.Namespace) -> int:
                f"(~{_duration(e['cpu_seconds'])}, "
                f"~{e['memory'] / 1e6:.0f} MB) -> {out}"
                + (f", resumed at t = {patch.sim.t:.6g} s" if args.resume else ""))
+        if abs(patch.t_run - patch.t_end) > patch.config.dt:  # more than the step rounding
+            _print(f"ringplug run: runs {orbits_text(patch.t_run / patch.period)} "
+                   f"({patch.t_run:.9g} s), the whole number of output intervals "
+                   f"({patch.output_interval:.6g} s each) nearest the asked {patch.t_end:.9g} s")
         try:
             patch.run(out, progress=not args.no_progress, overwrite=True)
         except Interrupted as exc:

@@ -418,6 +418,21 @@ class Patch:
         return n_out * max(1, round(self.t_end / self.config.dt / n_out))
 
     @property
+    def t_run(self) -> float:
+        """The length a run actually covers (s): `t_end` rounded to whole output intervals.
+
+        Outputs are evenly spaced (`output_every`, itself a whole number of steps and of
+        gravity refreshes), so a run stops at the output nearest `t_end`; the command line
+        says so when the two differ.
+        """
+        return self._n_total() * self.config.dt
+
+    @property
+    def output_interval(self) -> float:
+        """The time between two outputs (s): `output_every` in whole steps (gravity refreshes)."""
+        return self._steps(self.config.output_every, 0.25) * self.config.dt
+
+    @property
     def t_end(self) -> float:
         """Run length (s)."""
         c = self.config

@@ -138,9 +138,23 @@ def test_run_without_config_runs_the_default_scene(tmp_path, capsys):
     # the header gives the frequencies with their units, and the length in good English
     assert "rad/s, kappa = " in text and " s^-2, " in text and "0.25 orbits (~" in text
     assert report.orbits_text(1.0) == "1 orbit" and report.orbits_text(40.0) == "40 orbits"
+    assert "ringplug run: runs " not in text  # 0.25 orbits is one whole output interval
     stored = io.read_run(out).config
     assert config_from_mapping({**stored, "orbits": cli.DEFAULT_SCENE["orbits"]}) == \
         config_from_mapping(cli.DEFAULT_SCENE)
+
+
+def test_run_says_when_its_length_is_rounded_to_whole_outputs(tmp_path, capsys):
+    """Outputs are evenly spaced, so 0.3 orbits with one output per 0.25 orbit runs 0.25."""
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("tau0 = 0.1\nbox_x = 40.0\nbox_y = 40.0\n")
+    out = tmp_path / "s.h5"
+    text = _stdout(capsys, ["run", str(cfg), "-o", str(out), "--orbits", "0.3", "--no-progress"])
+    line = next(ln for ln in text.splitlines() if ln.startswith("ringplug run: runs "))
+    assert "0.25 orbits" in line and "nearest the asked" in line
+    period = 2 * math.pi / io.read_run(out).body["Omega"]
+    t_last = io.read_run(out).timeseries["t"][-1]
+    assert t_last == pytest.approx(0.25 * period, rel=1e-3)  # steps of 2.5 s in 8067.6 s
 
 
 def test_plot_writes_pngs_with_the_expected_panels(runs, capsys):
