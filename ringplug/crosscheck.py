@@ -507,15 +507,17 @@ _LABELS = {"c_x_box": "box RMS", "c_y_box": "box RMS", "c_z_box": "box RMS",
            "t_v_centred": "about mean z", "omega_c": "paper: each impact once",
            "omega_c_both": "both partners (2x)",
            "omega_c_onset": "once, onsets only"}
-_UNITS = {"c": "m/s", "T": "m^2/s^2", "Q": "", "t": "rp", "o": "1/s"}
+_UNITS = {"c": "m/s", "T": "m^2/s^2", "Q": "", "t": "r_p", "o": "1/s"}
 
 
 def compare(runs: Sequence[Mapping[str, Any]], *, t_start: float = 0.5,
-            systematic: Mapping[str, float] | None = None) -> tuple[list[dict[str, Any]],
-                                                                    dict[str, Any]]:
+            systematic: Mapping[str, float] | None = None,
+            quantities: Sequence[str] = QUANTITIES) -> tuple[list[dict[str, Any]],
+                                                             dict[str, Any]]:
     """Rows of the comparison from the runs of both codes (all seeds).
 
-    The averaging window is the same for both codes: t >= t_start t_end.
+    The averaging window is the same for both codes: t >= t_start t_end.  `quantities`
+    (default `QUANTITIES`) chooses the rows.
     """
     allow = dict(SYSTEMATIC)
     allow.update(systematic or {})
@@ -526,7 +528,7 @@ def compare(runs: Sequence[Mapping[str, Any]], *, t_start: float = 0.5,
     t0_win = float(np.asarray(runs[0]["series"]["t"])[0]) + t_start * (
         t_end - float(np.asarray(runs[0]["series"]["t"])[0]))
     rows = []
-    for q in QUANTITIES:
+    for q in quantities:
         vals = {}
         for code, rs in by_code.items():
             vals[code] = _combine([_window_mean(np.asarray(r["series"]["t"]),
@@ -745,6 +747,13 @@ def crosscheck(config: PatchConfig | Mapping[str, Any], output_dir: str | os.Pat
     _check_scene(cfg)
     probe = Patch(cfg)  # refuses a bad box/particle set-up here, before any worker starts
     notes = _notes(cfg, probe, thr, collision)
+    masses = np.empty(probe.sim.N)
+    probe.sim.serialize_particle_data(m=masses)
+    quantities = QUANTITIES
+    if masses.min() == masses.max():  # identical particles: by mass is by number
+        quantities = tuple(q for q in QUANTITIES if not q.endswith("_mw"))
+        notes.append("mass-weighted box RMS rows left out: every particle has the same "
+                     "mass, so they are the box RMS rows")
     configs = [{**cfg.to_dict(), "seed": cfg.seed + i} for i in range(seeds)]
     configs = [{k: v for k, v in c.items() if v is not None} for c in configs]
     from dask.distributed import Client, LocalCluster
@@ -771,7 +780,7 @@ def crosscheck(config: PatchConfig | Mapping[str, Any], output_dir: str | os.Pat
         if a["initial_digest"] != b["initial_digest"]:  # pragma: no cover - a bug guard
             raise RuntimeError(f"seed {a['seed']}: the two codes did not start from the same "
                                "particles")
-    rows, window = compare(runs, t_start=t_start, systematic=systematic)
+    rows, window = compare(runs, t_start=t_start, systematic=systematic, quantities=quantities)
     cpu = {"ringplug_s": float(sum(r["cpu_s"] for r in runs if r["code"] == "ringplug")),
            "rebound_s": float(sum(r["cpu_s"] for r in runs if r["code"] == "rebound")),
            "ringplug_per_seed_s": [r["cpu_s"] for r in runs if r["code"] == "ringplug"],

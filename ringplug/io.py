@@ -42,7 +42,8 @@ series against its time coordinate ``t``, ``group="snapshots"`` the particles ag
 
 Every dataset has ``units`` and ``long_name`` attributes
 (`ringplug.recorder.QUANTITIES`: UDUNITS strings, ``"1"`` for a dimensionless
-number, ``"rp"`` for particle radii; text values have a long_name only); a series
+number, also for t_v and w_r, which are in particle radii (the ``rp`` series) as their
+long names say; text values have a long_name only); a series
 with more than one accepted definition (c_x and c_x_box, t_v and t_v_centred,
 omega_c and omega_c_both, ...) also a ``definition``
 (`ringplug.diagnostics.DEFINITIONS`).
@@ -141,11 +142,12 @@ BODY = {
 _SNAP_ROWS = ("x", "y", "z", "vx", "vy", "vz", "r", "m", "id")
 _TS_CHUNK = 256
 _CKPT_CHUNK_BYTES = 1 << 18
+# Checkpoint datasets: name -> (units, long_name).
 _CKPT_NAMES = {
-    "simulation": "REBOUND binary of the simulation at the checkpoint (bytes)",
-    "measure_t": "time of the last measurement before the checkpoint (s)",
-    "measure_impacts": "impacts counted at the last measurement before the checkpoint",
-    "ids": "particle id (initial index) of each particle in the simulation's order",
+    "simulation": ("1", "REBOUND binary of the simulation at the checkpoint (bytes)"),
+    "measure_t": ("s", "time of the last measurement before the checkpoint"),
+    "measure_impacts": ("1", "impacts counted at the last measurement before the checkpoint"),
+    "ids": ("1", "particle id (initial index) of each particle in the simulation's order"),
 }
 
 
@@ -720,9 +722,9 @@ def _write_state(f: h5py.File, rec: Any) -> None:
             chunk = max(min(1024, cap), min(len(a), cap))
             d = g.create_dataset(k, shape=(0, *a.shape[1:]), maxshape=(None, *a.shape[1:]),
                                  dtype=a.dtype, chunks=(chunk, *a.shape[1:]), fletcher32=True)
-            d.attrs["units"] = "1"
-            d.attrs["long_name"] = _CKPT_NAMES.get(k, f"checkpoint state {k} (ringplug "
-                                                      "internal, for resume)")
+            units, name = _CKPT_NAMES.get(k, ("1", f"checkpoint state {k} (ringplug "
+                                                   "internal, for resume)"))
+            d.attrs["units"], d.attrs["long_name"] = units, name
         d = g[k]
         d.resize(a.shape)
         if a.size:

@@ -3,8 +3,9 @@
 `QUANTITIES` names every time-series, snapshot and summary quantity with its units
 and a long name; the run file (`ringplug.io`) writes them as the ``units`` and
 ``long_name`` attributes of its datasets.  Units are SI, written as UDUNITS strings
-("m/s", "kg/m^2"); dimensionless quantities are ``"1"``; ``"rp"`` is the particle
-radius (t_v, w_r) and ``"min(Ri,Rj)"`` the smaller radius of a pair (overlaps).
+("m/s", "kg/m^2"); dimensionless quantities are ``"1"``, among them the lengths kept
+in particle radii (t_v and w_r in rp, the ``rp`` series; overlaps in the smaller radius
+of the pair), whose long names say so.
 
 `Recorder` collects a run's outputs (one row of `QUANTITIES` per output time) and
 snapshots (the particles at some output times) in arrays that grow by doubling, so
@@ -49,8 +50,8 @@ QUANTITIES: dict[str, Quantity] = {
     "n_rve": _q("1", "mean number of particles per RVE"),
     "tau": _q("1", "optical depth (eq. C.3)"),
     "sigma": _q("kg/m^2", "surface mass density"),
-    "t_v": _q("rp", "vertical thickness sqrt(12 <z^2>) in particle radii (eq. C.4)"),
-    "w_r": _q("rp", "radial width sqrt(12 <x^2>) in particle radii (eq. C.5)"),
+    "t_v": _q("1", "vertical thickness sqrt(12 <z^2>) in particle radii rp (eq. C.4)"),
+    "w_r": _q("1", "radial width sqrt(12 <x^2>) in particle radii rp (eq. C.5)"),
     "n_s": _q("1/m^3", "number density of the ring"),
     "Q": _q("1", "Toomre parameter c_x kappa/(3.36 G sigma) (eq. C.8)"),
     "u": _q("m/s", "mean radial velocity"),
@@ -72,7 +73,7 @@ QUANTITIES: dict[str, Quantity] = {
     "c_z_box": _q("m/s", "vertical velocity dispersion (box RMS)"),
     "T_g_box": _q("m^2/s^2", "granular temperature of the box-RMS dispersions"),
     "Q_box": _q("1", "Toomre parameter of the box-RMS c_x"),
-    "t_v_centred": _q("rp", "vertical thickness about the mean height, in particle radii"),
+    "t_v_centred": _q("1", "vertical thickness about the mean height, in particle radii rp"),
     "c_x_box_mw": _q("m/s", "radial velocity dispersion, mass-weighted (box RMS)"),
     "c_y_box_mw": _q("m/s", "azimuthal velocity dispersion, mass-weighted (box RMS)"),
     "c_z_box_mw": _q("m/s", "vertical velocity dispersion, mass-weighted (box RMS)"),
@@ -91,7 +92,7 @@ QUANTITIES: dict[str, Quantity] = {
     "omega_c_both": _q("1/s", "impact frequency per particle, each impact counted twice"),
     "impacts": _q("1", "impacts since the start of the run"),
     "overlapping": _q("1", "overlapping pairs at the output time"),
-    "max_overlap": _q("min(Ri,Rj)", "largest overlap since the start of the run (a "
+    "max_overlap": _q("1", "largest overlap since the start of the run (a "
                                      "running maximum), in the smaller radius of the "
                                      "pair"),
     "Omega": _q("rad/s", "orbital frequency at the guiding centre"),

@@ -45,11 +45,15 @@ def test_tiny_scene_end_to_end_writes_table_figure_and_series(tiny) -> None:
     with open(out / "crosscheck.png", "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
     text = (out / "crosscheck.txt").read_text()
-    for q in QUANTITIES:
+    # equal spheres: the mass-weighted rows would repeat the box RMS rows, so they are left
+    # out, with a note saying why
+    shown = [q for q in QUANTITIES if not q.endswith("_mw")]
+    for q in shown:
         assert f"\n{q} " in text
+    assert "_mw" not in text and "mass-weighted box RMS rows left out" in text
     assert "speed-up" in text and "stock REBOUND" not in text.split("\n")[0]
     data = json.loads((out / "crosscheck.json").read_text())
-    assert [r["quantity"] for r in data["rows"]] == list(QUANTITIES)
+    assert [r["quantity"] for r in data["rows"]] == shown
     with h5py.File(out / "crosscheck.h5", "r") as f:
         for code in ("ringplug", "rebound"):
             g = f[f"{code}/seed5"]

@@ -641,7 +641,9 @@ def test_patch_summary_and_run_file_carry_both_definitions_labelled(tmp_path) ->
     with h5py.File(tmp_path / "r.h5", "r") as f:
         assert f["timeseries/c_x_box"].attrs["definition"] == DEFINITIONS["c_x_box"]
         assert f["timeseries/c_x"].attrs["definition"] == DEFINITIONS["c_x"]
-        assert f["timeseries/t_v_centred"].attrs["units"] == "rp"
+        # in particle radii: a UDUNITS-valid "1", the long name saying which radius
+        assert f["timeseries/t_v_centred"].attrs["units"] == "1"
+        assert "particle radii rp" in f["timeseries/t_v_centred"].attrs["long_name"]
         assert (f["summary/omega_c_both_definition"].asstr()[()]
                 == DEFINITIONS["omega_c_both"])
         assert "definition" not in f["timeseries/tau"].attrs  # one accepted definition

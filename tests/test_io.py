@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 import h5py
 import numpy as np
@@ -133,6 +134,11 @@ def test_every_dataset_and_summary_value_has_units_and_a_long_name(tmp_path) -> 
                 missing.append(name)
             if obj.attrs.get("units") in ("", "-", "dimensionless", "none"):
                 missing.append(name + " (dimensionless spelt otherwise than '1')")
+            # a unit named at the end of the long name must be the units attribute
+            said = re.search(r"\((s|m|kg|m/s|Pa)\)$", str(obj.attrs.get("long_name", "")))
+            if said and obj.attrs.get("units") != said.group(1):
+                missing.append(f"{name} (long_name says {said.group(1)}, units "
+                               f"{obj.attrs.get('units')!r})")
 
     with h5py.File(path) as f:
         f.visititems(visit)
@@ -143,6 +149,7 @@ def test_every_dataset_and_summary_value_has_units_and_a_long_name(tmp_path) -> 
         assert isinstance(f["summary/steady"][()], np.bool_)
         assert all(not (isinstance(v, str) and v == "None") for v in f["config"].attrs.values())
         assert "t_end" not in f["config"].attrs  # unset: absent
+        assert f["checkpoint/measure_t"].attrs["units"] == "s"
     assert missing == []
 
 
