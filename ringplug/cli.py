@@ -718,8 +718,10 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         figure = summary_figure(table, spec)
         if figure:
             print(f"ringplug sweep: the runs against their grid in {figure}", file=sys.stderr)
+        from .sweep import cost_text, failed_runs
+
+        print(cost_text(table), file=sys.stderr)
         _print(table)
-        from .sweep import failed_runs
 
         return 1 if failed_runs(table) else 0
 

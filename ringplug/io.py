@@ -10,8 +10,10 @@ series against its time coordinate ``t``, ``group="snapshots"`` the particles ag
                                  seed (int), config_toml (the full configuration as
                                  TOML), complete (bool: the run reached t_end),
                                  written (UTC), error (why the run stopped, only if it
-                                 did), sha256, sha256_config, sha256_checkpoint
-                                 (see Integrity)
+                                 did), cpu_seconds and wall_seconds (s: what the run
+                                 cost up to its last save, summed over resumed
+                                 segments; cpu counts every thread), sha256,
+                                 sha256_config, sha256_checkpoint (see Integrity)
     /config               attrs: every configuration key that is set, typed (numbers,
                           strings, float arrays; unset keys are absent), SI units
     /timeseries/t         (n_outputs,) s: an HDF5 dimension scale

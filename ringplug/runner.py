@@ -14,6 +14,7 @@ import signal
 import sys
 import tempfile
 import threading
+import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -118,12 +119,14 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
                          f"checkpoint at t = {sim.t:.9g} s: resume may only extend a run")
     rec = patch.history
     rec.attrs.pop("error", None)  # of an earlier, resumed attempt
+    cost = _Cost(rec.attrs)
     if not rec.n_outputs:
         rec.record(patch.measure())
         patch._take_snapshot()
         if output is not None:
             # A resumable file from the first step on: an error or a kill before the
             # first checkpoint still leaves a state to resume from.
+            cost.book(rec.attrs)
             save_patch(patch, output)
     orbits = patch.config.dt / patch.period  # per step
     bar = progress_bar(total=n_total * orbits, unit="orbit", disable=not progress,
@@ -152,15 +155,33 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
                 bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts),
                                 refresh=False)  # the bar refreshes at its own interval
                 if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
+                    cost.book(rec.attrs)
                     save_patch(patch, output)
                 if stop.signum:
                     raise Interrupted(stop.signum, output)
     finally:
         bar.close()
     summary = patch_summary(patch)
+    cost.book(rec.attrs)
     if output is not None:
         save_patch(patch, output, complete=True)
     return summary
+
+
+class _Cost:
+    """What a run has cost so far, summed over its resumed segments: the root attributes
+    ``cpu_seconds`` (CPU time of the process, every thread, s) and ``wall_seconds`` (s),
+    booked at every save.  Time spent after the last checkpoint of an interrupted
+    segment is lost with that segment's steps."""
+
+    def __init__(self, attrs: dict[str, Any]) -> None:
+        self.cpu0, self.wall0 = time.process_time(), time.monotonic()
+        self.cpu_before = float(attrs.get("cpu_seconds", 0.0) or 0.0)
+        self.wall_before = float(attrs.get("wall_seconds", 0.0) or 0.0)
+
+    def book(self, attrs: dict[str, Any]) -> None:
+        attrs["cpu_seconds"] = self.cpu_before + time.process_time() - self.cpu0
+        attrs["wall_seconds"] = self.wall_before + time.monotonic() - self.wall0
 
 
 def patch_summary(patch: Patch) -> dict[str, Any]:

@@ -36,6 +36,7 @@ import hashlib
 import itertools
 import json
 import logging
+import math
 import os
 import sys
 import time
@@ -158,11 +159,26 @@ def run_one(config: dict[str, Any], path: str) -> dict[str, Any]:
     if os.path.exists(path):
         rec = io.read_run(path)
         if rec.attrs.get("complete"):
-            return dict(rec.summary)
+            return {**rec.summary, **_cost(rec.attrs, worker="")}
         patch = Patch.resume(path, config=config_from_mapping(config))
     else:
         patch = Patch(config_from_mapping(config), progress=False)
-    return patch.run(path, progress=False, overwrite=True)
+    summary = patch.run(path, progress=False, overwrite=True)
+    try:
+        from distributed import get_worker
+
+        worker = str(get_worker().address)
+    except ValueError:  # called outside a worker
+        worker = ""
+    return {**summary, **_cost(patch.history.attrs, worker=worker)}
+
+
+def _cost(attrs: dict[str, Any], worker: str) -> dict[str, Any]:
+    """The table's cost columns: the run's CPU and wall seconds over all its segments
+    (NaN for files written before ringplug recorded them) and the worker that ran it
+    now ("" when the run was complete already)."""
+    return {"cpu_seconds": float(attrs.get("cpu_seconds", math.nan)),
+            "wall_seconds": float(attrs.get("wall_seconds", math.nan)), "worker": worker}
 
 
 def _write_table(path: str, rows: list[dict[str, Any]]) -> None:
@@ -309,6 +325,34 @@ def _running(client: Any, keys: set[str]) -> int:
         return 0
     return sum(min(threads.get(w, 1), sum(1 for k in ks if k in keys))
                for w, ks in busy.items())
+
+
+def cost_text(table: str | os.PathLike) -> str:
+    """One line from a sweep's ``summary.csv``: the CPU hours of its runs (each run's
+    whole cost, over all its segments) and how the runs computed by this sweep were
+    spread over the workers."""
+    with open(table, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
+
+    def num(v: Any) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    cpu = [num(r.get("cpu_seconds")) for r in rows]
+    known = [c for c in cpu if math.isfinite(c)]
+    by: dict[str, list[float]] = {}
+    for r in rows:
+        if r.get("worker"):
+            by.setdefault(str(r["worker"]), []).append(num(r.get("cpu_seconds")))
+    text = (f"ringplug sweep: {len(cpu)} runs, {sum(known) / 3600:.3g} CPU-h in all"
+            + (f" ({len(cpu) - len(known)} files without a recorded cost)"
+               if len(known) < len(cpu) else ""))
+    if by:
+        text += "; run now by " + ", ".join(
+            f"{w}: {len(c)} runs, {sum(c) / 3600:.3g} CPU-h" for w, c in sorted(by.items()))
+    return text
 
 
 def _row(spec: SweepSpec, fut: Any, config: dict[str, Any], path: str) -> dict[str, Any]:

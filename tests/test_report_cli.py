@@ -157,6 +157,20 @@ def test_run_says_when_its_length_is_rounded_to_whole_outputs(tmp_path, capsys):
     assert t_last == pytest.approx(0.25 * period, rel=1e-3)  # steps of 2.5 s in 8067.6 s
 
 
+def test_run_file_books_its_cost_over_resumed_segments(tmp_path, capsys):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("tau0 = 0.1\nbox_x = 40.0\nbox_y = 40.0\n")
+    out = tmp_path / "s.h5"
+    _stdout(capsys, ["run", str(cfg), "-o", str(out), "--orbits", "0.25", "--no-progress"])
+    first = io.read_run(out).attrs
+    assert first["cpu_seconds"] > 0 and first["wall_seconds"] > 0
+    _stdout(capsys, ["run", "-o", str(out), "--resume", "--orbits", "0.5", "--no-progress"])
+    second = io.read_run(out).attrs
+    # the second segment adds its own time to the first's
+    assert second["cpu_seconds"] > first["cpu_seconds"]
+    assert second["wall_seconds"] > first["wall_seconds"]
+
+
 def test_plot_writes_pngs_with_the_expected_panels(runs, capsys):
     prefix = runs["dir"] / "p"
     _stdout(capsys, ["plot", str(runs["scene"]), "--prefix", str(prefix)])
@@ -381,6 +395,22 @@ def test_sweep_reports_progress_and_writes_a_summary_table_and_figure(tmp_path, 
         assert im.format == "PNG"
     rows = (tmp_path / "out" / "summary.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].startswith("theta,")
+    # the cost: every run's CPU seconds in the table and its file, the workers named
+    import csv
+    with open(tmp_path / "out" / "summary.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    workers = {r["worker"] for r in table}
+    assert all(w.startswith("tcp://") for w in workers) and 1 <= len(workers) <= 2
+    for r in table:
+        cpu = float(r["cpu_seconds"])
+        assert 0 < cpu < 600 and float(r["wall_seconds"]) > 0
+        assert io.read_run(tmp_path / "out" / r["file"]).attrs["cpu_seconds"] == cpu
+    line = next(ln for ln in cap.err.splitlines() if "CPU-h in all" in ln)
+    assert line.startswith("ringplug sweep: 3 runs, ") and "run now by tcp://" in line
+    # run again: nothing is recomputed, the cost is read from the files
+    assert cli.main(["sweep", str(sweep), "--workers", "1", "--no-progress"]) == 0
+    again = capsys.readouterr().err
+    assert "ringplug sweep: 3 runs, " in again and "run now by" not in again
 
 
 def test_t2_snapshot_shows_the_ring_not_the_empty_box(tmp_path):
