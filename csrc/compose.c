@@ -46,18 +46,28 @@ static int rp_in_step_list(const struct rebx_node* n, const struct rebx_operator
     return 0;
 }
 
+/* 1 if op is an updater that REBOUNDx left without a step (adopted below). */
+static int rp_operator_unplaced(const struct rebx_extras* rebx, const struct rebx_operator* op){
+    return op != NULL && op->operator_type == REBX_OPERATOR_UPDATER && op->step_function != NULL
+        && !rp_in_step_list(rebx->pre_timestep_modifications, op)
+        && !rp_in_step_list(rebx->post_timestep_modifications, op);
+}
+
+int rp_operators_pending(const struct reb_simulation* r){
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL) return 0;
+    for (const struct rebx_node* n = rebx->allocated_operators; n != NULL; n = n->next){
+        if (rp_operator_unplaced(rebx, n->object)) return 1;
+    }
+    return 0;
+}
+
 int rp_operators_adopt(struct reb_simulation* r){
     struct rebx_extras* rebx = r->extras;
     if (rebx == NULL) return 0;
     for (struct rebx_node* n = rebx->allocated_operators; n != NULL; n = n->next){
         struct rebx_operator* op = n->object;
-        if (op == NULL || op->operator_type != REBX_OPERATOR_UPDATER || op->step_function == NULL){
-            continue;
-        }
-        if (rp_in_step_list(rebx->pre_timestep_modifications, op)
-            || rp_in_step_list(rebx->post_timestep_modifications, op)){
-            continue;
-        }
+        if (!rp_operator_unplaced(rebx, op)) continue;
         /* Both steps are prepended to their lists, not reached by a walk in
          * progress; REBOUND's pre-timestep walk is over by now anyway. */
         if (!rebx_add_operator_step(rebx, op, 0.5, REBX_TIMING_PRE)
@@ -181,6 +191,10 @@ static void rp_guard_end(struct reb_simulation* r, struct rebx_operator* op, con
 
 int rp_guard_is_end(const struct rebx_operator* op){
     return op != NULL && op->step_function == rp_guard_end;
+}
+
+int rp_guard_is_start(const struct rebx_operator* op){
+    return op != NULL && op->step_function == rp_guard_start;
 }
 
 static void rp_guard_free(void* p){

@@ -49,6 +49,7 @@
 #include <string.h>
 #include "ringplug.h"
 #include "contact.h"   /* the exact pair-contact operator hook of ghill */
+#include "streaming.h" /* the streaming sums folded into ghill's loops */
 #include "threads.h"
 #include "prof.h"
 
@@ -359,6 +360,11 @@ static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head
     return 1;
 }
 
+int rp_integrator_is_ghill(const struct reb_simulation* r){
+    return r != NULL && r->integrator.state != NULL
+        && r->integrator.callbacks.step == rp_ghill_step;
+}
+
 /* Steps whose boundary wrap ghill took over (for tests and benchmarks). */
 uint64_t rp_integrator_handovers(struct reb_simulation* r){
     struct rp_own_head* h = rp_own_state(r);
@@ -434,19 +440,25 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
      * the same bits. */
     const int nt = rp_threads_for(g->own.threads, N);
     const int reset = rp_own_reset(r);
+    /* The streaming sums' passes over the particles, when left to ghill
+     * (streaming.h): the start record here, the crossing test in the last loop. */
+    const struct rp_streaming_fold fold = rp_streaming_fold_begin(r);
     RP_PROF(8, 0);
     RP_PROF(2, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1)
     {
     RP_PROF(2, 1);
+    double* const record = fold.start;
     #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
+        if (record) rp_streaming_record(record + 4*i, &ps[i]);
         rp_flow_apply(&f, &ps[i]);
         if (reset) ps[i].ax = ps[i].ay = ps[i].az = 0.;
     }
     RP_PROF(2, 2);
     }
     RP_PROF(2, 3);
+    rp_streaming_fold_started(&fold);
     /* Forces see the mid-step time: ghost-box slips are computed from r->t. */
     r->t += 0.5*dt;
     RP_PROF(13, 0);
@@ -471,12 +483,16 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     const int handover = rp_handover_allowed(r);
     /* REBOUND wraps at the time after the step: r->t as the two half steps make it. */
     const struct rp_rebound_wrap wrap = rp_rebound_wrap_make(r, r->t + 0.5*dt);
+    uint64_t cross_z = 0, cross_x = 0;
     RP_PROF(5, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane)
+    #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane) reduction(+:cross_z, cross_x)
     {
     RP_PROF(5, 1);
     /* in registers: the stores to the particles cannot alias them */
     const double hx = wrap.hx, hy = wrap.hy, hz = wrap.hz;
+    const double* const record = fold.test ? fold.start : NULL;
+    uint8_t* const mark = fold.mark;
+    const double half_Lx = fold.half_Lx, half_Lz = fold.half_Lz;
     #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         ps[i].vx += ps[i].ax*kick;
@@ -487,10 +503,18 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         if (handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
             rp_rebound_wrap_slow(&wrap, &ps[i]);
         }
+        /* after the wrap: the particle as the end operator would read it */
+        if (record){
+            const unsigned c = rp_streaming_crossed(record + 4*i, &ps[i], half_Lx, half_Lz);
+            mark[i] = (uint8_t)c;
+            cross_z += c & 1u;
+            cross_x += c >> 1;
+        }
     }
     RP_PROF(5, 2);
     }
     RP_PROF(5, 3);
+    rp_streaming_fold_tested(&fold, cross_z, cross_x);
     RP_PROF(8, 3);
     r->t += 0.5*dt;
     r->dt_last_done = dt;

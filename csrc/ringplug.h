@@ -110,6 +110,8 @@ int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void
 const char* rp_integrator_record(struct reb_simulation* r);
 int rp_integrator_set_record(struct reb_simulation* r, const char* record);
 uint64_t rp_integrator_handovers(struct reb_simulation* r);
+/* 1 if the simulation's integrator is ringplug's "ghill". */
+int rp_integrator_is_ghill(const struct reb_simulation* r);
 
 /* REBOUNDx operators under ringplug's integrators (compose.c): give every
  * updater operator that REBOUNDx left without a step (it does so for
@@ -117,11 +119,17 @@ uint64_t rp_integrator_handovers(struct reb_simulation* r);
  * Called at the start of a ghill/ghill_rk4 step; returns 0, or -1 after
  * reporting an error. */
 int rp_operators_adopt(struct reb_simulation* r);
+/* 1 if rp_operators_adopt would give an operator its steps (and run the first
+ * half at once) in the next ghill/ghill_rk4 step. */
+int rp_operators_pending(const struct reb_simulation* r);
 
 /* 1 if op is the after-step operator of ringplug's guard (compose.c) or of its
  * streaming sums (streaming.c): the post-step operators that ghill's boundary
  * hand-over (hill.c) knows to read nothing it changes. */
 int rp_guard_is_end(const struct rebx_operator* op);
 int rp_streaming_is_end(const struct rebx_operator* op);
+/* 1 if op is the guard's before-step operator, which moves no particle (it
+ * refuses a step instead: compose.c). */
+int rp_guard_is_start(const struct rebx_operator* op);
 
 #endif

@@ -23,10 +23,24 @@
  * a step whose start was not recorded (particles added or removed in between) is
  * not summed.
  *
- * Why operators and not the ghill integrator's particle loop: the flux then works
- * with every integrator (ghill, rk4, REBOUND's own), needs no change of the
- * integrator, and costs one copy of 4 doubles per particle and step (~1 % of a
- * contact step).
+ * Why operators: the flux then works with every integrator (ghill, rk4,
+ * REBOUND's own).  Their two passes over REBOUND's particle array, though, are
+ * memory traffic that grows with N (at N = 1e6 every pass goes to main memory),
+ * so under ghill they are folded into ghill's own loops when nothing else can
+ * tell (streaming.h): the start operator then only arms the step and leaves the
+ * record to ghill's first drift loop, which writes each particle's x, z, x', z'
+ * before drifting it; ghill's last loop (after its kick, drift and boundary
+ * hand-over wrap: the state the end operator would read) marks the crossings
+ * and counts them; the end operator adds the sums from the marks as it always
+ * does.  The same records, the same marks, the same serial block sums: the
+ * same bits.  "Nothing else can tell": the integrator is ghill; after the start
+ * operator the pre-step list holds only the guard's start (which moves nothing)
+ * and no REBOUNDx operator awaits ghill's adoption (which would step it between
+ * the record and the drift); for the test also: before the end operator the
+ * post-step list holds only guard ends, and no ODEs are integrated after the
+ * step.  A start left to ghill that ghill did not record (it refused the step
+ * before moving any particle) sums the step with no crossings, which is what
+ * the operators would find.  Streaming.fold (Python) turns the folding off.
  *
  * Sums (struct rp_streaming_sums of streaming.h, read and reset by Python):
  *   steps (uint64)   steps summed
@@ -58,6 +72,11 @@ struct rp_streaming {
     double* start;          /* 4 per particle: x, z, vx, vz at the start of the step */
     double half_Lx, half_Lz;   /* half the periodic box at the start (INFINITY: none) */
     uint8_t* mark;          /* 1 per particle: bit 0 crossed z = 0, bit 1 crossed x = 0 */
+    int fold;               /* 1: ghill may fold the passes into its loops (default) */
+    int start_left;         /* the armed step's start is left to ghill and not yet recorded */
+    int tested;             /* ghill marked the armed step's crossings: counts below */
+    uint64_t tested_z, tested_x;
+    uint64_t folded_starts, folded_tests;   /* steps folded so far (tests, benchmarks) */
 };
 
 static void rp_streaming_free(void* p){
@@ -70,6 +89,30 @@ static void rp_streaming_free(void* p){
 static struct rp_streaming* rp_streaming_of(struct reb_simulation* r, struct rebx_operator* op){
     if (r->extras == NULL) return NULL;
     return rebx_get_param(r->extras, op->ap, RP_PARAM_STATE);
+}
+
+/* The node of op's step in the list starting at n, or NULL. */
+static const struct rebx_node* rp_step_of(const struct rebx_node* n, const struct rebx_operator* op){
+    for (; n != NULL; n = n->next){
+        const struct rebx_step* st = n->object;
+        if (st != NULL && st->operator == op) return n;
+    }
+    return NULL;
+}
+
+/* 1 if ghill may record the start of this step in its first drift loop:
+ * nothing that can move a particle runs between this operator and that loop
+ * (see the top of the file). */
+static int rp_streaming_start_foldable(struct reb_simulation* r, const struct rebx_operator* op){
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL || !rp_integrator_is_ghill(r)) return 0;
+    const struct rebx_node* n = rp_step_of(rebx->pre_timestep_modifications, op);
+    if (n == NULL) return 0;
+    for (n = n->next; n != NULL; n = n->next){
+        const struct rebx_step* st = n->object;
+        if (st == NULL || !rp_guard_is_start(st->operator)) return 0;
+    }
+    return !rp_operators_pending(r);
 }
 
 static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* op, const double dt){
@@ -89,23 +132,22 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
         }
         s->N_allocated = N;
     }
-    const struct reb_particle* ps = r->particles;
-    double* q = s->start;
-    const int nt = rp_threads_for(rp_sim_threads(r), N);
-    RP_PROF(1, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1)
-    {
-    RP_PROF(1, 1);
-    #pragma omp for schedule(static) nowait
-    for (size_t i = 0; i < N; i++){
-        q[4*i] = ps[i].x;
-        q[4*i + 1] = ps[i].z;
-        q[4*i + 2] = ps[i].vx;
-        q[4*i + 3] = ps[i].vz;
+    s->start_left = s->fold && rp_streaming_start_foldable(r, op);
+    s->tested = 0;
+    if (!s->start_left){
+        const struct reb_particle* ps = r->particles;
+        double* q = s->start;
+        const int nt = rp_threads_for(rp_sim_threads(r), N);
+        RP_PROF(1, 0);
+        #pragma omp parallel num_threads(nt) if(nt > 1)
+        {
+        RP_PROF(1, 1);
+        #pragma omp for schedule(static) nowait
+        for (size_t i = 0; i < N; i++) rp_streaming_record(q + 4*i, &ps[i]);
+        RP_PROF(1, 2);
+        }
+        RP_PROF(1, 3);
     }
-    RP_PROF(1, 2);
-    }
-    RP_PROF(1, 3);
     /* Read here, not after the step: ghill may hand REBOUND's boundary wrap over
      * to its own loop and set the boundary to none until the step ends (hill.c). */
     const int periodic = r->boundary == REB_BOUNDARY_PERIODIC || r->boundary == REB_BOUNDARY_SHEAR;
@@ -120,7 +162,8 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     struct rp_streaming* s = rp_streaming_of(r, op);
     if (s == NULL) return;
     const int armed = s->armed && s->armed_step == r->steps_done && s->N_start == (size_t)r->N;
-    s->armed = 0;
+    const int unrecorded = s->start_left, tested = s->tested;
+    s->armed = s->start_left = s->tested = 0;
     if (!armed) return;
     const double half_Lx = s->half_Lx, half_Lz = s->half_Lz;
     const struct reb_particle* ps = r->particles;
@@ -137,26 +180,31 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     const size_t nb = N ? (N + RP_STREAMING_BLOCK - 1)/RP_STREAMING_BLOCK : 0;
     uint8_t* const mark = s->mark;
     uint64_t nz = 0, nx = 0;
-    const int nt = rp_threads_for(rp_sim_threads(r), N);
-    RP_PROF(6, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1) reduction(+:nz, nx)
-    {
-    RP_PROF(6, 1);
-    #pragma omp for schedule(static) nowait
-    for (size_t i = 0; i < N; i++){
-        const double* a = q + 4*i;
-        const struct reb_particle* p = &ps[i];
-        const unsigned cz = signbit(a[1]) != signbit(p->z) && fabs(p->z - a[1]) < half_Lz;
-        const unsigned cx = signbit(a[0]) != signbit(p->x) && fabs(p->x - a[0]) < half_Lx;
-        mark[i] = (uint8_t)(cz | cx << 1);
-        nz += cz;
-        nx += cx;
+    if (tested){
+        nz = s->tested_z;
+        nx = s->tested_x;
+    }else if (!unrecorded){
+        const int nt = rp_threads_for(rp_sim_threads(r), N);
+        RP_PROF(6, 0);
+        #pragma omp parallel num_threads(nt) if(nt > 1) reduction(+:nz, nx)
+        {
+        RP_PROF(6, 1);
+        #pragma omp for schedule(static) nowait
+        for (size_t i = 0; i < N; i++){
+            const unsigned c = rp_streaming_crossed(q + 4*i, &ps[i], half_Lx, half_Lz);
+            mark[i] = (uint8_t)c;
+            nz += c & 1u;
+            nx += c >> 1;
+        }
+        RP_PROF(6, 2);
+        }
+        RP_PROF(6, 3);
     }
-    RP_PROF(6, 2);
-    }
-    RP_PROF(6, 3);
     double qz = 0., qx = 0.;
-    for (size_t b = 0; b < nb; b++){
+    /* unrecorded: ghill refused the step before moving a particle, so the
+     * particles are the start state and nothing crossed (the sums add +0.0, as
+     * blocks without crossings do) */
+    for (size_t b = 0; b < (unrecorded ? 0 : nb); b++){
         double bz = 0., bx = 0.;
         const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
         for (size_t i = b*RP_STREAMING_BLOCK; i < end; i++){
@@ -190,6 +238,77 @@ int rp_streaming_is_end(const struct rebx_operator* op){
     return op != NULL && op->step_function == rp_streaming_end;
 }
 
+struct rp_streaming_fold rp_streaming_fold_begin(struct reb_simulation* r){
+    struct rp_streaming_fold f = {0};
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL) return f;
+    struct rp_streaming* s = NULL;
+    for (const struct rebx_node* n = rebx->pre_timestep_modifications; n; n = n->next){
+        const struct rebx_step* st = n->object;
+        if (st == NULL || st->operator == NULL || st->operator->step_function != rp_streaming_start){
+            continue;
+        }
+        struct rp_streaming* c = rebx_get_param(r->extras, st->operator->ap, RP_PARAM_STATE);
+        if (c != NULL && c->start_left && c->armed && c->armed_step == r->steps_done
+            && c->N_start == (size_t)r->N){
+            s = c;
+            break;
+        }
+    }
+    if (s == NULL) return f;
+    f.state = s;
+    f.start = s->start;
+    f.mark = s->mark;
+    f.half_Lx = s->half_Lx;
+    f.half_Lz = s->half_Lz;
+    /* The test too if the end operator reads the particles as ghill leaves them. */
+    if (r->N_odes != 0) return f;
+    for (const struct rebx_node* n = rebx->post_timestep_modifications; n; n = n->next){
+        const struct rebx_step* st = n->object;
+        if (st == NULL) return f;
+        if (rp_streaming_is_end(st->operator)){
+            f.test = rebx_get_param(r->extras, st->operator->ap, RP_PARAM_STATE) == s;
+            return f;
+        }
+        if (!rp_guard_is_end(st->operator)) return f;
+    }
+    return f;
+}
+
+void rp_streaming_fold_started(const struct rp_streaming_fold* f){
+    struct rp_streaming* s = f->state;
+    if (s == NULL) return;
+    s->start_left = 0;
+    s->folded_starts++;
+}
+
+void rp_streaming_fold_tested(const struct rp_streaming_fold* f, uint64_t n_cross_z,
+                              uint64_t n_cross_x){
+    struct rp_streaming* s = f->state;
+    if (s == NULL || !f->test) return;
+    s->tested = 1;
+    s->tested_z = n_cross_z;
+    s->tested_x = n_cross_x;
+    s->folded_tests++;
+}
+
+/* Python's switch (Streaming.fold): 0 makes the operators do all their work;
+ * returns the previous setting, or -1 without a state. */
+int rp_streaming_set_fold(void* state, int on){
+    struct rp_streaming* s = state;
+    if (s == NULL) return -1;
+    const int was = s->fold;
+    if (on >= 0) s->fold = on != 0;
+    return was;
+}
+
+/* Steps whose start record (which = 0) or crossing test (1) ghill's loops did. */
+uint64_t rp_streaming_folded(const void* state, int which){
+    const struct rp_streaming* s = state;
+    if (s == NULL) return 0;
+    return which ? s->folded_tests : s->folded_starts;
+}
+
 static void rp_streaming_free_operator(struct rebx_extras* rebx, struct rebx_operator* const op){
     struct rp_streaming* s = rebx_get_param(rebx, op->ap, RP_PARAM_STATE);
     if (s != NULL && --s->references == 0) s->pub.head.free_state(s);
@@ -205,6 +324,7 @@ struct rp_streaming* rp_streaming_setup(struct rebx_extras* rebx, struct rebx_op
     if (s == NULL) return NULL;
     s->pub.head.free_state = rp_streaming_free;
     s->references = 2;
+    s->fold = 1;
     if (rp_operator_pair_setup(rebx, start, end, s, rp_streaming_start, rp_streaming_end,
                                rp_streaming_free_operator) != 0) return NULL;
     return s;

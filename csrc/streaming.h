@@ -6,6 +6,7 @@
 #ifndef RP_STREAMING_H
 #define RP_STREAMING_H
 
+#include <math.h>
 #include <stdint.h>
 #include "ringplug.h"
 
@@ -24,5 +25,51 @@ struct rp_streaming_public {
     struct rp_force_head head;
     struct rp_streaming_sums sums;
 };
+
+/* ---- The streaming flux folded into ghill's own particle loops ----------
+ *
+ * Under ghill the two operators sit right around the integrator step (nothing
+ * that moves a particle runs between them and the step): then ghill records
+ * the start state in its first drift loop and tests the crossings in its last
+ * loop, and the operators skip the two passes over the particles they would
+ * otherwise make (streaming.c).  Every other integrator, and ghill in any other
+ * arrangement, leaves the work to the operators. */
+
+/* What ghill's loops need for one step: from rp_streaming_fold_begin. */
+struct rp_streaming_fold {
+    void* state;          /* NULL: nothing to fold into this step */
+    double* start;        /* 4 per particle: x, z, vx, vz at the start of the step */
+    uint8_t* mark;        /* 1 per particle: bit 0 crossed z = 0, bit 1 crossed x = 0 */
+    double half_Lx, half_Lz;   /* half the periodic box (INFINITY: none) */
+    int test;             /* 1: ghill's last loop also tests the crossings */
+};
+
+/* Called by ghill once per step before its first drift: whether the streaming
+ * start of this step was left to it (and the crossing test of its end). */
+struct rp_streaming_fold rp_streaming_fold_begin(struct reb_simulation* r);
+/* Called by ghill after its first drift loop recorded every particle's start,
+ * and, if f->test, after its last loop marked the crossings, with their counts. */
+void rp_streaming_fold_started(const struct rp_streaming_fold* f);
+void rp_streaming_fold_tested(const struct rp_streaming_fold* f, uint64_t n_cross_z,
+                              uint64_t n_cross_x);
+
+/* The start record of one particle (before the step). */
+static inline void rp_streaming_record(double* q, const struct reb_particle* p){
+    q[0] = p->x;
+    q[1] = p->z;
+    q[2] = p->vx;
+    q[3] = p->vz;
+}
+
+/* The crossing marks of one particle after the step, from its start record q:
+ * bit 0 z changed sign, bit 1 x changed sign (sign bits, as numpy's signbit),
+ * each only for a move shorter than half the periodic box (a passage through a
+ * periodic face is no crossing). */
+static inline unsigned rp_streaming_crossed(const double* q, const struct reb_particle* p,
+                                            double half_Lx, double half_Lz){
+    const unsigned cz = signbit(q[1]) != signbit(p->z) && fabs(p->z - q[1]) < half_Lz;
+    const unsigned cx = signbit(q[0]) != signbit(p->x) && fabs(p->x - q[0]) < half_Lx;
+    return cz | cx << 1;
+}
 
 #endif

@@ -39,6 +39,10 @@ _END_NAME = "ringplug_streaming"
 
 lib.rp_streaming_setup.restype = ctypes.c_void_p
 lib.rp_streaming_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+lib.rp_streaming_set_fold.restype = ctypes.c_int
+lib.rp_streaming_set_fold.argtypes = [ctypes.c_void_p, ctypes.c_int]
+lib.rp_streaming_folded.restype = ctypes.c_uint64
+lib.rp_streaming_folded.argtypes = [ctypes.c_void_p, ctypes.c_int]
 
 
 class _CSums(ctypes.Structure):
@@ -145,6 +149,28 @@ class Streaming:
         s = self._c.sums
         ctypes.memset(ctypes.addressof(s), 0, ctypes.sizeof(s))
         return out
+
+    @property
+    def fold(self) -> bool:
+        """Whether ghill may do the operators' two particle passes in its own loops.
+
+        True by default: under ghill, when nothing else runs between the operators
+        and the step, ghill records the start state in its first drift and tests
+        the crossings in its last loop (csrc/streaming.c), which saves two passes
+        over the particles per step.  The sums are the same bits either way; False
+        makes the operators do all their work (for comparisons and benchmarks).
+        """
+        return bool(lib.rp_streaming_set_fold(self._ref.get(), -1))
+
+    @fold.setter
+    def fold(self, on: bool) -> None:
+        lib.rp_streaming_set_fold(self._ref.get(), 1 if on else 0)
+
+    @property
+    def folded_steps(self) -> tuple[int, int]:
+        """Steps so far whose start record and whose crossing test ghill's loops did."""
+        a = self._ref.get()
+        return int(lib.rp_streaming_folded(a, 0)), int(lib.rp_streaming_folded(a, 1))
 
     def get_state(self) -> dict[str, np.ndarray]:
         """The unread sums as arrays (for a checkpoint)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -43,6 +44,8 @@ def test_one_step_sums_equal_the_two_state_estimator_exactly(integrator: str) ->
         n_z += s.n_cross_z
         n_x += s.n_cross_x
     assert n_z > 100 and n_x > 5  # both planes were crossed
+    # under ghill the two passes were folded into its loops (csrc/streaming.c)
+    assert p.streaming.folded_steps == ((3500, 3500) if integrator == "ghill" else (0, 0))
 
 
 def test_sums_above_one_block_are_block_sums_in_particle_order() -> None:
@@ -76,6 +79,112 @@ def test_sums_above_one_block_are_block_sums_in_particle_order() -> None:
             crossings += int(hit.sum())
             blocks |= set((np.flatnonzero(hit) // block).tolist())
     assert crossings > 20 and len(blocks) >= 2   # terms in several blocks
+    assert p.streaming.folded_steps == (24, 24)     # the marks came from ghill's loop
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_folded_passes_give_the_operators_bits(threads: int) -> None:
+    # The same patch with the streaming passes folded into ghill's loops and done by
+    # the operators themselves (Streaming.fold): the same records, marks and block
+    # sums, so the same sums and trajectories bit for bit (N above one block of 8192,
+    # two threads splitting the particles as every loop of the step does).
+    n = 9000
+    runs = []
+    for fold in (True, False):
+        p = Patch(box="T1", N=n, box_x=750.0, box_y=750.0, dt=2.5, seed=6, threads=threads)
+        p.streaming.fold = fold
+        assert p.streaming.fold is fold
+        sums = []
+        for _ in range(4):
+            p.sim.steps(15)
+            sums.append(p.streaming.read_accumulators())
+        runs.append((sums, particle_state(p.sim), p.streaming.folded_steps))
+    (a, sa, fa), (b, sb, fb) = runs
+    assert fa == (60, 60) and fb == (0, 0)
+    assert a == b
+    assert sum(s.n_cross_z for s in a) > 20   # crossings were summed
+    for q in ("x", "y", "z", "vx", "vy", "vz"):
+        assert np.array_equal(getattr(sa, q), getattr(sb, q)), q
+
+
+def _mirror_z(simp, op, dt) -> None:
+    # an updater operator that moves particles: z, vz -> -z, -vz (every particle
+    # not crossing z = 0 in the step then looks as if it had, to a wrongly placed test)
+    sim = simp.contents
+    for p in sim.particles:
+        p.z, p.vz = -p.z, -p.vz
+
+
+@pytest.mark.parametrize("where", ["pre_after_start", "post_before_end", "adopted"])
+def test_no_folding_across_an_operator_that_moves_particles(where: str) -> None:
+    # An operator between the streaming start and ghill's first drift, or between
+    # ghill's last loop and the streaming end, sees (or makes) a state the folded
+    # passes would not: the operators then do those passes themselves.  Checked
+    # against the two-state estimator over single steps (from the states the start
+    # and end operators read) and against fold = False.
+    rng = np.random.default_rng(1)
+    n = 120
+    sums = {}
+    for fold in (True, False):
+        sim = rebound.Simulation()
+        sim.root_size = 100.0
+        sim.boundary = "shear"
+        sim.gravity = "none"
+        sim.dt = 20.0
+        for x, y, z, vz in rng.uniform(-40.0, 40.0, (n, 4)) * [1, 1, 0.05, 0.002]:
+            sim.add(m=1000.0, r=0.5, x=x, y=y, z=z, vz=vz, vy=SATURN.Psi * x)
+        rng = np.random.default_rng(1)   # the same particles for the second run
+        ringplug.attach(sim, SATURN, "ghill")
+        rebx = ringplug.extras_for(sim)
+        op = rebx.create_operator("mirror_z")
+        op.operator_type = "updater"
+        op.step_function = _mirror_z
+        if where == "pre_after_start":   # REBOUNDx runs the steps added last first
+            rebx.add_operator(op, dtfraction=1.0, timing="pre")
+        st = add_streaming_flux(sim)
+        st.fold = fold
+        if where == "post_before_end":
+            rebx.add_operator(op, dtfraction=1.0, timing="post")
+        elif where == "adopted":         # REBOUNDx gives it no step: ghill adopts it
+            rebx.add_operator(op)
+        box = Box.from_sim(sim)
+        got = []
+        for k in range(40):
+            before = particle_state(sim)
+            if where == "adopted" and k > 0:   # its first half now runs before the start
+                before = dataclasses.replace(before, z=-before.z, vz=-before.vz)
+            sim.steps(1)
+            after = particle_state(sim)
+            s = st.read_accumulators()
+            two = streaming_pressure(before, after, box)
+            assert (s.n_cross_z, s.n_cross_x) == (two["n_cross_z"], two["n_cross_x"])
+            assert s.pressures(after, box)["p_z_str"] == pytest.approx(
+                two["p_z_str"], rel=1e-14, abs=0.0)   # one sum, two orders
+            got.append(s)
+        sums[fold] = (got, st.folded_steps)
+    assert sums[True][0] == sums[False][0]
+    assert sum(s.n_cross_z for s in sums[True][0]) > 10
+    # what ghill folded: nothing / the start record only / the start after the step
+    # that adopted the operator (in later steps its pre half runs before the start)
+    expected = {"pre_after_start": (0, 0), "post_before_end": (40, 0), "adopted": (39, 0)}
+    assert sums[True][1] == expected[where] and sums[False][1] == (0, 0)
+
+
+def test_refused_step_sums_as_the_operators_do() -> None:
+    # A start left to ghill that ghill never records (the guard refused the step:
+    # the integrator was selected again, without its frequencies): the particles
+    # did not move, so the step is summed with no crossings, as the operators sum it.
+    out = []
+    for fold in (True, False):
+        p = Patch(box_x=100.0, box_y=100.0, tau0=0.2, seed=4)
+        p.streaming.fold = fold
+        p.sim.steps(30)
+        p.sim.integrator = "ghill"
+        with pytest.raises(RuntimeError, match="selected again"):
+            p.sim.steps(1)
+        out.append((p.streaming.peek(), p.streaming.folded_steps))
+    assert out[0][0] == out[1][0] and out[0][0].steps == 31
+    assert out[0][1] == (30, 30) and out[1][1] == (0, 0)
 
 
 def test_per_step_sums_agree_with_the_sampled_estimator_and_have_far_more_crossings() -> None:
