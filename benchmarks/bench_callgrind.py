@@ -31,7 +31,14 @@ instruction counts (valgrind), which do not depend on the load of a shared machi
   are not time: memory traffic and the cost of waking a thread are not in them (see
   bench_threads.py's ceiling).
 
-    python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache serial] [--no-write]
+* ``fold``: the passes folded into ghill's loops (the streaming sums' start
+  record and crossing test, `Streaming.fold`; the exact operator's copy loop,
+  `Contacts.fold`; both the default) against the operators' own passes, i.e. the
+  code before the folding: instructions and cachegrind's D1 / last-level data
+  misses per particle-step at N = 1432, 14324 (and 1e5 without --quick), tau0 =
+  0.05 square boxes, no gravity.
+
+    python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache serial fold] [--no-write]
 
 Results: section "Instruction counts (bench_callgrind.py)" of BENCHMARKS.md.
 Run time: --quick ~4 min, full ~12 min (valgrind runs 30-100x slower); serial
@@ -83,6 +90,14 @@ def child(case: str, n: int, steps: int, warmup: int, sort: int) -> None:
             p.sort()
         sim.steps(warmup)
         sim.steps(steps)
+        return
+    if case.startswith("fold"):   # fold-on / fold-off: tau0 = 0.05 square boxes
+        side = math.sqrt(n * math.pi / 0.05)
+        p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1,
+                           progress=False)
+        p.streaming.fold = p.contacts.fold = case == "fold-on"
+        p.sim.steps(warmup)
+        p.sim.steps(steps)
         return
     tau0 = 0.05 if n == 1432 else n * math.pi / 300.0**2
     p = ringplug.Patch(box="T1", N=n, tau0=tau0, dt=2.5, seed=1, progress=False)
@@ -181,7 +196,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", nargs="+", default=["ratio", "cache", "serial"],
-                    choices=["ratio", "cache", "serial"])
+                    choices=["ratio", "cache", "serial", "fold"])
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     from _report import machine, write_section
@@ -251,6 +266,26 @@ def main() -> None:
                   f"{r['only']:.1f} ({r['f_only']:.3f}); {top}", flush=True)
             lines.append(f"| {label} | {n} | {r['main']:.1f} | {r['worker']:.1f} | "
                          f"{r['f']:.3f} | {r['bound']:.2f} | {r['f_only']:.3f} | {top} |")
+    if "fold" in args.parts:
+        lines += ["", "Passes folded into ghill's loops (`Streaming.fold`, `Contacts.fold`) "
+                  "against the operators' own passes (tau0 = 0.05 square boxes, ghill, exact "
+                  "contacts, no gravity; per particle-step, difference of S and 2S steps; "
+                  "callgrind Ir inside reb_simulation_step; cachegrind D1 and last-level "
+                  "data misses, reads + writes, whole process):", "",
+                  "| N | Ir folded | Ir operators | D1 misses folded | operators | LL misses "
+                  "folded | operators |", "|---|---|---|---|---|---|---|"]
+        for n in ((1432, 14324) if args.quick else (1432, 14324, 100_000)):
+            steps, warm = (200, 100) if n == 1432 else ((40, 20) if n == 14324 else (6, 4))
+            ir = {c: per_step("callgrind", c, n, steps, warm, "Ir")
+                  for c in ("fold-on", "fold-off")}
+            d1 = {c: per_step("cachegrind", c, n, steps, warm, "D1mr+D1mw")
+                  for c in ("fold-on", "fold-off")}
+            ll = {c: per_step("cachegrind", c, n, steps, warm, "DLmr+DLmw")
+                  for c in ("fold-on", "fold-off")}
+            print(f"fold N={n}: Ir {ir}, D1 misses {d1}, LL misses {ll}", flush=True)
+            lines.append(f"| {n} | {ir['fold-on']:.1f} | {ir['fold-off']:.1f} | "
+                         f"{d1['fold-on']:.2f} | {d1['fold-off']:.2f} | {ll['fold-on']:.2f} | "
+                         f"{ll['fold-off']:.2f} |")
     text = "\n".join(lines)
     if args.no_write:
         print(text)

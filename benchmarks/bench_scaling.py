@@ -17,6 +17,7 @@ wall time too).  Results: section "Scaling with N, and T2 against T1" of
 benchmarks/BENCHMARKS.md and benchmarks/scaling.png.
 
     python benchmarks/bench_scaling.py [--quick] [--sizes ...]
+    python benchmarks/bench_scaling.py --fold 6 [--sizes ...]   # passes folded into ghill vs not
 """
 
 from __future__ import annotations
@@ -64,6 +65,39 @@ def cost(p: ringplug.Patch, warmup: int, repeats: int, gravity: str) -> dict:
             "builds": p.contacts.builds / max(1, p.contacts.evaluations)}
 
 
+def fold_compare(n: int, gravity: str, warmup: int, pairs: int) -> dict:
+    """CPU ns per particle-step with the passes folded into ghill's loops (the streaming
+    sums' and, without gravity, the exact operator's copy loop: `Streaming.fold`,
+    `Contacts.fold`) and done by the operators (the code before the folding), in
+    alternating bursts on one patch."""
+    p = make(n, gravity)
+    k = 50 if gravity != "none" else 1
+    steps = max(k, int(WORK / 4 / n) // k * k)
+    p.steps(max(k, warmup // k * k))
+    cost_of: dict[bool, list[float]] = {True: [], False: []}
+    for i in range(pairs):
+        for fold in ((True, False) if i % 2 else (False, True)):
+            p.streaming.fold = p.contacts.fold = fold
+            with Timer() as t:
+                p.steps(steps)
+            cost_of[fold].append(t.cpu / (n * steps))
+    p.streaming.fold = p.contacts.fold = True
+    a, b = np.array(cost_of[True]), np.array(cost_of[False])
+    return {"N": n, "fold": float(np.median(a)), "operators": float(np.median(b)),
+            "ratio": float(np.median(a / b)), "q1": float(np.quantile(a / b, 0.25)),
+            "q3": float(np.quantile(a / b, 0.75)), "steps": steps}
+
+
+def main_fold(sizes: list[int], warmup: int, pairs: int) -> None:
+    print("| gravity | N | folded (ns/particle-step) | operators | folded / operators "
+          "(median of pairs, quartiles) |\n|---|---|---|---|---|")
+    for gravity in ("none", "cutoff"):
+        for n in sizes:
+            r = fold_compare(n, gravity, warmup, pairs)
+            print(f"| {gravity} | {n} | {r['fold'] * 1e9:.1f} | {r['operators'] * 1e9:.1f} | "
+                  f"{r['ratio']:.3f} ({r['q1']:.3f}-{r['q3']:.3f}) |", flush=True)
+
+
 def slope(rows: list[dict]) -> float:
     x = np.log([r["N"] for r in rows])
     y = np.log([r["cpu"] for r in rows])
@@ -77,7 +111,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--no-write", action="store_true", help="print, do not touch BENCHMARKS.md")
+    ap.add_argument("--fold", type=int, metavar="PAIRS", default=0,
+                    help="only compare the passes folded into ghill's loops with the "
+                         "operators' own passes, PAIRS alternating bursts per size (prints)")
     args = ap.parse_args()
+    if args.fold:
+        main_fold(args.sizes or [1000, 10000, 100000, 1000000], args.warmup, args.fold)
+        return
     sizes = args.sizes or ([1000, 3000, 10000, 30000] if args.quick
                            else [1000, 3000, 10000, 30000, 100000, 300000, 1000000])
     repeats = args.repeats or (1 if args.quick else 2)

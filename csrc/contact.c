@@ -81,6 +81,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "contact.h"
+#include "contact_copy.h"
 #include "grid.h"
 #include "threads.h"
 #include "prof.h"
@@ -143,6 +144,13 @@ struct rp_contacts {
     uint32_t* tcol;
     size_t cap_trow, cap_tcol;
     uint64_t list_gen, t_gen;
+    /* The copy loop of this step done by ghill's first loop (contact_copy.h). */
+    int no_fold;                     /* 1: never (Python's Contacts.fold = False) */
+    uint64_t folded_copies;          /* evaluations whose copy ghill did (tests, benchmarks) */
+    int copied;
+    uint64_t copied_step;
+    size_t copied_N;
+    struct rp_contacts_copy_sums copied_sums;
 };
 
 static void rp_contacts_free(void* p){
@@ -390,6 +398,19 @@ static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_para
     return 0;
 }
 
+/* What the copy loop of an evaluation at r->t needs (contact_copy.h). */
+static struct rp_contacts_copy rp_copy_make(const struct reb_simulation* r, struct rp_contacts* s,
+                                            const struct rp_box* box, size_t N, double window,
+                                            double kick){
+    const int have_list = !s->need_build && N == s->N_list && N > 0;
+    return (struct rp_contacts_copy){
+        .state = s, .box = *box, .psi = box->Psi,
+        .psi_dt = have_list ? box->Psi*(r->t - s->t_build) : 0.,
+        .kick = kick, .ref = s->ref, .body = s->body,
+        .with_window = window > 0., .with_list = have_list,
+    };
+}
+
 /* Wrapped, checked copies of the particles and an up-to-date Verlet list.
  * `window` > 0 (s): the list must also hold every pair that may touch within
  * +-window/2 of now in free flight (the exact operator's window).  `kick` != 0
@@ -424,64 +445,38 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
      * The same loop takes each particle's displacement since the list was built
      * (the staleness test), when a list for these particles exists.  Threads:
      * each iteration writes its own body; max and & reductions are exact in
-     * any order. */
+     * any order.  Done already when ghill ran it in its first loop. */
     double rmax = 0., v2max = 0., u2max = 0.;
     int ok = 1, radius_changed = 0;
-    const double Psi = box->Psi;
-    const int have_list = !s->need_build && N == s->N_list && N > 0;
-    const double Psi_dt = have_list ? box->Psi*(r->t - s->t_build) : 0.;
-    const double* const ref = s->ref;
-    struct rp_body* const body = s->body;
-    const int nt = rp_threads_for(s->threads, N);
-    const struct rp_box box_shared = *box;
     if (kicked) *kicked = 1;
-    RP_PROF(3, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1) \
-        reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
-    {
-    RP_PROF(3, 1);
-    /* Private copies: the loop must not reload shared state through pointers. */
-    const struct rp_box bx = box_shared;
-    struct reb_particle* const pp = ps;
-    const double* const rf = ref;
-    struct rp_body* const bd = body;
-    const int with_window = window > 0., with_list = have_list, with_kick = kick != 0.;
-    const double psi = Psi, psi_dt = Psi_dt, kk = kick;
-    #pragma omp for schedule(static) nowait
-    for (size_t i = 0; i < N; i++){
-        struct reb_particle* p = &pp[i];
-        if (with_kick){
-            p->vx += p->ax*kk;
-            p->vy += p->ay*kk;
-            p->vz += p->az*kk;
+    if (s->copied && s->copied_step == r->steps_done && s->copied_N == N){
+        const struct rp_contacts_copy_sums* c = &s->copied_sums;
+        s->folded_copies++;
+        rmax = c->rmax;
+        v2max = c->v2max;
+        u2max = c->u2max;
+        ok = c->ok;
+        radius_changed = c->radius_changed;
+    }else{
+        const struct rp_contacts_copy shared = rp_copy_make(r, s, box, N, window, kick);
+        const int nt = rp_threads_for(s->threads, N);
+        RP_PROF(3, 0);
+        #pragma omp parallel num_threads(nt) if(nt > 1) \
+            reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
+        {
+        RP_PROF(3, 1);
+        /* A private copy: the loop must not reload shared state through pointers. */
+        const struct rp_contacts_copy cp = shared;
+        struct reb_particle* const pp = ps;
+        #pragma omp for schedule(static) nowait
+        for (size_t i = 0; i < N; i++){
+            rp_contacts_copy_one(&cp, &pp[i], i, &rmax, &v2max, &u2max, &ok, &radius_changed);
         }
-        struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
-        ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX) & (fabs(b.z) < RP_POS_MAX)   /* false for NaN */
-            & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
-            & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
-        rp_box_wrap(&bx, &b);
-        rmax = b.r > rmax ? b.r : rmax;
-        if (with_window){
-            /* speed relative to the shear flow: bounds every pair's approach speed */
-            const double wy = b.vy - psi*b.x;
-            const double v2 = b.vx*b.vx + wy*wy + b.vz*b.vz;
-            v2max = v2 > v2max ? v2 : v2max;
+        RP_PROF(3, 2);
         }
-        if (with_list){
-            const double* q = rf + 4*i;
-            const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
-            double dx, dy, dz, dvy;
-            rp_box_separation(&bx, &rb, &b, &dx, &dy, &dz, &dvy);
-            dy -= psi_dt*q[0];
-            const double u2 = dx*dx + dy*dy + dz*dz;
-            u2max = u2 > u2max ? u2 : u2max;
-            radius_changed |= (b.r != q[3]);
-        }
-        bd[i] = b;
+        RP_PROF(3, 3);
     }
-    RP_PROF(3, 2);
-    }
-    RP_PROF(3, 3);
+    s->copied = 0;
     if (!ok){
         rp_report_particle(r, ps, N);
         return -1;
@@ -492,7 +487,7 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
     double margin = 0.;
     if (window > 0.){
         const double range = 2.*rmax + prm->skin;
-        margin = (2.*sqrt(v2max) + fabs(Psi)*range)*window;
+        margin = (2.*sqrt(v2max) + fabs(box->Psi)*range)*window;
         if (!isfinite(margin)) margin = 0.;
     }
     const double skin = prm->skin > 2.*margin ? prm->skin : 2.*margin;
@@ -1190,6 +1185,71 @@ int rp_contacts_operator_pending(struct reb_simulation* r){
     return rp_contacts_exact_state(r) != NULL;
 }
 
+/* REBOUNDx 5.1.0's force walk, which it sets as r->additional_forces (declared
+ * in its internal core.h). */
+void rebx_additional_forces(struct reb_simulation* sim);
+
+struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double dt, double kick){
+    struct rp_contacts_copy none = {0};
+    /* The acceleration update between ghill's first loop and the operator must
+     * do nothing: gravity "none" (ghill zeroes the accelerations itself), and
+     * no REBOUNDx force but one exact contacts state, whose update under ghill
+     * only counts the evaluation. */
+    if (r->gravity != REB_GRAVITY_NONE || r->N_var != 0 || !rp_is_ghill(r)
+        || r->additional_forces != rebx_additional_forces || r->extras == NULL){
+        return none;
+    }
+    struct rp_contacts* s = NULL;
+    for (const struct rebx_node* nd = ((struct rebx_extras*)r->extras)->additional_forces; nd;
+         nd = nd->next){
+        struct rebx_force* f = nd->object;
+        if (f == NULL || f->update_accelerations != rp_contacts_update) return none;
+        struct rp_contacts* c = rp_force_state(r, f);
+        if (c == NULL || c->pub.params.scheme != RP_CONTACT_SCHEME_EXACT || (s && c != s)){
+            return none;
+        }
+        s = c;
+    }
+    if (s == NULL || s->no_fold) return none;
+    /* What the operator checks before its copy loop (and reports): left to it. */
+    const struct rp_contact_params* prm = &s->pub.params;
+    const size_t N = r->N > 0 ? (size_t)r->N : 0;
+    struct rp_box box;
+    if ((prm->check_dt && prm->t_contact > 0. && prm->min_steps > 0.
+         && prm->min_steps*fabs(r->dt) > prm->t_contact)
+        || N >= UINT32_MAX || rp_box_of_simulation(r, &box)
+        || !(isfinite(prm->skin) && prm->skin >= 0.) || rp_reserve_particles(s, N ? N : 1)){
+        return none;
+    }
+    s->copied = 0;
+    return rp_copy_make(r, s, &box, N, fabs(dt), kick);
+}
+
+void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_copy* c,
+                           const struct rp_contacts_copy_sums* sums){
+    struct rp_contacts* s = c->state;
+    if (s == NULL) return;
+    s->copied = 1;
+    s->copied_step = r->steps_done;
+    s->copied_N = r->N > 0 ? (size_t)r->N : 0;
+    s->copied_sums = *sums;
+}
+
+/* Python's switch (Contacts.fold): 0 keeps the copy loop in the operator;
+ * returns the previous setting, or -1 without a state. */
+int rp_contacts_set_fold(void* state, int on){
+    struct rp_contacts* s = state;
+    if (s == NULL) return -1;
+    const int was = !s->no_fold;
+    if (on >= 0) s->no_fold = on == 0;
+    return was;
+}
+
+uint64_t rp_contacts_folded(const void* state){
+    const struct rp_contacts* s = state;
+    return s ? s->folded_copies : 0;
+}
+
 int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     int kicked = 0;
     struct rp_contacts* s = rp_contacts_exact_state(r);
@@ -1197,6 +1257,9 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     struct rp_contact_params* const prm = &s->pub.params;
     struct rp_contact_counters* const cnt = &s->pub.counters;
     const size_t N = r->N > 0 ? (size_t)r->N : 0;
+    /* ghill's first loop gave the kick with the copy (contact_copy.h) */
+    s->copied = s->copied && s->copied_step == r->steps_done && s->copied_N == N;
+    if (s->copied) kicked = 1;
     struct reb_particle* const ps = r->particles;
     const double h = fabs(dt);
     struct rp_box box;

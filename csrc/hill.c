@@ -50,6 +50,7 @@
 #include "ringplug.h"
 #include "contact.h"   /* the exact pair-contact operator hook of ghill */
 #include "streaming.h" /* the streaming sums folded into ghill's loops */
+#include "contact_copy.h"  /* the exact operator's copy loop folded into ghill's first loop */
 #include "threads.h"
 #include "prof.h"
 
@@ -440,35 +441,48 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
      * the same bits. */
     const int nt = rp_threads_for(g->own.threads, N);
     const int reset = rp_own_reset(r);
+    /* Forces see the mid-step time: ghost-box slips are computed from r->t
+     * (nothing in the first loop reads it). */
+    r->t += 0.5*dt;
+    /* Contacts with the exact pair operator (contact.c) act between two half
+     * kicks of the other forces; without them the kick is the usual one. */
+    const int pending = rp_contacts_operator_pending(r);
+    const double kick = pending ? 0.5*dt : dt;
     /* The streaming sums' passes over the particles, when left to ghill
-     * (streaming.h): the start record here, the crossing test in the last loop. */
+     * (streaming.h): the start record here, the crossing test in the last loop;
+     * and the operator's copy loop with its half kick, when the acceleration
+     * update between does nothing (contact_copy.h). */
     const struct rp_streaming_fold fold = rp_streaming_fold_begin(r);
+    const struct rp_contacts_copy copy = pending && reset ? rp_contacts_copy_begin(r, dt, kick)
+                                                          : (struct rp_contacts_copy){0};
+    double rmax = 0., v2max = 0., u2max = 0.;
+    int ok = 1, radius_changed = 0;
     RP_PROF(8, 0);
     RP_PROF(2, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1)
+    #pragma omp parallel num_threads(nt) if(nt > 1) \
+        reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
     {
     RP_PROF(2, 1);
     double* const record = fold.start;
+    const struct rp_contacts_copy cp = copy;   /* private: no reloads through pointers */
     #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
         if (record) rp_streaming_record(record + 4*i, &ps[i]);
         rp_flow_apply(&f, &ps[i]);
         if (reset) ps[i].ax = ps[i].ay = ps[i].az = 0.;
+        if (cp.state) rp_contacts_copy_one(&cp, &ps[i], i, &rmax, &v2max, &u2max, &ok,
+                                           &radius_changed);
     }
     RP_PROF(2, 2);
     }
     RP_PROF(2, 3);
     rp_streaming_fold_started(&fold);
-    /* Forces see the mid-step time: ghost-box slips are computed from r->t. */
-    r->t += 0.5*dt;
+    const struct rp_contacts_copy_sums copied = {rmax, v2max, u2max, ok, radius_changed};
+    rp_contacts_copy_done(r, &copy, &copied);
     RP_PROF(13, 0);
     rp_update_acceleration(r, reset);
     RP_PROF(13, 3);
-    /* Contacts with the exact pair operator (contact.c) act between two half
-     * kicks of the other forces; without them the kick is the usual one. */
-    double kick = dt;
-    if (rp_contacts_operator_pending(r)){
-        kick = 0.5*dt;
+    if (pending){
         /* The operator gives the first half kick in its own particle loop. */
         if (!rp_contacts_operator(r, dt, kick)){
             #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)

@@ -130,6 +130,10 @@ lib.rp_contacts_set_spins.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c
 lib.rp_clipped_impact.restype = None
 lib.rp_clipped_impact.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double),
                                   ctypes.POINTER(ctypes.c_double)]
+lib.rp_contacts_set_fold.restype = ctypes.c_int
+lib.rp_contacts_set_fold.argtypes = [ctypes.c_void_p, ctypes.c_int]
+lib.rp_contacts_folded.restype = ctypes.c_uint64
+lib.rp_contacts_folded.argtypes = [ctypes.c_void_p]
 lib.rp_zeta_for_eps.restype = ctypes.c_double
 lib.rp_zeta_for_eps.argtypes = [ctypes.c_double]
 
@@ -701,6 +705,28 @@ class Contacts:
     def builds(self) -> int:
         """Neighbour-list builds so far."""
         return int(self._c.counters.builds)
+
+    @property
+    def fold(self) -> bool:
+        """Whether ghill may run the exact operator's copy loop inside its first drift.
+
+        True by default: when the acceleration update between ghill's first drift
+        and the exact operator does nothing (gravity "none", no other REBOUNDx force),
+        ghill gives each particle the operator's half kick and takes its wrapped copy
+        right after drifting it (csrc/contact_copy.h): one pass over the particles
+        fewer per step, the same bits.  False keeps the copy in the operator (for
+        comparisons and benchmarks).
+        """
+        return bool(lib.rp_contacts_set_fold(self._address, -1))
+
+    @fold.setter
+    def fold(self, on: bool) -> None:
+        lib.rp_contacts_set_fold(self._address, 1 if on else 0)
+
+    @property
+    def folded_copies(self) -> int:
+        """Evaluations so far whose copy loop ghill's first drift ran."""
+        return int(lib.rp_contacts_folded(self._address))
 
     def read_accumulators(self) -> ContactSums:
         """Return the sums since the last read and reset them to zero."""

@@ -307,6 +307,28 @@ def test_position_and_velocity_dependent_reboundx_forces(integrator: str) -> Non
     assert rel(got, exact) < bound
 
 
+def test_no_copy_folding_with_another_reboundx_force() -> None:
+    # A REBOUNDx force (central_force from particle 0) adds accelerations between
+    # ghill's first drift and the exact contact operator, whose copy loop gives the
+    # half kick with them: that loop must stay in the operator (csrc/contact_copy.h),
+    # so Contacts.fold changes nothing, and the force does change the run.
+    states = {}
+    for fold, force in ((True, True), (False, True), (True, False)):
+        p = ringplug.Patch(N=400, box_x=60.0, box_y=60.0, seed=2, progress=False)
+        p.contacts.fold = fold
+        if force:
+            rebx = p.sim._extras_ref
+            central = rebx.load_force("central_force")
+            rebx.add_force(central)
+            p.sim.particles[0].params["Acentral"] = -1e-9
+            p.sim.particles[0].params["gammacentral"] = 1.0
+        p.sim.steps(40)
+        states[fold, force] = (all_states(p.sim), p.contacts.folded_copies)
+    assert np.array_equal(states[True, True][0], states[False, True][0])
+    assert states[True, True][1] == 0 and states[True, False][1] == 40
+    assert not np.array_equal(states[True, True][0], states[True, False][0])
+
+
 def test_ghill_is_second_order_for_a_position_dependent_force() -> None:
     # drift-kick-drift with the exact Hill flow as the drift is a symmetric
     # (Strang) splitting: for a position-dependent force (central_force, a = A r)

@@ -80,6 +80,31 @@ def test_own_acceleration_reset_same_bits_as_rebound(kw):
     assert own.contacts.impacts == ref.contacts.impacts > 0
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_folded_copy_loop_same_bits_as_the_operators(threads):
+    """Without gravity ghill runs the exact operator's copy loop (half kick, wrapped
+    copy, list staleness) inside its first drift (csrc/contact_copy.h): the same bits,
+    impacts and list builds as the operator's own loop (Contacts.fold = False).  With
+    the cut-off gravity, whose cached force the acceleration update adds between the
+    two loops, the copy stays in the operator."""
+    runs = {}
+    for fold in (True, False):
+        p = ringplug.Patch(N=N, tau0=0.3, seed=5, threads=threads, progress=False)
+        p.contacts.fold = fold
+        assert p.contacts.fold is fold
+        p.sim.steps(400)
+        runs[fold] = (_state(p.sim), p.contacts.impacts, p.contacts.builds,
+                      p.contacts.folded_copies)
+    assert np.array_equal(runs[True][0], runs[False][0])
+    assert runs[True][1:3] == runs[False][1:3]
+    assert runs[True][1] > 0 and runs[True][2] >= 2   # contacts and rebuilt lists
+    assert runs[True][3] == 400 and runs[False][3] == 0
+    g = ringplug.Patch(N=N, tau0=0.3, seed=5, threads=threads, gravity="cutoff",
+                       progress=False)
+    g.sim.steps(5)
+    assert g.contacts.folded_copies == 0
+
+
 def _handovers(sim) -> int:
     import ctypes
 

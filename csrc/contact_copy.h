@@ -1,0 +1,90 @@
+/**
+ * contact_copy.h: the exact contact operator's copy loop (contact.c), as one
+ * particle's operations, so that ghill can run it inside its first drift loop.
+ *
+ * Before its pair sweeps the operator gives every particle ghill's first half
+ * kick, takes a wrapped copy of it (struct rp_body) and the reductions that
+ * decide whether the Verlet list is stale: a pass over REBOUND's particle array
+ * right after ghill's own first drift pass, with only the acceleration update
+ * between them.  When that update does nothing (REBOUND's gravity "none", whose
+ * zeroing ghill does itself, and no REBOUNDx force but these contacts, which
+ * under ghill act through the operator), ghill does the copy of each particle
+ * right after drifting it: the same operations on the same values (the kick
+ * adds a*kick with a = +0.0, as before), so the same bits, and one pass over the
+ * particles fewer.  rp_contacts_copy_begin says whether that is the case and
+ * fixes what the loop needs; rp_contacts_copy_done hands the reductions back,
+ * and the operator then skips its own loop (contact.c).
+ */
+#ifndef RP_CONTACT_COPY_H
+#define RP_CONTACT_COPY_H
+
+#include <float.h>
+#include <math.h>
+#include <stddef.h>
+#include "ringplug.h"
+#include "grid.h"
+
+struct rp_contacts_copy {
+    void* state;             /* the contacts; NULL: the copy is not folded into this step */
+    struct rp_box box;       /* at the mid-step time, when the operator copies */
+    double psi;              /* shear rate (1/s) */
+    double psi_dt;           /* Psi (t - t_build) (m/m) for the staleness test */
+    double kick;             /* the half kick (s) */
+    const double* ref;       /* 4 per particle: wrapped x, y, z and radius at the build */
+    struct rp_body* body;    /* the copies */
+    int with_window;         /* the speed bound of the operator's window */
+    int with_list;           /* a list for these particles exists: staleness test */
+};
+
+/* The reductions of the copy loop (max, &, |: exact in any order). */
+struct rp_contacts_copy_sums {
+    double rmax, v2max, u2max;
+    int ok, radius_changed;
+};
+
+/* Called by ghill before its first drift, with r->t at the mid-step time and
+ * the half kick it would give: whether the operator's copy loop may run inside
+ * ghill's first loop in this step (and everything that loop needs).  Never
+ * reports an error: a step the copy loop would refuse is left to it. */
+struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double dt, double kick);
+/* Called by ghill after the loop: the reductions, for the operator. */
+void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_copy* c,
+                           const struct rp_contacts_copy_sums* sums);
+
+/* One particle: the half kick, the checks, the wrapped copy, the list's reach
+ * and staleness.  The reductions are in *rmax ... *radius_changed. */
+static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct reb_particle* p,
+                                        size_t i, double* rmax, double* v2max, double* u2max,
+                                        int* ok, int* radius_changed){
+    const double kk = c->kick;
+    if (kk != 0.){
+        p->vx += p->ax*kk;
+        p->vy += p->ay*kk;
+        p->vz += p->az*kk;
+    }
+    struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
+    *ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX) & (fabs(b.z) < RP_POS_MAX)   /* false for NaN */
+        & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
+        & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
+    rp_box_wrap(&c->box, &b);
+    *rmax = b.r > *rmax ? b.r : *rmax;
+    if (c->with_window){
+        /* speed relative to the shear flow: bounds every pair's approach speed */
+        const double wy = b.vy - c->psi*b.x;
+        const double v2 = b.vx*b.vx + wy*wy + b.vz*b.vz;
+        *v2max = v2 > *v2max ? v2 : *v2max;
+    }
+    if (c->with_list){
+        const double* q = c->ref + 4*i;
+        const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
+        double dx, dy, dz, dvy;
+        rp_box_separation(&c->box, &rb, &b, &dx, &dy, &dz, &dvy);
+        dy -= c->psi_dt*q[0];
+        const double u2 = dx*dx + dy*dy + dz*dz;
+        *u2max = u2 > *u2max ? u2 : *u2max;
+        *radius_changed |= (b.r != q[3]);
+    }
+    c->body[i] = b;
+}
+
+#endif
