@@ -1192,18 +1192,28 @@ void rebx_additional_forces(struct reb_simulation* sim);
 struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double dt, double kick){
     struct rp_contacts_copy none = {0};
     /* The acceleration update between ghill's first loop and the operator must
-     * do nothing: gravity "none" (ghill zeroes the accelerations itself), and
-     * no REBOUNDx force but one exact contacts state, whose update under ghill
-     * only counts the evaluation. */
+     * do nothing ghill cannot do per particle: gravity "none" (ghill zeroes the
+     * accelerations itself), one exact contacts state (its update under ghill
+     * only counts the evaluation), at most one self-gravity force that only
+     * adds its cache in this step, and no other REBOUNDx force. */
     if (r->gravity != REB_GRAVITY_NONE || r->N_var != 0 || !rp_is_ghill(r)
         || r->additional_forces != rebx_additional_forces || r->extras == NULL){
         return none;
     }
     struct rp_contacts* s = NULL;
+    const double* add = NULL;
+    struct rebx_force* gravity = NULL;
     for (const struct rebx_node* nd = ((struct rebx_extras*)r->extras)->additional_forces; nd;
          nd = nd->next){
         struct rebx_force* f = nd->object;
-        if (f == NULL || f->update_accelerations != rp_contacts_update) return none;
+        if (f == NULL) return none;
+        if (f->update_accelerations != rp_contacts_update){
+            const double* a = rp_gravity_cache_for_step(r, f);
+            if (a == NULL || gravity != NULL) return none;
+            add = a;
+            gravity = f;
+            continue;
+        }
         struct rp_contacts* c = rp_force_state(r, f);
         if (c == NULL || c->pub.params.scheme != RP_CONTACT_SCHEME_EXACT || (s && c != s)){
             return none;
@@ -1222,7 +1232,10 @@ struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double 
         return none;
     }
     s->copied = 0;
-    return rp_copy_make(r, s, &box, N, fabs(dt), kick);
+    struct rp_contacts_copy c = rp_copy_make(r, s, &box, N, fabs(dt), kick);
+    c.add = add;
+    c.gravity = gravity;
+    return c;
 }
 
 void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_copy* c,
@@ -1233,6 +1246,7 @@ void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_co
     s->copied_step = r->steps_done;
     s->copied_N = r->N > 0 ? (size_t)r->N : 0;
     s->copied_sums = *sums;
+    if (c->gravity) rp_gravity_cache_added(r, c->gravity);
 }
 
 /* Python's switch (Contacts.fold): 0 keeps the copy loop in the operator;

@@ -6,12 +6,14 @@
  * kick, takes a wrapped copy of it (struct rp_body) and the reductions that
  * decide whether the Verlet list is stale: a pass over REBOUND's particle array
  * right after ghill's own first drift pass, with only the acceleration update
- * between them.  When that update does nothing (REBOUND's gravity "none", whose
- * zeroing ghill does itself, and no REBOUNDx force but these contacts, which
- * under ghill act through the operator), ghill does the copy of each particle
- * right after drifting it: the same operations on the same values (the kick
- * adds a*kick with a = +0.0, as before), so the same bits, and one pass over the
- * particles fewer.  rp_contacts_copy_begin says whether that is the case and
+ * between them.  When that update does nothing but what ghill can do per
+ * particle (REBOUND's gravity "none", whose zeroing ghill does itself; no
+ * REBOUNDx force but these contacts, which under ghill act through the
+ * operator, and ringplug's self-gravity in a step between its refreshes, which
+ * only adds its cached accelerations: gravity.c), ghill zeroes each particle's
+ * acceleration, adds the cached gravity and does the copy right after drifting
+ * it: the same operations on the same values (a = +0.0 + g, the kick adds
+ * a*kick), so the same bits, and one or two passes over the particles fewer.  rp_contacts_copy_begin says whether that is the case and
  * fixes what the loop needs; rp_contacts_copy_done hands the reductions back,
  * and the operator then skips its own loop (contact.c).
  */
@@ -34,6 +36,9 @@ struct rp_contacts_copy {
     struct rp_body* body;    /* the copies */
     int with_window;         /* the speed bound of the operator's window */
     int with_list;           /* a list for these particles exists: staleness test */
+    const double* add;       /* NULL, or the self-gravity's cached accelerations (3 per
+                                particle), which ghill's loop adds before the kick */
+    struct rebx_force* gravity;   /* the self-gravity force of `add` */
 };
 
 /* The reductions of the copy loop (max, &, |: exact in any order). */
@@ -50,6 +55,11 @@ struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double 
 /* Called by ghill after the loop: the reductions, for the operator. */
 void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_copy* c,
                            const struct rp_contacts_copy_sums* sums);
+
+/* gravity.c: the cached self-gravity a step between refreshes only adds (or
+ * NULL), and the note that ghill's loop added it in this step. */
+const double* rp_gravity_cache_for_step(struct reb_simulation* r, struct rebx_force* f);
+void rp_gravity_cache_added(struct reb_simulation* r, struct rebx_force* f);
 
 /* One particle: the half kick, the checks, the wrapped copy, the list's reach
  * and staleness.  The reductions are in *rmax ... *radius_changed. */

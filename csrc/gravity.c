@@ -84,6 +84,8 @@ struct rp_gravity {
     double softening;        /* RP_GRAVITY_CUTOFF: Plummer softening length (m) */
     double* xyzm;            /* RP_GRAVITY_CUTOFF: 4 per particle, positions and masses */
     int threads;             /* thread setting (threads.h) */
+    int added;               /* ghill added the cache in its first loop at step added_step */
+    uint64_t added_step;
 };
 
 static void rp_gravity_free(void* p){
@@ -459,6 +461,10 @@ static void rp_gravity_update(struct reb_simulation* const r, struct rebx_force*
     struct rp_gravity* g = rp_force_state(r, force);
     const size_t N = (size_t)N_int;
     if (g == NULL) return;
+    if (g->added){   /* ghill's first loop added the cache (rp_gravity_cache_for_step) */
+        g->added = 0;
+        if (g->added_step == r->steps_done && g->N_cache == N) return;
+    }
     const int due = (r->steps_done % g->every == 0) && g->refreshed_at != r->steps_done;
     if (due || g->N_cache != N || g->refreshed_at == RP_NEVER){
         if (rp_gravity_refresh(r, g, ps, N) != 0) return;   /* reported by rp_fail */
@@ -508,6 +514,27 @@ struct rp_gravity* rp_gravity_cutoff_setup(struct rebx_extras* rebx, struct rebx
     g->cutoff = cutoff;
     g->softening = softening;
     return g;
+}
+
+/* The cached accelerations (3 per particle) if f is a gravity force whose update
+ * in this step would only add them (no refresh due), else NULL: ghill's first
+ * loop may then add them itself (contact_copy.h), and calls
+ * rp_gravity_cache_added so that the update does not add them again. */
+const double* rp_gravity_cache_for_step(struct reb_simulation* r, struct rebx_force* f){
+    if (f == NULL || f->update_accelerations != rp_gravity_update) return NULL;
+    const struct rp_gravity* g = rp_force_state(r, f);
+    const size_t N = r->N > 0 ? (size_t)r->N : 0;
+    if (g == NULL || g->refreshed_at == RP_NEVER || g->N_cache != N) return NULL;
+    if (r->steps_done % g->every == 0 && g->refreshed_at != r->steps_done) return NULL;
+    return g->acc;
+}
+
+void rp_gravity_cache_added(struct reb_simulation* r, struct rebx_force* f){
+    if (f == NULL || f->update_accelerations != rp_gravity_update) return;
+    struct rp_gravity* g = rp_force_state(r, f);
+    if (g == NULL) return;
+    g->added = 1;
+    g->added_step = r->steps_done;
 }
 
 int* rp_gravity_threads_slot(struct reb_simulation* r, struct rebx_force* f){

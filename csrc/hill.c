@@ -181,6 +181,26 @@ static inline int rp_own_reset(const struct reb_simulation* r){
     return r->gravity == REB_GRAVITY_NONE && r->N_var == 0;
 }
 
+/* ghill's reset: a = +0.0, plus the cached self-gravity g when its add is folded
+ * into this loop (contact_copy.h; the update's a += g on a = +0.0), stored only
+ * where it changes a: a cache line left unwritten is not written back to
+ * memory, and the accelerations are the same from step to step between
+ * gravity refreshes (all +0.0 without gravity). */
+static inline void rp_reset_acceleration(struct reb_particle* p, const double* g){
+    double a[3] = {0., 0., 0.};
+    if (g){
+        a[0] += g[0];
+        a[1] += g[1];
+        a[2] += g[2];
+    }
+    const double now[3] = {p->ax, p->ay, p->az};
+    if (memcmp(a, now, sizeof a) != 0){   /* bit for bit: -0.0 and NaN are changes */
+        p->ax = a[0];
+        p->ay = a[1];
+        p->az = a[2];
+    }
+}
+
 static void rp_update_acceleration(struct reb_simulation* r, int reset_done){
     if (!reset_done){
         reb_simulation_update_acceleration(r);
@@ -469,7 +489,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     for (size_t i = 0; i < N; i++){
         if (record) rp_streaming_record(record + 4*i, &ps[i]);
         rp_flow_apply(&f, &ps[i]);
-        if (reset) ps[i].ax = ps[i].ay = ps[i].az = 0.;
+        if (reset) rp_reset_acceleration(&ps[i], cp.add ? cp.add + 3*i : NULL);
         if (cp.state) rp_contacts_copy_one(&cp, &ps[i], i, &rmax, &v2max, &u2max, &ok,
                                            &radius_changed);
     }

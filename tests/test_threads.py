@@ -80,16 +80,19 @@ def test_own_acceleration_reset_same_bits_as_rebound(kw):
     assert own.contacts.impacts == ref.contacts.impacts > 0
 
 
+@pytest.mark.parametrize("gravity", ["none", "cutoff"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_folded_copy_loop_same_bits_as_the_operators(threads):
-    """Without gravity ghill runs the exact operator's copy loop (half kick, wrapped
-    copy, list staleness) inside its first drift (csrc/contact_copy.h): the same bits,
-    impacts and list builds as the operator's own loop (Contacts.fold = False).  With
-    the cut-off gravity, whose cached force the acceleration update adds between the
-    two loops, the copy stays in the operator."""
+def test_folded_copy_loop_same_bits_as_the_operators(threads, gravity):
+    """ghill runs the exact operator's copy loop (half kick, wrapped copy, list
+    staleness), and between gravity refreshes the self-gravity's add of its cached
+    accelerations, inside its first drift (csrc/contact_copy.h): the same bits,
+    impacts and list builds as the operator's and the force's own loops
+    (Contacts.fold = False).  Refresh steps (every 50: steps 0, 50, ...) need every
+    drifted position before the update and are not folded."""
     runs = {}
     for fold in (True, False):
-        p = ringplug.Patch(N=N, tau0=0.3, seed=5, threads=threads, progress=False)
+        p = ringplug.Patch(N=N, tau0=0.3, seed=5, threads=threads, progress=False,
+                           gravity=gravity, gravity_every=50)
         p.contacts.fold = fold
         assert p.contacts.fold is fold
         p.sim.steps(400)
@@ -98,11 +101,7 @@ def test_folded_copy_loop_same_bits_as_the_operators(threads):
     assert np.array_equal(runs[True][0], runs[False][0])
     assert runs[True][1:3] == runs[False][1:3]
     assert runs[True][1] > 0 and runs[True][2] >= 2   # contacts and rebuilt lists
-    assert runs[True][3] == 400 and runs[False][3] == 0
-    g = ringplug.Patch(N=N, tau0=0.3, seed=5, threads=threads, gravity="cutoff",
-                       progress=False)
-    g.sim.steps(5)
-    assert g.contacts.folded_copies == 0
+    assert runs[True][3] == (400 if gravity == "none" else 400 - 8) and runs[False][3] == 0
 
 
 def _handovers(sim) -> int:
