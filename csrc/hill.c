@@ -539,10 +539,8 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         }
         /* after the wrap: the particle as the end operator would read it */
         if (record){
-            const unsigned c = rp_streaming_crossed(record + 4*i, &ps[i], half_Lx, half_Lz);
-            mark[i] = (uint8_t)c;
-            cross_z += c & 1u;
-            cross_x += c >> 1;
+            rp_streaming_mark(record + 4*i, &ps[i], half_Lx, half_Lz, mark + i, &cross_z,
+                              &cross_x);
         }
     }
     RP_PROF(5, 2);

@@ -191,10 +191,7 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
         RP_PROF(6, 1);
         #pragma omp for schedule(static) nowait
         for (size_t i = 0; i < N; i++){
-            const unsigned c = rp_streaming_crossed(q + 4*i, &ps[i], half_Lx, half_Lz);
-            mark[i] = (uint8_t)c;
-            nz += c & 1u;
-            nx += c >> 1;
+            rp_streaming_mark(q + 4*i, &ps[i], half_Lx, half_Lz, mark + i, &nz, &nx);
         }
         RP_PROF(6, 2);
         }

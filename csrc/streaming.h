@@ -61,15 +61,18 @@ static inline void rp_streaming_record(double* q, const struct reb_particle* p){
     q[3] = p->vz;
 }
 
-/* The crossing marks of one particle after the step, from its start record q:
+/* The crossing mark of one particle after the step, from its start record q:
  * bit 0 z changed sign, bit 1 x changed sign (sign bits, as numpy's signbit),
  * each only for a move shorter than half the periodic box (a passage through a
- * periodic face is no crossing). */
-static inline unsigned rp_streaming_crossed(const double* q, const struct reb_particle* p,
-                                            double half_Lx, double half_Lz){
+ * periodic face is no crossing); counted in *n_z, *n_x. */
+static inline void rp_streaming_mark(const double* q, const struct reb_particle* p,
+                                     double half_Lx, double half_Lz, uint8_t* mark,
+                                     uint64_t* n_z, uint64_t* n_x){
     const unsigned cz = signbit(q[1]) != signbit(p->z) && fabs(p->z - q[1]) < half_Lz;
     const unsigned cx = signbit(q[0]) != signbit(p->x) && fabs(p->x - q[0]) < half_Lx;
-    return cz | cx << 1;
+    *mark = (uint8_t)(cz | cx << 1);
+    *n_z += cz;
+    *n_x += cx;
 }
 
 #endif
