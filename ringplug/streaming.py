@@ -203,7 +203,9 @@ def add_streaming_flux(sim: rebound.Simulation) -> Streaming:
     """Sum the streaming momentum flux across z = 0 and x = 0 at every step, in C.
 
     Works with every integrator and boundary; the operators only read the particles,
-    so trajectories are unchanged bit for bit.
+    so trajectories are unchanged bit for bit.  Under ghill their two passes over the
+    particles are done inside ghill's own loops when nothing runs between (see
+    `Streaming.fold`; the same sums, bit for bit).
 
     Parameters
     ----------
