@@ -129,7 +129,7 @@ def _snapshot_canvas(rec: Any, width_in: float, head_in: float) -> tuple[Any, tu
     """
     s = rec.snapshots
     lx, ly = _box(rec)
-    rp = float(rec.config.get("radius", 1.0))
+    rp = report.ring_units(rec).rp  # sum r^3/sum r^2 for a size distribution, as t_v
     x_all = np.asarray(s["x"], dtype=float)
     z_all = np.asarray(s["z"], dtype=float)
     zmax = float(np.nanmax(np.abs(z_all))) + 2 * rp if z_all.size else 5 * rp

@@ -42,7 +42,8 @@ QUANTITIES: dict[str, Quantity] = {
     "t": _q("s", "time since the start of the run"),
     "N": _q("1", "number of particles"),
     "M": _q("kg", "total particle mass"),
-    "rp": _q("m", "mean particle radius"),
+    "rp": _q("m", "particle radius r_p, the unit of t_v and w_r: sum r^3 / sum r^2 "
+                  "(the radius for equal spheres)"),
     "c_x": _q("m/s", "radial velocity dispersion (local, 20-rp RVE; eq. C.1)"),
     "c_y": _q("m/s", "azimuthal velocity dispersion (local, 20-rp RVE; eq. C.1)"),
     "c_z": _q("m/s", "vertical velocity dispersion (local, 20-rp RVE; eq. C.1)"),
@@ -57,7 +58,7 @@ QUANTITIES: dict[str, Quantity] = {
     "u": _q("m/s", "mean radial velocity"),
     "w": _q("m/s", "mean azimuthal velocity relative to the shear flow"),
     "nu_trans": _q("m^2/s", "translational (streaming) viscosity"),
-    "Pi_str_xy": _q("N/m", "streaming xy stress"),
+    "Pi_str_xy": _q("N/m", "streaming xy stress, vertically integrated"),
     "p_z_str": _q("Pa", "streaming part of the vertical pressure (eq. C.6)"),
     "p_x_str": _q("Pa", "streaming part of the radial pressure (eq. C.6)"),
     "p_z_coll": _q("Pa", "collisional part of the vertical pressure (eq. C.6)"),
@@ -78,7 +79,8 @@ QUANTITIES: dict[str, Quantity] = {
     "c_y_box_mw": _q("m/s", "azimuthal velocity dispersion, mass-weighted (box RMS)"),
     "c_z_box_mw": _q("m/s", "vertical velocity dispersion, mass-weighted (box RMS)"),
     "T_g_box_mw": _q("m^2/s^2", "granular temperature of the mass-weighted dispersions"),
-    "r_mean": _q("m", "mean particle radius (rp is sum r^3 / sum r^2 for mixed sizes)"),
+    "r_mean": _q("m", "mean particle radius, by number (r_p, the rp series, differs for "
+                      "mixed sizes)"),
     "spin_z": _q("rad/s", "mass-weighted mean spin about z, rotating frame (friction)"),
     "spin_z_per_Omega": _q("1", "mean spin about z over Omega (friction)"),
     "T_rot": _q("m^2/s^2", "spin temperature: sum I |w - <w>|^2 / (3 M) (friction)"),

@@ -232,7 +232,8 @@ def _body_text(c: Mapping[str, Any]) -> str:
 
 
 def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
-               orbits: float | None = None, *, short: bool = False) -> str:
+               orbits: float | None = None, *, short: bool = False,
+               rp: float | None = None) -> str:
     """One line naming a run's scene: body, θ, box, τ0, N, ε, gravity, length.
 
     Parameters
@@ -245,9 +246,13 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
         Run length in orbits (else the configuration's ``orbits``).
     short : bool
         A title-length version (θ, τ0, ε, gravity, N).
+    rp : float, optional
+        The run's r_p (m; the ``rp`` series): for a size distribution sum r³/sum r²,
+        not the ``radius`` key.
     """
     c = config
-    rp = float(c.get("radius", 1.0))
+    mixed = c.get("size_distribution") is not None
+    rp = float(rp) if rp is not None else float(c.get("radius", 1.0))
     n = n_particles if n_particles is not None else c.get("N")
     grav = c.get("gravity", "none")
     grav_text = "no self-gravity" if grav == "none" else f"self-gravity {grav!r}"
@@ -259,8 +264,10 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
                 f"{grav_text}" + (f", N = {n}" if n is not None else ""))
     lx, ly = box_size(c)
     length = orbits if orbits is not None else c.get("orbits")
-    return (f"{_body_text(c)}; {c.get('box', 'T1')} box {lx / rp:g} x {ly / rp:g} r_p, "
-            f"r_p = {rp:g} m, tau0 = {c.get('tau0', math.nan):g}"
+    box = (f"{lx:g} x {ly:g} m, r_p = {rp:g} m (sum r^3/sum r^2 of the sizes)" if mixed
+           else f"{lx / rp:g} x {ly / rp:g} r_p, r_p = {rp:g} m")
+    return (f"{_body_text(c)}; {c.get('box', 'T1')} box {box}, "
+            f"tau0 = {c.get('tau0', math.nan):g}"
             + (f" (N = {n})" if n is not None else "")
             + f", eps_n = {eps_text(c.get('eps_n'), c.get('eps_v_c'), c.get('eps_p'))}, "
               f"{grav_text}, dt = {c.get('dt'):g} s"
@@ -474,7 +481,7 @@ def summary_dict(rec: Any, path: str = "") -> dict[str, Any]:
                                                      "reboundx_version", "seed")},
         "complete": bool(rec.attrs.get("complete")),
         "error": rec.attrs.get("error") or None,
-        "scene": {"text": scene_text(c, n, orbits), "N": n, "orbits": orbits,
+        "scene": {"text": scene_text(c, n, orbits, rp=units.rp), "N": n, "orbits": orbits,
                   "config": dict(c)},
         "ring_units": {"r_p": units.rp, "Omega": units.Omega, "period": units.period,
                        "velocity": units.rp * units.Omega},

@@ -424,3 +424,25 @@ def test_patch_with_sizes_bridges_and_friction_resumes_bit_identically(tmp_path)
         assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
     for k in ("T_g", "impacts", "rot_trans_ratio", "spin_z", "c_x_box_mw"):
         assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
+
+
+def test_mixed_sizes_are_labelled_with_the_runs_rp_in_summary_and_plots(tmp_path) -> None:
+    """With a size distribution r_p is sum r^3/sum r^2 (the rp series, t_v's unit), not
+    the ``radius`` key: the scene line and the snapshot axes use that one r_p."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ringplug import io, plots, report
+
+    out = tmp_path / "mix.h5"
+    Patch(box_x=60.0, box_y=60.0, tau0=0.1, size_distribution=SD, orbits=0.25,
+          progress=False).run(out, progress=False)
+    rec = io.read_run(out)
+    rp = report.ring_units(rec).rp
+    assert rp == pytest.approx(float(rec.timeseries["rp"][-1])) and rp > 1.05
+    scene = report.summary_dict(rec, str(out))["scene"]["text"]
+    assert f"r_p = {rp:g} m (sum r^3/sum r^2" in scene and "60 x 60 m" in scene
+    fig = plots.snapshot_figure(rec)
+    face = fig.axes[0]
+    # the face-on panel spans the box in r_p: 60 m / rp, not 60 m / radius (= 60)
+    assert face.get_xlim()[1] - face.get_xlim()[0] == pytest.approx(60.0 / rp, rel=1e-9)
