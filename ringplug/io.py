@@ -12,7 +12,9 @@ series against its time coordinate ``t``, ``group="snapshots"`` the particles ag
                                  written (UTC), error (why the run stopped, only if it
                                  did), cpu_seconds and wall_seconds (s: what the run
                                  cost up to its last save, summed over resumed
-                                 segments; cpu counts every thread), sha256,
+                                 segments; cpu counts every thread), worker
+                                 (host/name of the Dask worker of the last segment,
+                                 sweeps only), sha256,
                                  sha256_config, sha256_checkpoint (see Integrity)
     /config               attrs: every configuration key that is set, typed (numbers,
                           strings, float arrays; unset keys are absent), SI units

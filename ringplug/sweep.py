@@ -38,6 +38,7 @@ import json
 import logging
 import math
 import os
+import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -159,26 +160,29 @@ def run_one(config: dict[str, Any], path: str) -> dict[str, Any]:
     if os.path.exists(path):
         rec = io.read_run(path)
         if rec.attrs.get("complete"):
-            return {**rec.summary, **_cost(rec.attrs, worker="")}
+            return {**rec.summary, **_cost(rec.attrs)}
         patch = Patch.resume(path, config=config_from_mapping(config))
     else:
         patch = Patch(config_from_mapping(config), progress=False)
-    summary = patch.run(path, progress=False, overwrite=True)
     try:
         from distributed import get_worker
 
-        worker = str(get_worker().address)
+        w = get_worker()
+        # host and worker name: stable across restarts, where the address's port is not
+        patch.history.attrs["worker"] = f"{socket.gethostname()}/{w.name}"
     except ValueError:  # called outside a worker
-        worker = ""
-    return {**summary, **_cost(patch.history.attrs, worker=worker)}
+        pass
+    summary = patch.run(path, progress=False, overwrite=True)
+    return {**summary, **_cost(patch.history.attrs)}
 
 
-def _cost(attrs: dict[str, Any], worker: str) -> dict[str, Any]:
-    """The table's cost columns: the run's CPU and wall seconds over all its segments
-    (NaN for files written before ringplug recorded them) and the worker that ran it
-    now ("" when the run was complete already)."""
+def _cost(attrs: dict[str, Any]) -> dict[str, Any]:
+    """The table's cost columns from a run file's attributes: CPU and wall seconds over
+    all its segments (NaN for files written before ringplug recorded them) and the
+    worker of its last segment ("" if not run by a sweep)."""
     return {"cpu_seconds": float(attrs.get("cpu_seconds", math.nan)),
-            "wall_seconds": float(attrs.get("wall_seconds", math.nan)), "worker": worker}
+            "wall_seconds": float(attrs.get("wall_seconds", math.nan)),
+            "worker": str(attrs.get("worker", ""))}
 
 
 def _write_table(path: str, rows: list[dict[str, Any]]) -> None:
@@ -346,12 +350,15 @@ def cost_text(table: str | os.PathLike) -> str:
     for r in rows:
         if r.get("worker"):
             by.setdefault(str(r["worker"]), []).append(num(r.get("cpu_seconds")))
-    text = (f"ringplug sweep: {len(cpu)} runs, {sum(known) / 3600:.3g} CPU-h in all"
+    def runs(n: int) -> str:
+        return f"{n} run" + ("" if n == 1 else "s")
+
+    text = (f"ringplug sweep: {runs(len(cpu))}, {sum(known) / 3600:.3g} CPU-h in all"
             + (f" ({len(cpu) - len(known)} files without a recorded cost)"
                if len(known) < len(cpu) else ""))
     if by:
-        text += "; run now by " + ", ".join(
-            f"{w}: {len(c)} runs, {sum(c) / 3600:.3g} CPU-h" for w, c in sorted(by.items()))
+        text += "; by the worker that finished each: " + ", ".join(
+            f"{w}: {runs(len(c))}, {sum(c) / 3600:.3g} CPU-h" for w, c in sorted(by.items()))
     return text
 
 

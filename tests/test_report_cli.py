@@ -11,6 +11,7 @@ import json
 import math
 import os
 import re
+import socket
 import sys
 
 import numpy as np
@@ -400,17 +401,20 @@ def test_sweep_reports_progress_and_writes_a_summary_table_and_figure(tmp_path, 
     with open(tmp_path / "out" / "summary.csv", newline="") as fh:
         table = list(csv.DictReader(fh))
     workers = {r["worker"] for r in table}
-    assert all(w.startswith("tcp://") for w in workers) and 1 <= len(workers) <= 2
+    assert all(w.startswith(f"{socket.gethostname()}/") for w in workers)
+    assert 1 <= len(workers) <= 2
     for r in table:
         cpu = float(r["cpu_seconds"])
         assert 0 < cpu < 600 and float(r["wall_seconds"]) > 0
         assert io.read_run(tmp_path / "out" / r["file"]).attrs["cpu_seconds"] == cpu
     line = next(ln for ln in cap.err.splitlines() if "CPU-h in all" in ln)
-    assert line.startswith("ringplug sweep: 3 runs, ") and "run now by tcp://" in line
-    # run again: nothing is recomputed, the cost is read from the files
+    assert line.startswith("ringplug sweep: 3 runs, ") and "finished each: " in line
+    # run again: nothing is recomputed; the cost and the workers are read from the files
     assert cli.main(["sweep", str(sweep), "--workers", "1", "--no-progress"]) == 0
-    again = capsys.readouterr().err
-    assert "ringplug sweep: 3 runs, " in again and "run now by" not in again
+    again = next(ln for ln in capsys.readouterr().err.splitlines() if "CPU-h in all" in ln)
+    assert again == line
+    with open(tmp_path / "out" / "summary.csv", newline="") as fh:
+        assert {r["worker"] for r in csv.DictReader(fh)} == workers
 
 
 def test_t2_snapshot_shows_the_ring_not_the_empty_box(tmp_path):
