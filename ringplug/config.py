@@ -259,9 +259,12 @@ class PatchConfig:
     def to_toml(self) -> str:
         """The configuration as TOML text (unset optional keys are omitted)."""
         lines = []
-        for k, v in self.to_dict().items():
+        d = self.to_dict()
+        for k, v in d.items():
             if v is None:
                 continue
+            if (k == "orbits" and d["t_end"] is not None) or (k == "tau0" and d["N"] is not None):
+                continue  # replaced by t_end (N): a file gives one of the pair
             if isinstance(v, str):
                 lines.append(f"{k} = {json.dumps(v)}")
             elif isinstance(v, bool):
@@ -305,6 +308,31 @@ def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
     return PatchConfig(**known, extra=extra)
 
 
+# Keys of which a file may give one only: the second is a default the first replaces.
+ALTERNATIVES = (("t_end", "orbits", "the run length"), ("N", "tau0", "the particle number"))
+
+
+def refuse_alternatives(keys: Any, where: str) -> None:
+    """Refuse a set of explicitly given keys holding both of an `ALTERNATIVES` pair
+    (in a file one would silently win)."""
+    keys = set(keys)
+    for a, b, what in ALTERNATIVES:
+        if a in keys and b in keys:
+            raise ValueError(f"{where} gives both {a} and {b}: give {what} one way "
+                             f"({a} replaces {b})")
+
+
+def given_keys(data: dict[str, Any]) -> set[str]:
+    """The configuration keys a (possibly sectioned) mapping gives."""
+    keys = set()
+    for k, v in data.items():
+        if isinstance(v, dict) and k not in _TABLE_FIELDS and k not in _FIELDS:
+            keys |= set(v)
+        else:
+            keys.add(k)
+    return keys
+
+
 def load_config(path: str | os.PathLike) -> PatchConfig:
     """Read a TOML configuration file into a `PatchConfig`.
 
@@ -313,9 +341,13 @@ def load_config(path: str | os.PathLike) -> PatchConfig:
     FileNotFoundError, IsADirectoryError, PermissionError
         ``path`` is missing, a directory or unreadable.
     ValueError, TypeError
-        Not TOML, or a key unknown, of the wrong kind or out of range.
+        Not TOML, or a key unknown, of the wrong kind or out of range, or both keys of
+        an `ALTERNATIVES` pair (t_end and orbits, N and tau0).
     """
-    return config_from_mapping(checks.load_toml(path, "configuration file"))
+    data = checks.load_toml(path, "configuration file")
+    config = config_from_mapping(data)  # each value's own error first
+    refuse_alternatives(given_keys(data), "the configuration file")
+    return config
 
 
 def config_body(c: PatchConfig) -> Any:

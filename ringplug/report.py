@@ -266,9 +266,9 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
     length = orbits if orbits is not None else c.get("orbits")
     box = (f"{lx:g} x {ly:g} m, r_p = {rp:g} m (sum r^3/sum r^2 of the sizes)" if mixed
            else f"{lx / rp:g} x {ly / rp:g} r_p, r_p = {rp:g} m")
-    return (f"{_body_text(c)}; {c.get('box', 'T1')} box {box}, "
-            f"tau0 = {c.get('tau0', math.nan):g}"
-            + (f" (N = {n})" if n is not None else "")
+    fill = (f"N = {c['N']} (given; tau0 not used)" if c.get("N") is not None else
+            f"tau0 = {c.get('tau0', math.nan):g}" + (f" (N = {n})" if n is not None else ""))
+    return (f"{_body_text(c)}; {c.get('box', 'T1')} box {box}, {fill}"
             + f", eps_n = {eps_text(c.get('eps_n'), c.get('eps_v_c'), c.get('eps_p'))}, "
               f"{grav_text}, dt = {c.get('dt'):g} s"
             + (f", {orbits_text(length)}" if length is not None else ""))

@@ -129,7 +129,9 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
     FileNotFoundError, IsADirectoryError, PermissionError
         ``path`` missing, a directory or unreadable.
     ValueError, TypeError
-        Not TOML, unknown keys, or a grid point that is not a valid configuration.
+        Not TOML, unknown keys, a key in both [base] and [grid], both keys of a pair of
+        alternatives (t_end and orbits, N and tau0), or a grid point that is not a valid
+        configuration.
     """
     data = checks.load_toml(path, "sweep file")
     unknown = set(data) - {"base", "grid", "output_dir", "retries", "cluster"}
@@ -143,9 +145,18 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
     if not isinstance(out, str) or not out:
         raise TypeError(f"output_dir must be a directory name, got {checks.describe(out)}")
     out = os.path.join(os.path.dirname(os.path.abspath(path)), out)
-    return SweepSpec(base=data.get("base", {}), grid=data.get("grid", {}), output_dir=out,
-                     retries=data.get("retries", 2),
+    base, grid = data.get("base", {}), data.get("grid", {})
+    spec = SweepSpec(base=base, grid=grid, output_dir=out, retries=data.get("retries", 2),
                      cluster=cluster_spec(cluster) if cluster is not None else None)
+    # in a file a key in both, or both keys of a pair, would silently lose one value
+    from .config import given_keys, refuse_alternatives
+
+    both = sorted(given_keys(base) & set(grid))
+    if both:
+        raise ValueError(f"{', '.join(both)} in both [base] and [grid]: give each key "
+                         "in one of them")
+    refuse_alternatives(given_keys(base) | set(grid), "the sweep file")
+    return spec
 
 
 def run_one(config: dict[str, Any], path: str) -> dict[str, Any]:

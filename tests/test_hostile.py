@@ -171,7 +171,10 @@ def _tiny_cfg(**override):
     def setup(d: Path, a: Path) -> None:
         body = toml(TINY)
         for k, v in override.items():
-            body = "\n".join(ln for ln in body.splitlines() if not ln.startswith(f"{k} ="))
+            # a file gives one of N/tau0 and t_end/orbits (ringplug.config.ALTERNATIVES)
+            drop = {k, {"N": "tau0", "t_end": "orbits"}.get(k, k)}
+            body = "\n".join(ln for ln in body.splitlines()
+                             if not any(ln.startswith(f"{d} =") for d in drop))
             body += f"\n{k} = {v}\n"
         (d / "bad.toml").write_text(body)
     return setup
@@ -262,6 +265,11 @@ CLI_CASES += [
      ["run", "tiny.toml", "-o", "tiny.toml", "--overwrite"], ["configuration file"]),
     ("run-config-nested-table", _cfg("[body]\n[body.inner]\ntheta = 1.0\n"),
      ["run", "bad.toml", "-o", "o.h5"], ["inner"]),
+    # one of each pair of alternatives: in a file one would silently replace the other
+    ("run-config-t_end-and-orbits", _cfg("[run]\nt_end = 20000.0\norbits = 0.5\n"),
+     ["run", "bad.toml", "-o", "o.h5"], ["t_end", "orbits", "both"]),
+    ("run-config-N-and-tau0", _cfg("N = 50\ntau0 = 0.1\n"),
+     ["run", "bad.toml", "-o", "o.h5"], ["N", "tau0", "both"]),
 ]
 for key, value, words in BAD_VALUES:
     CLI_CASES.append((f"run-{key}={value}", _tiny_cfg(**{key: value}),
@@ -382,6 +390,10 @@ CLI_CASES += [
      ["non-empty list"]),
     ("sweep-grid-empty-list", _cfg("[grid]\ntheta = []\n"), ["sweep", "bad.toml"],
      ["non-empty list"]),
+    ("sweep-key-in-base-and-grid", _cfg("[base]\ntheta = 1.0\n[grid]\ntheta = [0.5, 2.0]\n"),
+     ["sweep", "bad.toml"], ["theta", "[base] and [grid]"]),
+    ("sweep-t_end-and-orbits", _cfg("[base]\nt_end = 2e4\n[grid]\norbits = [0.5, 1.0]\n"),
+     ["sweep", "bad.toml"], ["t_end", "orbits"]),
     ("sweep-grid-bool", _cfg("[grid]\ndt = [2.5, true]\n"), ["sweep", "bad.toml"],
      ["dt must be a real number"]),
     ("sweep-grid-unknown", _cfg("[grid]\nnot_a_key = [1, 2]\n"), ["sweep", "bad.toml"],

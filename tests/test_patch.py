@@ -325,3 +325,23 @@ print(est, float(hwm[1]) * 1024.0)
                          check=True, cwd=tmp_path).stdout.split()
     est, peak = float(out[0]), float(out[1])
     assert peak <= est <= 2.0 * peak, (est, peak)
+
+
+def test_a_file_gives_one_of_each_pair_of_alternatives(tmp_path) -> None:
+    """t_end replaces orbits and N replaces tau0: a configuration's TOML writes only the
+    one in use, loads back to the same configuration, and a file with both is refused."""
+    from ringplug import report
+    from ringplug.patch import PatchConfig, load_config
+
+    c = PatchConfig(N=50, t_end=2e4)
+    text = c.to_toml()
+    assert "t_end = 20000.0" in text and "orbits =" not in text
+    assert "N = 50" in text and "tau0 =" not in text
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    assert load_config(path).to_dict() == {**c.to_dict(), "orbits": 20.0, "tau0": 0.05}
+    path.write_text(text + "tau0 = 0.1\n")
+    with pytest.raises(ValueError, match="both N and tau0"):
+        load_config(path)
+    # the scene line names the N that was given, not the unused tau0
+    assert "N = 50 (given; tau0 not used)" in report.scene_text(c.to_dict(), 50, 1.0)
