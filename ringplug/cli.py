@@ -788,9 +788,9 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
             raise ValueError(f"--seeds must be an integer >= 1, got {a.seeds}")
         if a.workers is not None and a.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {a.workers}")
-        from .patch import Patch
+        from .crosscheck import preflight
 
-        est = Patch(config, progress=False).estimate["cpu_seconds"]
+        est = preflight(config, a.t_start).estimate["cpu_seconds"]  # refusals come first
         print(f"ringplug crosscheck: {a.config or 'default scene'}, {a.seeds} seed(s) -> {out}"
               f" (about {_duration(est * a.seeds)} of CPU in ringplug and "
               f"{_duration(_STOCK_SLOWDOWN * est * a.seeds)} in stock REBOUND, which runs "

@@ -85,6 +85,7 @@ __all__ = [
     "CrosscheckResult",
     "StockRebound",
     "crosscheck",
+    "preflight",
     "stock_rebound",
     "unsupported",
 ]
@@ -178,6 +179,36 @@ def _check_scene(config: PatchConfig) -> None:
     reasons = unsupported(config)
     if reasons:
         raise ValueError("stock REBOUND cannot represent this scene: " + "; ".join(reasons))
+
+
+_MIN_WINDOW_OUTPUTS = 4  # fewer outputs give no block-averaged mean (_window_mean)
+
+
+def preflight(config: PatchConfig, t_start: float = 0.5) -> Patch:
+    """Refuse, before anything runs, a scene stock REBOUND cannot represent or a run too
+    short to average; return the set-up patch (for its cost estimate).
+
+    Raises
+    ------
+    ValueError
+        With the reason: the scene (`unsupported`), or the averaging window t >= t_start
+        t_end holding fewer than 4 outputs, with the length that would do.
+    """
+    if not 0.0 <= t_start < 1.0:
+        raise ValueError(f"t_start must be in [0, 1), got {t_start!r}")
+    _check_scene(config)
+    probe = Patch(config)  # refuses a bad box/particle set-up here, before any worker starts
+    n_out = probe._steps(config.output_every, 0.25)
+    k = probe._n_total() // n_out  # outputs after the first, one every n_out steps
+    in_window = k - math.ceil(t_start * k - 1e-9) + 1
+    if in_window < _MIN_WINDOW_OUTPUTS:
+        need = math.ceil((_MIN_WINDOW_OUTPUTS - 1) / (1.0 - t_start))
+        orbits = need * n_out * config.dt / probe.period
+        raise ValueError(f"the run is too short to compare: its averaging window (t >= "
+                         f"{t_start:g} t_end) holds {in_window} outputs, at least "
+                         f"{_MIN_WINDOW_OUTPUTS} are needed; run at least {orbits:.3g} orbits "
+                         "or set a shorter output_every")
+    return probe
 
 
 def _eps_text(c: PatchConfig) -> str:
@@ -744,8 +775,7 @@ def crosscheck(config: PatchConfig | Mapping[str, Any], output_dir: str | os.Pat
                              f"be a fraction in [0, 1), got {v!r}")
     if n_workers is not None and (not isinstance(n_workers, int) or n_workers < 1):
         raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
-    _check_scene(cfg)
-    probe = Patch(cfg)  # refuses a bad box/particle set-up here, before any worker starts
+    probe = preflight(cfg, t_start)
     notes = _notes(cfg, probe, thr, collision)
     masses = np.empty(probe.sim.N)
     probe.sim.serialize_particle_data(m=masses)

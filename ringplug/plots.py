@@ -178,7 +178,11 @@ def _show_snapshot(rec: Any, index: int, parts: tuple) -> None:
     fb.set_offsets(np.column_stack([x / rp, z / rp * k]))
     fb.set_widths(2 * r / rp)
     fb.set_heights(2 * r / rp * k)  # the true radius in z, on the stretched axis
-    head.set_text(f"{_title(rec)}\n{_time_text(rec, float(s['t'][index]))}, N = {x.size}")
+    t = float(s["t"][index])
+    note = ""
+    if t == 0.0 and len(s["t"]) == 1:  # a run shorter than snapshot_every has only this one
+        note = " (the initial state: the run is shorter than snapshot_every)"
+    head.set_text(f"{_title(rec)}\n{_time_text(rec, t)}, N = {x.size}{note}")
 
 
 def _time_text(rec: Any, t: float) -> str:

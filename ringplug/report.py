@@ -521,16 +521,17 @@ def summary_dict(rec: Any, path: str = "") -> dict[str, Any]:
     return out
 
 
-def _steady_lines(st: dict[str, Any], path: str = "") -> list[str]:
+def _steady_lines(st: dict[str, Any], path: str = "", has_means: bool = True) -> list[str]:
     what = f"{st['tested']} ({st['tested_label']})"
     if st["steady"]:
         return [f"steady state: reached in {what} from {st['window_start_orbits']:.3g} orbits "
                 f"(t = {st['window_start']:.4g} s); means over {st['window_start_orbits']:.3g}"
                 f"-{st['t_end_orbits']:.3g} orbits"]
-    lines = [f"steady state: NOT reached in {what}: {st['reason'].removeprefix('not steady: ')}",
-             f"  the means below are over the last half of the run "
-             f"({st['window_start_orbits']:.3g}-{st['t_end_orbits']:.3g} orbits), which is "
-             "not steady: they still carry the transient"]
+    lines = [f"steady state: NOT reached in {what}: {st['reason'].removeprefix('not steady: ')}"]
+    if has_means:
+        lines.append(f"  the means below are over the last half of the run "
+                     f"({st['window_start_orbits']:.3g}-{st['t_end_orbits']:.3g} orbits), "
+                     "which is not steady: they still carry the transient")
     adv = st.get("advice") or {}
     more = adv.get("more_orbits", math.nan)
     if math.isfinite(more):
@@ -564,7 +565,7 @@ def format_summary(rec: Any, path: str = "") -> str:
     if d["steady"] is None:
         lines.append("no summary yet (the run has not finished: ringplug run --resume)")
         return "\n".join(lines)
-    lines += _steady_lines(d["steady"], path)
+    lines += _steady_lines(d["steady"], path, has_means=bool(d["groups"]))
     u = d["ring_units"]
     lines.append(f"ring units: r_p = {u['r_p']:g} m, Omega = {u['Omega']:.6g} rad/s, "
                  f"r_p Omega = {u['velocity']:.4g} m/s, one orbit = {u['period']:.6g} s")

@@ -246,13 +246,21 @@ def test_the_default_scene_is_representable() -> None:
     assert unsupported(cli.DEFAULT_SCENE) == []
 
 
+def test_a_run_too_short_to_average_is_refused_before_it_runs(tmp_path) -> None:
+    # 1 orbit with the default output every 1/4 orbit: 2-3 outputs in the second half
+    with pytest.raises(ValueError, match=r"too short to compare.*at least 4.*run at least"):
+        crosscheck(dict(TINY, output_every=None), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
 def test_cli_refusal_is_one_line_and_exit_2(tmp_path, capsys) -> None:
     cfg = tmp_path / "oblate.toml"
     cfg.write_text("theta = 0.7\nbox_x = 40.0\nbox_y = 40.0\n")
     assert cli.main(["crosscheck", str(cfg), "-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("ringplug crosscheck: error: stock REBOUND cannot represent")
-    assert "Traceback" not in "\n".join(err)
+    # one line: the refusal, not the cost estimate first
+    assert len(err) == 1, err
+    assert err[0].startswith("ringplug crosscheck: error: stock REBOUND cannot represent")
     assert not (tmp_path / "o").exists()
 
 

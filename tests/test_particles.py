@@ -446,3 +446,5 @@ def test_mixed_sizes_are_labelled_with_the_runs_rp_in_summary_and_plots(tmp_path
     face = fig.axes[0]
     # the face-on panel spans the box in r_p: 60 m / rp, not 60 m / radius (= 60)
     assert face.get_xlim()[1] - face.get_xlim()[0] == pytest.approx(60.0 / rp, rel=1e-9)
+    # 0.25 orbit < snapshot_every: the only snapshot is the start, and the title says so
+    assert len(rec.snapshots["t"]) == 1 and "the initial state" in fig._suptitle.get_text()

@@ -156,6 +156,9 @@ def test_run_says_when_its_length_is_rounded_to_whole_outputs(tmp_path, capsys):
     period = 2 * math.pi / io.read_run(out).body["Omega"]
     t_last = io.read_run(out).timeseries["t"][-1]
     assert t_last == pytest.approx(0.25 * period, rel=1e-3)  # steps of 2.5 s in 8067.6 s
+    # too short for any mean: show says so once, without announcing means it lacks
+    shown = _stdout(capsys, ["show", str(out)])
+    assert "no means: the run is too short" in shown and "the means below" not in shown
 
 
 def test_run_file_books_its_cost_over_resumed_segments(tmp_path, capsys):
@@ -190,6 +193,7 @@ def test_plot_writes_pngs_with_the_expected_panels(runs, capsys):
     face, side = [a for a in snap.axes if a.get_title() in ("face-on",) or
                   a.get_title().startswith("side-on")]
     assert face.get_title() == "face-on" and "orbits" in snap._suptitle.get_text()
+    assert "initial state" not in snap._suptitle.get_text()
     # particles drawn to scale: circles of diameter 2 r_p in data units
     col = face.collections[0]
     assert len(col.get_offsets()) == 1592
