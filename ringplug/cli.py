@@ -483,7 +483,12 @@ def _run_run(args: argparse.Namespace) -> int:
                 patch.config.threads = args.threads
                 set_threads(patch.sim, args.threads)
             if patch.history.attrs.get("complete") and patch.sim.steps_done == patch._n_total():
-                _print(f"ringplug run: {out} is complete (extend it with --orbits or --t-end)")
+                asked = args.orbits is not None or args.t_end is not None
+                _print(f"ringplug run: {out} is complete"
+                       + (f": the asked length ends at its last output "
+                          f"({patch.t_run:.9g} s, whole output intervals of "
+                          f"{patch.output_interval:.6g} s); ask for more to extend it"
+                          if asked else " (extend it with --orbits or --t-end)"))
                 _print(_summary_table(out))
                 return 0  # nothing to do: the file is left as it is
         else:

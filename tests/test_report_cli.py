@@ -156,6 +156,10 @@ def test_run_says_when_its_length_is_rounded_to_whole_outputs(tmp_path, capsys):
     period = 2 * math.pi / io.read_run(out).body["Omega"]
     t_last = io.read_run(out).timeseries["t"][-1]
     assert t_last == pytest.approx(0.25 * period, rel=1e-3)  # steps of 2.5 s in 8067.6 s
+    # a resume to 0.3 orbits again ends at the same output: said, and nothing is run
+    again = _stdout(capsys, ["run", "-o", str(out), "--resume", "--orbits", "0.3",
+                             "--no-progress"])
+    assert "is complete: the asked length ends at its last output" in again
     # too short for any mean: show says so once, without announcing means it lacks
     shown = _stdout(capsys, ["show", str(out)])
     assert "no means: the run is too short" in shown and "the means below" not in shown
