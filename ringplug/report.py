@@ -651,6 +651,10 @@ def format_compare(records: Sequence[Any], names: Sequence[str], *,
         diff = ", ".join(f"{k} = {v}" for k, v in r["differs"].items())
         lines.append(f"[{i + 1}] {r['file']}: {steady}" + (f"; {diff}" if diff else ""))
     lines.append(f"scene of [1]: {d['runs'][0]['scene']}")
+    scales = {(ring_units(r).rp, ring_units(r).Omega) for r in records}
+    if ring and len(scales) > 1:
+        lines.append("ring units: each run's own r_p and Omega (they differ here; --si "
+                     "compares in SI units)")
     labw = max((len(q["label"]) for q in d["quantities"]), default=0) + 4
     no_gravity = [i + 1 for i, r in enumerate(records)
                   if r.config.get("gravity", "none") == "none"]

@@ -245,6 +245,9 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
     assert "[1]" in text and "[2]" in text and "theta = 2.0" in text
     # [1] has no self-gravity: its Q is marked as for reference, as `show` does
     assert "Q of [1], runs without self-gravity: for reference" in text
+    # theta = 2 has another Omega: the ring units are each run's own, and said so
+    assert "ring units: each run's own r_p and Omega" in text
+    assert "each run's own" not in _stdout(capsys, ["compare", a, a])
     # every label keeps a gap before its unit (the longest once ran into it)
     labels = {q.label for q in report.QUANTITIES}
     for line in text.splitlines():
