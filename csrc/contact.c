@@ -201,8 +201,14 @@ static int rp_grow(void** p, size_t* cap, size_t n, size_t size){
 
 static int rp_reserve_particles(struct rp_contacts* s, size_t N){
     if (s->cap_N >= N) return 0;
-    struct rp_body* b = realloc(s->body, N*sizeof(*b));
-    if (b) s->body = b;
+    /* whole cache lines: a body is one line (a neighbour's read is one line, not two);
+     * the bodies are rewritten before every use, so nothing is copied over */
+    void* mem = NULL;
+    struct rp_body* b = posix_memalign(&mem, 64, N*sizeof(*b)) == 0 ? mem : NULL;
+    if (b){
+        free(s->body);
+        s->body = b;
+    }
     double* ref = realloc(s->ref, 4*N*sizeof(*ref));
     if (ref) s->ref = ref;
     uint32_t* cur = realloc(s->cursor, N*sizeof(*cur));
