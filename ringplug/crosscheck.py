@@ -198,12 +198,12 @@ def preflight(config: PatchConfig, t_start: float = 0.5) -> Patch:
         raise ValueError(f"t_start must be in [0, 1), got {t_start!r}")
     _check_scene(config)
     probe = Patch(config)  # refuses a bad box/particle set-up here, before any worker starts
-    n_out = probe._steps(config.output_every, 0.25)
-    k = probe._n_total() // n_out  # outputs after the first, one every n_out steps
+    interval = probe.output_interval
+    k = round(probe.t_run / interval)  # outputs after the first
     in_window = k - math.ceil(t_start * k - 1e-9) + 1
     if in_window < _MIN_WINDOW_OUTPUTS:
         need = math.ceil((_MIN_WINDOW_OUTPUTS - 1) / (1.0 - t_start))
-        orbits = need * n_out * config.dt / probe.period
+        orbits = need * interval / probe.period
         raise ValueError(f"the run is too short to compare: its averaging window (t >= "
                          f"{t_start:g} t_end) holds {in_window} outputs, at least "
                          f"{_MIN_WINDOW_OUTPUTS} are needed; run at least {orbits:.3g} orbits "
