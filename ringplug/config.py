@@ -288,6 +288,14 @@ def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
     Tables such as ``[body]``, ``[particles]``, ``[run]`` only group keys: their
     contents are merged into one flat set of keys.  Unknown keys are an error.
     """
+    flat = _flatten(data)
+    known = {k: v for k, v in flat.items() if k in _FIELDS}
+    extra = {k: v for k, v in flat.items() if k not in _FIELDS}
+    return PatchConfig(**known, extra=extra)
+
+
+def _flatten(data: dict[str, Any]) -> dict[str, Any]:
+    """The keys of a (possibly sectioned) mapping in one flat dict."""
     if not isinstance(data, dict):
         raise TypeError(f"a configuration must be a mapping of keys, got {checks.describe(data)}")
     flat: dict[str, Any] = {}
@@ -303,9 +311,7 @@ def config_from_mapping(data: dict[str, Any]) -> PatchConfig:
             if k in flat:
                 raise ValueError(f"configuration key {k!r} given twice")
             flat[k] = v
-    known = {k: v for k, v in flat.items() if k in _FIELDS}
-    extra = {k: v for k, v in flat.items() if k not in _FIELDS}
-    return PatchConfig(**known, extra=extra)
+    return flat
 
 
 # Keys of which a file may give one only: the second is a default the first replaces.
@@ -324,13 +330,7 @@ def refuse_alternatives(keys: Any, where: str) -> None:
 
 def given_keys(data: dict[str, Any]) -> set[str]:
     """The configuration keys a (possibly sectioned) mapping gives."""
-    keys = set()
-    for k, v in data.items():
-        if isinstance(v, dict) and k not in _TABLE_FIELDS and k not in _FIELDS:
-            keys |= set(v)
-        else:
-            keys.add(k)
-    return keys
+    return set(_flatten(data))
 
 
 def load_config(path: str | os.PathLike) -> PatchConfig:
