@@ -129,11 +129,12 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
             cost.book(rec.attrs)
             save_patch(patch, output)
     orbits = patch.config.dt / patch.period  # per step
-    bar = progress_bar(total=n_total * orbits, unit="orbit", disable=not progress,
-                       dynamic_ncols=True,
+    # A resumed run's bar starts where its checkpoint left off (``initial``), so that its
+    # first line in a log and its rate and time left count only this segment's orbits.
+    bar = progress_bar(total=n_total * orbits, initial=sim.steps_done * orbits,
+                       unit="orbit", disable=not progress, dynamic_ncols=True,
                        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
                                   "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
-    bar.update(sim.steps_done * orbits)
     stop = _StopSignals()
     try:
         with stop:

@@ -162,6 +162,19 @@ def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path) -> None:
         assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k
 
 
+def test_a_resumed_runs_progress_starts_at_its_checkpoint(tmp_path, capsys) -> None:
+    # In a batch log the bar's first line is its only line for a minute: a resumed run
+    # must show the orbits its checkpoint holds there, and count its rate from them.
+    part = tmp_path / "part.h5"
+    Patch(**{**SMALL, "orbits": 1.0}).run(part, progress=False)
+    resumed = Patch.resume(part)
+    resumed.config.orbits = 2.0
+    capsys.readouterr()
+    resumed.run(part, progress=True)
+    first = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[0]
+    assert "1.00/2.00 orbits" in first, first
+
+
 def test_ctrl_c_leaves_a_usable_checkpoint_that_resumes(tmp_path) -> None:
     out = tmp_path / "run.h5"
     cfg = tmp_path / "run.toml"
