@@ -22,6 +22,7 @@
 #ifndef RP_GRID_H
 #define RP_GRID_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 #include "ringplug.h"
@@ -68,6 +69,12 @@ static inline int64_t rp_floor(double t){
  * as REBOUND's shear boundary would. */
 static inline void rp_box_wrap(const struct rp_box* b, struct rp_body* p){
     if (!b->periodic_xy) return;
+    /* A body inside the box (nearly every one: the integrators wrap at the end of
+     * each step) is left as it is: with |t| < 0.5 every nearest integer below is
+     * +0.0, so nothing moves and y - Ly*(+0.0) is y, bit for bit.  One test
+     * instead of three roundings (a NaN fails it and takes the full path). */
+    const double tz = b->periodic_z ? p->z*b->invLz : 0.;
+    if ((fabs(p->x*b->invLx) < 0.5) & (fabs(p->y*b->invLy) < 0.5) & (fabs(tz) < 0.5)) return;
     const double nx = rp_nearest(p->x*b->invLx);
     if (nx != 0.){
         p->x -= nx*b->Lx;

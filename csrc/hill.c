@@ -193,8 +193,14 @@ static inline void rp_reset_acceleration(struct reb_particle* p, const double* g
         a[1] += g[1];
         a[2] += g[2];
     }
-    const double now[3] = {p->ax, p->ay, p->az};
-    if (memcmp(a, now, sizeof a) != 0){   /* bit for bit: -0.0 and NaN are changes */
+    /* bit for bit (-0.0 and NaN are changes), compared in integer registers:
+     * a memcmp of the two triples went through the stack (~20 instructions) */
+    uint64_t ua[3], up[3];
+    memcpy(ua, a, sizeof ua);
+    memcpy(&up[0], &p->ax, sizeof up[0]);
+    memcpy(&up[1], &p->ay, sizeof up[1]);
+    memcpy(&up[2], &p->az, sizeof up[2]);
+    if ((ua[0] ^ up[0]) | (ua[1] ^ up[1]) | (ua[2] ^ up[2])){
         p->ax = a[0];
         p->ay = a[1];
         p->az = a[2];
