@@ -18,6 +18,7 @@ benchmarks/BENCHMARKS.md and benchmarks/scaling.png.
 
     python benchmarks/bench_scaling.py [--quick] [--sizes ...]
     python benchmarks/bench_scaling.py --fold 6 [--sizes ...]   # passes folded into ghill vs not
+    python benchmarks/bench_scaling.py --fold 6 --fold-what rejection   # only the rejection test
 """
 
 from __future__ import annotations
@@ -65,11 +66,19 @@ def cost(p: ringplug.Patch, warmup: int, repeats: int, gravity: str) -> dict:
             "builds": p.contacts.builds / max(1, p.contacts.evaluations)}
 
 
-def fold_compare(n: int, gravity: str, warmup: int, pairs: int) -> dict:
+def _set_fold(p: ringplug.Patch, what: str, on: bool) -> None:
+    if what == "rejection":   # only the rejection test in the folded copy loop, at any N
+        p.contacts.fold_rejection_from = 0 if on else 2**62
+    else:
+        p.streaming.fold = p.contacts.fold = on
+
+
+def fold_compare(n: int, gravity: str, warmup: int, pairs: int, what: str = "all") -> dict:
     """CPU ns per particle-step with the passes folded into ghill's loops (the streaming
     sums' and, without gravity, the exact operator's copy loop: `Streaming.fold`,
-    `Contacts.fold`) and done by the operators (the code before the folding), in
-    alternating bursts on one patch."""
+    `Contacts.fold`; what = "rejection": only the operator's rejection test in that
+    loop, `Contacts.fold_rejection_from`) and done by the operators (the code before
+    the folding), in alternating bursts on one patch."""
     p = make(n, gravity)
     k = 50 if gravity != "none" else 1
     steps = max(k, int(WORK / 4 / n) // k * k)
@@ -77,23 +86,23 @@ def fold_compare(n: int, gravity: str, warmup: int, pairs: int) -> dict:
     cost_of: dict[bool, list[float]] = {True: [], False: []}
     for i in range(pairs):
         for fold in ((True, False) if i % 2 else (False, True)):
-            p.streaming.fold = p.contacts.fold = fold
+            _set_fold(p, what, fold)
             with Timer() as t:
                 p.steps(steps)
             cost_of[fold].append(t.cpu / (n * steps))
-    p.streaming.fold = p.contacts.fold = True
+    _set_fold(p, what, True)
     a, b = np.array(cost_of[True]), np.array(cost_of[False])
     return {"N": n, "fold": float(np.median(a)), "operators": float(np.median(b)),
             "ratio": float(np.median(a / b)), "q1": float(np.quantile(a / b, 0.25)),
             "q3": float(np.quantile(a / b, 0.75)), "steps": steps}
 
 
-def main_fold(sizes: list[int], warmup: int, pairs: int) -> None:
+def main_fold(sizes: list[int], warmup: int, pairs: int, what: str = "all") -> None:
     print("| gravity | N | folded (ns/particle-step) | operators | folded / operators "
           "(median of pairs, quartiles) |\n|---|---|---|---|---|")
     for gravity in ("none", "cutoff"):
         for n in sizes:
-            r = fold_compare(n, gravity, warmup, pairs)
+            r = fold_compare(n, gravity, warmup, pairs, what)
             print(f"| {gravity} | {n} | {r['fold'] * 1e9:.1f} | {r['operators'] * 1e9:.1f} | "
                   f"{r['ratio']:.3f} ({r['q1']:.3f}-{r['q3']:.3f}) |", flush=True)
 
@@ -114,9 +123,13 @@ def main() -> None:
     ap.add_argument("--fold", type=int, metavar="PAIRS", default=0,
                     help="only compare the passes folded into ghill's loops with the "
                          "operators' own passes, PAIRS alternating bursts per size (prints)")
+    ap.add_argument("--fold-what", choices=["all", "rejection"], default="all",
+                    help="with --fold: every folded pass (all) or only the exact operator's "
+                         "rejection test in the folded copy loop, at any N (rejection)")
     args = ap.parse_args()
     if args.fold:
-        main_fold(args.sizes or [1000, 10000, 100000, 1000000], args.warmup, args.fold)
+        main_fold(args.sizes or [1000, 10000, 100000, 1000000], args.warmup, args.fold,
+                  args.fold_what)
         return
     sizes = args.sizes or ([1000, 3000, 10000, 30000] if args.quick
                            else [1000, 3000, 10000, 30000, 100000, 300000, 1000000])

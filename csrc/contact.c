@@ -151,6 +151,12 @@ struct rp_contacts {
     uint64_t copied_step;
     size_t copied_N;
     struct rp_contacts_copy_sums copied_sums;
+    /* ... with the free-flight rejection pass, for the list of generation
+     * rejected_gen, from reject_from particles on (Contacts.fold_rejection_from) */
+    uint64_t reject_from;
+    int rejected;
+    uint64_t rejected_gen;
+    uint64_t folded_rejections;
 };
 
 static void rp_contacts_free(void* p){
@@ -1150,13 +1156,6 @@ static struct rp_contacts* rp_contacts_exact_state(struct reb_simulation* r){
     return NULL;
 }
 
-/* Row states of the exact operator's sweeps: the row has an entry the threaded
- * free-flight test did not reject; has an entry with a non-zero flag; holds a
- * body some pair has moved in this step (set by the sweeps). */
-#define RP_ROW_LIVE 1u
-#define RP_ROW_FLAGGED 2u
-#define RP_ROW_DIRTY 4u
-
 /* The transpose of the current list (see struct rp_contacts), if it is not made
  * for this list yet.  Returns 0, or -1 (no memory). */
 static int rp_list_transpose(struct rp_contacts* s, size_t N){
@@ -1241,6 +1240,19 @@ struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double 
     struct rp_contacts_copy c = rp_copy_make(r, s, &box, N, fabs(dt), kick);
     c.add = add;
     c.gravity = gravity;
+    /* The rejection pass too, when the list of this step is known (it is if the
+     * operator does not rebuild it: checked there by its generation). */
+    if (c.with_list && N >= s->reject_from && !rp_reserve_marks(s, s->row[N], N)
+        && !rp_grow((void**)&s->rstate, &s->cap_rstate, N, 1)){
+        c.reject = 1;
+        c.hh = 0.5*fabs(dt);   /* the operator's h = |dt|, hh = 0.5*h */
+        c.row = s->row;
+        c.col = s->col;
+        c.flag = s->flag;
+        c.rej = s->mark;
+        c.moved = s->pmark;
+        c.rstate = s->rstate;
+    }
     return c;
 }
 
@@ -1252,6 +1264,8 @@ void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_co
     s->copied_step = r->steps_done;
     s->copied_N = r->N > 0 ? (size_t)r->N : 0;
     s->copied_sums = *sums;
+    s->rejected = c->reject;
+    s->rejected_gen = s->list_gen;
     if (c->gravity) rp_gravity_cache_added(r, c->gravity);
 }
 
@@ -1270,6 +1284,21 @@ uint64_t rp_contacts_folded(const void* state){
     return s ? s->folded_copies : 0;
 }
 
+/* The rejection pass folded from this many particles on (Contacts.fold_rejection_from;
+ * from < 0: unchanged); returns the previous value (0 without a state). */
+uint64_t rp_contacts_set_reject_from(void* state, int64_t from){
+    struct rp_contacts* s = state;
+    if (s == NULL) return 0;
+    const uint64_t was = s->reject_from;
+    if (from >= 0) s->reject_from = (uint64_t)from;
+    return was;
+}
+
+uint64_t rp_contacts_folded_rejections(const void* state){
+    const struct rp_contacts* s = state;
+    return s ? s->folded_rejections : 0;
+}
+
 int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     int kicked = 0;
     struct rp_contacts* s = rp_contacts_exact_state(r);
@@ -1280,6 +1309,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     /* ghill's first loop gave the kick with the copy (contact_copy.h) */
     s->copied = s->copied && s->copied_step == r->steps_done && s->copied_N == N;
     if (s->copied) kicked = 1;
+    const int rejected = s->copied && s->rejected;
+    s->rejected = 0;
     struct reb_particle* const ps = r->particles;
     const double h = fabs(dt);
     struct rp_box box;
@@ -1319,6 +1350,10 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     const uint8_t* const flag = s->flag;
     const struct rp_body* const body = s->body;
     const double hh = 0.5*h;   /* the expressions of rp_op_pair's test, bit for bit */
+    /* ghill's first loop tested the rows whose partners it had copied (for this
+     * list: not rebuilt since) and zeroed `moved`: only its pending rows are left */
+    const int pending_only = rejected && s->list_gen == s->rejected_gen;
+    if (pending_only) s->folded_rejections++;
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
     RP_PROF(4, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1)
@@ -1326,24 +1361,12 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     RP_PROF(4, 1);
     #pragma omp for schedule(static) nowait
     for (size_t i = 0; i < N; i++){
-        const struct rp_body* bi = &body[i];
-        moved[i] = 0;
-        uint8_t live = 0, flagged = 0;
-        for (uint32_t p = row[i]; p < row[i + 1]; p++){
-            const struct rp_body* bj = &body[col[p]];
-            double dx, dy, dz, dvy;
-            rp_box_separation(&box, bi, bj, &dx, &dy, &dz, &dvy);
-            const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
-            uint8_t out = 0;
-            if (gap > 0.){
-                const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
-                out = gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh;
-            }
-            rej[p] = out;
-            live |= !out;
-            flagged |= flag[p] != 0;
+        if (pending_only){
+            if (rstate[i] & RP_ROW_PENDING) rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
+            continue;
         }
-        rstate[i] = (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
+        moved[i] = 0;
+        rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
     }
     RP_PROF(4, 2);
     }
@@ -1437,6 +1460,7 @@ struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct re
     s->pub.head.free_state = rp_contacts_free;
     s->need_build = 1;
     s->has_pst = ext;
+    s->reject_from = RP_REJECT_FROM;
     if (rp_force_setup(rebx, force, &s->pub.head, rp_contacts_update, 1) != 0){
         free(s);
         return NULL;

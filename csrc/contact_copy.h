@@ -39,7 +39,40 @@ struct rp_contacts_copy {
     const double* add;       /* NULL, or the self-gravity's cached accelerations (3 per
                                 particle), which ghill's loop adds before the kick */
     struct rebx_force* gravity;   /* the self-gravity force of `add` */
+    /* The operator's free-flight rejection pass, run in the same loop a lag of
+     * RP_REJECT_LAG particles behind the copy (below); reject = 0: left to it. */
+    int reject;
+    double hh;               /* half the step (s) */
+    const uint32_t* row;     /* the current Verlet list (CSR, j ascending in a row) */
+    const uint32_t* col;
+    const uint8_t* flag;
+    uint8_t* rej;            /* per entry: rejected */
+    uint8_t* moved;          /* per particle: moved by a pair (zeroed here) */
+    uint8_t* rstate;         /* per row: RP_ROW_* */
 };
+
+/* Row states of the exact operator's sweeps (contact.c): the row has an entry
+ * the threaded free-flight test did not reject; has an entry with a non-zero
+ * flag; holds a body some pair has moved in this step (set by the sweeps); its
+ * test is still to do (an entry's body was not copied yet when ghill's loop
+ * reached the row: the operator tests it). */
+#define RP_ROW_LIVE 1u
+#define RP_ROW_FLAGGED 2u
+#define RP_ROW_DIRTY 4u
+#define RP_ROW_PENDING 8u
+
+/* Rows the copy loop leaves behind before testing them: a row's partners lie in
+ * its own and the next two grid columns of the cache order (order.c), a few
+ * hundred particles on; 2048 bodies behind the copy (128 kB) are still in the
+ * core's caches, where the separate pass read them from memory at large N. */
+#define RP_REJECT_LAG 2048
+
+/* From this many particles on by default: where the bodies have long left the
+ * caches when the separate pass reads them.  Measured (CPU, one thread, tau0 =
+ * 0.05 square boxes, alternating processes): -14 % per particle-step at N = 1e6,
+ * no gain at 1e5, +5-15 % at 1.4e4 (there the separate pass's tight loop over
+ * bodies still in the caches is faster). */
+#define RP_REJECT_FROM 262144
 
 /* The reductions of the copy loop (max, &, |: exact in any order). */
 struct rp_contacts_copy_sums {
@@ -95,6 +128,41 @@ static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct
         *radius_changed |= (b.r != q[3]);
     }
     c->body[i] = b;
+}
+
+/* The free-flight rejection of the operator's pairs (rp_op_pair's cheap test, the
+ * same expressions bit for bit) for every entry of row i at the bodies' state
+ * before the sweeps: rej per entry; returns the row's RP_ROW_LIVE / FLAGGED bits. */
+static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_body* body,
+                                    const uint32_t* row, const uint32_t* col,
+                                    const uint8_t* flag, uint8_t* rej, size_t i, double hh){
+    const struct rp_body* bi = &body[i];
+    uint8_t live = 0, flagged = 0;
+    for (uint32_t p = row[i]; p < row[i + 1]; p++){
+        const struct rp_body* bj = &body[col[p]];
+        double dx, dy, dz, dvy;
+        rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
+        const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
+        uint8_t out = 0;
+        if (gap > 0.){
+            const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
+            out = gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh;
+        }
+        rej[p] = out;
+        live |= !out;
+        flagged |= flag[p] != 0;
+    }
+    return (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
+}
+
+/* Row k, once the copy loop has written body `last` (and every body of its chunk
+ * from k on): tested if all its partners are copied (j <= last: a row's j are
+ * ascending), else left pending for the operator. */
+static inline void rp_reject_lagged(const struct rp_contacts_copy* c, size_t k, size_t last){
+    const uint32_t a = c->row[k], e = c->row[k + 1];
+    c->rstate[k] = e == a || c->col[e - 1] <= last
+        ? rp_reject_row(&c->box, c->body, c->row, c->col, c->flag, c->rej, k, c->hh)
+        : (uint8_t)RP_ROW_PENDING;
 }
 
 #endif

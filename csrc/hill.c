@@ -54,6 +54,9 @@
 #include "threads.h"
 #include "prof.h"
 
+/* Particles per block of ghill's first loop (the rejection pass follows it). */
+#define RP_COPY_BLOCK 256
+
 int rp_hill_invalid(const struct rp_hill* h){
     if (!(isfinite(h->Omega) && isfinite(h->kappa) && isfinite(h->nu2))) return 1;
     if (!(h->Omega > 0.) || !(h->kappa > 0.)) return 1;
@@ -491,13 +494,28 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     RP_PROF(2, 1);
     double* const record = fold.start;
     const struct rp_contacts_copy cp = copy;   /* private: no reloads through pointers */
-    #pragma omp for schedule(static) nowait
-    for (size_t i = 0; i < N; i++){
-        if (record) rp_streaming_record(record + 4*i, &ps[i]);
-        rp_flow_apply(&f, &ps[i]);
-        if (reset) rp_reset_acceleration(&ps[i], cp.add ? cp.add + 3*i : NULL);
-        if (cp.state) rp_contacts_copy_one(&cp, &ps[i], i, &rmax, &v2max, &u2max, &ok,
-                                           &radius_changed);
+    /* By hand, in blocks, the static schedule's chunk [lo, hi) of this thread:
+     * after each block the rows RP_REJECT_LAG behind get the operator's
+     * free-flight rejection (contact_copy.h), in a loop of their own (the drift
+     * loop stays lean); the chunk's last rows at its end, those with partners
+     * in a later chunk left pending. */
+    size_t lo, hi;
+    rp_static_range(N, &lo, &hi);
+    size_t next = lo;   /* the first row not yet tested */
+    for (size_t b0 = lo; b0 < hi; b0 += RP_COPY_BLOCK){
+        const size_t b1 = hi - b0 > RP_COPY_BLOCK ? b0 + RP_COPY_BLOCK : hi;
+        for (size_t i = b0; i < b1; i++){
+            if (record) rp_streaming_record(record + 4*i, &ps[i]);
+            rp_flow_apply(&f, &ps[i]);
+            if (reset) rp_reset_acceleration(&ps[i], cp.add ? cp.add + 3*i : NULL);
+            if (cp.state) rp_contacts_copy_one(&cp, &ps[i], i, &rmax, &v2max, &u2max, &ok,
+                                               &radius_changed);
+        }
+        if (cp.reject){
+            for (size_t i = b0; i < b1; i++) cp.moved[i] = 0;
+            const size_t upto = b1 == hi ? hi : (b1 - lo > RP_REJECT_LAG ? b1 - RP_REJECT_LAG : lo);
+            for (; next < upto; next++) rp_reject_lagged(&cp, next, b1 - 1);
+        }
     }
     RP_PROF(2, 2);
     }

@@ -50,4 +50,19 @@ static inline int rp_threads_for(int setting, size_t n){
 #endif
 }
 
+/* The calling thread's items [*lo, *hi) of n under a static schedule, split as
+ * libgomp splits `schedule(static)` (the first n % team threads one item more),
+ * so that a loop split by hand touches the particles each thread owns in the
+ * other loops.  Outside a parallel region, or without OpenMP: [0, n). */
+static inline void rp_static_range(size_t n, size_t* lo, size_t* hi){
+#ifdef RP_OPENMP
+    const size_t t = (size_t)omp_get_thread_num(), team = (size_t)omp_get_num_threads();
+#else
+    const size_t t = 0, team = 1;
+#endif
+    const size_t q = n/team, rem = n%team;
+    *lo = t*q + (t < rem ? t : rem);
+    *hi = *lo + q + (t < rem ? 1u : 0u);
+}
+
 #endif

@@ -134,6 +134,10 @@ lib.rp_contacts_set_fold.restype = ctypes.c_int
 lib.rp_contacts_set_fold.argtypes = [ctypes.c_void_p, ctypes.c_int]
 lib.rp_contacts_folded.restype = ctypes.c_uint64
 lib.rp_contacts_folded.argtypes = [ctypes.c_void_p]
+lib.rp_contacts_set_reject_from.restype = ctypes.c_uint64
+lib.rp_contacts_set_reject_from.argtypes = [ctypes.c_void_p, ctypes.c_int64]
+lib.rp_contacts_folded_rejections.restype = ctypes.c_uint64
+lib.rp_contacts_folded_rejections.argtypes = [ctypes.c_void_p]
 lib.rp_zeta_for_eps.restype = ctypes.c_double
 lib.rp_zeta_for_eps.argtypes = [ctypes.c_double]
 
@@ -727,6 +731,32 @@ class Contacts:
     def folded_copies(self) -> int:
         """Evaluations so far whose copy loop ghill's first drift ran."""
         return int(lib.rp_contacts_folded(self._address))
+
+    @property
+    def fold_rejection_from(self) -> int:
+        """From how many particles on ghill's folded copy loop also runs the exact
+        operator's free-flight rejection test of the list's pairs.
+
+        With the copy folded (`fold`) and the list of the step known, ghill tests
+        each row of the list a fixed lag behind its copy, while the bodies are still
+        in the core's caches, instead of the operator's separate pass over them
+        (csrc/contact_copy.h): the same tests, the same bits.  It pays where the
+        bodies leave the caches (default 262144 particles: -14 % CPU time per
+        particle-step at N = 1e6) and costs below (the separate pass is faster at
+        N = 14324).  0: at any N; a larger N than the simulation's: never.
+        """
+        return int(lib.rp_contacts_set_reject_from(self._address, -1))
+
+    @fold_rejection_from.setter
+    def fold_rejection_from(self, n: int) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
+            raise ValueError(f"fold_rejection_from must be an integer >= 0, got {n!r}")
+        lib.rp_contacts_set_reject_from(self._address, int(n))
+
+    @property
+    def folded_rejections(self) -> int:
+        """Evaluations so far whose rejection test ghill's first loop ran."""
+        return int(lib.rp_contacts_folded_rejections(self._address))
 
     def read_accumulators(self) -> ContactSums:
         """Return the sums since the last read and reset them to zero."""

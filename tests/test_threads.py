@@ -104,6 +104,41 @@ def test_folded_copy_loop_same_bits_as_the_operators(threads, gravity):
     assert runs[True][3] == (400 if gravity == "none" else 400 - 8) and runs[False][3] == 0
 
 
+@pytest.mark.parametrize("gravity", ["none", "cutoff"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_folded_rejection_same_bits_as_the_operators_pass(threads, gravity):
+    """ghill's first loop also runs the exact operator's free-flight rejection test,
+    each row a lag of 2048 particles behind its copy, rows with a partner not yet
+    copied (in a later thread's chunk, or further ahead) left to the operator
+    (csrc/contact_copy.h): the same tests on the same bodies, so the same bits,
+    impacts and builds as the operator's own pass.  N = 6000 (> the lag plus a
+    block): rows tested mid-chunk, in the chunk's tail and pending; the cache-order
+    sort puts most partners within the lag, the drift since moves some beyond."""
+    runs = {}
+    for from_n in (0, 10**9):
+        p = ringplug.Patch(N=6000, tau0=0.3, seed=6, threads=threads, progress=False,
+                           gravity=gravity, gravity_every=50)
+        p.contacts.fold_rejection_from = from_n
+        assert p.contacts.fold_rejection_from == from_n
+        p.sort()
+        p.sim.steps(300)
+        runs[from_n] = (_state(p.sim), p.contacts.impacts, p.contacts.builds,
+                        p.contacts.folded_rejections)
+    assert np.array_equal(runs[0][0], runs[10**9][0])
+    assert runs[0][1:3] == runs[10**9][1:3]
+    assert runs[0][1] > 0 and runs[0][2] >= 2   # contacts and rebuilt lists
+    # every step but the list builds (and, with gravity, the refreshes) was folded
+    assert 0 < runs[0][3] < 300 and runs[10**9][3] == 0
+
+
+def test_fold_rejection_from_refuses_bad_values():
+    p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
+    assert p.contacts.fold_rejection_from == 262144   # the default (contact_copy.h)
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises(ValueError, match="fold_rejection_from"):
+            p.contacts.fold_rejection_from = bad
+
+
 def _handovers(sim) -> int:
     import ctypes
 
