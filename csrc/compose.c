@@ -38,19 +38,19 @@
 
 /* ------------------------------------------------------------ operators --- */
 
-static int rp_in_step_list(const struct rebx_node* n, const struct rebx_operator* op){
+const struct rebx_node* rp_step_node(const struct rebx_node* n, const struct rebx_operator* op){
     for (; n != NULL; n = n->next){
         const struct rebx_step* s = n->object;
-        if (s != NULL && s->operator == op) return 1;
+        if (s != NULL && s->operator == op) return n;
     }
-    return 0;
+    return NULL;
 }
 
 /* 1 if op is an updater that REBOUNDx left without a step (adopted below). */
 static int rp_operator_unplaced(const struct rebx_extras* rebx, const struct rebx_operator* op){
     return op != NULL && op->operator_type == REBX_OPERATOR_UPDATER && op->step_function != NULL
-        && !rp_in_step_list(rebx->pre_timestep_modifications, op)
-        && !rp_in_step_list(rebx->post_timestep_modifications, op);
+        && rp_step_node(rebx->pre_timestep_modifications, op) == NULL
+        && rp_step_node(rebx->post_timestep_modifications, op) == NULL;
 }
 
 int rp_operators_pending(const struct reb_simulation* r){

@@ -384,6 +384,12 @@ static int rp_is_ghill(const struct reb_simulation* r){
     return name != NULL && strcmp(name, "ghill") == 0;
 }
 
+/* 1 if the step check below refuses a step dt. */
+static int rp_dt_refused(const struct rp_contact_params* prm, double dt){
+    return prm->check_dt && prm->t_contact > 0. && prm->min_steps > 0.
+        && prm->min_steps*fabs(dt) > prm->t_contact;
+}
+
 /* The step check at a sampled evaluation: refuse a step shorter than
  * min_steps per contact (a contact spanning ~1 step gains energy with the
  * explicit force), warn once below 10 (FORCE scheme only; the effective law
@@ -391,7 +397,7 @@ static int rp_is_ghill(const struct reb_simulation* r){
 static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_params* prm, int exact){
     if (!prm->check_dt || !(prm->t_contact > 0.)) return 0;
     const double dt = fabs(r->dt);
-    if (prm->min_steps > 0. && prm->min_steps*dt > prm->t_contact){
+    if (rp_dt_refused(prm, dt)){
         rp_fail(r, "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
                 "in %.3g steps; at least %g are needed: shorten sim.dt (at most %g s) or "
                 "lengthen t_contact.", dt, prm->t_contact, prm->t_contact/dt, prm->min_steps,
@@ -432,24 +438,37 @@ static struct rp_contacts_copy rp_copy_make(const struct reb_simulation* r, stru
  * *kicked (may be NULL) is set to 1 once the kick is given.  Returns 0, or -1
  * after reporting an error (before the kick for the errors found before the
  * copy loop). */
+/* The checks before the copy loop, in this order: 0 if they pass (then *box is
+ * the box at r->t and the copies have room), else the first that fails. */
+enum { RP_COPY_READY, RP_COPY_TOO_MANY, RP_COPY_BAD_BOX, RP_COPY_BAD_SKIN, RP_COPY_NO_MEMORY };
+static int rp_copy_checks(const struct reb_simulation* r, struct rp_contacts* s, size_t N,
+                          struct rp_box* box){
+    const double skin = s->pub.params.skin;
+    if (N >= UINT32_MAX) return RP_COPY_TOO_MANY;
+    if (rp_box_of_simulation(r, box)) return RP_COPY_BAD_BOX;
+    if (!(isfinite(skin) && skin >= 0.)) return RP_COPY_BAD_SKIN;
+    if (rp_reserve_particles(s, N ? N : 1)) return RP_COPY_NO_MEMORY;
+    return RP_COPY_READY;
+}
+
 static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
                                struct reb_particle* ps, size_t N, struct rp_box* box,
                                double window, double kick, int* kicked){
     struct rp_contact_params* const prm = &s->pub.params;
-    if (N >= UINT32_MAX){
+    switch (rp_copy_checks(r, s, N, box)){
+    case RP_COPY_READY:
+        break;
+    case RP_COPY_TOO_MANY:
         rp_fail(r, "ringplug contacts: more than 2^32 - 2 particles.");
         return -1;
-    }
-    if (rp_box_of_simulation(r, box)){
+    case RP_COPY_BAD_BOX:
         rp_fail(r, "ringplug contacts: unsupported boundary or a box with a non-finite or "
                    "non-positive size (root_size, N_root_x/y/z) or shear rate (OMEGA).");
         return -1;
-    }
-    if (!(isfinite(prm->skin) && prm->skin >= 0.)){
+    case RP_COPY_BAD_SKIN:
         rp_fail(r, "ringplug contacts: the skin must be finite and >= 0 m.");
         return -1;
-    }
-    if (rp_reserve_particles(s, N ? N : 1)){
+    default:
         rp_fail(r, "ringplug contacts: out of memory.");
         return -1;
     }
@@ -1227,13 +1246,9 @@ struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double 
     }
     if (s == NULL || s->no_fold) return none;
     /* What the operator checks before its copy loop (and reports): left to it. */
-    const struct rp_contact_params* prm = &s->pub.params;
     const size_t N = r->N > 0 ? (size_t)r->N : 0;
     struct rp_box box;
-    if ((prm->check_dt && prm->t_contact > 0. && prm->min_steps > 0.
-         && prm->min_steps*fabs(r->dt) > prm->t_contact)
-        || N >= UINT32_MAX || rp_box_of_simulation(r, &box)
-        || !(isfinite(prm->skin) && prm->skin >= 0.) || rp_reserve_particles(s, N ? N : 1)){
+    if (rp_dt_refused(&s->pub.params, r->dt) || rp_copy_checks(r, s, N, &box) != RP_COPY_READY){
         return none;
     }
     s->copied = 0;

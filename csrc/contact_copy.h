@@ -67,12 +67,13 @@ struct rp_contacts_copy {
  * core's caches, where the separate pass read them from memory at large N. */
 #define RP_REJECT_LAG 2048
 
-/* From this many particles on by default: where the bodies have long left the
- * caches when the separate pass reads them.  Measured (CPU, one thread, tau0 =
- * 0.05 square boxes, alternating processes): -14 % per particle-step at N = 1e6,
- * no gain at 1e5, +5-15 % at 1.4e4 (there the separate pass's tight loop over
- * bodies still in the caches is faster). */
-#define RP_REJECT_FROM 262144
+/* From this many particles on by default: where the bodies (64 bytes each) no
+ * longer fit the core's L2 cache when the separate pass reads them.  Measured
+ * (bench_scaling.py --fold 4 --fold-what rejection: CPU, one thread, tau0 = 0.05
+ * square boxes, alternating bursts): folded / separate 1.034 at N = 14324 (there
+ * the separate pass's tight loop over cached bodies is faster), 0.946 at 1e5,
+ * 0.854 at 1e6 without gravity; 0.995, 0.954, 0.898 with the cut-off gravity. */
+#define RP_REJECT_FROM 65536
 
 /* The reductions of the copy loop (max, &, |: exact in any order). */
 struct rp_contacts_copy_sums {

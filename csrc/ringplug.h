@@ -122,6 +122,8 @@ int rp_operators_adopt(struct reb_simulation* r);
 /* 1 if rp_operators_adopt would give an operator its steps (and run the first
  * half at once) in the next ghill/ghill_rk4 step. */
 int rp_operators_pending(const struct reb_simulation* r);
+/* The node of op's step in the REBOUNDx step list starting at n, or NULL. */
+const struct rebx_node* rp_step_node(const struct rebx_node* n, const struct rebx_operator* op);
 
 /* 1 if op is the after-step operator of ringplug's guard (compose.c) or of its
  * streaming sums (streaming.c): the post-step operators that ghill's boundary

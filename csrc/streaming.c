@@ -91,22 +91,13 @@ static struct rp_streaming* rp_streaming_of(struct reb_simulation* r, struct reb
     return rebx_get_param(r->extras, op->ap, RP_PARAM_STATE);
 }
 
-/* The node of op's step in the list starting at n, or NULL. */
-static const struct rebx_node* rp_step_of(const struct rebx_node* n, const struct rebx_operator* op){
-    for (; n != NULL; n = n->next){
-        const struct rebx_step* st = n->object;
-        if (st != NULL && st->operator == op) return n;
-    }
-    return NULL;
-}
-
 /* 1 if ghill may record the start of this step in its first drift loop:
  * nothing that can move a particle runs between this operator and that loop
  * (see the top of the file). */
 static int rp_streaming_start_foldable(struct reb_simulation* r, const struct rebx_operator* op){
     const struct rebx_extras* rebx = r->extras;
     if (rebx == NULL || !rp_integrator_is_ghill(r)) return 0;
-    const struct rebx_node* n = rp_step_of(rebx->pre_timestep_modifications, op);
+    const struct rebx_node* n = rp_step_node(rebx->pre_timestep_modifications, op);
     if (n == NULL) return 0;
     for (n = n->next; n != NULL; n = n->next){
         const struct rebx_step* st = n->object;

@@ -741,9 +741,10 @@ class Contacts:
         each row of the list a fixed lag behind its copy, while the bodies are still
         in the core's caches, instead of the operator's separate pass over them
         (csrc/contact_copy.h): the same tests, the same bits.  It pays where the
-        bodies leave the caches (default 262144 particles: -14 % CPU time per
-        particle-step at N = 1e6) and costs below (the separate pass is faster at
-        N = 14324).  0: at any N; a larger N than the simulation's: never.
+        bodies leave the caches (default from 65536 particles: -5 % CPU time per
+        particle-step at N = 1e5, -15 % at 1e6) and costs below (+3 % at N = 14324,
+        where the separate pass reads bodies still cached).  0: at any N; a larger
+        N than the simulation's: never.
         """
         return int(lib.rp_contacts_set_reject_from(self._address, -1))
 

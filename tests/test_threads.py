@@ -133,7 +133,7 @@ def test_folded_rejection_same_bits_as_the_operators_pass(threads, gravity):
 
 def test_fold_rejection_from_refuses_bad_values():
     p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
-    assert p.contacts.fold_rejection_from == 262144   # the default (contact_copy.h)
+    assert p.contacts.fold_rejection_from == 65536   # the default (contact_copy.h)
     for bad in (-1, 1.5, True, "3"):
         with pytest.raises(ValueError, match="fold_rejection_from"):
             p.contacts.fold_rejection_from = bad
