@@ -144,11 +144,10 @@ static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_bo
         double dx, dy, dz, dvy;
         rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
         const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
-        uint8_t out = 0;
-        if (gap > 0.){
-            const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
-            out = gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh;
-        }
+        /* without a branch on gap > 0 (pairs in contact and not alternate along a
+         * dense row: a mispredicted branch each time) */
+        const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
+        const uint8_t out = (gap > 0.) & (gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh);
         rej[p] = out;
         live |= !out;
         flagged |= flag[p] != 0;
