@@ -123,10 +123,15 @@ def main() -> None:
     ap.add_argument("--fold", type=int, metavar="PAIRS", default=0,
                     help="only compare the passes folded into ghill's loops with the "
                          "operators' own passes, PAIRS alternating bursts per size (prints)")
+    ap.add_argument("--no-t2", action="store_true",
+                    help="only the scaling with N (no T2 against T1; with --no-write: a "
+                         "shorter run for a quiet window)")
     ap.add_argument("--fold-what", choices=["all", "rejection"], default="all",
                     help="with --fold: every folded pass (all) or only the exact operator's "
                          "rejection test in the folded copy loop, at any N (rejection)")
     args = ap.parse_args()
+    if args.no_t2 and not args.no_write:
+        ap.error("--no-t2 needs --no-write (the section holds both tables)")
     if args.fold:
         main_fold(args.sizes or [1000, 10000, 100000, 1000000], args.warmup, args.fold,
                   args.fold_what)
@@ -146,7 +151,7 @@ def main() -> None:
                   f"{r['builds']:.3f}", flush=True)
         scaling[gravity] = rows
     t2 = []
-    for gravity in ("none", "cutoff", "tree"):
+    for gravity in () if args.no_t2 else ("none", "cutoff", "tree"):
         for n in (1432, 14324):
             r1 = cost(make(n, gravity, "T1"), args.warmup, repeats, gravity)
             r2 = cost(make(n, gravity, "T2"), args.warmup, repeats, gravity)
