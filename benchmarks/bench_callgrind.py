@@ -31,6 +31,10 @@ instruction counts (valgrind), which do not depend on the load of a shared machi
   are not time: memory traffic and the cost of waking a thread are not in them (see
   bench_threads.py's ceiling).
 
+* ``reject``: the exact operator's free-flight rejection test run in ghill's copy loop
+  (`Contacts.fold_rejection_from` = 0) against its separate pass, at N = 14324 and 1e5
+  (and 1e6 without --quick): instructions and cachegrind's D1 misses per particle-step.
+
 * ``fold``: the passes folded into ghill's loops (the streaming sums' start
   record and crossing test, `Streaming.fold`; the exact operator's copy loop,
   `Contacts.fold`; both the default) against the operators' own passes, i.e. the
@@ -38,7 +42,8 @@ instruction counts (valgrind), which do not depend on the load of a shared machi
   misses per particle-step at N = 1432, 14324 (and 1e5 without --quick), tau0 =
   0.05 square boxes, no gravity.
 
-    python benchmarks/bench_callgrind.py [--quick] [--parts ratio cache serial fold] [--no-write]
+    python benchmarks/bench_callgrind.py [--quick] [--no-write]
+        [--parts ratio cache serial fold reject]
 
 Results: section "Instruction counts (bench_callgrind.py)" of BENCHMARKS.md.
 Run time: --quick ~4 min, full ~12 min (valgrind runs 30-100x slower); serial
@@ -90,6 +95,14 @@ def child(case: str, n: int, steps: int, warmup: int, sort: int) -> None:
             p.sort()
         sim.steps(warmup)
         sim.steps(steps)
+        return
+    if case.startswith("reject"):   # reject-on / reject-off: the rejection test's fold
+        side = math.sqrt(n * math.pi / 0.05)
+        p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1,
+                           progress=False)
+        p.contacts.fold_rejection_from = 0 if case == "reject-on" else 2**62
+        p.steps(warmup)
+        p.sim.steps(steps)
         return
     if case.startswith("fold"):   # fold-on / fold-off: tau0 = 0.05 square boxes
         side = math.sqrt(n * math.pi / 0.05)
@@ -196,7 +209,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", nargs="+", default=["ratio", "cache", "serial"],
-                    choices=["ratio", "cache", "serial", "fold"])
+                    choices=["ratio", "cache", "serial", "fold", "reject"])
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     from _report import machine, write_section
@@ -286,6 +299,23 @@ def main() -> None:
             lines.append(f"| {n} | {ir['fold-on']:.1f} | {ir['fold-off']:.1f} | "
                          f"{d1['fold-on']:.2f} | {d1['fold-off']:.2f} | {ll['fold-on']:.2f} | "
                          f"{ll['fold-off']:.2f} |")
+    if "reject" in args.parts:
+        lines += ["", "The exact operator's rejection test in ghill's copy loop "
+                  "(`Contacts.fold_rejection_from` 0) against its separate pass (tau0 = 0.05 "
+                  "square boxes, ghill, exact contacts, no gravity, after the cache-order "
+                  "sort; per particle-step, difference of S and 2S steps; callgrind Ir inside "
+                  "reb_simulation_step, cachegrind D1 data misses, reads + writes):", "",
+                  "| N | Ir folded | Ir separate | D1 misses folded | separate |",
+                  "|---|---|---|---|---|"]
+        for n in ((14324, 100_000) if args.quick else (14324, 100_000, 1_000_000)):
+            steps, warm = (40, 20) if n == 14324 else ((6, 4) if n == 100_000 else (2, 2))
+            ir = {c: per_step("callgrind", c, n, steps, warm, "Ir")
+                  for c in ("reject-on", "reject-off")}
+            d1 = {c: per_step("cachegrind", c, n, steps, warm, "D1mr+D1mw")
+                  for c in ("reject-on", "reject-off")}
+            print(f"reject N={n}: Ir {ir}, D1 misses {d1}", flush=True)
+            lines.append(f"| {n} | {ir['reject-on']:.1f} | {ir['reject-off']:.1f} | "
+                         f"{d1['reject-on']:.2f} | {d1['reject-off']:.2f} |")
     text = "\n".join(lines)
     if args.no_write:
         print(text)
