@@ -491,6 +491,7 @@ def _run_run(args: argparse.Namespace) -> int:
                           if asked else " (extend it with --orbits or --t-end)"))
                 _print(_summary_table(out))
                 return 0  # nothing to do: the file is left as it is
+            patch.check_effects()  # the CLI cannot add the user's REBOUNDx effects back
         else:
             if os.path.exists(out) and not args.overwrite:
                 raise FileExistsError(f"{out!r} exists: pass --overwrite to replace it or "

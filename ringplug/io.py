@@ -14,7 +14,13 @@ series against its time coordinate ``t``, ``group="snapshots"`` the particles ag
                                  cost up to its last save, summed over resumed
                                  segments; cpu counts every thread), worker
                                  (host/name of the Dask worker of the last segment,
-                                 sweeps only), sha256,
+                                 sweeps only), reboundx_user_effects (JSON text:
+                                 the REBOUNDx forces and operators present at the
+                                 save that are not ringplug's, a list of {"kind":
+                                 "force"|"operator", "name", "type": a force's
+                                 "pos"/"vel"/"none", an operator's "updater"/
+                                 "recorder", "n_params": parameters set on the
+                                 effect}; "[]" for none; `ringplug.effects`), sha256,
                                  sha256_config, sha256_checkpoint (see Integrity)
     /config               attrs: every configuration key that is set, typed (numbers,
                           strings, float arrays; unset keys are absent), SI units
@@ -54,6 +60,9 @@ omega_c and omega_c_both, ...) also a ``definition``
 
 Resume (`ringplug.Patch.resume`) continues from /checkpoint with the stored
 configuration; only the run length (orbits or t_end) may change, to extend the run.
+REBOUND's checkpoint does not hold REBOUNDx effects: a run whose reboundx_user_effects
+lists some continues only once the resumed simulation has them again (added in Python;
+`ringplug run --resume` refuses such a file).
 
 Appending.  A run writes its file once (`write_run`) and then, at each checkpoint,
 appends (`append_run`): the new outputs and snapshots go to the end of resizable

@@ -34,7 +34,7 @@ import numpy as np
 import rebound
 import scipy.constants
 
-from . import checks, io
+from . import checks, effects, io
 from ._lib import lib, reboundx  # noqa: F401  (loaded after ringplug's C library: see _lib.py)
 from .body import Frequencies
 from .config import (
@@ -214,6 +214,10 @@ class Patch:
         self._checkpoint_t = math.nan  # time of the checkpoint last written (s)
         # time (s) and impact count of the last measurement: omega_c is measured from it
         self._last_measure: tuple[float, int] | None = None
+        # the user's REBOUNDx effects its run file recorded (a resumed patch): `run`
+        # refuses to continue until the simulation has them again
+        self._recorded_effects: list[dict[str, Any]] = []
+        self._resumed_from = ""
 
     # -- set-up -----------------------------------------------------------
     def _body_frequencies(self) -> Frequencies:
@@ -481,6 +485,7 @@ class Patch:
             The C code stopped the integration (`ringplug.runner.stopped_by_error`).
         """
         self.config.validate()  # fields may have been changed since construction
+        self.check_effects()
         if output is None:
             return run_patch(self, None, progress)
         resuming = bool(self.history.n_outputs)
@@ -579,6 +584,21 @@ class Patch:
             sim.steps(chunk)
             if sim._status > 0:
                 return
+
+    def check_effects(self) -> None:
+        """Refuse to continue a resumed run without the user's REBOUNDx effects.
+
+        Its run file records the REBOUNDx forces and operators that were not
+        ringplug's (`ringplug.effects`); REBOUND's checkpoint does not save them.
+
+        Raises
+        ------
+        ValueError
+            The simulation lacks one of them (the message names it and how to add it).
+        """
+        why = effects.missing_message(self._recorded_effects, self.sim, self._resumed_from)
+        if why is not None:
+            raise ValueError(why)
 
     # -- files ------------------------------------------------------------
     def save(self, path: str | os.PathLike, complete: bool = False) -> None:
@@ -715,6 +735,11 @@ class Patch:
                                            history.n_snapshots)
         patch.history = history
         patch._checkpoint_t = sim.t
+        try:
+            patch._recorded_effects = effects.decode(rec.attrs.get(effects.ATTRIBUTE))
+        except ValueError as exc:
+            raise io.RunFileError(f"{where}: {exc}") from None
+        patch._resumed_from = os.fspath(path)
         # the baseline of the impact frequency: the last measurement before the checkpoint
         if "measure_t" in rec.checkpoint:
             patch._last_measure = (float(rec.checkpoint["measure_t"][0]),

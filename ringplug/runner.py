@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import rebound
 
-from . import io
+from . import effects, io
 from ._lib import reboundx
 from .diagnostics import summarize
 
@@ -247,6 +247,7 @@ def save_patch(patch: Patch, path: str | os.PathLike, complete: bool = False) ->
     rec = patch.history
     rec.attrs.update(provenance(patch))
     rec.attrs["complete"] = bool(complete)
+    rec.attrs[effects.ATTRIBUTE] = effects.encode(effects.user_effects(patch.sim))
     rec.config = patch.config.to_dict()
     f = patch.frequencies
     rec.body = {"Omega": f.Omega, "kappa": f.kappa, "nu2": f.nu2, "Psi": f.Psi,
