@@ -27,7 +27,9 @@
  * (a token: selecting the integrator again makes REBOUND create a fresh state
  * without frequencies); for the Hill force that the integrator is one that
  * integrates a velocity-dependent force correctly (ias15, bs) and the force is
- * still among REBOUNDx's forces.  Otherwise it reports a REBOUND error (which
+ * still among REBOUNDx's forces; and, whatever the integrator, that REBOUND's
+ * additional_forces is still REBOUNDx's walk while REBOUNDx has forces (a
+ * function set there replaces them all).  Otherwise it reports a REBOUND error (which
  * stops the integration), keeps a copy of the particles and the time, and
  * after the step puts them back: no step is ever taken without the Hill terms.
  */
@@ -151,6 +153,38 @@ int rp_guard_problem(const struct rp_guard* g, struct reb_simulation* r, char* m
     return 0;
 }
 
+/* REBOUNDx's forces (the Hill force under ias15 and bs, contacts with the force
+ * scheme, self-gravity, any other) act only through r->additional_forces =
+ * rebx_additional_forces, which REBOUNDx sets when a force is added.  A function
+ * set there afterwards (sim.additional_forces = f, a usual REBOUND habit) would
+ * drop them all without a word: 0 if they still act, else 1 with the reason in
+ * msg.  Not part of rp_guard_problem: the Hill state is intact, so the handles
+ * stay valid, and adding a REBOUNDx force (the advice) sets the walk again. */
+static int rp_forces_detached(const struct reb_simulation* r, char* msg, size_t n){
+    if (r->additional_forces == rebx_additional_forces) return 0;
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL || rebx->additional_forces == NULL) return 0;
+    /* REBOUND keeps 255 characters of a message (REB_STRING_SIZE_MAX): the names
+     * get what the advice leaves, "..." when cut. */
+    char names[38] = "";
+    size_t used = 0;
+    for (const struct rebx_node* nd = rebx->additional_forces; nd; nd = nd->next){
+        const struct rebx_force* f = nd->object;
+        const int w = snprintf(names + used, sizeof names - used, "%s%s", used ? ", " : "",
+                               f && f->name ? f->name : "?");
+        if (w < 0 || (size_t)w >= sizeof names - used){
+            strcpy(names + sizeof names - 4, "...");
+            break;
+        }
+        used += (size_t)w;
+    }
+    snprintf(msg, n, "ringplug: sim.additional_forces was replaced after attach, dropping "
+             "REBOUNDx's forces (%s): step refused. Add your force as a REBOUNDx force "
+             "instead (ringplug.extras_for(sim): create_force, add_force; README, REBOUNDx).",
+             names);
+    return 1;
+}
+
 static struct rp_guard* rp_guard_of(struct reb_simulation* r, struct rebx_operator* op){
     return r->extras ? rebx_get_param(r->extras, op->ap, RP_PARAM_STATE) : NULL;
 }
@@ -159,7 +193,9 @@ static void rp_guard_start(struct reb_simulation* r, struct rebx_operator* op, c
     struct rp_guard* g = rp_guard_of(r, op);
     if (g == NULL) return;
     char msg[768];
-    if (!rp_guard_problem(g, r, msg, sizeof msg)) return;
+    if (!rp_guard_problem(g, r, msg, sizeof msg) && !rp_forces_detached(r, msg, sizeof msg)){
+        return;
+    }
     /* REBOUND's steps() goes on stepping after an error; report it once. */
     if (r->status != REB_STATUS_GENERIC_ERROR) reb_simulation_error(r, msg);
     r->status = REB_STATUS_GENERIC_ERROR;

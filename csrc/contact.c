@@ -1209,10 +1209,6 @@ int rp_contacts_operator_pending(struct reb_simulation* r){
     return rp_contacts_exact_state(r) != NULL;
 }
 
-/* REBOUNDx 5.1.0's force walk, which it sets as r->additional_forces (declared
- * in its internal core.h). */
-void rebx_additional_forces(struct reb_simulation* sim);
-
 struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double dt, double kick){
     struct rp_contacts_copy none = {0};
     /* The acceleration update between ghill's first loop and the operator must

@@ -130,6 +130,11 @@ const struct rebx_node* rp_step_node(const struct rebx_node* n, const struct reb
  * hand-over (hill.c) knows to read nothing it changes. */
 int rp_guard_is_end(const struct rebx_operator* op);
 int rp_streaming_is_end(const struct rebx_operator* op);
+/* REBOUNDx 5.1.0's force walk, which it sets as r->additional_forces when a
+ * force is added (exported by libreboundx; declared in its internal core.h, not
+ * reboundx.h). */
+void rebx_additional_forces(struct reb_simulation* sim);
+
 /* 1 if op is the guard's before-step operator, which moves no particle (it
  * refuses a step instead: compose.c). */
 int rp_guard_is_start(const struct rebx_operator* op);

@@ -486,6 +486,79 @@ def test_a_second_reboundx_extras_is_refused_at_the_next_step(integrator: str) -
     assert sim.t == t and np.array_equal(all_states(sim), before)   # no step taken
 
 
+def guarded_sim(integrator: str) -> rebound.Simulation:
+    """ias15/bs: the Hill force alone; ghill/rk4: a patch with contacts and cut-off
+    self-gravity (REBOUNDx forces under every integrator)."""
+    if integrator in ("ghill", "rk4"):
+        return patch_sim(integrator)
+    sim = new_sim(X0)
+    attach(sim, integrator, DT)
+    return sim
+
+
+def no_force(sim: object, force: object, particles: object, N: int) -> None:
+    """A REBOUNDx force callback that adds nothing."""
+
+
+@pytest.mark.parametrize("integrator", ALL)
+def test_replacing_additional_forces_after_attach_is_refused(integrator: str) -> None:
+    # REBOUNDx's forces (the Hill force under ias15/bs; contacts and self-gravity
+    # under all four) act only through REBOUND's additional_forces pointer, which a
+    # function of the user's own would replace: the trial's ias15 free particle then
+    # ran without Coriolis and tidal terms, without a word.
+    sim = guarded_sim(integrator)
+    sim.steps(2)
+    before, t, steps = all_states(sim), sim.t, sim.steps_done
+    sim.additional_forces = lambda s: None           # the usual REBOUND habit
+    names = "ringplug_hill" if integrator in ("ias15", "bs") else "ringplug_.*"
+    with pytest.raises(RuntimeError, match=r"sim.additional_forces was replaced after "
+                       rf"attach, dropping REBOUNDx's forces \({names}\): step refused\. "
+                       r"Add your force as a REBOUNDx force instead \(ringplug.extras_for"
+                       r"\(sim\): create_force, add_force; README, REBOUNDx\)\.$"):
+        sim.steps(1)
+    assert sim.t == t and sim.steps_done == steps    # no step taken
+    assert np.array_equal(all_states(sim), before)
+
+
+def test_the_advice_for_a_replaced_additional_forces_works() -> None:
+    # Adding the force through REBOUNDx, as the refusal says, sets REBOUNDx's walk
+    # again: the run then goes on bit for bit as one that never replaced it
+    # (a force that adds nothing changes no bit).
+    ref = guarded_sim("ias15")
+    ref.steps(5)
+    sim = guarded_sim("ias15")
+    sim.steps(2)
+    sim.additional_forces = lambda s: None
+    with pytest.raises(RuntimeError, match="sim.additional_forces was replaced"):
+        sim.steps(1)
+    rebx = ringplug.extras_for(sim)
+    f = rebx.create_force("my_force")
+    f.force_type = "vel"
+    f.update_accelerations = no_force
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "REBOUNDx Warning: additional_forces was set")
+        rebx.add_force(f)
+    sim.steps(3)
+    assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
+
+
+def test_own_additional_forces_without_reboundx_forces_is_allowed() -> None:
+    # Under ghill without contacts or gravity REBOUNDx carries no force: a
+    # function in additional_forces is then the only force and does act.
+    sim = new_sim(X0)
+    attach(sim, "ghill", DT)
+    free = new_sim(X0)
+    attach(free, "ghill", DT)
+
+    def push(s: object) -> None:
+        sim.particles[1].az += 1e-9                  # m/s^2
+
+    sim.additional_forces = push
+    sim.steps(10)
+    free.steps(10)
+    assert sim.particles[1].vz != free.particles[1].vz
+
+
 @pytest.mark.parametrize("integrator", ALL)
 def test_attach_twice_raises(integrator: str) -> None:
     sim = new_sim(X0)
