@@ -56,9 +56,11 @@ def restore(sim: rebound.Simulation) -> Restored:
     sums from the record.  Continuing then gives the same trajectory, bit for
     bit, as a run that was never saved, provided the save fell on a gravity
     refresh (``steps_done % every == 0``; otherwise gravity is refreshed at the
-    first step and a warning says so).  Counters and sums (impacts, pressures,
-    streaming flux) start again from zero; other REBOUNDx effects (not
-    ringplug's) must be added again by hand.
+    first step and a warning says so) and the contacts have no friction (the
+    file holds neither the tangential springs nor the spins: they start from
+    zero, and a warning says so; a run file's checkpoint holds them).  Counters
+    and sums (impacts, pressures, streaming flux) start again from zero; other
+    REBOUNDx effects (not ringplug's) must be added again by hand.
 
     Parameters
     ----------
@@ -110,6 +112,12 @@ def restore(sim: rebound.Simulation) -> Restored:
             out.contacts = add_contacts(sim, p.pop("eps_n"), **p)
             if skin is not None:
                 out.contacts.skin = skin
+            if out.contacts.friction > 0.0:
+                warnings.warn(
+                    "friction's tangential springs and the particles' spins are not in a "
+                    "REBOUND .bin file: the run continues from zero springs and spins; resume "
+                    "from a ringplug run file's checkpoint (ringplug run --resume, "
+                    "Patch.resume) to continue bit for bit", RuntimeWarning, stacklevel=2)
         elif kind == "gravity":
             from .gravity import add_self_gravity
 

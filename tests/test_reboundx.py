@@ -618,7 +618,7 @@ def test_rebound_gravity_unasked_warns_and_asked_is_silent() -> None:
 
 
 # ---------------------------------------------------------- 6. restore ---
-def patch_sim(integrator: str, seed: int = 1) -> rebound.Simulation:
+def patch_sim(integrator: str, seed: int = 1, friction: float = 0.0) -> rebound.Simulation:
     """A small self-gravitating, colliding shear patch built by hand."""
     rng = np.random.default_rng(seed)
     sim = rebound.Simulation()
@@ -636,7 +636,7 @@ def patch_sim(integrator: str, seed: int = 1) -> rebound.Simulation:
     for q in pts:
         sim.add(m=3770.0, r=1.0, x=q[0], y=q[1], z=q[2], vx=rng.normal(0, 2e-3),
                 vy=FREQS.Psi * q[0] + rng.normal(0, 2e-3), vz=rng.normal(0, 1e-3))
-    ringplug.add_contacts(sim, 0.5, t_contact=40.0)
+    ringplug.add_contacts(sim, 0.5, t_contact=40.0, friction=friction)
     ringplug.add_self_gravity(sim, "cutoff", every=5, cutoff=20.0)
     ringplug.add_streaming_flux(sim)
     return sim
@@ -666,6 +666,31 @@ def test_restore_continues_bit_for_bit(integrator: str, tmp_path) -> None:
     assert restored.contacts.impacts > 0             # the patch collides after restore
     assert np.array_equal(all_states(a), all_states(b))
     assert a.t == b.t
+
+
+def test_restore_with_friction_warns_that_springs_and_spins_start_from_zero(tmp_path) -> None:
+    # Friction's per-pair tangential springs and the particles' spins live in the
+    # contact force's C state, which a REBOUND .bin file does not hold: restore
+    # says so once, and the warning is deserved (the continuation differs).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")              # the friction accuracy warning
+        a = patch_sim("ghill", friction=0.5)
+    a.steps(100)                                     # a gravity refresh (every 5)
+    b = reload(a, str(tmp_path / "sim.bin"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        restored = ringplug.restore(b)
+    said = [w for w in caught if "tangential springs" in str(w.message)]
+    assert len(said) == 1 and said[0].category is RuntimeWarning
+    assert "\n" not in str(said[0].message)
+    assert re.search(r"friction's tangential springs and the particles' spins are not in a "
+                     r"REBOUND \.bin file: the run continues from zero springs and spins; "
+                     r"resume from a ringplug run file's checkpoint", str(said[0].message))
+    assert restored.contacts.friction == 0.5
+    assert not np.any(restored.contacts.spins())     # what the warning says
+    a.steps(300)
+    b.steps(300)
+    assert not np.array_equal(all_states(a), all_states(b))
 
 
 def test_restore_from_a_simulationarchive_snapshot(tmp_path) -> None:
