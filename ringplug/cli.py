@@ -454,6 +454,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 
 def _run_run(args: argparse.Namespace) -> int:
     from . import io
+    from .config import default_r_gc
     from .patch import Interrupted, Patch, config_from_mapping, load_config
 
     if args.resume and args.overwrite:
@@ -507,7 +508,11 @@ def _run_run(args: argparse.Namespace) -> int:
         if config is not None and not args.config:
             _print("ringplug run: the built-in default scene (ringplug.cli.DEFAULT_SCENE; "
                    "README: The default scene)")
+        c = patch.config
+        r_note = (f" ({c.preset}'s rings: the preset's default)"
+                  if c.preset is not None and c.r_gc == default_r_gc(c.preset) else "")
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
+               f"r_gc = {c.r_gc:.6g} m{r_note}, "
                f"Omega = {f.Omega:.6g} rad/s, kappa = {f.kappa:.6g} rad/s, "
                f"nu^2 = {f.nu2:.6g} s^-2, {orbits_text(patch.t_end / patch.period)} "
                f"(~{_duration(e['cpu_seconds'])}, "

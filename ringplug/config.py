@@ -53,7 +53,10 @@ class PatchConfig:
     theta : float
         Axis ratio a_z/a_r (> 0; < 1 oblate, > 1 prolate).
     r_gc : float
-        Distance of the patch's guiding centre from the body's centre (m).
+        Distance of the patch's guiding centre from the body's centre (m); default
+        1e8 m (Saturn's B ring), with a ``preset`` that preset's ring radius
+        (``ringplug.PRESETS[name].ring_radius``: Chariklo's ring C1R at 390.6 km).
+        Beyond `FAR_RADII` body radii a warning says it is far outside any ring.
     frequencies, scaled_frequencies : list of 3 floats or None
         See above.
     preset : str or None
@@ -142,7 +145,7 @@ class PatchConfig:
     mass: float = SATURN_MASS
     density: float = SATURN_DENSITY
     theta: float = 1.0
-    r_gc: float = 1.0e8
+    r_gc: float = None  # type: ignore[assignment]  # set by validate: see r_gc above
     frequencies: list[float] | None = None
     scaled_frequencies: list[float] | None = None
     preset: str | None = None
@@ -198,6 +201,8 @@ class PatchConfig:
         ValueError
             A field outside its allowed range, naming it, its value and the range.
         """
+        if self.r_gc is None:
+            self.r_gc = default_r_gc(self.preset)
         for name, unit in _POSITIVE:
             v = getattr(self, name)
             if v is not None or name not in _OPTIONAL:
@@ -276,6 +281,41 @@ class PatchConfig:
             else:
                 lines.append(f"{k} = {v!r}")
         return "\n".join(lines) + "\n"
+
+
+DEFAULT_R_GC = 1.0e8  # m: Saturn's B ring, the paper's distance
+#: Body radii beyond which r_gc is far outside any ring region: the farthest dense ring
+#: known, Quaoar's Q1R (Morgado et al. 2023, Nature 614, 239), lies at about 7.4 of
+#: Quaoar's radii, more than twice its Roche limit; 20 radii leave a margin of almost three.
+FAR_RADII = 20.0
+
+
+def default_r_gc(preset: str | None) -> float:
+    """The default ``r_gc`` (m): the preset's ring radius, or `DEFAULT_R_GC`."""
+    if preset is None:
+        return DEFAULT_R_GC
+    from .multipole import PRESETS
+    from .multipole import preset as build
+
+    build(preset)  # an unknown name: refused, listing the known ones
+    return PRESETS[preset.lower()].ring_radius
+
+
+def warn_if_far(body: Any, r_gc: float, preset: str | None, steps_per_orbit: float) -> None:
+    """Warn when ``r_gc`` (m) lies beyond `FAR_RADII` radii of ``body`` (its mean
+    radius, or for a multipole without one its reference radius)."""
+    radius = getattr(body, "effective_radius", None) or getattr(body, "mean_radius", None) \
+        or getattr(body, "R", None)
+    if radius is None or not r_gc > FAR_RADII * radius:
+        return
+    import warnings
+
+    where = (f"; {preset}'s rings are at r_gc = {default_r_gc(preset):.4g} m, the default "
+             "with this preset" if preset is not None else "")
+    warnings.warn(f"r_gc = {r_gc:.4g} m is {r_gc / radius:.3g} body radii (of "
+                  f"{radius:.4g} m) from the centre, far outside any ring region (known "
+                  f"dense rings lie within 8 radii; warned beyond {FAR_RADII:g}): an orbit "
+                  f"takes {steps_per_orbit:.3g} steps there{where}", stacklevel=5)
 
 
 _FIELDS = {f.name for f in dataclasses.fields(PatchConfig)} - {"extra"}

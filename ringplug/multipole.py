@@ -384,6 +384,9 @@ class Preset(NamedTuple):
     description: str
     source: str
     body: Multipole | Spheroid
+    #: m: the default ``r_gc`` of a run with this preset (`ringplug.PatchConfig`), a
+    #: distance inside the body's rings
+    ring_radius: float = 1.0e8
 
 
 # Saturn's gravity from Cassini's Grand Finale orbits: Iess, L., Militzer, B., Kaspi, Y.,
@@ -408,6 +411,10 @@ SATURN_MEAN_RADIUS = 58232.0e3  # m
 CHARIKLO_A_R = 144.9e3  # m
 CHARIKLO_OBLATENESS = 0.213
 CHARIKLO_DENSITY = 1000.0  # kg/m^3, assumed
+# Chariklo's inner, denser ring C1R: radius 390.6 +- 3.3 km (Braga-Ribas et al. 2014,
+# Nature 508, 72); C2R lies at 404.8 km.
+CHARIKLO_C1R = 390.6e3  # m
+# Saturn's presets keep ringplug's default distance, 100,000 km: the B ring.
 
 
 def _presets() -> dict[str, Preset]:
@@ -432,6 +439,7 @@ def _presets() -> dict[str, Preset]:
             "(Sec. 6.1.1); density: an assumption",
             Spheroid(a_r=CHARIKLO_A_R, theta=1.0 - CHARIKLO_OBLATENESS,
                      density=CHARIKLO_DENSITY),
+            ring_radius=CHARIKLO_C1R,
         ),
     }
 

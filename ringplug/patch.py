@@ -43,6 +43,7 @@ from .config import (
     config_frequencies,
     config_from_mapping,
     load_config,
+    warn_if_far,
 )
 from .diagnostics import Box, impact_frequency, particle_state, snapshot
 from .gravity import CUTOFF_RP, check_cutoff
@@ -222,8 +223,12 @@ class Patch:
     # -- set-up -----------------------------------------------------------
     def _body_frequencies(self) -> Frequencies:
         """Ω, κ, ν of the configuration (before the Hill terms hold them)."""
-        self.body = config_body(self.config)  # None when frequencies are given directly
-        return config_frequencies(self.config, self.body)
+        c = self.config
+        self.body = config_body(c)  # None when frequencies are given directly
+        f = config_frequencies(c, self.body)
+        if self.body is not None:
+            warn_if_far(self.body, c.r_gc, c.preset, f.period / c.dt)
+        return f
 
     def _box_size(self) -> tuple[float, float]:
         c = self.config

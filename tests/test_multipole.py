@@ -4,6 +4,7 @@ Roche radius, presets and the configuration keys."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -247,6 +248,40 @@ def test_toml_body_preset_and_multipole_keys_give_the_bodys_frequencies(tmp_path
     scaled = config_from_mapping({"preset": "saturn", "scaled_frequencies": [1.0, 1.0, 1.0]})
     f = Patch(scaled, N=10).frequencies  # relative to Saturn's point mass: Keplerian
     assert f.kappa == pytest.approx(f.Omega, rel=1e-15) and f.nu == pytest.approx(f.Omega)
+
+
+def test_a_preset_without_r_gc_puts_the_patch_in_its_rings(tmp_path, capsys):
+    from ringplug.cli import main
+
+    cfg = tmp_path / "chariklo.toml"
+    cfg.write_text('[body]\npreset = "chariklo"\n[particles]\nN = 10\nbox_x = 60.0\n'
+                   'box_y = 60.0\norbits = 0.25\n')
+    c = load_config(cfg)
+    # Chariklo's ring C1R (Braga-Ribas et al. 2014), not Saturn's 1e8 m
+    assert c.r_gc == PRESETS["chariklo"].ring_radius == 390.6e3
+    assert Patch(c).frequencies == preset("chariklo").frequencies(390.6e3)
+    assert load_config(cfg).to_dict()["r_gc"] == 390.6e3  # stored explicitly in a run file
+    assert config_from_mapping({"preset": "saturn"}).r_gc == 1.0e8  # Saturn: as before
+    assert config_from_mapping({}).r_gc == 1.0e8
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # 2.9 radii: no far-away warning
+        assert main(["run", str(cfg), "-o", str(tmp_path / "c.h5"), "--no-progress"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "r_gc = 390600 m (chariklo's rings: the preset's default)" in first, first
+
+
+def test_r_gc_far_outside_any_ring_region_warns_with_the_steps_an_orbit_takes():
+    # 1e8 m is 747 radii of Chariklo (mean radius 133.8 km): Omega = 2.6e-8 rad/s
+    with pytest.warns(UserWarning, match=r"r_gc = 1e\+08 m is 747 body radii .* an orbit "
+                      r"takes 9.71e\+07 steps there; chariklo's rings are at r_gc = "
+                      r"3.906e\+05 m"):
+        Patch(preset="chariklo", r_gc=1e8, N=10, box_x=60.0, box_y=60.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Saturn's B ring, 1.7 radii; 19.9 radii of Chariklo
+        Patch(N=10, box_x=60.0, box_y=60.0)
+        Patch(preset="chariklo", r_gc=19.9 * preset("chariklo").effective_radius, N=10,
+              box_x=60.0, box_y=60.0)
 
 
 @pytest.mark.parametrize("keys, match", [
