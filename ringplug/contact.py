@@ -1049,7 +1049,9 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
     isolated head-on impacts (touches spread over a step) with the simulation's
     integrator, scheme and ``sim.dt`` and stores the measured restitution and
     duration as `Contacts.effective`; it warns if either is off by more than
-    `EFFECTIVE_LAW_TOLERANCE` (1 %); not measured (``effective`` None) above
+    `EFFECTIVE_LAW_TOLERANCE` (1 %), naming a shorter step at which the same
+    impacts were measured within it (for the default contact with ε_n = 0.1 under
+    ghill's force scheme, the one friction has: 0.15 s); not measured (``effective`` None) above
     2000 steps per contact, where every scheme is within 0.1 %.  The exact scheme
     is exact there (to round-off).  For the force scheme the calibration is exact for a resolved
     contact only; a finite step adds an error that depends on the integrator and
@@ -1255,12 +1257,54 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
         contacts.effective = eff = contacts.effective_law()
         if eff is not None and (abs(eff.eps_error) > EFFECTIVE_LAW_TOLERANCE
                                 or abs(eff.duration_error) > EFFECTIVE_LAW_TOLERANCE):
+            found = _step_within_tolerance(contacts, dt, eff)
+            options = ["shorten the step"]
+            if found is not None:
+                shorter, there = found
+                options[0] += (f": at sim.dt = {shorter:g} s these impacts are within it "
+                               f"(restitution {there.eps_error:+.2%}, duration "
+                               f"{there.duration_error:+.2%})")
+            options.append("lengthen t_contact")
+            if mu == 0.0 and eff.scheme == "force":
+                options.append("use ghill's exact scheme")
+            advice = ", ".join(options[:-1]) + " or " + options[-1]
+            if mu > 0.0:   # friction has the force scheme only (_resolve_scheme)
+                advice += " (friction needs the 'force' scheme)"
             warnings.warn(
                 f"at sim.dt = {dt:g} s the {eff.integrator!r} integrator ({eff.scheme!r} "
                 f"scheme) gives isolated impacts a restitution of {eff.eps_mean:.4g} "
                 f"(+-{eff.eps_spread:.2g} over touch phases; {eff.eps_error:+.1%}) and a "
                 f"duration of {eff.duration_mean:.4g} s ({eff.duration_error:+.1%}) instead "
                 f"of {eff.eps_nominal:.4g} and {eff.t_contact_nominal:.4g} s (tolerance "
-                f"{EFFECTIVE_LAW_TOLERANCE:.0%}): shorten the step, lengthen t_contact or use "
-                "ghill's exact scheme", RuntimeWarning, stacklevel=2)
+                f"{EFFECTIVE_LAW_TOLERANCE:.0%}): {advice}", RuntimeWarning,
+                stacklevel=2)
     return contacts
+
+
+def _step_within_tolerance(contacts: Contacts, dt: float,
+                           eff: EffectiveLaw) -> tuple[float, EffectiveLaw] | None:
+    """A step (s, two significant digits) at which isolated impacts meet
+    `EFFECTIVE_LAW_TOLERANCE`, and what was measured there; None if none was found
+    within `EFFECTIVE_LAW_MAX_STEPS` steps per contact.
+
+    The force scheme's errors fall about in proportion to the step (first order:
+    -14 %, -5.9 %, -2.9 %, -1.5 % at 2.5, 1.25, 0.625, 0.3125 s for the default
+    contact), so each try aims at 0.9 of the tolerance from the last measurement,
+    and the step is taken only once measured.
+    """
+    def worst(e: EffectiveLaw) -> float:
+        return max(abs(e.eps_error), abs(e.duration_error))
+
+    h, e = dt, eff
+    for _ in range(8):
+        h *= min(0.9, 0.9 * EFFECTIVE_LAW_TOLERANCE / max(worst(e), 1e-300))
+        digit = 10.0 ** (math.floor(math.log10(h)) - 1)
+        h = round(math.floor(h / digit) * digit, -int(math.floor(math.log10(digit))))
+        if h <= 0.0 or eff.t_contact_nominal / h > EFFECTIVE_LAW_MAX_STEPS:
+            return None
+        e = contacts.effective_law(h)
+        if e is None:
+            return None
+        if worst(e) <= EFFECTIVE_LAW_TOLERANCE:
+            return h, e
+    return None

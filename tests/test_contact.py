@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
 
 import numpy as np
 import pytest
@@ -393,6 +394,43 @@ def test_effective_law_of_each_scheme_is_measured_at_set_up():
         ringplug.add_contacts(two_particle_sim(), 0.5, t_contact=10.0, scheme="exact")
     with pytest.raises(ValueError, match="scheme must be one of"):
         ringplug.add_contacts(two_particle_sim(), 0.5, t_contact=10.0, scheme="implicit")
+
+
+def test_the_step_warning_with_friction_names_a_step_that_meets_the_tolerance():
+    # Friction needs the force scheme (add_contacts refuses 'exact' with it), so the
+    # warning at the paper's step must not send the user there; the step it names
+    # instead must give isolated impacts within the 1 % tolerance (measured here
+    # again), and be the ~1 % step, not just any short one: twice it is outside.
+    sim = shear_sim(KEPLER, 40.0, dt=2.5)
+    sim.add(m=1.0, r=1.0)
+    with pytest.warns(RuntimeWarning, match="gives isolated impacts") as caught:
+        contacts = ringplug.add_contacts(sim, 0.1, friction=0.5)
+    (msg,) = [str(w.message) for w in caught if "gives isolated impacts" in str(w.message)]
+    assert "or use ghill's exact scheme" not in msg and "\n" not in msg
+    found = re.search(r"shorten the step: at sim\.dt = ([0-9.e-]+) s these impacts are "
+                      r"within it \(restitution ([+-][0-9.]+)%, duration ([+-][0-9.]+)%\) "
+                      r"or lengthen t_contact \(friction needs the 'force' scheme\)$", msg)
+    assert found, msg
+    dt_ok = float(found.group(1))
+    tol = ringplug.contact.EFFECTIVE_LAW_TOLERANCE
+    def worst(e):
+        return max(abs(e.eps_error), abs(e.duration_error))
+    there = contacts.effective_law(dt_ok)
+    assert dt_ok < 2.5 and worst(there) <= tol
+    assert float(found.group(2)) == pytest.approx(100 * there.eps_error, abs=0.01)
+    assert worst(contacts.effective_law(2 * dt_ok)) > tol
+    with pytest.raises(ValueError, match="friction > 0 needs scheme 'force'"):
+        ringplug.add_contacts(shear_sim(KEPLER, 40.0, dt=2.5), 0.1, friction=0.5,
+                              scheme="exact")
+
+
+def test_the_step_warning_without_friction_still_offers_the_exact_scheme():
+    sim = shear_sim(KEPLER, 40.0, dt=2.5)
+    sim.add(m=1.0, r=1.0)
+    with pytest.warns(RuntimeWarning, match=r"shorten the step: at sim\.dt = [0-9.e-]+ s "
+                      r"these impacts are within it .*, lengthen t_contact or use ghill's "
+                      r"exact scheme$"):
+        ringplug.add_contacts(sim, 0.1, scheme="force")
 
 
 @pytest.mark.parametrize(("integrator", "scheme", "dt", "need"),
