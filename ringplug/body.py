@@ -827,8 +827,8 @@ class Spheroid:
         inside = ra <= self._a_r
         if np.any(inside):
             raise ValueError(
-                f"r must be > a_r = {self._a_r} m (a ring outside the body's equator), "
-                f"got r = {ra[inside].flat[0]} m"
+                f"r must be > a_r = {checks.short(self._a_r)} m (a ring outside the body's "
+                f"equator), got r = {checks.short(ra[inside].flat[0])} m"
             )
         # (r − a)(r + a) keeps λ accurate for rings just outside the surface.
         return (ra - self._a_r) * (ra + self._a_r) / self._a_r**2

@@ -31,8 +31,18 @@ import numpy as np
 __all__ = [
     "real", "finite", "positive", "nonnegative", "in_range", "integer", "one_of",
     "finite_vector", "input_file", "output_file", "output_dir", "creatable_dir", "load_toml",
-    "describe",
+    "describe", "short",
 ]
+
+
+def short(x: float) -> str:
+    """A number for a message: 4 significant digits, ``5.822e7`` rather than
+    ``58223860.33151405`` or ``5.822e+07``."""
+    text = f"{float(x):.4g}"
+    if "e" in text:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}e{int(exponent)}"
+    return text
 
 
 def describe(value: object) -> str:

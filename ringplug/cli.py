@@ -27,6 +27,7 @@ import numpy as np
 
 from . import __version__, checks
 from .body import Spheroid, shear_rate, xi_of
+from .config import check_outside
 from .multipole import PRESETS, Multipole, preset
 
 # The paper's θ range (Tables 1-2), used for figures when no --theta-range is given.
@@ -256,6 +257,8 @@ def _frequency_rows(bodies: Sequence[Spheroid | Multipole], args: argparse.Names
     rows = []
     for body in bodies:
         r = _ring_radii(body, args)
+        check_outside(body, r, "--radius" if args.radius is not None else
+                      "the radius from --zeta")
         with np.errstate(all="ignore"):  # under/overflow is refused below, by the values
             sq = body.frequency_squares(r, method=args.method)
             ref = body.equivalent_sphere().frequency_squares(r, method=args.method)

@@ -13,6 +13,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from . import checks
 
 __all__ = ["PatchConfig", "config_body", "config_frequencies", "config_from_mapping",
@@ -441,7 +443,33 @@ def config_frequencies(c: PatchConfig, body: Any = None) -> Any:
         return f
     body = body if body is not None else config_body(c)
     if c.scaled_frequencies is not None:
-        ref = body.equivalent_sphere().frequencies(c.r_gc)
+        sphere = body.equivalent_sphere()
+        check_outside(sphere, c.r_gc, "r_gc")
+        ref = sphere.frequencies(c.r_gc)
         ks, os_, ns = map(float, c.scaled_frequencies)
         return Frequencies.from_scaled(ks, os_, ns, ref)
+    check_outside(body, c.r_gc, "r_gc")
     return body.frequencies(c.r_gc)
+
+
+def check_outside(body: Any, r: Any, key: str) -> None:
+    """Refuse ring radii ``r`` (m) on or inside ``body`` (a spheroid's equatorial
+    radius a_r, a multipole's reference radius R), naming ``key``, the key or option
+    the user gave them with.
+
+    Raises
+    ------
+    ValueError
+        One line: the key, the limit and the first offending radius, rounded.
+    """
+    from .body import Spheroid
+
+    if isinstance(body, Spheroid):
+        limit, what, why = body.a_r, "a_r", "the body's equatorial radius: a ring lies outside it"
+    else:
+        limit, what, why = body.R, "R", ("the reference radius: the harmonic series "
+                                         "describes the field outside that sphere")
+    inside = [float(x) for x in np.atleast_1d(np.asarray(r, dtype=float)) if not x > limit]
+    if inside:
+        raise ValueError(f"{key} must be > {what} = {checks.short(limit)} m ({why}), "
+                         f"got {key} = {checks.short(inside[0])} m")

@@ -199,8 +199,9 @@ class Multipole:
         inside = ra <= self._R
         if np.any(inside):
             raise ValueError(
-                f"r must be > R = {self._R} m (the harmonic series describes the field "
-                f"outside the sphere of the reference radius), got r = {ra[inside].flat[0]} m"
+                f"r must be > R = {checks.short(self._R)} m (the harmonic series describes the "
+                f"field outside the sphere of the reference radius), got r = "
+                f"{checks.short(ra[inside].flat[0])} m"
             )
         return ra
 

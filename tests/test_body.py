@@ -299,9 +299,9 @@ def test_bad_body_parameters_raise_clear_value_errors(kwargs, match):
 
 def test_bad_ring_and_particle_inputs_raise_clear_value_errors():
     body = Spheroid(a_r=1e5, theta=0.3, density=1e3)
-    with pytest.raises(ValueError, match="r must be > a_r = 100000.0 m.*got r = 100000.0"):
+    with pytest.raises(ValueError, match="r must be > a_r = 1e5 m.*got r = 1e5 m"):
         body.frequencies(1e5)
-    with pytest.raises(ValueError, match="r must be > a_r.*got r = 50000.0"):
+    with pytest.raises(ValueError, match="r must be > a_r.*got r = 5e4 m"):
         body.frequency_squares([2e5, 5e4])
     with pytest.raises(ValueError, match="r must be finite and > 0 m, got nan"):
         body.frequency_squares([2e5, math.nan])
@@ -380,17 +380,31 @@ def test_cli_frequencies_plot_writes_a_figure(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, match", [
     (["--theta", "0"], "theta must be finite and > 0"),
-    (["--theta", "1", "--radius", "1e3"], "r must be > a_r"),
+    # the option the user typed and the limit rounded, not the library's r and 58223860.33...
+    (["--theta", "1", "--radius", "1e6"],
+     r"error: --radius must be > a_r = 5\.822e7 m \(the body's equatorial radius: a ring "
+     r"lies outside it\), got --radius = 1e6 m$"),
+    (["--theta", "1", "--zeta", "0.5"], r"the radius from --zeta must be > a_r = 5\.822e7 m"),
     (["--theta-range", "1", "2", "1"], "--theta-range"),
 ])
 def test_cli_bad_input_exits_2_with_message(argv, match, capsys):
     base = ["frequencies", "--mass", "5.68e26", "--density", "687"]
-    if "--radius" not in argv:
+    if "--radius" not in argv and "--zeta" not in argv:
         argv = argv + ["--radius", "1e8"]
     assert main(base + argv) == 2
     err = capsys.readouterr().err
     assert "ringplug frequencies: error:" in err
-    assert re.search(match, err)
+    assert re.search(match, err.strip()), err
+
+
+def test_a_ring_inside_the_body_in_a_configuration_names_r_gc(tmp_path):
+    cfg = tmp_path / "inside.toml"
+    cfg.write_text("[body]\nr_gc = 1e6\n")
+    with pytest.raises(ValueError, match=r"^r_gc must be > a_r = 5\.822e7 m \(the body's "
+                       r"equatorial radius: a ring lies outside it\), got r_gc = 1e6 m$"):
+        ringplug.Patch(ringplug.load_config(cfg))
+    with pytest.raises(ValueError, match=r"^r_gc must be > R = 6\.033e7 m .* got r_gc = 5e7 m$"):
+        ringplug.Patch(preset="saturn", r_gc=5e7)
 
 
 def test_cli_frequencies_body_saturn_matches_the_library_and_cites_its_source(capsys):
@@ -427,7 +441,7 @@ def test_cli_frequencies_body_chariklo_is_the_papers_spheroid(capsys):
 @pytest.mark.parametrize("argv, match", [
     (["--body", "saturn", "--theta", "0.9"], "--body saturn is a complete body: drop --theta"),
     (["--body", "saturn", "--theta-range", "0.5", "1", "3"], "--theta-range and --plot"),
-    (["--body", "saturn", "--radius", "5e7"], "r must be > R = 60330000.0 m"),
+    (["--body", "saturn", "--radius", "5e7"], "--radius must be > R = 6.033e7 m"),
 ])
 def test_cli_frequencies_body_bad_combinations_exit_2(argv, match, capsys):
     if "--radius" not in argv:

@@ -182,7 +182,7 @@ def test_guiding_centre_radius_has_the_orbits_angular_momentum():
 
 
 def test_multipole_refuses_points_inside_R_and_bad_input():
-    with pytest.raises(ValueError, match="r must be > R = 60330000.0 m.*got r = 60000000.0 m"):
+    with pytest.raises(ValueError, match="r must be > R = 6.033e7 m.*got r = 6e7 m"):
         SATURN.frequencies(6.0e7)
     with pytest.raises(ValueError, match="r must be > R"):
         SATURN.frequency_squares([1e8, 6.033e7])
