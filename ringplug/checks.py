@@ -31,8 +31,21 @@ import numpy as np
 __all__ = [
     "real", "finite", "positive", "nonnegative", "in_range", "integer", "one_of",
     "finite_vector", "input_file", "output_file", "output_dir", "creatable_dir", "load_toml",
-    "describe", "short",
+    "describe", "short", "unknown_names",
 ]
+
+
+def unknown_names(names: Iterable[str], known: Iterable[str]) -> str:
+    """``names`` (sorted, comma-separated) each with the closest known name, if any
+    is close (`difflib.get_close_matches`): ``tua0 (did you mean tau0?)``."""
+    import difflib
+
+    known = sorted(known)
+    out = []
+    for name in sorted(names):
+        close = difflib.get_close_matches(str(name), known, n=1)
+        out.append(f"{name} (did you mean {close[0]}?)" if close else str(name))
+    return ", ".join(out)
 
 
 def short(x: float) -> str:

@@ -254,7 +254,8 @@ class PatchConfig:
         self.threads = checks.integer("threads", self.threads, 0, 1024)
         self.sort_every = checks.integer("sort_every", self.sort_every, -1, 10**9)
         if self.extra:
-            raise ValueError(f"unknown configuration keys: {', '.join(sorted(self.extra))} "
+            raise ValueError(f"unknown configuration keys: "
+                             f"{checks.unknown_names(self.extra, _FIELDS)} "
                              "(see ringplug.PatchConfig for the allowed ones)")
 
     def to_dict(self) -> dict[str, Any]:

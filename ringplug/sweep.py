@@ -134,9 +134,10 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
         configuration.
     """
     data = checks.load_toml(path, "sweep file")
-    unknown = set(data) - {"base", "grid", "output_dir", "retries", "cluster"}
+    allowed = {"base", "grid", "output_dir", "retries", "cluster"}
+    unknown = set(data) - allowed
     if unknown:
-        raise ValueError(f"unknown sweep keys: {', '.join(sorted(unknown))} "
+        raise ValueError(f"unknown sweep keys: {checks.unknown_names(unknown, allowed)} "
                          "(allowed: base, grid, output_dir, retries, cluster)")
     cluster = data.get("cluster")
     if cluster is not None and not isinstance(cluster, dict):

@@ -358,3 +358,11 @@ def test_a_file_gives_one_of_each_pair_of_alternatives(tmp_path) -> None:
         load_config(path)
     # the scene line names the N that was given, not the unused tau0
     assert "N = 50 (given; tau0 not used)" in report.scene_text(c.to_dict(), 50, 1.0)
+
+
+def test_a_mistyped_configuration_key_is_refused_with_the_closest_known_key(tmp_path) -> None:
+    cfg = tmp_path / "typo.toml"
+    cfg.write_text("[particles]\ntua0 = 0.1\nbox_xx = 30.0\nzzzz = 1\n")
+    with pytest.raises(ValueError, match=r"^unknown configuration keys: box_xx \(did you mean "
+                       r"box_x\?\), tua0 \(did you mean tau0\?\), zzzz \(see "):
+        load_config(cfg)

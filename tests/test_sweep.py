@@ -136,3 +136,10 @@ def test_progress_counts_as_running_only_what_a_worker_can_execute() -> None:
         assert _running(client, {f.key for f in futs}) == 1
         assert _running(client, set()) == 0
         client.gather(futs)
+
+
+def test_a_mistyped_sweep_key_is_refused_with_the_closest_known_key(tmp_path) -> None:
+    path = tmp_path / "typo.toml"
+    path.write_text("[bsae]\ntau0 = 0.1\n[grid]\ntheta = [1.0]\n")
+    with pytest.raises(ValueError, match=r"^unknown sweep keys: bsae \(did you mean base\?\)"):
+        load_sweep(path)
