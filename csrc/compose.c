@@ -114,21 +114,22 @@ static int rp_force_is_listed(const struct rebx_extras* rebx, const struct rebx_
 /* 0 if the Hill terms attached with this guard still act on the next step of
  * r, else 1 with the reason in msg. */
 int rp_guard_problem(const struct rp_guard* g, struct reb_simulation* r, char* msg, size_t n){
+    /* REBOUND keeps 255 characters of a message (REB_STRING_SIZE_MAX): each
+     * fits, advice included, with integrator names of up to 10 characters
+     * (REBOUND's and ringplug's have at most 9). */
     const char* now = r->integrator.name ? r->integrator.name : "";
-    static const char* undo = "so the step is refused (particles and time are left as they "
-                              "were before it).";
+    static const char* undo = "step refused and undone.";
     if (g->hill_force == NULL){
         if (strcmp(now, g->integrator) != 0){
             snprintf(msg, n, "ringplug: sim.integrator was changed from '%s' to '%s' after "
-                     "ringplug.attach, and '%s' does not carry the Hill terms, %s Set "
-                     "sim.integrator = '%s' again, or attach them anew with "
-                     "ringplug.attach(sim, freqs, integrator) (ghill, rk4, ias15 or bs).",
+                     "ringplug.attach; '%s' lacks the Hill terms: %s Set sim.integrator = "
+                     "'%s' again, or call ringplug.attach(sim, freqs, integrator) anew.",
                      g->integrator, now, now, undo, g->integrator);
             return 1;
         }
         if (rp_integrator_token(r) != g->token){
             snprintf(msg, n, "ringplug: sim.integrator = '%s' was selected again after "
-                     "ringplug.attach, which made REBOUND reset Omega, kappa and nu2, %s "
+                     "ringplug.attach, which made REBOUND reset Omega, kappa and nu2: %s "
                      "Attach the Hill terms anew with ringplug.attach(sim, freqs).", now, undo);
             return 1;
         }
@@ -138,28 +139,19 @@ int rp_guard_problem(const struct rp_guard* g, struct reb_simulation* r, char* m
     for (size_t i = 0; rp_fit_for_force[i]; i++) fit |= strcmp(now, rp_fit_for_force[i]) == 0;
     if (!fit){
         snprintf(msg, n, "ringplug: sim.integrator was changed from '%s' to '%s' after "
-                 "ringplug.attach; the Hill force is velocity-dependent and only ias15 and bs "
-                 "integrate it correctly (ghill and rk4 carry the Hill terms themselves), %s "
-                 "Set sim.integrator = '%s' again, or attach the Hill terms anew with "
-                 "ringplug.attach(sim, freqs, integrator).", g->integrator, now, undo,
-                 g->integrator);
+                 "ringplug.attach; only ias15 and bs carry the Hill force: %s Set "
+                 "sim.integrator = '%s' again, or call ringplug.attach(sim, freqs, "
+                 "integrator) anew.", g->integrator, now, undo, g->integrator);
         return 1;
     }
     if (r->extras == NULL || !rp_force_is_listed(r->extras, g->hill_force)){
         snprintf(msg, n, "ringplug: the Hill force was removed from REBOUNDx after "
-                 "ringplug.attach, %s Attach the Hill terms anew with ringplug.attach.", undo);
+                 "ringplug.attach: %s Attach the Hill terms anew with ringplug.attach.", undo);
         return 1;
     }
     return 0;
 }
 
-/* REBOUNDx's forces (the Hill force under ias15 and bs, contacts with the force
- * scheme, self-gravity, any other) act only through r->additional_forces =
- * rebx_additional_forces, which REBOUNDx sets when a force is added.  A function
- * set there afterwards (sim.additional_forces = f, a usual REBOUND habit) would
- * drop them all without a word: 0 if they still act, else 1 with the reason in
- * msg.  Not part of rp_guard_problem: the Hill state is intact, so the handles
- * stay valid, and adding a REBOUNDx force (the advice) sets the walk again. */
 static int rp_forces_detached(const struct reb_simulation* r, char* msg, size_t n){
     if (r->additional_forces == rebx_additional_forces) return 0;
     const struct rebx_extras* rebx = r->extras;

@@ -443,6 +443,47 @@ def test_changing_the_integrator_after_attach_stops_at_the_next_step(integrator,
     assert new.frequencies.kappa == FREQS.kappa
 
 
+def _refusal(case: str) -> rebound.Simulation:
+    """A simulation whose next step the guard refuses, for each reason it knows."""
+    integrator = {"ghill->leapfrog": "ghill", "ghill again": "ghill",
+                  "ias15->leapfrog": "ias15", "no hill force": "ias15",
+                  "second extras": "rk4", "additional_forces": "bs"}[case]
+    sim = new_sim(X0)
+    attach(sim, integrator, DT)
+    if case.endswith("->leapfrog"):
+        sim.integrator = "leapfrog"
+    elif case == "ghill again":
+        sim.integrator = "ghill"
+    elif case == "no hill force":
+        sim._extras_ref.remove_force(sim._extras_ref.get_force("ringplug_hill"))
+    elif case == "second extras":
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "REBOUNDx overwrites")
+            reboundx.Extras(sim)
+    else:
+        sim.additional_forces = lambda s: None
+    return sim
+
+
+@pytest.mark.parametrize(("case", "ending"), [
+    ("ghill->leapfrog", "Set sim.integrator = 'ghill' again, or call "
+                        "ringplug.attach(sim, freqs, integrator) anew."),
+    ("ghill again", "Attach the Hill terms anew with ringplug.attach(sim, freqs)."),
+    ("ias15->leapfrog", "Set sim.integrator = 'ias15' again, or call "
+                        "ringplug.attach(sim, freqs, integrator) anew."),
+    ("no hill force", "Attach the Hill terms anew with ringplug.attach."),
+    ("second extras", "to reach the extras ringplug attached."),
+    ("additional_forces", "create_force, add_force; README, REBOUNDx)."),
+])
+def test_every_guard_refusal_reaches_python_whole(case: str, ending: str) -> None:
+    # REBOUND keeps 255 characters of a message (REB_STRING_SIZE_MAX): a longer
+    # one lost its advice, what to do, at the cut.
+    sim = _refusal(case)
+    with pytest.raises(RuntimeError) as e:
+        sim.steps(1)
+    assert str(e.value).endswith(ending), str(e.value)
+
+
 def test_selecting_ghill_again_after_attach_is_refused() -> None:
     sim = new_sim(X0)
     attach(sim, "ghill", DT)
