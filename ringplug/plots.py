@@ -529,9 +529,13 @@ def scan_figure(records: Sequence[Any], x_key: str, keys: Sequence[str], *,
         if si or not q.ring_unit:
             ax.set_ylabel(si_label)
         else:
-            omegas = [report.ring_units(r).Omega for r in records]
-            own = max(omegas) - min(omegas) > 1e-9 * max(omegas)
-            ax.set_ylabel(q.ring_unit + (", each run's own Omega" if own else ""))
+            # the scales this quantity's ring unit is made of, where they differ by run
+            units = [report.ring_units(r) for r in records]
+            own = [name for name, vals, used in (
+                ("r_p", [u.rp for u in units], q.scale in ("v", "v2", "visc")),
+                ("Omega", [u.Omega for u in units], q.scale in ("v", "v2", "visc", "rate")))
+                if used and max(vals) - min(vals) > 1e-9 * max(vals)]
+            ax.set_ylabel(q.ring_unit + (f", each run's own {' and '.join(own)}" if own else ""))
         ax.set_xlabel(x_key)
         if min(xs) > 0 and max(xs) / min(xs) > 3:
             from matplotlib.ticker import FuncFormatter, NullFormatter

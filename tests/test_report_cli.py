@@ -281,6 +281,8 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
     # theta changes Omega: ring units are each run's own, and the axis says so; in SI
     # the points are the summary's own numbers
     assert "own Omega" in ax.get_ylabel()
+    # t_v is stored in each run's own r_p already: no Omega in it, its axis is plain r_p
+    assert fig.axes[1].get_ylabel() == "r_p"
     si = plots.scan_figure(recs, "theta", ["T_g"], si=True).axes[0]
     assert si.get_ylabel() == "m^2/s^2"
     by_x = {float(x): float(y) for c in si.containers
