@@ -672,8 +672,12 @@ def format_compare(records: Sequence[Any], names: Sequence[str], *,
                          f"{group} (Q of {', '.join(f'[{i}]' for i in no_gravity)}, "
                          "runs without self-gravity: for reference)")
             lines.append("")
-            lines.append(f"{title:<{labw}}{'unit':<{unitw}}" + "".join(
-                f"{f'[{i + 1}]':<{colw}}" for i in range(len(d["runs"]))))
+            head = f"{'unit':<{unitw}}" + "".join(
+                f"{f'[{i + 1}]':<{colw}}" for i in range(len(d["runs"])))
+            if len(title) > labw - 2:  # a long title gets its own line: columns stay put
+                lines.extend([title, f"{'':<{labw}}{head}".rstrip()])
+            else:
+                lines.append(f"{title:<{labw}}{head}".rstrip())
         use_ring = ring and q["ring_unit"]
         unit = q["ring_unit"] if use_ring else (q["unit"] if q["unit"] != "1" else "")
         cells = [_pm(p["ring_mean"], p["ring_error"]) if use_ring else

@@ -248,6 +248,11 @@ def test_compare_table_json_overlay_and_theta_scan(runs, capsys):
     # theta = 2 has another Omega: the ring units are each run's own, and said so
     assert "ring units: each run's own r_p and Omega" in text
     assert "each run's own" not in _stdout(capsys, ["compare", a, a])
+    # every group's header has its "unit" column where the units are, also after a long
+    # title (the gravity group's ran into it: "...for reference)unit")
+    heads = [line for line in text.splitlines() if re.search(r"unit +\[1\] +\[2\] *$", line)]
+    assert len(heads) == len({q.group for q in report.QUANTITIES if q.group in text}) > 3
+    assert len({h.index("unit") for h in heads}) == 1 and ")unit" not in text, heads
     # every label keeps a gap before its unit (the longest once ran into it)
     labels = {q.label for q in report.QUANTITIES}
     for line in text.splitlines():
