@@ -197,10 +197,45 @@ def _cost(attrs: dict[str, Any]) -> dict[str, Any]:
             "worker": str(attrs.get("worker", ""))}
 
 
-def _write_table(path: str, rows: list[dict[str, Any]]) -> None:
-    keys: list[str] = []
+# The summary's columns in the order a fresh run's summary has them
+# (`ringplug.diagnostics.summarize`, then `ringplug.runner.patch_summary`'s contact
+# keys), then the cost; a finished run read back from its file has them alphabetical
+# (HDF5's order), so the table orders every row's columns this way.
+_STEADY_COLUMNS = ("t_steady", "steady", "steady_reason", "steady_tested",
+                   "steady_window_outputs")
+_CONTACT_COLUMNS = ("contact_scheme", "eps_effective", "eps_effective_spread",
+                    "t_contact_effective")
+_COST_COLUMNS = ("cpu_seconds", "wall_seconds", "worker")
+
+
+def _column_rank(key: str, lead: list[str], seen: list[str]) -> tuple[int, int, int]:
+    from .diagnostics import DEFINITIONS
+    from .recorder import QUANTITIES
+
+    series = list(QUANTITIES)
+    if key in lead:
+        return (0, lead.index(key), 0)
+    if key in _STEADY_COLUMNS:
+        return (1, _STEADY_COLUMNS.index(key), 0)
+    base, _, suffix = key.rpartition("_")
+    if suffix in ("mean", "err") and base in series:
+        return (2, series.index(base), suffix == "err")
+    if suffix == "definition" and base in DEFINITIONS:
+        return (3, list(DEFINITIONS).index(base), 0)
+    if key in _CONTACT_COLUMNS:
+        return (4, _CONTACT_COLUMNS.index(key), 0)
+    if key in _COST_COLUMNS:
+        return (6, _COST_COLUMNS.index(key), 0)
+    return (5, seen.index(key), 0)
+
+
+def _write_table(path: str, rows: list[dict[str, Any]], lead: list[str]) -> None:
+    """``rows`` as CSV: the ``lead`` columns (grid keys, file, status, error) first,
+    then the summary's in a fresh run's order (`_column_rank`)."""
+    seen: list[str] = []
     for row in rows:
-        keys += [k for k in row if k not in keys]
+        seen += [k for k in row if k not in seen]
+    keys = sorted(seen, key=lambda k: _column_rank(k, lead, seen))
     tmp = f"{path}.{os.getpid()}.tmp"  # two sweeps gathering at once do not share it
     with open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, restval="")
@@ -293,7 +328,8 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         if cluster is not None:
             cluster.close()
     table = os.path.join(spec.output_dir, "summary.csv")
-    _write_table(table, [rows[i] for i in sorted(rows)])
+    _write_table(table, [rows[i] for i in sorted(rows)],
+                 [*spec.grid, "file", "status", "error"])
     failed = sum(r["status"] != "ok" for r in rows.values())
     if failed:
         print(f"ringplug sweep: {failed} of {len(rows)} runs failed (see {table})",

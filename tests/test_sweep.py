@@ -37,10 +37,17 @@ def test_sweep_runs_every_grid_point_and_gathers_one_table(tmp_path) -> None:
         rec = io.read_run(tmp_path / "out" / r["file"])
         assert rec.attrs["complete"] == 1
         assert float(r["T_g_mean"]) == rec.summary["T_g_mean"]
-    # Running again skips the finished runs: the files are not rewritten.
+    header = list(got[0])
+    # grouped as a fresh summary has them: each mean beside its error, steady keys first
+    assert header[:7] == ["theta", "eps_n", "file", "status", "error", "t_steady", "steady"]
+    assert header.index("T_g_err") == header.index("T_g_mean") + 1
+    # Running again skips the finished runs: the files are not rewritten, and the table
+    # read back from them has the same columns in the same order (not HDF5's alphabet).
     mtimes = {r["file"]: os.path.getmtime(tmp_path / "out" / r["file"]) for r in got}
-    run_sweep(spec, n_workers=2, progress=False)
+    again = rows(run_sweep(spec, n_workers=2, progress=False))
     assert mtimes == {f: os.path.getmtime(tmp_path / "out" / f) for f in mtimes}
+    assert list(again[0]) == header
+    assert again == got
 
 
 def _attempts(client: object, key: str) -> int:
