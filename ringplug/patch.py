@@ -165,6 +165,15 @@ class Patch:
                  **overrides: Any) -> None:
         self._setup(_as_config(config, overrides), None, progress)
 
+    def __repr__(self) -> str:
+        c, sim = self.config, self.sim
+        body = (f"preset={c.preset!r}" if c.preset is not None else
+                "frequencies" if c.frequencies is not None else f"theta={c.theta:g}")
+        return (f"<ringplug.Patch N={sim.N}, box {self.lx:g} x {self.ly:g} m, {body}, "
+                f"r_gc={c.r_gc:g} m, t={sim.t:.6g} s ({sim.t / self.period:.4g} of "
+                f"{self.t_end / self.period:.4g} orbits), integrator={c.integrator!r}, "
+                f"gravity={c.gravity!r}>")
+
     @classmethod
     def _from_checkpoint(cls, config: PatchConfig, sim: rebound.Simulation) -> Patch:
         """A patch around a simulation restored from a checkpoint (`resume`)."""

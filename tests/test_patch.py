@@ -366,3 +366,13 @@ def test_a_mistyped_configuration_key_is_refused_with_the_closest_known_key(tmp_
     with pytest.raises(ValueError, match=r"^unknown configuration keys: box_xx \(did you mean "
                        r"box_x\?\), tua0 \(did you mean tau0\?\), zzzz \(see "):
         load_config(cfg)
+
+
+def test_a_patch_has_a_short_repr_like_rebound_objects() -> None:
+    p = Patch(**SMALL)
+    p.steps(4)
+    # N = tau0 area / (pi r_p^2) = 0.2 * 1e4 / pi = 637
+    assert repr(p) == ("<ringplug.Patch N=637, box 100 x 100 m, theta=1, r_gc=1e+08 m, "
+                       "t=10 s (0.0003099 of 2 orbits), integrator='ghill', gravity='none'>")
+    assert repr(Patch(**SMALL, preset="chariklo")).startswith(
+        "<ringplug.Patch N=637, box 100 x 100 m, preset='chariklo', r_gc=390600 m, t=0 s")
