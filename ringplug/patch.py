@@ -497,6 +497,9 @@ class Patch:
             SIGINT or SIGTERM arrived; the last checkpoint is in ``output``.
         RuntimeError
             The C code stopped the integration (`ringplug.runner.stopped_by_error`).
+        ValueError
+            A resumed patch without the user's REBOUNDx effects its file recorded
+            (`check_effects`); nothing is written.
         """
         self.config.validate()  # fields may have been changed since construction
         self.check_effects()
@@ -635,7 +638,11 @@ class Patch:
         snapshot and checkpoint cadences do not depend on the length).  Everything
         else is the stored configuration: a ``config`` that differs from it in any
         other key is refused, as is a file whose stored configuration or checkpoint
-        no longer matches its checksum (`ringplug.io`).
+        no longer matches its checksum (`ringplug.io`).  REBOUNDx forces and
+        operators of the user's that the file records (``reboundx_user_effects``) are
+        not in REBOUND's checkpoint: add them again to ``ringplug.extras_for(p.sim)``
+        (with their parameters) before ``run``, which refuses otherwise
+        (`check_effects`).
 
         Parameters
         ----------
