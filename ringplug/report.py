@@ -228,7 +228,7 @@ def _body_text(c: Mapping[str, Any]) -> str:
                 f"{c.get('density'):.4g} kg/m^3") + f", theta = {c.get('theta'):g}"
     if c.get("scaled_frequencies") is not None:
         body += f", scaled frequencies kappa*, Omega*, nu* = {c['scaled_frequencies']}"
-    return f"{body}, r = {c.get('r_gc', math.nan):.6g} m"
+    return f"{body}, r_gc = {c.get('r_gc', math.nan):.6g} m"
 
 
 def scene_text(config: Mapping[str, Any], n_particles: int | None = None,

@@ -107,6 +107,7 @@ def test_show_groups_both_definitions_ring_units_and_no_rows_the_scene_lacks(run
     assert "gravitational" not in out and "w_r" not in out and "n_cross" not in out
     assert not re.search(r"\bnan\b", out, re.I)
     assert "r_p Omega" in out and "per orbit" in out and "(r_p Omega)^2" in out
+    assert ", r_gc = 1e+08 m;" in out  # the scene names the key the user gives
     # the shortened scene starts at twice its steady dispersion and relaxes over 3-7
     # orbits (measured on 30-60 orbit runs): four orbits are not steady
     assert "steady state: NOT reached in T_g (the local granular temperature)" in out
