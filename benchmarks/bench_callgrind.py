@@ -201,6 +201,14 @@ def per_step(tool: str, case: str, n: int, steps: int, warmup: int, key: str,
     return sum(b[k] - a[k] for k in keys) / (steps * n)
 
 
+
+def _counts(cases: tuple[str, ...], n: int, steps: int, warm: int,
+            events: tuple[str, ...]) -> list[dict[str, float]]:
+    """Per particle-step counts of each event for each case: instructions ("Ir") from
+    callgrind, cache misses (any other event) from cachegrind."""
+    return [{c: per_step("callgrind" if ev == "Ir" else "cachegrind", c, n, steps, warm, ev)
+             for c in cases} for ev in events]
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         child(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]),
@@ -289,12 +297,8 @@ def main() -> None:
                   "folded | operators |", "|---|---|---|---|---|---|---|"]
         for n in ((1432, 14324) if args.quick else (1432, 14324, 100_000)):
             steps, warm = (200, 100) if n == 1432 else ((40, 20) if n == 14324 else (6, 4))
-            ir = {c: per_step("callgrind", c, n, steps, warm, "Ir")
-                  for c in ("fold-on", "fold-off")}
-            d1 = {c: per_step("cachegrind", c, n, steps, warm, "D1mr+D1mw")
-                  for c in ("fold-on", "fold-off")}
-            ll = {c: per_step("cachegrind", c, n, steps, warm, "DLmr+DLmw")
-                  for c in ("fold-on", "fold-off")}
+            ir, d1, ll = _counts(("fold-on", "fold-off"), n, steps, warm,
+                                 ("Ir", "D1mr+D1mw", "DLmr+DLmw"))
             print(f"fold N={n}: Ir {ir}, D1 misses {d1}, LL misses {ll}", flush=True)
             lines.append(f"| {n} | {ir['fold-on']:.1f} | {ir['fold-off']:.1f} | "
                          f"{d1['fold-on']:.2f} | {d1['fold-off']:.2f} | {ll['fold-on']:.2f} | "
@@ -309,10 +313,8 @@ def main() -> None:
                   "|---|---|---|---|---|"]
         for n in ((14324, 100_000) if args.quick else (14324, 100_000, 1_000_000)):
             steps, warm = (40, 20) if n == 14324 else ((6, 4) if n == 100_000 else (2, 2))
-            ir = {c: per_step("callgrind", c, n, steps, warm, "Ir")
-                  for c in ("reject-on", "reject-off")}
-            d1 = {c: per_step("cachegrind", c, n, steps, warm, "D1mr+D1mw")
-                  for c in ("reject-on", "reject-off")}
+            ir, d1 = _counts(("reject-on", "reject-off"), n, steps, warm,
+                             ("Ir", "D1mr+D1mw"))
             print(f"reject N={n}: Ir {ir}, D1 misses {d1}", flush=True)
             lines.append(f"| {n} | {ir['reject-on']:.1f} | {ir['reject-off']:.1f} | "
                          f"{d1['reject-on']:.2f} | {d1['reject-off']:.2f} |")
