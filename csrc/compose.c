@@ -29,7 +29,9 @@
  * integrates a velocity-dependent force correctly (ias15, bs) and the force is
  * still among REBOUNDx's forces; and, whatever the integrator, that REBOUND's
  * additional_forces is still REBOUNDx's walk while REBOUNDx has forces (a
- * function set there replaces them all).  Otherwise it reports a REBOUND error (which
+ * function set there replaces them all).  (REBOUND's pre-/post-timestep
+ * pointers, which carry the guard itself, are checked by ghill/ghill_rk4 before
+ * their step and by the Hill force: rp_walks_replaced.)  Otherwise it reports a REBOUND error (which
  * stops the integration), keeps a copy of the particles and the time, and
  * after the step puts them back: no step is ever taken without the Hill terms.
  */
@@ -152,28 +154,66 @@ int rp_guard_problem(const struct rp_guard* g, struct reb_simulation* r, char* m
     return 0;
 }
 
-static int rp_forces_detached(const struct reb_simulation* r, char* msg, size_t n){
-    if (r->additional_forces == rebx_additional_forces) return 0;
-    const struct rebx_extras* rebx = r->extras;
-    if (rebx == NULL || rebx->additional_forces == NULL) return 0;
-    /* REBOUND keeps 255 characters of a message (REB_STRING_SIZE_MAX): the names
-     * get what the advice leaves, "..." when cut. */
-    char names[38] = "";
+/* The names of the objects in a REBOUNDx list (forces, or the operators of
+ * steps), ", "-separated in out (size bytes), cut with "..." when they do not fit:
+ * REBOUND keeps 255 characters of a message (REB_STRING_SIZE_MAX), and the names
+ * get what the advice leaves. */
+static void rp_node_names(const struct rebx_node* list, int steps, char* out, size_t size){
+    out[0] = '\0';
     size_t used = 0;
-    for (const struct rebx_node* nd = rebx->additional_forces; nd; nd = nd->next){
-        const struct rebx_force* f = nd->object;
-        const int w = snprintf(names + used, sizeof names - used, "%s%s", used ? ", " : "",
-                               f && f->name ? f->name : "?");
-        if (w < 0 || (size_t)w >= sizeof names - used){
-            strcpy(names + sizeof names - 4, "...");
+    for (const struct rebx_node* nd = list; nd; nd = nd->next){
+        const char* name = NULL;
+        if (steps){
+            const struct rebx_step* st = nd->object;
+            name = st && st->operator ? st->operator->name : NULL;
+        } else {
+            const struct rebx_force* f = nd->object;
+            name = f ? f->name : NULL;
+        }
+        const int w = snprintf(out + used, size - used, "%s%s", used ? ", " : "",
+                               name ? name : "?");
+        if (w < 0 || (size_t)w >= size - used){
+            strcpy(out + size - 4, "...");
             break;
         }
         used += (size_t)w;
     }
+}
+
+static int rp_forces_detached(const struct reb_simulation* r, char* msg, size_t n){
+    if (r->additional_forces == rebx_additional_forces) return 0;
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL || rebx->additional_forces == NULL) return 0;
+    char names[38];
+    rp_node_names(rebx->additional_forces, 0, names, sizeof names);
     snprintf(msg, n, "ringplug: sim.additional_forces was replaced after attach, dropping "
              "REBOUNDx's forces (%s): step refused. Add your force as a REBOUNDx force "
              "instead (ringplug.extras_for(sim): create_force, add_force; README, REBOUNDx).",
              names);
+    return 1;
+}
+
+int rp_walks_replaced(const struct reb_simulation* r, char* msg, size_t n){
+    const struct rebx_extras* rebx = r->extras;
+    if (rebx == NULL) return 0;
+    const char* which = NULL;
+    const struct rebx_node* list = NULL;
+    if (rebx->pre_timestep_modifications != NULL
+        && r->pre_timestep_modifications != rebx_pre_timestep_modifications){
+        which = "pre";
+        list = rebx->pre_timestep_modifications;
+    } else if (rebx->post_timestep_modifications != NULL
+               && r->post_timestep_modifications != rebx_post_timestep_modifications){
+        which = "post";
+        list = rebx->post_timestep_modifications;
+    }
+    if (which == NULL) return 0;
+    char names[40];
+    rp_node_names(list, 1, names, sizeof names);
+    snprintf(msg, n, "ringplug: sim.%s_timestep_modifications was replaced after attach, "
+             "dropping REBOUNDx's operators (%s): stopped. Add yours as a REBOUNDx "
+             "operator (ringplug.extras_for(sim): create_operator, add_operator; README).",
+             which, names);
     return 1;
 }
 

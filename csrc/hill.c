@@ -289,10 +289,6 @@ static inline int rp_rebound_wrap_needed(double x, double y, double z,
     return (fabs(x) > hx) | (fabs(y) > hy) | (fabs(z) > hz);
 }
 
-/* REBOUNDx 5.1.0's post-step walk, which it sets as r->post_timestep_modifications
- * (exported by libreboundx; declared in its internal core.h, not reboundx.h). */
-void rebx_post_timestep_modifications(struct reb_simulation* const r);
-
 /* 1 if ghill may take REBOUND's wrap over for the step ending now (above). */
 static int rp_handover_allowed(const struct reb_simulation* r){
     if (r->boundary != REB_BOUNDARY_SHEAR || r->collision != REB_COLLISION_NONE
@@ -379,10 +375,21 @@ int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void
     return 0;
 }
 
-/* A second reboundx.Extras(sim) replaces sim->extras: the forces and operators
- * of the first (contacts, gravity, the guard) would silently stop acting. */
+/* A second reboundx.Extras(sim) replaces sim->extras, a function of the user's
+ * set as sim.pre_/post_timestep_modifications replaces REBOUNDx's step walks:
+ * the forces and operators of the first (contacts, gravity, the guard, the
+ * streaming sums) would silently stop acting. */
 static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head* h){
+    /* Before the step: nothing of it is taken, and REBOUND's count, which it
+     * raises after every step, is lowered here (as the guard does). */
+    char msg[256];
+    if (rp_walks_replaced(r, msg, sizeof msg)){
+        rp_fail(r, "%s", msg);
+        r->steps_done--;
+        return 1;
+    }
     if (h->extras == NULL || r->extras == h->extras) return 0;
+    r->steps_done--;
     rp_fail(r, "ringplug: the simulation's REBOUNDx extras were replaced after "
                "ringplug.attach (a second reboundx.Extras(sim)?), which drops "
                "ringplug's contacts, gravity and guard: the step is refused. Use "
@@ -713,6 +720,11 @@ static void rp_hill_force_update(struct reb_simulation* const r, struct rebx_for
     if (s == NULL || rp_hill_invalid(&s->hill)){
         rp_fail(r, "ringplug: Hill force without valid frequencies.");
         return;
+    }
+    /* ias15 and bs: REBOUND takes the step; the integration stops after it. */
+    char msg[256];
+    if (r->status != REB_STATUS_GENERIC_ERROR && rp_walks_replaced(r, msg, sizeof msg)){
+        rp_fail(r, "%s", msg);
     }
     for (int i = 0; i < N; i++){
         double ax, ay, az;

@@ -134,6 +134,16 @@ int rp_streaming_is_end(const struct rebx_operator* op);
  * force is added (exported by libreboundx; declared in its internal core.h, not
  * reboundx.h). */
 void rebx_additional_forces(struct reb_simulation* sim);
+/* Its step walks, which it sets as r->pre_timestep_modifications and
+ * r->post_timestep_modifications when an operator is added there (the same). */
+void rebx_pre_timestep_modifications(struct reb_simulation* const r);
+void rebx_post_timestep_modifications(struct reb_simulation* const r);
+
+/* 1, with a one-line message in msg (n bytes), if REBOUND's pre- or
+ * post-timestep function is no longer REBOUNDx's walk while REBOUNDx has
+ * operators there: a function of the user's own set in its place drops them all
+ * (ringplug's guard and streaming sums, the user's REBOUNDx operators). */
+int rp_walks_replaced(const struct reb_simulation* r, char* msg, size_t n);
 
 /* 1 if op is the guard's before-step operator, which moves no particle (it
  * refuses a step instead: compose.c). */

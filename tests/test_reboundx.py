@@ -525,6 +525,7 @@ def test_a_second_reboundx_extras_is_refused_at_the_next_step(integrator: str) -
     with pytest.raises(RuntimeError, match="extras were replaced"):
         sim.steps(1)
     assert sim.t == t and np.array_equal(all_states(sim), before)   # no step taken
+    assert sim.steps_done == 2
 
 
 def guarded_sim(integrator: str) -> rebound.Simulation:
@@ -579,6 +580,58 @@ def test_the_advice_for_a_replaced_additional_forces_works() -> None:
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", "REBOUNDx Warning: additional_forces was set")
         rebx.add_force(f)
+    sim.steps(3)
+    assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
+
+
+@pytest.mark.parametrize("which", ["pre", "post"])
+@pytest.mark.parametrize("integrator", ALL)
+def test_replacing_a_step_walk_after_attach_stops_the_run(integrator: str, which: str) -> None:
+    # REBOUNDx runs its operators (ringplug's guard and streaming sums, the user's
+    # own) through REBOUND's pre-/post-timestep pointers; a function of the user's
+    # set there dropped them all without a word. ghill/rk4 refuse the step; under
+    # ias15/bs REBOUND takes it (with the Hill force) and the run stops after it.
+    sim = guarded_sim(integrator)
+    sim.steps(2)
+    before, t, steps = all_states(sim), sim.t, sim.steps_done
+    setattr(sim, f"{which}_timestep_modifications", lambda s: None)
+    with pytest.raises(RuntimeError) as e:
+        sim.steps(3)
+    msg = str(e.value)
+    assert re.fullmatch(rf"ringplug: sim\.{which}_timestep_modifications was replaced after "
+                        r"attach, dropping REBOUNDx's operators \(ringplug_[^)]*\): stopped\. "
+                        r"Add yours as a REBOUNDx operator \(ringplug\.extras_for\(sim\): "
+                        r"create_operator, add_operator; README\)\.", msg), msg
+    assert len(msg) <= 255                           # REBOUND keeps 255 characters
+    if integrator in ("ghill", "rk4"):               # no step taken
+        assert sim.t == t and sim.steps_done == steps
+        assert np.array_equal(all_states(sim), before)
+    else:                                            # the one step, then stopped
+        assert sim.steps_done == steps + 1
+
+
+def _no_op(sim: object, op: object, dt: float) -> None:
+    """A REBOUNDx operator step that changes nothing."""
+
+
+def test_the_advice_for_a_replaced_step_walk_works() -> None:
+    # Adding the function as a REBOUNDx operator, as the message says, sets
+    # REBOUNDx's walk again: the run goes on bit for bit as one that never
+    # replaced it (an operator that changes nothing changes no bit).
+    ref = guarded_sim("ghill")
+    ref.steps(5)
+    sim = guarded_sim("ghill")
+    sim.steps(2)
+    sim.pre_timestep_modifications = lambda s: None
+    with pytest.raises(RuntimeError, match="pre_timestep_modifications was replaced"):
+        sim.steps(1)
+    rebx = ringplug.extras_for(sim)
+    op = rebx.create_operator("my_operator")
+    op.operator_type = "recorder"
+    op.step_function = _no_op
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "REBOUNDx Warning: pre_timestep_modifications")
+        rebx.add_operator(op, dtfraction=1.0, timing="pre")
     sim.steps(3)
     assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
 
