@@ -421,7 +421,13 @@ static struct rp_contacts_copy rp_copy_make(const struct reb_simulation* r, stru
                                             const struct rp_box* box, size_t N, double window,
                                             double kick){
     const int have_list = !s->need_build && N == s->N_list && N > 0;
+    double in[3];
+    rp_box_inner(box, in);
     return (struct rp_contacts_copy){
+        .in_x = in[0], .in_y = in[1], .in_z = in[2],
+        .sep_x = box->periodic_xy ? 0.5*box->Lx : INFINITY,
+        .sep_y = box->periodic_xy ? 0.5*box->Ly : INFINITY,
+        .sep_z = box->periodic_xy && box->periodic_z ? 0.5*box->Lz : INFINITY,
         .state = s, .box = *box, .psi = box->Psi,
         .psi_dt = have_list ? box->Psi*(r->t - s->t_build) : 0.,
         .kick = kick, .ref = s->ref, .body = s->body,

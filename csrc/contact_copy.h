@@ -23,6 +23,8 @@
 #include <float.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
+#include <string.h>
 #include "ringplug.h"
 #include "grid.h"
 
@@ -36,6 +38,8 @@ struct rp_contacts_copy {
     struct rp_body* body;    /* the copies */
     int with_window;         /* the speed bound of the operator's window */
     int with_list;           /* a list for these particles exists: staleness test */
+    double in_x, in_y, in_z; /* rp_box_inner of the box: inside, no check or wrap to do */
+    double sep_x, sep_y, sep_z;   /* half the box's periodic sides, else infinity */
     const double* add;       /* NULL, or the self-gravity's cached accelerations (3 per
                                 particle), which ghill's loop adds before the kick */
     struct rebx_force* gravity;   /* the self-gravity force of `add` */
@@ -75,6 +79,9 @@ struct rp_contacts_copy {
  * 0.854 at 1e6 without gravity; 0.995, 0.954, 0.898 with the cut-off gravity. */
 #define RP_REJECT_FROM 65536
 
+/* The bits of the double 1e300 (IEEE 754 binary64). */
+#define RP_BITS_1E300 UINT64_C(0x7e37e43c8800759c)
+
 /* The reductions of the copy loop (max, &, |: exact in any order). */
 struct rp_contacts_copy_sums {
     double rmax, v2max, u2max;
@@ -95,40 +102,85 @@ void rp_contacts_copy_done(struct reb_simulation* r, const struct rp_contacts_co
 const double* rp_gravity_cache_for_step(struct reb_simulation* r, struct rebx_force* f);
 void rp_gravity_cache_added(struct reb_simulation* r, struct rebx_force* f);
 
+/* Inlined into the loop whatever its size: the flags below are then constants. */
+#if defined(__GNUC__)
+#define RP_ALWAYS_INLINE static inline __attribute__((always_inline))
+#else
+#define RP_ALWAYS_INLINE static inline
+#endif
+
 /* One particle: the half kick, the checks, the wrapped copy, the list's reach
- * and staleness.  The reductions are in *rmax ... *radius_changed. */
-static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct reb_particle* p,
-                                        size_t i, double* rmax, double* v2max, double* u2max,
-                                        int* ok, int* radius_changed){
-    const double kk = c->kick;
-    if (kk != 0.){
+ * and staleness.  The reductions are in *rmax ... *radius_changed.  kick_on,
+ * window and list must be c->kick != 0., c->with_window and c->with_list: as
+ * arguments, a caller that knows them (ghill's loop, for the common case)
+ * gets a loop without their tests (rp_contacts_copy_one takes them from c). */
+RP_ALWAYS_INLINE void rp_contacts_copy_as(const struct rp_contacts_copy* c,
+                                          struct reb_particle* p, size_t i, double* rmax,
+                                          double* v2max, double* u2max, int* ok,
+                                          int* radius_changed, int kick_on, int window,
+                                          int list){
+    if (kick_on){
+        const double kk = c->kick;
         p->vx += p->ax*kk;
         p->vy += p->ay*kk;
         p->vz += p->az*kk;
     }
     struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
-    *ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX) & (fabs(b.z) < RP_POS_MAX)   /* false for NaN */
-        & (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX)
-        & (b.r > 0.) & (b.r < 1e300) & (b.m > 0.) & (b.m < 1e300);
-    rp_box_wrap(&c->box, &b);
+    /* A body in the box's inner part (nearly all: the integrators wrap at the end
+     * of each step) passes the position checks and needs no wrap (rp_box_inner):
+     * one test instead of six and the wrap's own, the same flag and copy. */
+    if (!((fabs(b.x) < c->in_x) & (fabs(b.y) < c->in_y) & (fabs(b.z) < c->in_z))){
+        *ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX)
+            & (fabs(b.z) < RP_POS_MAX);   /* false for NaN */
+        rp_box_wrap(&c->box, &b);
+    }
+    /* 0 < r, m < 1e300 (false for NaN) as one unsigned compare of the bits each:
+     * a positive double's bits order as its value, the rest lie above 1e300's */
+    uint64_t ur, um;
+    memcpy(&ur, &b.r, sizeof ur);
+    memcpy(&um, &b.m, sizeof um);
+    *ok &= (ur - 1u < RP_BITS_1E300 - 1u) & (um - 1u < RP_BITS_1E300 - 1u);
     *rmax = b.r > *rmax ? b.r : *rmax;
-    if (c->with_window){
+    if (window){
         /* speed relative to the shear flow: bounds every pair's approach speed */
         const double wy = b.vy - c->psi*b.x;
         const double v2 = b.vx*b.vx + wy*wy + b.vz*b.vz;
         *v2max = v2 > *v2max ? v2 : *v2max;
+        /* a finite v2 has finite vx, vz and wy, so a finite vy (psi x is finite
+         * then too): the velocity checks are needed only when it is not */
+        if (!(v2 <= DBL_MAX)){
+            *ok &= (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX);
+        }
+    }else{
+        *ok &= (fabs(b.vx) <= DBL_MAX) & (fabs(b.vy) <= DBL_MAX) & (fabs(b.vz) <= DBL_MAX);
     }
-    if (c->with_list){
+    if (list){
         const double* q = c->ref + 4*i;
-        const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
-        double dx, dy, dz, dvy;
-        rp_box_separation(&c->box, &rb, &b, &dx, &dy, &dz, &dvy);
+        double dx = b.x - q[0], dy = b.y - q[1], dz = b.z - q[2];
+        /* rp_box_separation moves nothing for |dx| <= Lx/2, |dy| < Ly/2 and
+         * |dz| < Lz/2 (sep_*: those halves, or infinity where the box is open) */
+        if (!((fabs(dx) <= c->sep_x) & (fabs(dy) < c->sep_y) & (fabs(dz) < c->sep_z))){
+            const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
+            double dvy;
+            rp_box_separation(&c->box, &rb, &b, &dx, &dy, &dz, &dvy);
+        }
         dy -= c->psi_dt*q[0];
         const double u2 = dx*dx + dy*dy + dz*dz;
         *u2max = u2 > *u2max ? u2 : *u2max;
-        *radius_changed |= (b.r != q[3]);
+        /* compared as bits: the same as != for the valid radii this flag is
+         * used with (a step with a radius <= 0 or NaN fails the checks above) */
+        uint64_t uq;
+        memcpy(&uq, &q[3], sizeof uq);
+        *radius_changed |= ur != uq;
     }
     c->body[i] = b;
+}
+
+static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct reb_particle* p,
+                                        size_t i, double* rmax, double* v2max, double* u2max,
+                                        int* ok, int* radius_changed){
+    rp_contacts_copy_as(c, p, i, rmax, v2max, u2max, ok, radius_changed, c->kick != 0.,
+                        c->with_window, c->with_list);
 }
 
 /* The free-flight rejection of the operator's pairs (rp_op_pair's cheap test, the

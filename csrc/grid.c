@@ -72,6 +72,30 @@ int rp_box_of_simulation(const struct reb_simulation* r, struct rp_box* b){
     return 0;
 }
 
+/* The largest t <= min(L/2, RP_POS_MAX) with t*invL < 0.5 in double: for |x| < t,
+ * |x*invL| <= t*invL < 0.5 (rounding is monotone), so rp_box_wrap's
+ * nearest integer is +0.0.  Starts at L/2 and steps down an ulp at a time: a
+ * couple of steps at most, invL being 1/L rounded.  0 (every body takes the
+ * full path) if that fails. */
+static double rp_inner_half(double L, double invL){
+    double t = 0.5*L < RP_POS_MAX ? 0.5*L : RP_POS_MAX;
+    for (int k = 0; k < 64; k++){
+        if (t*invL < 0.5) return t;
+        t = nextafter(t, 0.);
+    }
+    return 0.;
+}
+
+void rp_box_inner(const struct rp_box* b, double in[3]){
+    if (!b->periodic_xy){
+        in[0] = in[1] = in[2] = RP_POS_MAX;
+        return;
+    }
+    in[0] = rp_inner_half(b->Lx, b->invLx);
+    in[1] = rp_inner_half(b->Ly, b->invLy);
+    in[2] = b->periodic_z ? rp_inner_half(b->Lz, b->invLz) : RP_POS_MAX;
+}
+
 double rp_grid_min_side(double range, int along_y_sheared){
     return (along_y_sheared ? 4. : 3.)*range;
 }

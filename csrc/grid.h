@@ -64,6 +64,11 @@ static inline int64_t rp_floor(double t){
     return ((double)i > t) ? i - 1 : i;
 }
 
+/* Bounds of the box's inner part where rp_box_wrap moves nothing and every
+ * coordinate is below RP_POS_MAX: a body with |x| < in[0], |y| < in[1] and
+ * |z| < in[2] passes both tests (grid.c). */
+void rp_box_inner(const struct rp_box* b, double in[3]);
+
 /* Bring a copy of a particle into the box: x and y into [-L/2, L/2] (z too
  * if periodic), shifting y and vy by the slip and Psi Lx for every x wrap,
  * as REBOUND's shear boundary would. */

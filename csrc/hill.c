@@ -289,6 +289,19 @@ static inline int rp_rebound_wrap_needed(double x, double y, double z,
     return (fabs(x) > hx) | (fabs(y) > hy) | (fabs(z) > hz);
 }
 
+/* Bounds q with: |x| <= q[0], |y| <= q[1], |z| <= q[2] makes a particle sane
+ * (each below RP_POS_MAX/4, so the rounded sum of the three is below RP_POS_MAX)
+ * and, under the hand-over, leaves REBOUND's wrap nothing to do (|x| <= hx ...). */
+static void rp_quiet_bounds(const struct rp_rebound_wrap* w, int handover, double q[3]){
+    const double cap = 0.25*RP_POS_MAX;
+    q[0] = q[1] = q[2] = cap;
+    if (handover){
+        q[0] = w->hx < cap ? w->hx : cap;
+        q[1] = w->hy < cap ? w->hy : cap;
+        q[2] = w->hz < cap ? w->hz : cap;
+    }
+}
+
 /* 1 if ghill may take REBOUND's wrap over for the step ending now (above). */
 static int rp_handover_allowed(const struct reb_simulation* r){
     if (r->boundary != REB_BOUNDARY_SHEAR || r->collision != REB_COLLISION_NONE
@@ -463,6 +476,25 @@ static void rp_ghill_synchronize(struct reb_simulation* r, void* state){
     rp_handover_restore(r, &g->own, 0);
 }
 
+/* ghill's first loop over particles [b0, b1): the start record, the drift, the
+ * acceleration reset (plus the cached gravity) and the operator's copy, each
+ * where its flag says (constants in the calls for the common cases; the
+ * generic call passes what the step has). */
+RP_ALWAYS_INLINE void rp_ghill_first_run(struct reb_particle* ps, size_t b0, size_t b1,
+                                         const struct rp_flow* f, double* record,
+                                         const struct rp_contacts_copy* cp, double* rmax,
+                                         double* v2max, double* u2max, int* ok,
+                                         int* radius_changed, int rec, int reset, int add,
+                                         int copy, int kick_on, int window, int list){
+    for (size_t i = b0; i < b1; i++){
+        if (rec) rp_streaming_record(record + 4*i, &ps[i]);
+        rp_flow_apply(f, &ps[i]);
+        if (reset) rp_reset_acceleration(&ps[i], add ? cp->add + 3*i : NULL);
+        if (copy) rp_contacts_copy_as(cp, &ps[i], i, rmax, v2max, u2max, ok, radius_changed,
+                                      kick_on, window, list);
+    }
+}
+
 static void rp_ghill_step(struct reb_simulation* r, void* state){
     struct rp_ghill_state* g = state;
     rp_handover_restore(r, &g->own, 1);
@@ -493,6 +525,12 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
                                                           : (struct rp_contacts_copy){0};
     double rmax = 0., v2max = 0., u2max = 0.;
     int ok = 1, radius_changed = 0;
+    /* The usual steps, whose first loop is compiled without the tests of what
+     * they all do (rp_ghill_first_run): the start record, the reset, the
+     * folded copy with its kick, window and list; with or without gravity. */
+    const int usual = fold.start && reset && copy.state && copy.kick != 0.
+                      && copy.with_window && copy.with_list;
+    const int common = usual && !copy.add, common_g = usual && copy.add;
     RP_PROF(8, 0);
     RP_PROF(2, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) \
@@ -511,12 +549,16 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     size_t next = lo;   /* the first row not yet tested */
     for (size_t b0 = lo; b0 < hi; b0 += RP_COPY_BLOCK){
         const size_t b1 = hi - b0 > RP_COPY_BLOCK ? b0 + RP_COPY_BLOCK : hi;
-        for (size_t i = b0; i < b1; i++){
-            if (record) rp_streaming_record(record + 4*i, &ps[i]);
-            rp_flow_apply(&f, &ps[i]);
-            if (reset) rp_reset_acceleration(&ps[i], cp.add ? cp.add + 3*i : NULL);
-            if (cp.state) rp_contacts_copy_one(&cp, &ps[i], i, &rmax, &v2max, &u2max, &ok,
-                                               &radius_changed);
+        if (common){
+            rp_ghill_first_run(ps, b0, b1, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, 1, 1, 0, 1, 1, 1, 1);
+        }else if (common_g){
+            rp_ghill_first_run(ps, b0, b1, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, 1, 1, 1, 1, 1, 1, 1);
+        }else{
+            rp_ghill_first_run(ps, b0, b1, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, record != NULL, reset, cp.add != NULL,
+                               cp.state != NULL, cp.kick != 0., cp.with_window, cp.with_list);
         }
         if (cp.reject){
             for (size_t i = b0; i < b1; i++) cp.moved[i] = 0;
@@ -549,12 +591,15 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     /* REBOUND wraps at the time after the step: r->t as the two half steps make it. */
     const struct rp_rebound_wrap wrap = rp_rebound_wrap_make(r, r->t + 0.5*dt);
     uint64_t cross_z = 0, cross_x = 0;
+    double quiet[3];
+    rp_quiet_bounds(&wrap, handover, quiet);
     RP_PROF(5, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane) reduction(+:cross_z, cross_x)
     {
     RP_PROF(5, 1);
     /* in registers: the stores to the particles cannot alias them */
     const double hx = wrap.hx, hy = wrap.hy, hz = wrap.hz;
+    const double qx = quiet[0], qy = quiet[1], qz = quiet[2];
     const double* const record = fold.test ? fold.start : NULL;
     uint8_t* const mark = fold.mark;
     const double half_Lx = fold.half_Lx, half_Lz = fold.half_Lz;
@@ -564,9 +609,13 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         ps[i].vy += ps[i].ay*kick;
         ps[i].vz += ps[i].az*kick;
         rp_flow_apply(&f, &ps[i]);
-        sane &= rp_particle_sane(&ps[i]);
-        if (handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
-            rp_rebound_wrap_slow(&wrap, &ps[i]);
+        /* One test for nearly every particle: inside the bounds it is sane and
+         * REBOUND's wrap has nothing to do (rp_quiet_bounds). */
+        if (!((fabs(ps[i].x) <= qx) & (fabs(ps[i].y) <= qy) & (fabs(ps[i].z) <= qz))){
+            sane &= rp_particle_sane(&ps[i]);
+            if (handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
+                rp_rebound_wrap_slow(&wrap, &ps[i]);
+            }
         }
         /* after the wrap: the particle as the end operator would read it */
         if (record){
