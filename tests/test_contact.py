@@ -914,6 +914,36 @@ def test_non_finite_position_stops_the_run_with_an_error():
         sim.integrate(10.0)
 
 
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("vy", math.inf, "non-finite position or velocity"),
+    ("z", math.nan, "non-finite position or velocity"),
+    ("vx", 1e300, "more than 1e\\+15 m from the origin"),   # v^2 overflows too
+    ("x", 2e15, "more than 1e\\+15 m from the origin"),
+    ("m", -1.0, "radius 1 m and mass -1 kg"),
+    ("m", math.nan, "mass nan kg"),
+    ("r", 0.0, "radius 0 m"),
+    ("r", -0.0, "radius -0 m"),
+    ("r", 1e300, "radius or mass of 1e300 or more"),
+])
+def test_bad_particle_stops_ghills_folded_copy_loop(field, value, message):
+    """ghill's first loop runs the exact operator's checks (csrc/contact_copy.h) with
+    shortcuts: one test of the body against the box's inner part stands for the
+    position checks, a finite v^2 for the velocity checks, an unsigned compare of the
+    bits for 0 < r, m < 1e300.  A particle spoilt between two folded steps of a ring
+    patch (list built, window on) must still stop the next step with the error that
+    names it."""
+    p = ringplug.Patch(N=3000, tau0=0.3, seed=5, progress=False)
+    p.sim.steps(5)
+    folded = p.contacts.folded_copies
+    assert folded == 5   # every step so far went through the folded loop
+    q = p.sim.particles[1234]
+    if field in ("r", "m"):
+        q.r = 1.0
+    setattr(q, field, value)
+    with pytest.raises(RuntimeError, match=f"particle 1234 .*{message}|{message}"):
+        p.sim.steps(1)
+
+
 def test_runaway_overlap_stops_the_run_with_an_error():
     sim = plain_sim(0.5)
     sim.add(m=1.0, r=1.0, x=-1.1, vx=1.0)       # 2 m/s into a 10 s contact: overlap ~ 6 m
