@@ -56,6 +56,9 @@ int rp_box_of_simulation(const struct reb_simulation* r, struct rp_box* b){
     b->invLx = 1./b->Lx;
     b->invLy = 1./b->Ly;
     b->invLz = 1./b->Lz;
+    b->hx = 0.5*b->Lx;
+    b->hy = 0.5*b->Ly;
+    b->hz = 0.5*b->Lz;
     if (r->boundary == REB_BOUNDARY_SHEAR){
         b->sheared = 1;
         /* REBOUND's Keplerian rate 1.5 OMEGA is -Psi (ringplug.attach sets

@@ -42,6 +42,7 @@ struct rp_box {
     int sheared;           /* boundary shear */
     double Lx, Ly, Lz;     /* box size (m) */
     double invLx, invLy, invLz;
+    double hx, hy, hz;     /* 0.5*Lx, 0.5*Ly, 0.5*Lz (where periodic) */
     double Psi;            /* shear rate of the x images (1/s), 0 unless sheared */
     double slip;           /* y offset of the +x image at this time, in [-Ly/2, Ly/2) (m) */
     double dvy;            /* vy offset of the +x image, Psi Lx (m/s) */
@@ -97,7 +98,7 @@ static inline void rp_box_separation(const struct rp_box* b, const struct rp_bod
                                      double* dx, double* dy, double* dz, double* dvy){
     double x = pj->x - pi->x, y = pj->y - pi->y, z = pj->z - pi->z, v = 0.;
     if (b->periodic_xy){
-        const double hx = 0.5*b->Lx, hy = 0.5*b->Ly;
+        const double hx = b->hx, hy = b->hy;
         if (x > hx){            /* j's image at x_j - Lx is nearer */
             x -= b->Lx; y -= b->slip; v = -b->dvy;
         }else if (x < -hx){     /* j's image at x_j + Lx is nearer */
@@ -107,7 +108,7 @@ static inline void rp_box_separation(const struct rp_box* b, const struct rp_bod
         if (y >= hy) y -= b->Ly;
         else if (y < -hy) y += b->Ly;
         if (b->periodic_z){
-            const double hz = 0.5*b->Lz;
+            const double hz = b->hz;
             if (z >= hz) z -= b->Lz;
             else if (z < -hz) z += b->Lz;
         }
