@@ -118,18 +118,20 @@ RP_ALWAYS_INLINE void rp_contacts_copy_as(const struct rp_contacts_copy* c,
                                           struct reb_particle* p, size_t i, double* rmax,
                                           double* v2max, double* u2max, int* ok,
                                           int* radius_changed, int kick_on, int window,
-                                          int list){
+                                          int list, const double* a_now){
     if (kick_on){
+        /* a_now: the accelerations as the caller has just set them (bit for bit
+         * p->ax, p->ay, p->az), or NULL to read them */
         const double kk = c->kick;
-        p->vx += p->ax*kk;
-        p->vy += p->ay*kk;
-        p->vz += p->az*kk;
+        p->vx += (a_now ? a_now[0] : p->ax)*kk;
+        p->vy += (a_now ? a_now[1] : p->ay)*kk;
+        p->vz += (a_now ? a_now[2] : p->az)*kk;
     }
     struct rp_body b = {p->x, p->y, p->z, p->r, p->vx, p->vy, p->vz, p->m};
     /* A body in the box's inner part (nearly all: the integrators wrap at the end
      * of each step) passes the position checks and needs no wrap (rp_box_inner):
      * one test instead of six and the wrap's own, the same flag and copy. */
-    if (!((fabs(b.x) < c->in_x) & (fabs(b.y) < c->in_y) & (fabs(b.z) < c->in_z))){
+    if (!(fabs(b.x) < c->in_x && fabs(b.y) < c->in_y && fabs(b.z) < c->in_z)){
         *ok &= (fabs(b.x) < RP_POS_MAX) & (fabs(b.y) < RP_POS_MAX)
             & (fabs(b.z) < RP_POS_MAX);   /* false for NaN */
         rp_box_wrap(&c->box, &b);
@@ -139,7 +141,7 @@ RP_ALWAYS_INLINE void rp_contacts_copy_as(const struct rp_contacts_copy* c,
     uint64_t ur, um;
     memcpy(&ur, &b.r, sizeof ur);
     memcpy(&um, &b.m, sizeof um);
-    *ok &= (ur - 1u < RP_BITS_1E300 - 1u) & (um - 1u < RP_BITS_1E300 - 1u);
+    if (!(ur - 1u < RP_BITS_1E300 - 1u && um - 1u < RP_BITS_1E300 - 1u)) *ok = 0;
     *rmax = b.r > *rmax ? b.r : *rmax;
     if (window){
         /* speed relative to the shear flow: bounds every pair's approach speed */
@@ -159,7 +161,7 @@ RP_ALWAYS_INLINE void rp_contacts_copy_as(const struct rp_contacts_copy* c,
         double dx = b.x - q[0], dy = b.y - q[1], dz = b.z - q[2];
         /* rp_box_separation moves nothing for |dx| <= Lx/2, |dy| < Ly/2 and
          * |dz| < Lz/2 (sep_*: those halves, or infinity where the box is open) */
-        if (!((fabs(dx) <= c->sep_x) & (fabs(dy) < c->sep_y) & (fabs(dz) < c->sep_z))){
+        if (!(fabs(dx) <= c->sep_x && fabs(dy) < c->sep_y && fabs(dz) < c->sep_z)){
             const struct rp_body rb = {.x = q[0], .y = q[1], .z = q[2]};
             double dvy;
             rp_box_separation(&c->box, &rb, &b, &dx, &dy, &dz, &dvy);
@@ -180,7 +182,7 @@ static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct
                                         size_t i, double* rmax, double* v2max, double* u2max,
                                         int* ok, int* radius_changed){
     rp_contacts_copy_as(c, p, i, rmax, v2max, u2max, ok, radius_changed, c->kick != 0.,
-                        c->with_window, c->with_list);
+                        c->with_window, c->with_list, NULL);
 }
 
 /* The free-flight rejection of the operator's pairs (rp_op_pair's cheap test, the

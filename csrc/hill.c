@@ -189,8 +189,8 @@ static inline int rp_own_reset(const struct reb_simulation* r){
  * where it changes a: a cache line left unwritten is not written back to
  * memory, and the accelerations are the same from step to step between
  * gravity refreshes (all +0.0 without gravity). */
-static inline void rp_reset_acceleration(struct reb_particle* p, const double* g){
-    double a[3] = {0., 0., 0.};
+static inline void rp_reset_acceleration(struct reb_particle* p, const double* g, double a[3]){
+    a[0] = a[1] = a[2] = 0.;
     if (g){
         a[0] += g[0];
         a[1] += g[1];
@@ -489,9 +489,11 @@ RP_ALWAYS_INLINE void rp_ghill_first_run(struct reb_particle* ps, size_t b0, siz
     for (size_t i = b0; i < b1; i++){
         if (rec) rp_streaming_record(record + 4*i, &ps[i]);
         rp_flow_apply(f, &ps[i]);
-        if (reset) rp_reset_acceleration(&ps[i], add ? cp->add + 3*i : NULL);
+        /* the reset's accelerations, for the copy's kick (no reload) */
+        double a[3];
+        if (reset) rp_reset_acceleration(&ps[i], add ? cp->add + 3*i : NULL, a);
         if (copy) rp_contacts_copy_as(cp, &ps[i], i, rmax, v2max, u2max, ok, radius_changed,
-                                      kick_on, window, list);
+                                      kick_on, window, list, reset ? a : NULL);
     }
 }
 
@@ -611,7 +613,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         rp_flow_apply(&f, &ps[i]);
         /* One test for nearly every particle: inside the bounds it is sane and
          * REBOUND's wrap has nothing to do (rp_quiet_bounds). */
-        if (!((fabs(ps[i].x) <= qx) & (fabs(ps[i].y) <= qy) & (fabs(ps[i].z) <= qz))){
+        if (!(fabs(ps[i].x) <= qx && fabs(ps[i].y) <= qy && fabs(ps[i].z) <= qz)){
             sane &= rp_particle_sane(&ps[i]);
             if (handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
                 rp_rebound_wrap_slow(&wrap, &ps[i]);

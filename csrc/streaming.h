@@ -8,6 +8,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 #include "ringplug.h"
 
 /* Sums since the last read (see streaming.c). */
@@ -68,6 +69,18 @@ static inline void rp_streaming_record(double* q, const struct reb_particle* p){
 static inline void rp_streaming_mark(const double* q, const struct reb_particle* p,
                                      double half_Lx, double half_Lz, uint8_t* mark,
                                      uint64_t* n_z, uint64_t* n_x){
+    /* Nearly every particle keeps both signs: one test of the two sign bits'
+     * differences (the bits' xor; NaN has a sign bit too, as in signbit), the
+     * moves only after a change. */
+    uint64_t qz, pz, qx, px;
+    memcpy(&qz, &q[1], sizeof qz);
+    memcpy(&pz, &p->z, sizeof pz);
+    memcpy(&qx, &q[0], sizeof qx);
+    memcpy(&px, &p->x, sizeof px);
+    if (((qz ^ pz) | (qx ^ px)) >> 63 == 0){
+        *mark = 0;
+        return;
+    }
     const unsigned cz = signbit(q[1]) != signbit(p->z) && fabs(p->z - q[1]) < half_Lz;
     const unsigned cx = signbit(q[0]) != signbit(p->x) && fabs(p->x - q[0]) < half_Lx;
     *mark = (uint8_t)(cz | cx << 1);
