@@ -497,6 +497,70 @@ RP_ALWAYS_INLINE void rp_ghill_first_run(struct reb_particle* ps, size_t b0, siz
     }
 }
 
+/* What ghill's last loop needs besides the particles. */
+struct rp_last_loop {
+    const struct rp_flow* f;
+    double kick;
+    const double* add;                 /* the cached gravity the first loop added, or NULL */
+    const struct rp_rebound_wrap* wrap;
+    int handover;
+    double quiet[3];                   /* rp_quiet_bounds */
+    const double* record;              /* the streaming start record, or NULL */
+    uint8_t* mark;
+    double half_Lx, half_Lz;
+};
+
+/* ghill's last loop over particles [lo, hi): the second half kick, the drift,
+ * the sanity test and REBOUND's wrap (the hand-over), the crossing marks.
+ * known: the accelerations are the first loop's reset, +0.0 (+ L->add if add),
+ * not read from the particles; rec: L->record is set (constants in the calls
+ * for the common cases). */
+RP_ALWAYS_INLINE void rp_ghill_last_run(struct reb_particle* ps, size_t lo, size_t hi,
+                                        const struct rp_last_loop* L, int* sane,
+                                        uint64_t* cross_z, uint64_t* cross_x, int known,
+                                        int add, int rec){
+    /* in registers: the stores to the particles cannot alias them */
+    const double kick = L->kick;
+    const double hx = L->wrap->hx, hy = L->wrap->hy, hz = L->wrap->hz;
+    const double qx = L->quiet[0], qy = L->quiet[1], qz = L->quiet[2];
+    const double half_Lx = L->half_Lx, half_Lz = L->half_Lz;
+    const double* const g = L->add;
+    for (size_t i = lo; i < hi; i++){
+        double ax, ay, az;
+        if (known){
+            ax = 0.;
+            ay = 0.;
+            az = 0.;
+            if (add){   /* the reset's a = +0.0 + g */
+                ax += g[3*i];
+                ay += g[3*i + 1];
+                az += g[3*i + 2];
+            }
+        }else{
+            ax = ps[i].ax;
+            ay = ps[i].ay;
+            az = ps[i].az;
+        }
+        ps[i].vx += ax*kick;
+        ps[i].vy += ay*kick;
+        ps[i].vz += az*kick;
+        rp_flow_apply(L->f, &ps[i]);
+        /* One test for nearly every particle: inside the bounds it is sane and
+         * REBOUND's wrap has nothing to do (rp_quiet_bounds). */
+        if (!(fabs(ps[i].x) <= qx && fabs(ps[i].y) <= qy && fabs(ps[i].z) <= qz)){
+            *sane &= rp_particle_sane(&ps[i]);
+            if (L->handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
+                rp_rebound_wrap_slow(L->wrap, &ps[i]);
+            }
+        }
+        /* after the wrap: the particle as the end operator would read it */
+        if (rec){
+            rp_streaming_mark(L->record + 4*i, &ps[i], half_Lx, half_Lz, L->mark + i, cross_z,
+                              cross_x);
+        }
+    }
+}
+
 static void rp_ghill_step(struct reb_simulation* r, void* state){
     struct rp_ghill_state* g = state;
     rp_handover_restore(r, &g->own, 1);
@@ -595,35 +659,28 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     uint64_t cross_z = 0, cross_x = 0;
     double quiet[3];
     rp_quiet_bounds(&wrap, handover, quiet);
+    /* With the copy folded into the first loop nothing since its reset has changed
+     * an acceleration (rp_contacts_copy_begin: no force but these; the operator
+     * moves positions and velocities only): each is that reset's +0.0 (+ the
+     * cached gravity), and the last loop need not read them. */
+    const int known = copy.state != NULL;
     RP_PROF(5, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane) reduction(+:cross_z, cross_x)
     {
     RP_PROF(5, 1);
-    /* in registers: the stores to the particles cannot alias them */
-    const double hx = wrap.hx, hy = wrap.hy, hz = wrap.hz;
-    const double qx = quiet[0], qy = quiet[1], qz = quiet[2];
     const double* const record = fold.test ? fold.start : NULL;
-    uint8_t* const mark = fold.mark;
-    const double half_Lx = fold.half_Lx, half_Lz = fold.half_Lz;
-    #pragma omp for schedule(static) nowait
-    for (size_t i = 0; i < N; i++){
-        ps[i].vx += ps[i].ax*kick;
-        ps[i].vy += ps[i].ay*kick;
-        ps[i].vz += ps[i].az*kick;
-        rp_flow_apply(&f, &ps[i]);
-        /* One test for nearly every particle: inside the bounds it is sane and
-         * REBOUND's wrap has nothing to do (rp_quiet_bounds). */
-        if (!(fabs(ps[i].x) <= qx && fabs(ps[i].y) <= qy && fabs(ps[i].z) <= qz)){
-            sane &= rp_particle_sane(&ps[i]);
-            if (handover && rp_rebound_wrap_needed(ps[i].x, ps[i].y, ps[i].z, hx, hy, hz)){
-                rp_rebound_wrap_slow(&wrap, &ps[i]);
-            }
-        }
-        /* after the wrap: the particle as the end operator would read it */
-        if (record){
-            rp_streaming_mark(record + 4*i, &ps[i], half_Lx, half_Lz, mark + i, &cross_z,
-                              &cross_x);
-        }
+    /* libgomp's static split by hand: every thread keeps its first loop's particles */
+    size_t lo, hi;
+    rp_static_range(N, &lo, &hi);
+    struct rp_last_loop L = {&f, kick, copy.add, &wrap, handover, {quiet[0], quiet[1], quiet[2]},
+                             record, fold.mark, fold.half_Lx, fold.half_Lz};
+    if (known && record && !copy.add){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1);
+    }else if (known && record){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1);
+    }else{
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, known, copy.add != NULL,
+                          record != NULL);
     }
     RP_PROF(5, 2);
     }
