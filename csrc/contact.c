@@ -1376,14 +1376,17 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     #pragma omp parallel num_threads(nt) if(nt > 1)
     {
     RP_PROF(4, 1);
-    #pragma omp for schedule(static) nowait
-    for (size_t i = 0; i < N; i++){
-        if (pending_only){
+    if (pending_only){
+        #pragma omp for schedule(static) nowait
+        for (size_t i = 0; i < N; i++){
             if (rstate[i] & RP_ROW_PENDING) rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
-            continue;
         }
-        moved[i] = 0;
-        rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
+    }else{
+        #pragma omp for schedule(static) nowait
+        for (size_t i = 0; i < N; i++){
+            moved[i] = 0;
+            rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
+        }
     }
     RP_PROF(4, 2);
     }
