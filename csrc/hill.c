@@ -476,17 +476,41 @@ static void rp_ghill_synchronize(struct reb_simulation* r, void* state){
     rp_handover_restore(r, &g->own, 0);
 }
 
+/* Software prefetch in ghill's two loops, RP_PREFETCH_AHEAD particles ahead, from
+ * RP_PREFETCH_FROM particles on: there each loop streams REBOUND's particles and
+ * ringplug's arrays from beyond L2, and the hardware's stream prefetch, which
+ * stops at every 4 kB page (32 of REBOUND's particles), left each loop waiting
+ * for memory.  Measured (CPU ns per particle-step, one thread, tau0 = 0.05
+ * square boxes, alternating processes, loaded machine): 23.1 -> 21.4 at
+ * N = 3e4, 22.8 -> 21.1 at 1e5, 50.1 -> 38.3 at 1e6; at 1e4 and 14324 (a T1 box
+ * at tau0 = 0.5) no gain (18.7 vs 19.2, 31.9 vs 32.8), at 1432 the prefetches
+ * would only add instructions. */
+#define RP_PREFETCH_AHEAD 16
+#define RP_PREFETCH_FROM 32768
+
 /* ghill's first loop over particles [b0, b1): the start record, the drift, the
  * acceleration reset (plus the cached gravity) and the operator's copy, each
  * where its flag says (constants in the calls for the common cases; the
  * generic call passes what the step has). */
 RP_ALWAYS_INLINE void rp_ghill_first_run(struct reb_particle* ps, size_t b0, size_t b1,
+                                         size_t end,
                                          const struct rp_flow* f, double* record,
                                          const struct rp_contacts_copy* cp, double* rmax,
                                          double* v2max, double* u2max, int* ok,
                                          int* radius_changed, int rec, int reset, int add,
-                                         int copy, int kick_on, int window, int list){
+                                         int copy, int kick_on, int window, int list, int pf){
     for (size_t i = b0; i < b1; i++){
+        if (pf){
+            const size_t j = i + RP_PREFETCH_AHEAD < end ? i + RP_PREFETCH_AHEAD : end - 1;
+            __builtin_prefetch((const char*)&ps[j], 1);
+            __builtin_prefetch((const char*)&ps[j] + 64, 1);
+            if (rec) __builtin_prefetch(record + 4*j, 1);
+            if (add) __builtin_prefetch(cp->add + 3*j, 0);
+            if (copy){
+                __builtin_prefetch(cp->body + j, 1);
+                if (list) __builtin_prefetch(cp->ref + 4*j, 0);
+            }
+        }
         if (rec) rp_streaming_record(record + 4*i, &ps[i]);
         rp_flow_apply(f, &ps[i]);
         /* the reset's accelerations, for the copy's kick (no reload) */
@@ -510,6 +534,7 @@ struct rp_last_loop {
     double half_Lx, half_Lz;
 };
 
+
 /* ghill's last loop over particles [lo, hi): the second half kick, the drift,
  * the sanity test and REBOUND's wrap (the hand-over), the crossing marks.
  * known: the accelerations are the first loop's reset, +0.0 (+ L->add if add),
@@ -518,7 +543,7 @@ struct rp_last_loop {
 RP_ALWAYS_INLINE void rp_ghill_last_run(struct reb_particle* ps, size_t lo, size_t hi,
                                         const struct rp_last_loop* L, int* sane,
                                         uint64_t* cross_z, uint64_t* cross_x, int known,
-                                        int add, int rec){
+                                        int add, int rec, int pf){
     /* in registers: the stores to the particles cannot alias them */
     const double kick = L->kick;
     const double hx = L->wrap->hx, hy = L->wrap->hy, hz = L->wrap->hz;
@@ -526,6 +551,13 @@ RP_ALWAYS_INLINE void rp_ghill_last_run(struct reb_particle* ps, size_t lo, size
     const double half_Lx = L->half_Lx, half_Lz = L->half_Lz;
     const double* const g = L->add;
     for (size_t i = lo; i < hi; i++){
+        if (pf){
+            const size_t j = i + RP_PREFETCH_AHEAD < hi ? i + RP_PREFETCH_AHEAD : hi - 1;
+            __builtin_prefetch((const char*)&ps[j], 1);
+            __builtin_prefetch((const char*)&ps[j] + 64, 1);
+            if (rec) __builtin_prefetch(L->record + 4*j, 0);
+            if (known && add) __builtin_prefetch(g + 3*j, 0);
+        }
         double ax, ay, az;
         if (known){
             ax = 0.;
@@ -597,6 +629,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     const int usual = fold.start && reset && copy.state && copy.kick != 0.
                       && copy.with_window && copy.with_list;
     const int common = usual && !copy.add, common_g = usual && copy.add;
+    const int pf = N >= RP_PREFETCH_FROM;
     RP_PROF(8, 0);
     RP_PROF(2, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) \
@@ -615,16 +648,23 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     size_t next = lo;   /* the first row not yet tested */
     for (size_t b0 = lo; b0 < hi; b0 += RP_COPY_BLOCK){
         const size_t b1 = hi - b0 > RP_COPY_BLOCK ? b0 + RP_COPY_BLOCK : hi;
-        if (common){
-            rp_ghill_first_run(ps, b0, b1, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
-                               &radius_changed, 1, 1, 0, 1, 1, 1, 1);
+        if (common && pf){
+            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, 1, 1, 0, 1, 1, 1, 1, 1);
+        }else if (common){
+            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, 1, 1, 0, 1, 1, 1, 1, 0);
+        }else if (common_g && pf){
+            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, 1, 1, 1, 1, 1, 1, 1, 1);
         }else if (common_g){
-            rp_ghill_first_run(ps, b0, b1, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
-                               &radius_changed, 1, 1, 1, 1, 1, 1, 1);
+            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+                               &radius_changed, 1, 1, 1, 1, 1, 1, 1, 0);
         }else{
-            rp_ghill_first_run(ps, b0, b1, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, record != NULL, reset, cp.add != NULL,
-                               cp.state != NULL, cp.kick != 0., cp.with_window, cp.with_list);
+                               cp.state != NULL, cp.kick != 0., cp.with_window, cp.with_list,
+                               pf);
         }
         if (cp.reject){
             for (size_t i = b0; i < b1; i++) cp.moved[i] = 0;
@@ -674,13 +714,17 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     rp_static_range(N, &lo, &hi);
     struct rp_last_loop L = {&f, kick, copy.add, &wrap, handover, {quiet[0], quiet[1], quiet[2]},
                              record, fold.mark, fold.half_Lx, fold.half_Lz};
-    if (known && record && !copy.add){
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1);
+    if (known && record && !copy.add && pf){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 1);
+    }else if (known && record && !copy.add){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 0);
+    }else if (known && record && pf){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1, 1);
     }else if (known && record){
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1);
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1, 0);
     }else{
         rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, known, copy.add != NULL,
-                          record != NULL);
+                          record != NULL, pf);
     }
     RP_PROF(5, 2);
     }

@@ -55,6 +55,24 @@ def test_same_bits_for_any_thread_count(kw):
             assert np.array_equal(v, p.streaming.get_state()[k]), k
 
 
+@pytest.mark.parametrize("gravity", ["none", "cutoff"])
+def test_same_bits_for_any_thread_count_above_the_prefetch_size(gravity):
+    """From N = 32768 on ghill's two loops prefetch ahead of themselves, up to the end
+    of each thread's share (csrc/hill.c): a prefetch moves no value, so 1 and 2
+    threads still give the same bits, and the loops' split stays libgomp's static
+    one (the contact counts and list builds agree too)."""
+    runs = []
+    for nt in (1, 2):
+        p = ringplug.Patch(N=40000, tau0=0.3, seed=8, threads=nt, progress=False,
+                           gravity=gravity, gravity_every=5)
+        p.sim.steps(12)
+        runs.append((_state(p.sim), p.contacts.impacts, p.contacts.builds,
+                     p.contacts.folded_copies))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert runs[0][1:] == runs[1][1:]
+    assert runs[0][3] > 0   # the folded loops (with their prefetch) ran
+
+
 @pytest.mark.parametrize("kw", [
     {"integrator": "ghill"},                                # exact operator (zero forces)
     {"integrator": "ghill", "contact_scheme": "force"},     # the contact force accumulates
