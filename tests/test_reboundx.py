@@ -562,28 +562,6 @@ def test_replacing_additional_forces_after_attach_is_refused(integrator: str) ->
     assert np.array_equal(all_states(sim), before)
 
 
-def test_the_advice_for_a_replaced_additional_forces_works() -> None:
-    # Adding the force through REBOUNDx, as the refusal says, sets REBOUNDx's walk
-    # again: the run then goes on bit for bit as one that never replaced it
-    # (a force that adds nothing changes no bit).
-    ref = guarded_sim("ias15")
-    ref.steps(5)
-    sim = guarded_sim("ias15")
-    sim.steps(2)
-    sim.additional_forces = lambda s: None
-    with pytest.raises(RuntimeError, match="sim.additional_forces was replaced"):
-        sim.steps(1)
-    rebx = ringplug.extras_for(sim)
-    f = rebx.create_force("my_force")
-    f.force_type = "vel"
-    f.update_accelerations = no_force
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "REBOUNDx Warning: additional_forces was set")
-        rebx.add_force(f)
-    sim.steps(3)
-    assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
-
-
 @pytest.mark.parametrize("which", ["pre", "post"])
 @pytest.mark.parametrize("integrator", ALL)
 def test_replacing_a_step_walk_after_attach_stops_the_run(integrator: str, which: str) -> None:
@@ -614,24 +592,40 @@ def _no_op(sim: object, op: object, dt: float) -> None:
     """A REBOUNDx operator step that changes nothing."""
 
 
-def test_the_advice_for_a_replaced_step_walk_works() -> None:
-    # Adding the function as a REBOUNDx operator, as the message says, sets
-    # REBOUNDx's walk again: the run goes on bit for bit as one that never
-    # replaced it (an operator that changes nothing changes no bit).
-    ref = guarded_sim("ghill")
-    ref.steps(5)
-    sim = guarded_sim("ghill")
-    sim.steps(2)
-    sim.pre_timestep_modifications = lambda s: None
-    with pytest.raises(RuntimeError, match="pre_timestep_modifications was replaced"):
-        sim.steps(1)
-    rebx = ringplug.extras_for(sim)
-    op = rebx.create_operator("my_operator")
-    op.operator_type = "recorder"
-    op.step_function = _no_op
+def _add_no_op(rebx: reboundx.Extras, pointer: str) -> None:
+    """Add a force (for ``additional_forces``) or an operator (for a step walk) that
+    does nothing, the REBOUNDx way, as the refusal advises."""
+    if pointer == "additional_forces":
+        effect = rebx.create_force("my_force")
+        effect.force_type = "vel"
+        effect.update_accelerations = no_force
+        add = rebx.add_force
+    else:
+        effect = rebx.create_operator("my_operator")
+        effect.operator_type = "recorder"
+        effect.step_function = _no_op
+
+        def add(op: object) -> None:
+            rebx.add_operator(op, dtfraction=1.0, timing="pre")
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "REBOUNDx Warning: pre_timestep_modifications")
-        rebx.add_operator(op, dtfraction=1.0, timing="pre")
+        warnings.filterwarnings("ignore", f"REBOUNDx Warning: {pointer} was set")
+        add(effect)
+
+
+@pytest.mark.parametrize(("integrator", "pointer"), [
+    ("ias15", "additional_forces"), ("ghill", "pre_timestep_modifications")])
+def test_the_advice_for_a_replaced_pointer_works(integrator: str, pointer: str) -> None:
+    # Adding the function through REBOUNDx (a force, an operator), as the refusal
+    # says, sets REBOUNDx's walk again: the run then goes on bit for bit as one
+    # that never replaced it (a force or operator that does nothing changes no bit).
+    ref = guarded_sim(integrator)
+    ref.steps(5)
+    sim = guarded_sim(integrator)
+    sim.steps(2)
+    setattr(sim, pointer, lambda s: None)
+    with pytest.raises(RuntimeError, match=f"sim.{pointer} was replaced"):
+        sim.steps(1)
+    _add_no_op(ringplug.extras_for(sim), pointer)
     sim.steps(3)
     assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
 
