@@ -116,7 +116,9 @@ class PatchConfig:
         exact pair-contact operator under ghill, the force otherwise), "exact" or
         "force" (ghill's scheme before the exact operator existed).
     integrator : str
-        "ghill" (default), "rk4", or a REBOUND integrator name.
+        "ghill" (default), "rk4", or a REBOUND integrator name; "ias15" and "bs"
+        take the step ``dt`` too (IAS15 in its fixed-step mode, BS with ``dt`` as
+        its largest step): an adaptive step grows past a contact between impacts.
     dt : float
         Time step (s).
     t_end : float or None

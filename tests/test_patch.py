@@ -376,3 +376,15 @@ def test_a_patch_has_a_short_repr_like_rebound_objects() -> None:
                        "t=10 s (0.0003099 of 2 orbits), integrator='ghill', gravity='none'>")
     assert repr(Patch(**SMALL, preset="chariklo")).startswith(
         "<ringplug.Patch N=637, box 100 x 100 m, preset='chariklo', r_gc=390600 m, t=0 s")
+
+
+@pytest.mark.parametrize("integrator", ["ias15", "bs"])
+def test_adaptive_integrators_take_the_patch_step(integrator: str) -> None:
+    # Left adaptive, IAS15's step grew between impacts past a contact's duration
+    # (dt_last_done 9.6 s against dt = 2.5 s) and particles passed through each
+    # other within ~500 steps (a new user's 60 x 60 m box at tau0 = 0.3).
+    p = Patch(PatchConfig(integrator=integrator, box_x=60.0, box_y=60.0, tau0=0.3,
+                          orbits=0.1, seed=3))
+    p.steps(600)
+    assert p.sim.dt_last_done == p.config.dt
+    assert p.contacts.impacts > 0                   # the contacts did act
