@@ -388,6 +388,23 @@ int rp_integrator_set_token(struct reb_simulation* r, uint64_t token, const void
     return 0;
 }
 
+/* REBOUND's shear boundary and ghost boxes move a body that crosses x = +-Lx/2
+ * at its Keplerian rate 1.5*OMEGA; attach and HillTerms.frequencies set OMEGA =
+ * -2 Psi/3 with the frequencies.  A frequency set on sim.integrator alone, or
+ * sim.OMEGA set by hand (sei's habit), leaves the two apart and the boundary
+ * shifts by the wrong velocity: 1 and a message then. */
+static int rp_shear_mismatch(const struct reb_simulation* r, const struct rp_hill* h,
+                             char* msg, size_t n){
+    if (r->boundary != REB_BOUNDARY_SHEAR) return 0;
+    const double want = -2.*rp_hill_Psi(h)/3.;
+    if (fabs(r->OMEGA - want) <= 1e-12*fabs(want)) return 0;
+    snprintf(msg, n, "ringplug: sim.OMEGA = %.6g is not -2 Psi/3 = %.6g of the Hill "
+             "frequencies, so the shear boundary would shift wrongly: stopped. Set them "
+             "with hill.frequencies = ringplug.Frequencies(...), which sets both.",
+             r->OMEGA, want);
+    return 1;
+}
+
 /* A second reboundx.Extras(sim) replaces sim->extras, a function of the user's
  * set as sim.pre_/post_timestep_modifications replaces REBOUNDx's step walks:
  * the forces and operators of the first (contacts, gravity, the guard, the
@@ -396,7 +413,7 @@ static int rp_extras_replaced(struct reb_simulation* r, const struct rp_own_head
     /* Before the step: nothing of it is taken, and REBOUND's count, which it
      * raises after every step, is lowered here (as the guard does). */
     char msg[256];
-    if (rp_walks_replaced(r, msg, sizeof msg)){
+    if (rp_walks_replaced(r, msg, sizeof msg) || rp_shear_mismatch(r, &h->hill, msg, sizeof msg)){
         rp_fail(r, "%s", msg);
         r->steps_done--;
         return 1;
@@ -875,7 +892,8 @@ static void rp_hill_force_update(struct reb_simulation* const r, struct rebx_for
     }
     /* ias15 and bs: REBOUND takes the step; the integration stops after it. */
     char msg[256];
-    if (r->status != REB_STATUS_GENERIC_ERROR && rp_walks_replaced(r, msg, sizeof msg)){
+    if (r->status != REB_STATUS_GENERIC_ERROR && (rp_walks_replaced(r, msg, sizeof msg)
+                                                  || rp_shear_mismatch(r, &s->hill, msg, sizeof msg))){
         rp_fail(r, "%s", msg);
     }
     for (int i = 0; i < N; i++){

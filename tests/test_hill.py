@@ -295,7 +295,7 @@ def test_centre_of_mass_epicycle_invariant_is_conserved() -> None:
 
 
 def test_frequencies_are_visible_and_settable_on_the_integrator() -> None:
-    sim = new_sim(ONE_PARTICLE)
+    sim = new_sim(ONE_PARTICLE, boundary="shear", box=1000.0)
     terms = ringplug.attach(sim, FREQS_DISTINCT)
     assert sim.integrator.Omega == FREQS_DISTINCT.Omega
     assert sim.integrator.kappa == FREQS_DISTINCT.kappa
@@ -304,8 +304,15 @@ def test_frequencies_are_visible_and_settable_on_the_integrator() -> None:
     terms.frequencies = new
     assert sim.integrator.Omega == 2 * OMEGA
     assert sim.OMEGA == pytest.approx(2 * OMEGA)  # -2 Psi / 3 with Psi = -1.5 Omega
+    sim.steps(2)                                   # the handle keeps the shear rate
     sim.integrator.kappa = 3 * OMEGA
     assert terms.frequencies.kappa == 3 * OMEGA
+    # on the integrator alone, the boundary's shear rate is left behind: stopped
+    with pytest.raises(RuntimeError, match="sim.OMEGA = .* is not -2 Psi/3"):
+        sim.steps(1)
+    terms.frequencies = terms.frequencies          # through the handle: both set
+    sim.steps(2)
+    assert sim.steps_done == 4
 
 
 def test_shear_rate_parameters() -> None:

@@ -588,6 +588,34 @@ def test_replacing_a_step_walk_after_attach_stops_the_run(integrator: str, which
         assert sim.steps_done == steps + 1
 
 
+@pytest.mark.parametrize("how", ["integrator.kappa", "sim.OMEGA"])
+@pytest.mark.parametrize("integrator", ALL)
+def test_a_shear_rate_apart_from_the_frequencies_stops_the_run(integrator: str,
+                                                               how: str) -> None:
+    # REBOUND's shear boundary moves a body crossing x = +-Lx/2 at 1.5 sim.OMEGA,
+    # which attach sets to -2 Psi/3. kappa set on ghill's state alone (README
+    # shows the fields), or sim.OMEGA = Omega (sei's habit), left the boundary's
+    # velocity shift 17 % wrong in a new user's trial, without a word.
+    if how == "integrator.kappa" and integrator in ("ias15", "bs"):
+        pytest.skip("the frequencies of ias15/bs live in the Hill force, not sim.integrator")
+    sim = patch_sim(integrator)                      # a shear-periodic box
+    sim.steps(2)
+    before, t = all_states(sim), sim.t
+    if how == "integrator.kappa":
+        sim.integrator.kappa = 1.2 * sim.integrator.kappa
+    else:
+        sim.OMEGA = 1.1 * sim.OMEGA
+    with pytest.raises(RuntimeError) as e:
+        sim.steps(3)
+    msg = str(e.value)
+    assert re.fullmatch(r"ringplug: sim\.OMEGA = \S+ is not -2 Psi/3 = \S+ of the Hill "
+                        r"frequencies, so the shear boundary would shift wrongly: stopped\. "
+                        r"Set them with hill\.frequencies = ringplug\.Frequencies\(\.\.\.\), "
+                        r"which sets both\.", msg), msg
+    if integrator in ("ghill", "rk4"):               # no step taken
+        assert sim.t == t and np.array_equal(all_states(sim), before)
+
+
 def _no_op(sim: object, op: object, dt: float) -> None:
     """A REBOUNDx operator step that changes nothing."""
 
