@@ -562,30 +562,45 @@ def test_replacing_additional_forces_after_attach_is_refused(integrator: str) ->
     assert np.array_equal(all_states(sim), before)
 
 
+def _stopped(sim: rebound.Simulation, integrator: str, spoil: object, message: str) -> None:
+    """Spoil sim after two steps; the next steps must stop with exactly ``message`` (a
+    regex), within REBOUND's 255 characters: under ghill/rk4 before the step (nothing
+    of it taken), under ias15/bs after it (REBOUND takes that one step)."""
+    sim.steps(2)
+    before, t, steps = all_states(sim), sim.t, sim.steps_done
+    spoil(sim)
+    with pytest.raises(RuntimeError) as e:
+        sim.steps(3)
+    assert re.fullmatch(message, str(e.value)), str(e.value)
+    assert len(str(e.value)) <= 255
+    if integrator in ("ghill", "rk4"):
+        assert sim.t == t and sim.steps_done == steps
+        assert np.array_equal(all_states(sim), before)
+    else:
+        assert sim.steps_done == steps + 1
+
+
 @pytest.mark.parametrize("which", ["pre", "post"])
 @pytest.mark.parametrize("integrator", ALL)
 def test_replacing_a_step_walk_after_attach_stops_the_run(integrator: str, which: str) -> None:
     # REBOUNDx runs its operators (ringplug's guard and streaming sums, the user's
     # own) through REBOUND's pre-/post-timestep pointers; a function of the user's
-    # set there dropped them all without a word. ghill/rk4 refuse the step; under
-    # ias15/bs REBOUND takes it (with the Hill force) and the run stops after it.
-    sim = guarded_sim(integrator)
-    sim.steps(2)
-    before, t, steps = all_states(sim), sim.t, sim.steps_done
-    setattr(sim, f"{which}_timestep_modifications", lambda s: None)
-    with pytest.raises(RuntimeError) as e:
-        sim.steps(3)
-    msg = str(e.value)
-    assert re.fullmatch(rf"ringplug: sim\.{which}_timestep_modifications was replaced after "
-                        r"attach, dropping REBOUNDx's operators \(ringplug_[^)]*\): stopped\. "
-                        r"Add yours as a REBOUNDx operator \(ringplug\.extras_for\(sim\): "
-                        r"create_operator, add_operator; README\)\.", msg), msg
-    assert len(msg) <= 255                           # REBOUND keeps 255 characters
-    if integrator in ("ghill", "rk4"):               # no step taken
-        assert sim.t == t and sim.steps_done == steps
-        assert np.array_equal(all_states(sim), before)
-    else:                                            # the one step, then stopped
-        assert sim.steps_done == steps + 1
+    # set there dropped them all without a word.
+    _stopped(guarded_sim(integrator), integrator,
+             lambda sim: setattr(sim, f"{which}_timestep_modifications", lambda s: None),
+             rf"ringplug: sim\.{which}_timestep_modifications was replaced after attach, "
+             r"dropping REBOUNDx's operators \(ringplug_[^)]*\): stopped\. Add yours as a "
+             r"REBOUNDx operator \(ringplug\.extras_for\(sim\): create_operator, "
+             r"add_operator; README\)\.")
+
+
+def _spoil_shear(how: str) -> object:
+    def spoil(sim: rebound.Simulation) -> None:
+        if how == "integrator.kappa":
+            sim.integrator.kappa = 1.2 * sim.integrator.kappa
+        else:
+            sim.OMEGA = 1.1 * sim.OMEGA
+    return spoil
 
 
 @pytest.mark.parametrize("how", ["integrator.kappa", "sim.OMEGA"])
@@ -598,22 +613,10 @@ def test_a_shear_rate_apart_from_the_frequencies_stops_the_run(integrator: str,
     # velocity shift 17 % wrong in a new user's trial, without a word.
     if how == "integrator.kappa" and integrator in ("ias15", "bs"):
         pytest.skip("the frequencies of ias15/bs live in the Hill force, not sim.integrator")
-    sim = patch_sim(integrator)                      # a shear-periodic box
-    sim.steps(2)
-    before, t = all_states(sim), sim.t
-    if how == "integrator.kappa":
-        sim.integrator.kappa = 1.2 * sim.integrator.kappa
-    else:
-        sim.OMEGA = 1.1 * sim.OMEGA
-    with pytest.raises(RuntimeError) as e:
-        sim.steps(3)
-    msg = str(e.value)
-    assert re.fullmatch(r"ringplug: sim\.OMEGA = \S+ is not -2 Psi/3 = \S+ of the Hill "
-                        r"frequencies, so the shear boundary would shift wrongly: stopped\. "
-                        r"Set them with hill\.frequencies = ringplug\.Frequencies\(\.\.\.\), "
-                        r"which sets both\.", msg), msg
-    if integrator in ("ghill", "rk4"):               # no step taken
-        assert sim.t == t and np.array_equal(all_states(sim), before)
+    _stopped(patch_sim(integrator), integrator, _spoil_shear(how),   # a shear-periodic box
+             r"ringplug: sim\.OMEGA = \S+ is not -2 Psi/3 = \S+ of the Hill frequencies, "
+             r"so the shear boundary would shift wrongly: stopped\. Set them with "
+             r"hill\.frequencies = ringplug\.Frequencies\(\.\.\.\), which sets both\.")
 
 
 def _no_op(sim: object, op: object, dt: float) -> None:
