@@ -49,6 +49,7 @@ from .hill import (
     extras_for,
     record_effect,
     refuse_non_si_gravity,
+    refuse_own_additional_forces,
 )
 
 __all__ = [
@@ -1088,6 +1089,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
     """
     checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     refuse_non_si_gravity(sim, "add_contacts", sim.gravity != "none")
+    refuse_own_additional_forces(sim)
     bridges = isinstance(eps_n, str)
     if bridges or eps_v_c != BRIDGES_V_C or eps_p != BRIDGES_P:
         eps_n, eps_v_c, eps_p = check_restitution_law(eps_n, eps_v_c, eps_p)

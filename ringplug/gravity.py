@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import checks
 from ._cstruct import StateRef
 from ._lib import lib
-from .hill import extras_for, record_effect, refuse_non_si_gravity
+from .hill import extras_for, record_effect, refuse_non_si_gravity, refuse_own_additional_forces
 
 __all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "check_cutoff", "cutoff_accelerations"]
 
@@ -219,6 +219,7 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
     if module not in _MODULES:
         raise ValueError(f"module must be one of {sorted(_MODULES)}, got {module!r}")
     refuse_non_si_gravity(sim, "add_self_gravity", True)
+    refuse_own_additional_forces(sim)
     if isinstance(every, bool) or not isinstance(every, Integral) or every < 1:
         raise ValueError(f"every must be an integer >= 1 (steps), got {every!r}")
     every = int(every)

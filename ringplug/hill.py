@@ -130,12 +130,26 @@ def extras_for(sim: rebound.Simulation) -> reboundx.Extras:
             "sim has REBOUNDx extras attached from C that ringplug cannot reach; "
             "attach REBOUNDx from Python (reboundx.Extras(sim)) before ringplug"
         )
-    if ctypes.cast(sim._additional_forces, ctypes.c_void_p).value:
+    refuse_own_additional_forces(sim)
+    return reboundx.Extras(sim)
+
+
+# REBOUNDx's force walk, which it sets as sim.additional_forces when a force is added.
+_REBX_FORCE_WALK = ctypes.cast(reboundx.clibreboundx.rebx_additional_forces,
+                               ctypes.c_void_p).value
+
+
+def refuse_own_additional_forces(sim: rebound.Simulation) -> None:
+    """Raise ValueError while ``sim.additional_forces`` holds a function other than
+    REBOUNDx's walk: adding a REBOUNDx force (ringplug's Hill force, contacts,
+    self-gravity, body force) would replace it without a word.  Called before
+    anything is changed."""
+    address = ctypes.cast(sim._additional_forces, ctypes.c_void_p).value
+    if address and address != _REBX_FORCE_WALK:
         raise ValueError(
             "sim.additional_forces is already set; REBOUNDx (which carries ringplug's "
             "forces) would replace it: add that force through REBOUNDx instead"
         )
-    return reboundx.Extras(sim)
 
 
 def _guard_message(sim: rebound.Simulation, guard: StateRef) -> str | None:
@@ -360,6 +374,8 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     checks.instance("freqs", freqs, Frequencies, "a ringplug.Frequencies")
     checks.instance("integrator", integrator, str, "a str")
     checks.instance("rebound_gravity", rebound_gravity, bool, "a bool")
+    if _OWN_INTEGRATORS.get(integrator, integrator) in _FORCE_INTEGRATORS:
+        refuse_own_additional_forces(sim)   # the Hill force would replace it
     if sim.boundary not in _ALLOWED_BOUNDARIES:
         raise ValueError(
             f"sim.boundary is {sim.boundary!r}; the Hill equations need one of "

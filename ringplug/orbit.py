@@ -39,7 +39,7 @@ from . import checks
 from ._cstruct import StateRef
 from ._lib import lib
 from .body import Spheroid, _positive
-from .hill import extras_for
+from .hill import extras_for, refuse_own_additional_forces
 from .multipole import Multipole
 
 __all__ = ["BodyForce", "OrbitFrequencies", "add_body_force", "measure_orbit_frequencies"]
@@ -93,6 +93,7 @@ def add_body_force(sim: rebound.Simulation, body: Multipole | Spheroid) -> BodyF
         If `body` is neither.
     """
     checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
+    refuse_own_additional_forces(sim)
     rebx = extras_for(sim)
     force = rebx.create_force(_FORCE_NAME)
     if isinstance(body, Multipole):

@@ -661,6 +661,33 @@ def test_the_advice_for_a_replaced_pointer_works(integrator: str, pointer: str) 
     assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
 
 
+@pytest.mark.parametrize("add", ["contacts", "self-gravity", "body force", "ias15 attach"])
+def test_adding_a_reboundx_force_over_own_additional_forces_is_refused(add: str) -> None:
+    # Under ghill without REBOUNDx forces the user's sim.additional_forces acts (next
+    # test); a ringplug REBOUNDx force added then replaced it without a word (REBOUNDx
+    # only warned): a new user's trial.  Refused now, before anything changes.
+    sim = new_sim(X0)
+    if add == "ias15 attach":                        # REBOUNDx attached, no force yet
+        reboundx.Extras(sim)
+    else:
+        attach(sim, "ghill", DT)
+    calls = []
+    sim.additional_forces = lambda s: calls.append(1)
+    with pytest.raises(ValueError, match="sim.additional_forces is already set"):
+        if add == "contacts":
+            ringplug.add_contacts(sim, 0.5, t_contact=100.0)
+        elif add == "self-gravity":
+            ringplug.add_self_gravity(sim, "basic")
+        elif add == "body force":
+            ringplug.add_body_force(sim, ringplug.Spheroid(mass=5.68e26, a_r=6.0e7,
+                                                         a_z=5.4e7))
+        else:
+            ringplug.attach(sim, FREQS, "ias15")
+    if add != "ias15 attach":
+        sim.steps(2)                                 # the user's force still acts
+        assert len(calls) == 2
+
+
 def test_own_additional_forces_without_reboundx_forces_is_allowed() -> None:
     # Under ghill without contacts or gravity REBOUNDx carries no force: a
     # function in additional_forces is then the only force and does act.
