@@ -83,7 +83,7 @@ from ringplug import (  # noqa: E402
     io,
     preset,
 )
-from ringplug.sweep import SweepSpec, run_sweep  # noqa: E402
+from ringplug.sweep import SweepSpec, run_sweeps  # noqa: E402
 
 SATURN_MASS = 5.68e26  # kg
 SATURN_DENSITY = 687.0  # kg/m^3
@@ -221,10 +221,11 @@ def run_config(case: Case, index: int, args: argparse.Namespace) -> dict[str, An
 def run_all(specs: dict[str, SweepSpec], args: argparse.Namespace) -> dict[str, Any]:
     """Run every body's sweep (a grid over gravity) on one Dask cluster; return timing.
 
-    One `ringplug.sweep.run_sweep` per body, one after the other, against the same
-    scheduler (a `LocalCluster` started here unless ``--scheduler`` is given), so the
-    cluster starts once.  The bodies cannot share one grid: each has its own step.
-    Worker CPU time is read from the workers before and after.
+    One sweep per body (the bodies cannot share one grid: each has its own step), all
+    submitted at once by `ringplug.sweep.run_sweeps` to the same scheduler (a
+    `LocalCluster` started here unless ``--scheduler`` is given), so that a worker
+    whose run ended takes the next run of any body instead of waiting for the slowest
+    run of its own.  Worker CPU time is read from the workers before and after.
     """
     from dask.distributed import Client, LocalCluster
 
@@ -238,10 +239,8 @@ def run_all(specs: dict[str, SweepSpec], args: argparse.Namespace) -> dict[str, 
         with Client(address) as client:
             cpu0 = sum(client.run(time.process_time).values())
             t0 = time.time()
-            tables = {}
-            for k, spec in specs.items():
-                tables[k] = run_sweep(spec, scheduler=address, progress=False)
-                print(f"  {k}: done after {time.time() - t0:.0f} s", flush=True)
+            paths = run_sweeps(list(specs.values()), scheduler=address, progress=True)
+            tables = dict(zip(specs, paths, strict=True))
             wall = time.time() - t0
             cpu1 = sum(client.run(time.process_time).values())
             n_workers = len(client.scheduler_info()["workers"])

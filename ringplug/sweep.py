@@ -41,13 +41,15 @@ import os
 import socket
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from . import checks
 from .cluster import ClusterSpec, cluster_spec, start_cluster
 
-__all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep", "summary_figure"]
+__all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep", "run_sweeps",
+           "summary_figure"]
 
 _MAX_RUNS = 100_000
 
@@ -270,18 +272,49 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         Path of the gathered table (CSV: the grid keys, ``status``, ``error``,
         ``file``, and every summary mean/error).
     """
+    return run_sweeps([spec], scheduler=scheduler, n_workers=n_workers, progress=progress)[0]
+
+
+def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
+               n_workers: int | None = None, progress: bool = True) -> list[str]:
+    """Run several sweeps at once on one Dask cluster; one ``summary.csv`` each.
+
+    Every run of every sweep is submitted before any is waited for, so a worker
+    whose run ends takes the next run of any sweep (sweeps that cannot share one
+    grid, e.g. bodies with their own step, still fill the cluster).  The cluster
+    is that of `run_sweep`: ``scheduler``, else the first sweep's ``cluster``
+    table, else a `LocalCluster`.
+
+    Parameters
+    ----------
+    specs : sequence of SweepSpec
+        The sweeps, each with its own ``output_dir``.
+    scheduler, n_workers, progress
+        As for `run_sweep`; the progress bar counts the runs of all sweeps.
+
+    Returns
+    -------
+    list of str
+        The path of each sweep's table, in the order of ``specs``.
+    """
     from dask.distributed import Client, LocalCluster, wait
 
     from .runner import progress_bar as _bar
     from .runner import stderr_is_tty
 
-    checks.creatable_dir(spec.output_dir, what="sweep output_dir")
+    specs = list(specs)
+    if not specs:
+        raise ValueError("run_sweeps needs at least one sweep")
+    dirs = [os.path.abspath(s.output_dir) for s in specs]
+    if len(set(dirs)) != len(dirs):
+        raise ValueError("the sweeps' output_dir must differ (each gets its own summary.csv)")
+    for spec in specs:
+        checks.creatable_dir(spec.output_dir, what="sweep output_dir")
     if n_workers is not None:
         n_workers = checks.integer("n_workers", n_workers, 1, 4096)
-    runs = spec.runs()
     cluster = None
-    if scheduler is None and spec.cluster is not None:
-        cluster = start_cluster(spec.cluster)
+    if scheduler is None and specs[0].cluster is not None:
+        cluster = start_cluster(specs[0].cluster)
         client = Client(cluster)
     elif scheduler is None:
         # silence_logs: a failed run is reported once, in one line and in the table,
@@ -292,16 +325,24 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         client = Client(cluster)
     else:
         client = Client(scheduler)
-    rows: dict[int, dict[str, Any]] = {}
+    rows: list[dict[int, dict[str, Any]]] = [{} for _ in specs]
     try:
         # made once a scheduler answers: a sweep that cannot start leaves nothing behind
-        checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
+        for spec in specs:
+            checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
         futures = {}
-        for i, config in enumerate(runs):
-            path = os.path.join(spec.output_dir, spec.run_name(config) + ".h5")
-            fut = client.submit(run_one, config, path, key=f"ringplug-{spec.run_name(config)}",
-                                retries=spec.retries, pure=False)
-            futures[fut] = (i, config, path)
+        keys: set[str] = set()
+        for j, spec in enumerate(specs):
+            for i, config in enumerate(spec.runs()):
+                name = spec.run_name(config)
+                path = os.path.join(spec.output_dir, name + ".h5")
+                # a Dask key names one task: the same run name in two sweeps is two runs
+                key = f"ringplug-{name}"
+                key = key if key not in keys else f"ringplug-{j}-{name}"
+                keys.add(key)
+                fut = client.submit(run_one, config, path, key=key, retries=spec.retries,
+                                    pure=False)
+                futures[fut] = (j, i, config, path)
         progress_bar = _bar(total=len(futures), disable=not progress, unit="run",
                             bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}{postfix}]")
         tracker = _Progress(len(futures))
@@ -314,9 +355,9 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
                 except (TimeoutError, asyncio.TimeoutError):  # none finished: refresh
                     done = set()
                 for fut in done:
-                    i, config, path = futures[fut]
-                    rows[i] = _row(spec, fut, config, path)
-                    tracker.finished(rows[i]["status"] == "ok")
+                    j, i, config, path = futures[fut]
+                    rows[j][i] = _row(specs[j], fut, config, path)
+                    tracker.finished(rows[j][i]["status"] == "ok")
                     progress_bar.update(1)
                 tracker.running = _running(client, {f.key for f in pending})
                 # every 2 s on a terminal; in a log only when a run ends or a minute passed
@@ -327,14 +368,16 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
         client.close()
         if cluster is not None:
             cluster.close()
-    table = os.path.join(spec.output_dir, "summary.csv")
-    _write_table(table, [rows[i] for i in sorted(rows)],
-                 [*spec.grid, "file", "status", "error"])
-    failed = sum(r["status"] != "ok" for r in rows.values())
-    if failed:
-        print(f"ringplug sweep: {failed} of {len(rows)} runs failed (see {table})",
-              file=sys.stderr)
-    return table
+    tables = []
+    for spec, got in zip(specs, rows, strict=True):
+        table = os.path.join(spec.output_dir, "summary.csv")
+        _write_table(table, [got[i] for i in sorted(got)], [*spec.grid, "file", "status", "error"])
+        failed = sum(r["status"] != "ok" for r in got.values())
+        if failed:
+            print(f"ringplug sweep: {failed} of {len(got)} runs failed (see {table})",
+                  file=sys.stderr)
+        tables.append(table)
+    return tables
 
 
 class _Progress:

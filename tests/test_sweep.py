@@ -11,7 +11,7 @@ import time
 import pytest
 
 from ringplug import io
-from ringplug.sweep import SweepSpec, load_sweep, run_sweep
+from ringplug.sweep import SweepSpec, load_sweep, run_sweep, run_sweeps
 
 distributed = pytest.importorskip("dask.distributed")
 
@@ -48,6 +48,29 @@ def test_sweep_runs_every_grid_point_and_gathers_one_table(tmp_path) -> None:
     assert mtimes == {f: os.path.getmtime(tmp_path / "out" / f) for f in mtimes}
     assert list(again[0]) == header
     assert again == got
+
+
+def test_sweeps_share_one_cluster_and_runs_with_one_name_stay_apart(tmp_path) -> None:
+    # Two sweeps with the same grid and base have the same run names: as one Dask key
+    # they would be one task (the second file never written, its table a copy of the
+    # first's).  Each sweep must get its own runs, files and table.
+    a = SweepSpec(base=BASE, grid={"eps_n": [0.1, 0.5]}, output_dir=str(tmp_path / "a"))
+    b = SweepSpec(base=BASE, grid={"eps_n": [0.1, 0.5]}, output_dir=str(tmp_path / "b"))
+    c = SweepSpec(base={**BASE, "seed": 2}, grid={"theta": [0.8]},
+                  output_dir=str(tmp_path / "c"))
+    tables = run_sweeps([a, b, c], n_workers=2, progress=False)
+    assert tables == [str(tmp_path / d / "summary.csv") for d in "abc"]
+    got = [rows(t) for t in tables]
+    assert [len(g) for g in got] == [2, 2, 1]
+    assert all(r["status"] == "ok" for g in got for r in g)
+    for d, g in zip("abc", got, strict=True):
+        for r in g:
+            rec = io.read_run(tmp_path / d / r["file"])
+            assert rec.attrs["complete"] == 1
+    # the same configuration in a and b: the same physics, written twice
+    assert [r["T_g_mean"] for r in got[0]] == [r["T_g_mean"] for r in got[1]]
+    with pytest.raises(ValueError, match="output_dir must differ"):
+        run_sweeps([a, a], n_workers=1, progress=False)
 
 
 def _attempts(client: object, key: str) -> int:
