@@ -26,7 +26,8 @@ import rebound
 
 from ._lib import reboundx
 
-__all__ = ["ATTRIBUTE", "OWN_PREFIX", "decode", "encode", "missing_message", "user_effects"]
+__all__ = ["ATTRIBUTE", "OWN_PREFIX", "decode", "encode", "missing_message", "own_effects",
+           "user_effects"]
 
 #: Root attribute of the run file holding the record (JSON text).
 ATTRIBUTE = "reboundx_user_effects"
@@ -74,18 +75,29 @@ def user_effects(sim: rebound.Simulation) -> list[dict[str, Any]]:
     if rebx is None:
         return []
     out: list[dict[str, Any]] = []
-    for kind, head, ctype, types in (
-            ("force", rebx._additional_forces, reboundx.extras.Force, _FORCE_TYPES),
-            ("operator", rebx._allocated_operators, reboundx.extras.Operator, _OPERATOR_TYPES)):
+    for kind, name, e in _effects(rebx):
+        if name.startswith(OWN_PREFIX):
+            continue
+        code = e._force_type if kind == "force" else e._operator_type
+        types = _FORCE_TYPES if kind == "force" else _OPERATOR_TYPES
+        out.append({"kind": kind, "name": name, "type": types.get(code, str(code)),
+                    "n_params": _params(e)})
+    return out
+
+
+def _effects(rebx: reboundx.Extras) -> Iterator[tuple[str, str, Any]]:
+    """(kind, name, struct) of every force REBOUNDx sums and every operator loaded."""
+    for kind, head, ctype in (
+            ("force", rebx._additional_forces, reboundx.extras.Force),
+            ("operator", rebx._allocated_operators, reboundx.extras.Operator)):
         for addr in _nodes(head):
             e = ctypes.cast(addr, ctypes.POINTER(ctype)).contents
-            name = (e.name or b"").decode(errors="replace")
-            if name.startswith(OWN_PREFIX):
-                continue
-            code = e._force_type if kind == "force" else e._operator_type
-            out.append({"kind": kind, "name": name, "type": types.get(code, str(code)),
-                        "n_params": _params(e)})
-    return out
+            yield kind, (e.name or b"").decode(errors="replace"), e
+
+
+def own_effects(rebx: reboundx.Extras) -> list[str]:
+    """The names of ringplug's own forces and operators on ``rebx``, in REBOUNDx's order."""
+    return [name for _, name, _ in _effects(rebx) if name.startswith(OWN_PREFIX)]
 
 
 def encode(effects: list[dict[str, Any]]) -> str:

@@ -37,6 +37,7 @@ re-entering particles by the generalised shear rate Ψ.
 from __future__ import annotations
 
 import ctypes
+import functools
 import json
 import math
 import warnings
@@ -45,7 +46,7 @@ from typing import Any
 import rebound
 import scipy.constants
 
-from . import checks
+from . import checks, effects
 from ._cstruct import CHill, StaleHandleError, StateRef
 from ._lib import (
     lib,
@@ -150,6 +151,42 @@ def refuse_own_additional_forces(sim: rebound.Simulation) -> None:
             "sim.additional_forces is already set; REBOUNDx (which carries ringplug's "
             "forces) would replace it: add that force through REBOUNDx instead"
         )
+
+
+def refuse_second_extras(sim: Any) -> None:
+    """Raise ValueError if ``sim``'s REBOUNDx extras carry ringplug's effects.
+
+    A second ``reboundx.Extras(sim)`` replaces ``sim.extras`` and with it every force
+    and operator of the first: ringplug's Hill force under ias15/bs (then nothing
+    of ringplug's runs, so nothing could report it), contacts, self-gravity,
+    streaming sums, the guard.  Called by ``reboundx.Extras.__init__`` (wrapped
+    below) before REBOUNDx changes anything.
+    """
+    rebx = getattr(sim, "_extras_ref", None)
+    if rebx is None or not isinstance(sim, rebound.Simulation):
+        return
+    if not sim.extras or sim.extras != ctypes.addressof(rebx):
+        return   # that Extras was detached already: REBOUNDx's own business
+    own = effects.own_effects(rebx)
+    if own:
+        names = ", ".join(dict.fromkeys(own))
+        raise ValueError(
+            f"reboundx.Extras(sim): sim already has REBOUNDx extras carrying ringplug's "
+            f"effects ({names}); a second Extras would replace them and drop those effects "
+            "(under ias15/bs without any error): use rebx = ringplug.extras_for(sim), the "
+            "existing Extras, to add your own REBOUNDx effects")
+
+
+_EXTRAS_INIT = getattr(reboundx.Extras.__init__, "__wrapped__", reboundx.Extras.__init__)
+
+
+@functools.wraps(_EXTRAS_INIT)
+def _extras_init(self: reboundx.Extras, sim: Any, *args: Any, **kwargs: Any) -> None:
+    refuse_second_extras(sim)
+    _EXTRAS_INIT(self, sim, *args, **kwargs)
+
+
+reboundx.Extras.__init__ = _extras_init
 
 
 def _guard_message(sim: rebound.Simulation, guard: StateRef) -> str | None:

@@ -64,3 +64,20 @@ def shear_box_sim(size: float = 200.0):
     sim.N_root_x = sim.N_root_y = sim.N_root_z = 1
     sim.boundary = "shear"
     return sim
+
+
+def replace_extras_unchecked(sim):
+    """Replace ``sim``'s REBOUNDx extras as ``reboundx.Extras(sim)`` did before ringplug
+    refused it: REBOUNDx's own ``__init__`` without ringplug's check (as a C caller of
+    ``rebx_initialize`` would).  The new Extras is ``sim._extras_ref``."""
+    import warnings
+
+    import reboundx
+
+    from ringplug import hill
+
+    new = reboundx.Extras.__new__(reboundx.Extras, sim)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "REBOUNDx overwrites")
+        hill._EXTRAS_INIT(new, sim)
+    return new

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import ctypes
 import gc
-import warnings
 
 import numpy as np
 import pytest
 import rebound
-from conftest import shear_box_sim
+from conftest import replace_extras_unchecked, shear_box_sim
 
 import ringplug
 from ringplug import Frequencies, StaleHandleError, _cstruct
@@ -233,9 +232,9 @@ def test_handles_refuse_once_the_extras_are_replaced_and_gone() -> None:
     sim = _ring(2)
     hill = ringplug.attach(sim, SATURN, "ias15")
     g = ringplug.add_self_gravity(sim, "basic")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reboundx.Extras(sim)
+    with pytest.raises(ValueError, match="a second Extras would replace them"):
+        reboundx.Extras(sim)                        # refused (test_reboundx) ...
+    replace_extras_unchecked(sim)                   # ... unless bypassed
     gc.collect()
     with pytest.raises(StaleHandleError):
         g.refreshes                                 # noqa: B018

@@ -22,6 +22,7 @@ import pytest
 import rebound
 import reboundx
 import scipy.constants
+from conftest import replace_extras_unchecked
 from scipy.linalg import expm
 
 import ringplug
@@ -457,9 +458,7 @@ def _refusal(case: str) -> rebound.Simulation:
     elif case == "no hill force":
         sim._extras_ref.remove_force(sim._extras_ref.get_force("ringplug_hill"))
     elif case == "second extras":
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "REBOUNDx overwrites")
-            reboundx.Extras(sim)
+        replace_extras_unchecked(sim)
     else:
         sim.additional_forces = lambda s: None
     return sim
@@ -512,16 +511,37 @@ def test_removing_the_hill_force_is_refused_at_the_next_step() -> None:
         sim.steps(1)
 
 
+@pytest.mark.parametrize("integrator", ALL)
+def test_a_second_reboundx_extras_is_refused_before_it_drops_ringplugs(integrator) -> None:
+    # The REBOUND habit rebx = reboundx.Extras(sim) after attach replaced the Extras
+    # carrying the Hill force (ias15/bs), contacts, gravity and the guard: under
+    # ias15/bs nothing of ringplug's ran any more, and a particle moved on a straight
+    # line without an error (new-user trial).  Refused now, before REBOUNDx changes
+    # anything: the run goes on bit for bit like one never asked.
+    sim, ref = new_sim(X0), new_sim(X0)
+    for s in (sim, ref):
+        attach(s, integrator, DT)
+        s.steps(2)
+    with pytest.raises(ValueError, match=r"reboundx.Extras\(sim\): .*ringplug_hill_guard.*"
+                                         r"ringplug.extras_for\(sim\)"):
+        reboundx.Extras(sim)
+    for s in (sim, ref):
+        s.integrate(FREQS.period)
+    assert np.array_equal(all_states(sim), all_states(ref)) and sim.t == ref.t
+    exact = expm(hill_matrix(FREQS) * sim.t) @ X0   # and the Hill terms acted
+    assert rel(state(sim), exact) < 1e-6, rel(state(sim), exact)
+
+
 @pytest.mark.parametrize("integrator", ["ghill", "rk4"])
-def test_a_second_reboundx_extras_is_refused_at_the_next_step(integrator: str) -> None:
-    # It would replace the Extras that carry the contacts, gravity and the guard.
+def test_extras_replaced_unchecked_are_refused_at_the_next_step(integrator: str) -> None:
+    # Past ringplug's check (REBOUNDx's own __init__, or rebx_initialize from C) the
+    # replacement still stops ghill/rk4 at their next step; under ias15/bs it is not
+    # caught (README).
     sim = new_sim(X0)
     attach(sim, integrator, DT)
     sim.steps(2)
     before, t = all_states(sim), sim.t
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "REBOUNDx overwrites")
-        reboundx.Extras(sim)
+    replace_extras_unchecked(sim)
     with pytest.raises(RuntimeError, match="extras were replaced"):
         sim.steps(1)
     assert sim.t == t and np.array_equal(all_states(sim), before)   # no step taken
