@@ -59,6 +59,7 @@ __all__ = [
     "PairLaw",
     "add_contacts",
     "clipped_dashpot_impact",
+    "contacts_step",
     "damping_ratio_for_restitution",
     "measure_effective_law",
 ]
@@ -491,7 +492,7 @@ class Contacts:
         self._light_pair = light_pair
         self._record: dict | None = None
         #: the `EffectiveLaw` measured by add_contacts at the step of set-up (None if
-        #: not measured: adaptive integrators, dt = 0)
+        #: not measured: ias15, bs, dt = 0)
         self.effective: EffectiveLaw | None = None
 
     @property
@@ -655,7 +656,8 @@ class Contacts:
         Returns
         -------
         EffectiveLaw or None
-            None for adaptive integrators (ias15, bs), whose step is not fixed, and for
+            None for ias15 and bs (not measured: adaptive integrators, even when
+            `contacts_step` fixes or caps their step at sim.dt), and for
             the Bridges law (not one restitution; `measure_restitution` measures it).
         """
         name = str(self.sim.integrator)
@@ -944,6 +946,36 @@ def bridges_restitution(v_n: float | np.ndarray, eps_v_c: float = BRIDGES_V_C,
     return float(out) if out.ndim == 0 else out
 
 
+def contacts_step(sim: rebound.Simulation, t_contact: float) -> None:
+    """Give REBOUND's adaptive integrators a step that contacts can live with.
+
+    IAS15 and BS choose their step from the smoothness of the forces: between
+    impacts it grows past a contact's duration (the Hill terms alone allow a good
+    fraction of an orbit), and the next touching pair passes through each other
+    (measured: a 40 m box of 60 particles under either, within 1600 s).  So IAS15
+    gets its fixed-step mode (``epsilon = 0``: every step is ``sim.dt``, which
+    REBOUNDx's operators also need) and BS its largest step ``max_dt = |sim.dt|``
+    (it may still shorten the step).  IAS15's ``min_dt``, if 0, becomes
+    ``t_contact``/1000 for the case that adaptive mode is switched on again: the
+    dashpot force jumps from 0 to -c v_n at touch, which IAS15's error estimate sees
+    at any step size, and it would shrink the step to ~1e-30 s.  Other integrators
+    are left alone.  Called by `add_contacts` (and so by every `ringplug.Patch`).
+
+    Parameters
+    ----------
+    sim : rebound.Simulation
+    t_contact : float
+        The contact duration (s).
+    """
+    name = str(sim.integrator)
+    if name == "ias15":
+        sim.integrator.epsilon = 0.0
+        if sim.integrator.min_dt == 0.0:
+            sim.integrator.min_dt = IAS15_MIN_DT_PER_CONTACT * t_contact
+    elif name == "bs":
+        sim.integrator.max_dt = abs(sim.dt)
+
+
 def _min_steps(scheme: str) -> float:
     return EXACT_MIN_STEPS_PER_CONTACT if scheme == "exact" else HARD_MIN_STEPS_PER_CONTACT
 
@@ -1074,10 +1106,11 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
     ``t_contact`` or use ``rk4`` when the restitution of individual impacts
     matters at that level.
 
-    With ``sim.integrator = "ias15"`` whose ``min_dt`` is 0, ``min_dt`` is set to
-    t_contact/1000: the dashpot force jumps from zero to −c v_n when two particles
-    touch, and IAS15's step control, which assumes smooth forces, would otherwise
-    shrink the step without end at the first touch.
+    Under ``sim.integrator = "ias15"`` or ``"bs"`` the step is set up for contacts
+    (`contacts_step`): IAS15 steps at ``sim.dt`` (``epsilon = 0``), BS at most at
+    ``sim.dt`` (``max_dt``); left adaptive, their step grew past a contact between
+    impacts and particles passed through each other.  ``sim.dt`` is then checked
+    against t_contact as for the other integrators.
 
     Warns
     -----
@@ -1192,17 +1225,14 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
     rmax = float(r.max()) if r.size else 0.0
     params.skin = SKIN_PER_RADIUS * rmax
 
-    # The step.
+    # The step: ias15 and bs step at most sim.dt once contacts_step below sets them up,
+    # so sim.dt is checked against the contact as for the fixed-step integrators.
     adaptive = str(sim.integrator) in _ADAPTIVE_INTEGRATORS
-    if str(sim.integrator) == "ias15" and sim.integrator.min_dt == 0.0:
-        # The linear dashpot's force jumps from 0 to -c vn at touch: IAS15's error
-        # estimate sees the jump at any step size and would shrink dt to ~1e-30 s.
-        sim.integrator.min_dt = IAS15_MIN_DT_PER_CONTACT * tc
-    params.check_dt = 0 if adaptive else 1
+    params.check_dt = 1
     params.scheme = _SCHEME_CODE[scheme_name]
     params.min_steps = _min_steps(scheme_name)
     dt = abs(sim.dt)
-    if not adaptive and dt > 0.0:
+    if dt > 0.0:
         steps = tc / dt
         if steps < params.min_steps:
             raise ValueError(
@@ -1229,6 +1259,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
                 f"least {need[0]:g} x {need[1]:g} x {need[2]:g} m are needed"
             )
 
+    contacts_step(sim, tc)
     rebx = extras_for(sim)
     force = rebx.create_force(_FORCE_NAME)
     address = lib.rp_contacts_setup(ctypes.addressof(rebx), ctypes.addressof(force),

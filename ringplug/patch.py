@@ -398,14 +398,7 @@ class Patch:
         sim = self.sim
         sim.exact_finish_time = 0
         self.hill = attach(sim, self._freqs0, c.integrator)
-        # IAS15 and BS adapt their step: between impacts it grew past a contact's
-        # duration and particles passed through each other.  A patch's contacts set
-        # the step, so both take the configured dt: IAS15's fixed-step mode (epsilon
-        # = 0, which REBOUNDx's operators also need), BS's largest step.
-        if c.integrator == "ias15":
-            sim.integrator.epsilon = 0.0
-        elif c.integrator == "bs":
-            sim.integrator.max_dt = c.dt
+        # add_contacts gives ias15 and bs the configured dt (contacts_step).
         from .contact import add_contacts
 
         self.contacts = add_contacts(sim, c.eps_n, t_contact=c.t_contact,

@@ -764,11 +764,12 @@ def _impact_in_a_shear_box(integrator: str, gravity: str, dt: float,
 # Each integrator's error on the outgoing velocity, measured against ghill's exact
 # scheme at a quarter of the step (itself converged to 2e-10), with about 3x margin:
 # ghill (exact pair operator): 2.5e-7 (the Hill and gravity kicks split around it);
-# ias15: 8e-5 (its step control at the dashpot's jump, min_dt = t_contact/1000);
+# ias15: 1.1e-3 (fixed step sim.dt, which add_contacts gives it: adaptive, with
+# min_dt = t_contact/1000, it was 8e-5 here but stepped past contacts between impacts);
 # bs: 2.2e-4; rk4 (force scheme, 20 steps per contact): +1.15 %, first order in dt
 # (+0.28 % at dt/4): the dashpot force jumps at touch, which no fixed-step Runge-Kutta
 # resolves, so rk4 is the loosest here, not the tightest.
-_IMPACT_TOLERANCE = {"ghill": 1e-6, "ias15": 3e-4, "bs": 1e-3, "rk4": 0.03}
+_IMPACT_TOLERANCE = {"ghill": 1e-6, "ias15": 3e-3, "bs": 1e-3, "rk4": 0.03}
 
 
 @pytest.mark.parametrize("integrator", ["ghill", "rk4", "ias15", "bs"])
@@ -781,6 +782,47 @@ def test_contacts_work_with_every_integrator_and_gravity(integrator, gravity):
     # the restitution of 0.5 is what sets it (Hill terms and the pair's gravity
     # change it by 0.3 % and 0.6 % over the 200 s)
     assert reference == pytest.approx(0.5 * 0.01, rel=0.01)
+
+
+@pytest.mark.parametrize("integrator", ["ias15", "bs"])
+def test_add_contacts_gives_adaptive_integrators_the_contact_step(integrator):
+    # A hand-built ias15/bs patch with contacts (only Patch used to set the step):
+    # between impacts the adaptive step grew past a contact's duration and a pair
+    # passed through each other (the C side stops the run when a pair overlaps by
+    # more than a radius): at t = 1095 s under ias15, 1554 s under bs in this 40 m box
+    # of 60 particles (steps of up to 69 s).  add_contacts now gives both the step
+    # sim.dt (ias15: fixed, bs: at most); 800 steps of 2.5 s, 12 per contact.
+    rng = np.random.default_rng(1)
+    sim = shear_sim(KEPLER, 40.0, dt=2.5, integrator=integrator)
+    pts: list[np.ndarray] = []
+    while len(pts) < 60:
+        q = np.array([*rng.uniform(-20, 20, 2), rng.normal(0, 1)])
+        if all(np.linalg.norm(q - p) > 2.2 for p in pts):
+            pts.append(q)
+    for q in pts:
+        sim.add(m=sphere_mass(1.0), r=1.0, x=q[0], y=q[1], z=q[2], vx=rng.normal(0, 5e-3),
+                vy=KEPLER.Psi * q[0] + rng.normal(0, 5e-3), vz=rng.normal(0, 2e-3))
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=30.0)
+    largest = 0.0
+    while sim.t < 2000.0:
+        sim.steps(1)
+        largest = max(largest, sim.dt_last_done)
+    assert contacts.impacts > 10                     # the contacts did act (26) ...
+    assert contacts.max_overlap < 0.3                # ... resolved (0.17 of a radius)
+    if integrator == "ias15":
+        assert largest == 2.5                        # fixed step: every step is sim.dt
+    else:
+        assert largest <= 2.5
+
+
+def test_add_contacts_refuses_an_ias15_step_longer_than_a_third_of_a_contact():
+    # ias15/bs now step at sim.dt: it is checked against t_contact as for the others
+    sim = shear_sim(KEPLER, 40.0, dt=12.0, integrator="ias15")
+    sim.add(m=1.0, r=1.0)
+    with pytest.raises(ValueError, match="sim.dt = 12 s resolves a contact of t_contact = 30 s "
+                                         "in 2.5 steps; at least 3 are needed"):
+        ringplug.add_contacts(sim, 0.5, t_contact=30.0)
+    assert sim.integrator.epsilon == 1e-9            # refused: nothing changed
 
 
 # --------------------------------------------------------------- the sums ---
