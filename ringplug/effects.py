@@ -17,7 +17,9 @@ user, who knows them.
 from __future__ import annotations
 
 import ctypes
+import functools
 import json
+import re
 from collections import Counter
 from collections.abc import Iterator
 from typing import Any
@@ -26,7 +28,8 @@ import rebound
 
 from ._lib import reboundx
 
-__all__ = ["ATTRIBUTE", "OWN_PREFIX", "decode", "encode", "missing_message", "own_effects",
+__all__ = ["ATTRIBUTE", "OWN_PREFIX", "decode", "encode", "missing_message",
+           "missing_recorders_message", "own_effects",
            "user_effects"]
 
 #: Root attribute of the run file holding the record (JSON text).
@@ -123,25 +126,101 @@ def decode(text: Any) -> list[dict[str, Any]]:
     return data
 
 
+def _in_reboundx(kind: str, name: str) -> bool:
+    """Whether REBOUNDx's library has a force or operator of that name (``load_force`` /
+    ``load_operator`` know it), asked on a scratch simulation."""
+    return _in_reboundx_cached(kind, name)
+
+
+@functools.lru_cache(maxsize=256)
+def _in_reboundx_cached(kind: str, name: str) -> bool:
+    scratch = rebound.Simulation()
+    rebx = reboundx.Extras(scratch)
+    try:
+        (rebx.load_force if kind == "force" else rebx.load_operator)(name)
+    except RuntimeError:   # "... not found in REBOUNDx library"
+        return False
+    return True
+
+
+def _identifier(name: str) -> str:
+    ident = re.sub(r"\W", "_", name)
+    return ident if ident[:1].isalpha() else "f_" + ident
+
+
+def _readd(effect: dict[str, Any]) -> str:
+    """The Python statements that add ``effect`` (a record entry) to ``rebx`` again."""
+    kind, name = effect["kind"], effect["name"]
+    if _in_reboundx(kind, name):
+        return (f"rebx.add_force(rebx.load_force({name!r}))" if kind == "force"
+                else f"rebx.add_operator(rebx.load_operator({name!r}))")
+    # Created by the user (create_force / create_operator): REBOUNDx cannot load it by
+    # name, and its function is the user's.
+    fn = _identifier(name) + "_function"
+    if kind == "force":
+        return (f"f = rebx.create_force({name!r}); f.force_type = {effect['type']!r}; "
+                f"f.update_accelerations = {fn}; rebx.add_force(f)")
+    return (f"op = rebx.create_operator({name!r}); op.operator_type = {effect['type']!r}; "
+            f"op.step_function = {fn}; rebx.add_operator(op)")
+
+
+def _missing(recorded: list[dict[str, Any]], sim: rebound.Simulation
+             ) -> list[tuple[dict[str, Any], int]]:
+    """The recorded effects ``sim`` lacks (by kind and name, counted): (first record
+    entry, how many), in the record's order."""
+    def key(e: dict[str, Any]) -> tuple[str, str]:
+        return e["kind"], e["name"]
+    missing = Counter(key(e) for e in recorded) - Counter(key(e) for e in user_effects(sim))
+    first: dict[tuple[str, str], dict[str, Any]] = {}
+    for e in recorded:
+        first.setdefault(key(e), e)
+    return [(first[k], n) for k, n in missing.items()]
+
+
+def _is_recorder(effect: dict[str, Any]) -> bool:
+    return effect["kind"] == "operator" and effect.get("type") == "recorder"
+
+
+def _advice(missing: list[tuple[dict[str, Any], int]], path: str, *, before: str) -> str:
+    what = ", ".join(f"{e['kind']} {e['name']!r}" + (f" (x{n})" if n > 1 else "")
+                     for e, n in missing)
+    how = "; ".join(_readd(e) for e, _ in missing)
+    own = [_identifier(e["name"]) + "_function" for e, _ in missing
+           if not _in_reboundx(e["kind"], e["name"])]
+    functions = (f" ({', '.join(own)}: the function{'s' if len(own) > 1 else ''} you gave "
+                 f"{'them' if len(own) > 1 else 'it'} before)") if own else ""
+    return (f"{what}; REBOUNDx effects are not saved in the checkpoint){before} them in "
+            f"Python before continuing{functions}: p = ringplug.Patch.resume({path!r}); rebx = "
+            f"ringplug.extras_for(p.sim); {how}; set their parameters and "
+            f"particle parameters as before (and the dtfraction and timing of "
+            f"add_operator, if you gave them); p.run({path!r})")
+
+
 def missing_message(recorded: list[dict[str, Any]], sim: rebound.Simulation,
                     path: str) -> str | None:
     """Why a patch resumed from ``path`` must not continue, or None if it may.
 
-    It may when ``sim`` has every effect the file recorded (by kind and name, counted).
+    It may when ``sim`` has every force and updater operator the file recorded (by
+    kind and name, counted).  Recorder operators only read the simulation (their
+    absence leaves the run's bits unchanged: tests/test_user_effects.py), so they are
+    not required; `missing_recorders_message` names them.
     """
-    have = Counter((e["kind"], e["name"]) for e in user_effects(sim))
-    need = Counter((e["kind"], e["name"]) for e in recorded)
-    missing = need - have
+    missing = [(e, n) for e, n in _missing(recorded, sim) if not _is_recorder(e)]
     if not missing:
         return None
-    what = ", ".join(f"{kind} {name!r}" + (f" (x{n})" if n > 1 else "")
-                     for (kind, name), n in missing.items())
-    how = "; ".join(f"rebx.add_force(rebx.load_force({name!r}))" if kind == "force"
-                    else f"rebx.add_operator(rebx.load_operator({name!r}))"
-                    for (kind, name) in missing)
     return (f"{path!r} was run with REBOUNDx effects that the resumed simulation does not "
-            f"have ({what}; REBOUNDx effects are not saved in the checkpoint): continuing "
-            f"without them would change the run.  Re-add them in Python before continuing: "
-            f"p = ringplug.Patch.resume({path!r}); rebx = ringplug.extras_for(p.sim); "
-            f"{how}; set their parameters and particle parameters as before; "
-            f"p.run({path!r})")
+            f"have (" + _advice(missing, path, before=": continuing without them would "
+                                "change the run.  Re-add"))
+
+
+def missing_recorders_message(recorded: list[dict[str, Any]], sim: rebound.Simulation,
+                              path: str) -> str | None:
+    """A warning naming the recorder operators of ``path`` that ``sim`` lacks (the run
+    goes on unchanged without them, but they record nothing), or None."""
+    missing = [(e, n) for e, n in _missing(recorded, sim) if _is_recorder(e)]
+    if not missing:
+        return None
+    return (f"{path!r} was run with REBOUNDx recorder operators that the resumed simulation "
+            f"does not have (" + _advice(missing, path, before=": the run continues "
+                                         "unchanged without them (recorders only read), but "
+                                         "they record nothing.  To keep recording, re-add"))

@@ -61,8 +61,9 @@ omega_c and omega_c_both, ...) also a ``definition``
 Resume (`ringplug.Patch.resume`) continues from /checkpoint with the stored
 configuration; only the run length (orbits or t_end) may change, to extend the run.
 REBOUND's checkpoint does not hold REBOUNDx effects: a run whose reboundx_user_effects
-lists some continues only once the resumed simulation has them again (added in Python;
-`ringplug run --resume` refuses such a file).
+lists forces or updater operators continues only once the resumed simulation has them
+again (added in Python; `ringplug run --resume` refuses such a file); missing recorder
+operators are only warned about (they do not change the run).
 
 Appending.  A run writes its file once (`write_run`) and then, at each checkpoint,
 appends (`append_run`): the new outputs and snapshots go to the end of resizable

@@ -612,11 +612,23 @@ class Patch:
         Raises
         ------
         ValueError
-            The simulation lacks one of them (the message names it and how to add it).
+            The simulation lacks one of its forces or updater operators (the message
+            names it and how to add it).
+
+        Warns
+        -----
+        RuntimeWarning
+            It lacks only recorder operators: they only read the simulation, so the
+            run goes on unchanged, but they record nothing (the warning says how to
+            add them).
         """
         why = effects.missing_message(self._recorded_effects, self.sim, self._resumed_from)
         if why is not None:
             raise ValueError(why)
+        lost = effects.missing_recorders_message(self._recorded_effects, self.sim,
+                                                 self._resumed_from)
+        if lost is not None:
+            warnings.warn(lost, RuntimeWarning, stacklevel=3)
 
     # -- files ------------------------------------------------------------
     def save(self, path: str | os.PathLike, complete: bool = False) -> None:
@@ -642,8 +654,8 @@ class Patch:
         no longer matches its checksum (`ringplug.io`).  REBOUNDx forces and
         operators of the user's that the file records (``reboundx_user_effects``) are
         not in REBOUND's checkpoint: add them again to ``ringplug.extras_for(p.sim)``
-        (with their parameters) before ``run``, which refuses otherwise
-        (`check_effects`).
+        (with their parameters) before ``run``, which refuses otherwise, or only
+        warns if what is missing are recorder operators (`check_effects`).
 
         Parameters
         ----------
