@@ -541,10 +541,11 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
 static void rp_report_pass_through(struct reb_simulation* r, struct rp_contacts* s, size_t i,
                                    uint32_t j, double delta, double rmin, double max_rel){
     s->pub.counters.max_overlap = max_rel;
-    rp_fail(r, "ringplug contacts: particles %zu and %u overlap by %g m, more than the "
-            "smaller radius %g m, at t = %.9g s: they are passing through each other. "
-            "The contact is too soft for these impact speeds (shorten t_contact or "
-            "raise k) or the step is too long.", i, j, delta, rmin, r->t);
+    /* REBOUND keeps 254 characters of a message: this one, advice included, takes
+     * at most 241 (particle indices of 8 digits). */
+    rp_fail(r, "ringplug contacts: particles %zu and %u overlap by %.4g m (smaller radius "
+            "%.4g m) at t = %.9g s: passing through each other; contacts too soft for these "
+            "impacts (shorten t_contact, raise k) or sim.dt too long.", i, j, delta, rmin, r->t);
 }
 
 #define RP_PI 3.14159265358979323846

@@ -505,7 +505,7 @@ def _run_run(args: argparse.Namespace) -> int:
             elif args.t_end is not None:
                 config.t_end = args.t_end
             patch = Patch(config, progress=not args.no_progress)
-        from .report import orbits_text
+        from .report import orbits_text, resume_command
         f = patch.frequencies
         e = patch.estimate
         if config is not None and not args.config:
@@ -530,12 +530,12 @@ def _run_run(args: argparse.Namespace) -> int:
         except Interrupted as exc:
             name = signal.Signals(exc.signum).name
             print(f"ringplug run: {name}: stopped after writing a checkpoint at "
-                  f"t = {patch.sim.t:.9g} s to {out!r} (continue with ringplug run --resume "
-                  f"-o {out})", file=sys.stderr)
+                  f"t = {patch.sim.t:.9g} s to {out!r} (continue with "
+                  f"{resume_command(out)})", file=sys.stderr)
             return 128 + exc.signum
         except KeyboardInterrupt:
             print(f"ringplug run: interrupted: the last checkpoint in {out!r} is usable "
-                  "(ringplug run --resume)", file=sys.stderr)
+                  f"({resume_command(out)})", file=sys.stderr)
             return 130
     _print(_summary_table(out))
     return 0
@@ -872,6 +872,10 @@ def _show_warning(message: Any, category: type, filename: str, lineno: int,
 
 
 def _error_text(exc: BaseException) -> str:
+    from .runner import RunStopped
+
+    if isinstance(exc, RunStopped):   # its command-line advice, not Patch.resume
+        return _one_line(exc.cli_message)
     if isinstance(exc, OSError) and exc.strerror:
         text = exc.strerror
         if exc.filename and str(exc.filename) not in text:

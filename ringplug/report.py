@@ -19,6 +19,7 @@ hidden from the table and explained in the JSON form.
 from __future__ import annotations
 
 import math
+import shlex
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -538,10 +539,15 @@ def _steady_lines(st: dict[str, Any], path: str = "", has_means: bool = True) ->
         total = _round_up(adv["total_orbits"])
         extra = max(0.0, float(total) - st["t_end_orbits"])
         lines.append(f"  run about {extra:.0f} orbits more ({total} in all; {adv['how']}): "
-                     f"ringplug run -o {path or 'FILE'} --resume --orbits {total}")
+                     f"{resume_command(path)} --orbits {total}")
     elif adv.get("how"):
         lines.append(f"  how much longer: unknown ({adv['how']})")
     return lines
+
+
+def resume_command(path: str = "") -> str:
+    """The shell command that continues the run file ``path`` (``FILE`` if unknown)."""
+    return f"ringplug run -o {shlex.quote(path) if path else 'FILE'} --resume"
 
 
 def _round_up(x: float) -> str:
@@ -558,12 +564,14 @@ def format_summary(rec: Any, path: str = "") -> str:
     p = d["provenance"]
     lines = [f"{path}: ringplug {p['ringplug_version']}, REBOUND {p['rebound_version']}, "
              f"REBOUNDx {p['reboundx_version']}, seed {p['seed']}"
-             + ("" if d["complete"] else " (not complete: ringplug run --resume continues it)"),
+             + ("" if d["complete"] else f" (not complete: {resume_command(path)} continues it)"),
              f"scene: {d['scene']['text']}"]
     if d["error"]:
         lines.append(f"stopped by an error: {d['error']}")
     if d["steady"] is None:
-        lines.append("no summary yet (the run has not finished: ringplug run --resume)")
+        lines.append("no summary yet (the run stopped at the error above; resuming it with the "
+                     "same configuration meets the error again)" if d["error"] else
+                     f"no summary yet (the run has not finished: {resume_command(path)})")
         return "\n".join(lines)
     lines += _steady_lines(d["steady"], path, has_means=bool(d["groups"]))
     u = d["ring_units"]

@@ -27,7 +27,7 @@ from .diagnostics import summarize
 if TYPE_CHECKING:
     from .patch import Patch
 
-__all__ = ["Interrupted", "run_patch", "save_patch"]
+__all__ = ["Interrupted", "RunStopped", "run_patch", "save_patch"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -198,8 +198,17 @@ def patch_summary(patch: Patch) -> dict[str, Any]:
     return summary
 
 
+class RunStopped(RuntimeError):
+    """A run stopped by an error (`stopped_by_error`).  ``str()`` says how to continue
+    in Python; ``cli_message`` is the same text with the command line's way."""
+
+    def __init__(self, message: str, cli_message: str) -> None:
+        super().__init__(message)
+        self.cli_message = cli_message
+
+
 def stopped_by_error(patch: Patch, output: str | os.PathLike | None,
-                     err: Exception) -> RuntimeError:
+                     err: Exception) -> RunStopped:
     """Save what an error leaves and say where it is.
 
     The C code stops the integration at a non-finite or runaway particle, an overlap
@@ -212,8 +221,9 @@ def stopped_by_error(patch: Patch, output: str | os.PathLike | None,
     sim = patch.sim
     where = f"t = {sim.t:.9g} s (step {sim.steps_done})"
     if output is None:
-        return RuntimeError(f"the run stopped with an error at {where}: {err} "
-                            "(no output file: nothing was saved)")
+        text = (f"the run stopped with an error at {where}: {err} "
+                "(no output file: nothing was saved)")
+        return RunStopped(text, text)
     failed = os.fspath(output) + ".failed.bin"
     notes = []
     try:
@@ -223,14 +233,23 @@ def stopped_by_error(patch: Patch, output: str | os.PathLike | None,
         notes.append(f"the state at the error could not be saved ({e2})")
     rec = patch.history
     rec.attrs["error"] = f"{where}: {err}"
+    how = {"python": "", "cli": ""}
     if rec.checkpoint:
         # time series so far, with the checkpoint of the last save (resume truncates
         # the series to its time)
         io.save_run(output, rec)
-        notes.append(f"the last checkpoint (t = {patch._checkpoint_t:.9g} s) in "
-                     f"{os.fspath(output)!r} resumes the run (Patch.resume)")
-    return RuntimeError(f"the run stopped with an error at {where}: {err}; "
-                        + "; ".join(notes))
+        from .report import resume_command
+
+        out = os.fspath(output)
+        last = (f"; the last checkpoint (t = {patch._checkpoint_t:.9g} s) in {out!r} resumes "
+                "the run (")
+        # A resume keeps the configuration, and a run its bits: the error comes again.
+        again = "; with the same configuration it meets the same error)"
+        how = {"python": f"{last}ringplug.Patch.resume({out!r}).run({out!r}){again}",
+               "cli": f"{last}{resume_command(out)}{again}"}
+    head = (f"the run stopped with an error at {where}: {str(err).rstrip('.')}; "
+            + "; ".join(notes))
+    return RunStopped(head + how["python"], head + how["cli"])
 
 
 def provenance(patch: Patch) -> dict[str, Any]:

@@ -991,8 +991,14 @@ def test_runaway_overlap_stops_the_run_with_an_error():
     sim.add(m=1.0, r=1.0, x=-1.1, vx=1.0)       # 2 m/s into a 10 s contact: overlap ~ 6 m
     sim.add(m=1.0, r=1.0, x=1.1, vx=-1.0)
     ringplug.add_contacts(sim, 0.5, t_contact=10.0)
-    with pytest.raises(RuntimeError, match="passing through each other"):
+    with pytest.raises(RuntimeError) as e:
         sim.integrate(20.0)
+    # whole, advice included: REBOUND keeps 254 characters of a message, and the old
+    # text lost its end ("... or the step is too lon")
+    assert re.fullmatch(r"ringplug contacts: particles 0 and 1 overlap by \S+ m \(smaller "
+                        r"radius 1 m\) at t = \S+ s: passing through each other; contacts "
+                        r"too soft for these impacts \(shorten t_contact, raise k\) or "
+                        r"sim.dt too long.", str(e.value)), str(e.value)
 
 
 def test_rebound_collision_module_is_refused():

@@ -480,3 +480,34 @@ def test_progress_bar_ends_at_its_total(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", TqdmWarning)
         ringplug.Patch(cli.DEFAULT_SCENE, orbits=3).run(progress=True)
+
+
+# -- what a command-line user is told to type is a command line, with the file ---------
+
+def test_a_run_stopped_by_an_error_says_how_to_continue_on_the_command_line(tmp_path, capsys):
+    # Springs of 3 orbits cannot stop 2 mm/s impacts within a radius: a pair passes
+    # through at t = 279 s.  The C message reached the user cut at REBOUND's 254
+    # characters, and the advice named Patch.resume to a command-line user.
+    cfg = tmp_path / "soft.toml"
+    cfg.write_text(f"tau0 = 0.5\nbox_x = 60.0\nbox_y = 60.0\nseed = 3\n"
+                   f"t_contact = {3 * PERIOD!r}\nv_disp0 = 2e-3\n")
+    out = tmp_path / "soft run.h5"                 # a path the shell must have quoted
+    capsys.readouterr()
+    assert cli.main(["run", str(cfg), "-o", str(out), "--orbits", "1", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert ("passing through each other; contacts too soft for these impacts (shorten "
+            "t_contact, raise k) or sim.dt too long;") in err
+    assert f"resumes the run (ringplug run -o '{out}' --resume; with the same " in err
+    assert "Patch.resume" not in err
+    shown = _stdout(capsys, ["show", str(out)])
+    assert "stopped by an error: " in shown and "sim.dt too long." in shown
+    assert "resuming it with the same configuration meets the error again" in shown
+
+
+def test_show_of_an_unfinished_run_names_the_file_in_its_resume_command(tmp_path, capsys):
+    out = tmp_path / "part.h5"
+    ringplug.Patch(box_x=40.0, box_y=40.0, tau0=0.1, orbits=0.5).save(out)
+    shown = _stdout(capsys, ["show", str(out)])
+    assert f"(not complete: ringplug run -o {out} --resume continues it)" in shown
+    assert f"(the run has not finished: ringplug run -o {out} --resume)" in shown
