@@ -122,20 +122,31 @@ int rp_guard_problem(const struct rp_guard* g, struct reb_simulation* r, char* m
     const char* now = r->integrator.name ? r->integrator.name : "";
     static const char* undo = "step refused and undone.";
     if (g->hill_force == NULL){
-        if (strcmp(now, g->integrator) != 0){
-            snprintf(msg, n, "ringplug: sim.integrator was changed from '%s' to '%s' after "
-                     "ringplug.attach; '%s' lacks the Hill terms: %s Set sim.integrator = "
-                     "'%s' again, or call ringplug.attach(sim, freqs, integrator) anew.",
-                     g->integrator, now, now, undo, g->integrator);
-            return 1;
+        if (strcmp(now, "ghill") == 0 || strcmp(now, "ghill_rk4") == 0){
+            /* The other (or the same) Hill integrator: REBOUND gave it a new state,
+             * without the frequencies; attach names it 'ghill' or 'rk4'. */
+            const char* name = strcmp(now, "ghill") == 0 ? "ghill" : "rk4";
+            if (strcmp(now, g->integrator) != 0){
+                snprintf(msg, n, "ringplug: sim.integrator changed from '%s' to '%s' after "
+                         "ringplug.attach, which made a new '%s' state without frequencies: "
+                         "%s Set sim.integrator = '%s' again, or ringplug.attach(sim, freqs, "
+                         "'%s') anew.", g->integrator, now, now, undo, g->integrator, name);
+                return 1;
+            }
+            if (rp_integrator_token(r) != g->token){
+                snprintf(msg, n, "ringplug: sim.integrator = '%s' was selected again after "
+                         "ringplug.attach, which made REBOUND reset Omega, kappa and nu2: %s "
+                         "Attach the Hill terms anew with ringplug.attach(sim, freqs, '%s').",
+                         now, undo, name);
+                return 1;
+            }
+            return 0;
         }
-        if (rp_integrator_token(r) != g->token){
-            snprintf(msg, n, "ringplug: sim.integrator = '%s' was selected again after "
-                     "ringplug.attach, which made REBOUND reset Omega, kappa and nu2: %s "
-                     "Attach the Hill terms anew with ringplug.attach(sim, freqs).", now, undo);
-            return 1;
-        }
-        return 0;
+        snprintf(msg, n, "ringplug: sim.integrator was changed from '%s' to '%s' after "
+                 "ringplug.attach; '%s' lacks the Hill terms: %s Set sim.integrator = "
+                 "'%s' again, or call ringplug.attach(sim, freqs, integrator) anew.",
+                 g->integrator, now, now, undo, g->integrator);
+        return 1;
     }
     int fit = 0;
     for (size_t i = 0; rp_fit_for_force[i]; i++) fit |= strcmp(now, rp_fit_for_force[i]) == 0;

@@ -447,12 +447,15 @@ def test_changing_the_integrator_after_attach_stops_at_the_next_step(integrator,
 def _refusal(case: str) -> rebound.Simulation:
     """A simulation whose next step the guard refuses, for each reason it knows."""
     integrator = {"ghill->leapfrog": "ghill", "ghill again": "ghill",
+                  "ghill->ghill_rk4": "ghill", "rk4->ghill": "rk4", "rk4 again": "rk4",
                   "ias15->leapfrog": "ias15", "no hill force": "ias15",
                   "second extras": "rk4", "additional_forces": "bs"}[case]
     sim = new_sim(X0)
     attach(sim, integrator, DT)
-    if case.endswith("->leapfrog"):
-        sim.integrator = "leapfrog"
+    if "->" in case:
+        sim.integrator = case.split("->")[1]
+    elif case == "rk4 again":
+        sim.integrator = "ghill_rk4"
     elif case == "ghill again":
         sim.integrator = "ghill"
     elif case == "no hill force":
@@ -467,7 +470,16 @@ def _refusal(case: str) -> rebound.Simulation:
 @pytest.mark.parametrize(("case", "ending"), [
     ("ghill->leapfrog", "Set sim.integrator = 'ghill' again, or call "
                         "ringplug.attach(sim, freqs, integrator) anew."),
-    ("ghill again", "Attach the Hill terms anew with ringplug.attach(sim, freqs)."),
+    ("ghill again", "Attach the Hill terms anew with ringplug.attach(sim, freqs, 'ghill')."),
+    ("rk4 again", "Attach the Hill terms anew with ringplug.attach(sim, freqs, 'rk4')."),
+    # the other Hill integrator has the Hill terms, but a new state without frequencies;
+    # attach's name of ghill_rk4 is 'rk4' ('ghill_rk4' it refuses)
+    ("ghill->ghill_rk4", "after ringplug.attach, which made a new 'ghill_rk4' state without "
+                         "frequencies: step refused and undone. Set sim.integrator = 'ghill' "
+                         "again, or ringplug.attach(sim, freqs, 'rk4') anew."),
+    ("rk4->ghill", "after ringplug.attach, which made a new 'ghill' state without "
+                   "frequencies: step refused and undone. Set sim.integrator = 'ghill_rk4' "
+                   "again, or ringplug.attach(sim, freqs, 'ghill') anew."),
     ("ias15->leapfrog", "Set sim.integrator = 'ias15' again, or call "
                         "ringplug.attach(sim, freqs, integrator) anew."),
     ("no hill force", "Attach the Hill terms anew with ringplug.attach."),
@@ -481,6 +493,21 @@ def test_every_guard_refusal_reaches_python_whole(case: str, ending: str) -> Non
     with pytest.raises(RuntimeError) as e:
         sim.steps(1)
     assert str(e.value).endswith(ending), str(e.value)
+
+
+@pytest.mark.parametrize(("case", "advice"), [("ghill->ghill_rk4", "rk4"),
+                                               ("rk4->ghill", "ghill"),
+                                               ("rk4 again", "rk4")])
+def test_the_refusals_attach_advice_works_as_given(case: str, advice: str) -> None:
+    sim = _refusal(case)
+    with pytest.raises(RuntimeError, match=f"ringplug.attach\\(sim, freqs, '{advice}'\\)"):
+        sim.steps(1)
+    hill = ringplug.attach(sim, FREQS, advice)        # as the message says
+    t0, x0 = sim.t, state(sim)
+    sim.steps(200)
+    assert hill.frequencies.Omega == OMEGA
+    exact = expm(hill_matrix(FREQS) * (sim.t - t0)) @ x0
+    assert rel(state(sim), exact) < 1e-6, rel(state(sim), exact)   # the Hill terms act
 
 
 def test_selecting_ghill_again_after_attach_is_refused() -> None:
