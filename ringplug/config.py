@@ -365,12 +365,29 @@ ALTERNATIVES = (("t_end", "orbits", "the run length"), ("N", "tau0", "the partic
 
 def refuse_alternatives(keys: Any, where: str) -> None:
     """Refuse a set of explicitly given keys holding both of an `ALTERNATIVES` pair
-    (in a file one would silently win)."""
+    (in a file one would silently win), or a body clash (`refuse_body_clash`)."""
     keys = set(keys)
     for a, b, what in ALTERNATIVES:
         if a in keys and b in keys:
             raise ValueError(f"{where} gives both {a} and {b}: give {what} one way "
                              f"({a} replaces {b})")
+    refuse_body_clash(keys, where)
+
+
+def refuse_body_clash(keys: Any, where: str) -> None:
+    """Refuse explicitly given spheroid keys (mass, density, theta) beside keys that
+    define the body or the ring's frequencies otherwise (frequencies, preset, GM, R, J):
+    they would be ignored.  `config_body` sees only values, so it refuses them only
+    when they differ from the default."""
+    keys = set(keys)
+    spheroid = [k for k in ("mass", "density", "theta") if k in keys]
+    others = [k for k in ("frequencies", "preset", "GM", "R", "J") if k in keys]
+    if spheroid and others:
+        raise ValueError(f"{where} gives {', '.join(others)}, which define"
+                         f"{'s' if len(others) == 1 else ''} the central body or the ring's "
+                         f"frequencies, so {', '.join(spheroid)} would be ignored: drop "
+                         f"{'it' if len(spheroid) == 1 else 'them'}, or drop "
+                         f"{', '.join(others)}")
 
 
 def given_keys(data: dict[str, Any]) -> set[str]:

@@ -42,7 +42,9 @@ from .config import (
     config_body,
     config_frequencies,
     config_from_mapping,
+    given_keys,
     load_config,
+    refuse_body_clash,
     warn_if_far,
 )
 from .diagnostics import Box, impact_frequency, particle_state, snapshot
@@ -119,6 +121,8 @@ _RESUME_MAY_CHANGE = {"orbits", "t_end", "threads"}
 
 
 def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
+    refuse_body_clash(set(overrides) | (given_keys(config) if isinstance(config, dict)
+                                        else set()), "Patch(...)")
     if config is None:
         return config_from_mapping(overrides)
     if isinstance(config, dict):

@@ -93,6 +93,25 @@ def test_frequencies_given_directly_refuse_spheroid_keys_and_warn_off_laplace() 
         Patch(N=10, box_x=50.0, box_y=50.0, frequencies=[1.947e-4, 1.80e-4, 2.08e-4])
 
 
+def test_a_spheroid_key_given_at_its_default_beside_frequencies_is_refused_too(tmp_path):
+    # mass = 5.68e26 (the default) beside frequencies was ignored without a word, where
+    # mass = 1e20 was refused (the check saw only values): now a key given is refused
+    # whatever its value, in a file, a sweep or Patch(...) (new-user trial).
+    freqs = [2e-4, 2e-4, 2e-4]
+    with pytest.raises(ValueError, match="gives frequencies, .* so mass would be ignored"):
+        Patch(N=10, box_x=50.0, box_y=50.0, mass=5.68e26, frequencies=freqs)
+    with pytest.raises(ValueError, match="gives preset, .* so theta would be ignored"):
+        Patch({"N": 10, "box_x": 50.0, "box_y": 50.0, "body": {"theta": 1.0}},
+              preset="saturn")
+    path = tmp_path / "f.toml"
+    path.write_text("N = 10\n[body]\nmass = 5.68e26\nfrequencies = [2e-4, 2e-4, 2e-4]\n")
+    with pytest.raises(ValueError, match="the configuration file gives frequencies"):
+        load_config(path)
+    # a configuration that gives every key (a stored one, PatchConfig's own) still loads
+    c = Patch(N=10, box_x=50.0, box_y=50.0, frequencies=freqs).config
+    assert config_from_mapping(c.to_dict()) == c
+
+
 @pytest.mark.parametrize(
     "key, value, words",
     [
