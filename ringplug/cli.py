@@ -517,14 +517,13 @@ def _run_run(args: argparse.Namespace) -> int:
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
                f"r_gc = {c.r_gc:.6g} m{r_note}, "
                f"Omega = {f.Omega:.6g} rad/s, kappa = {f.kappa:.6g} rad/s, "
-               f"nu^2 = {f.nu2:.6g} s^-2, {orbits_text(patch.t_end / patch.period)} "
+               f"nu^2 = {f.nu2:.6g} s^-2, {orbits_text(patch.t_run / patch.period)} "
                f"(~{_duration(e['cpu_seconds'])}, "
                f"~{e['memory'] / 1e6:.0f} MB) -> {out}"
                + (f", resumed at t = {patch.sim.t:.6g} s" if args.resume else ""))
-        if abs(patch.t_run - patch.t_end) > patch.config.dt:  # more than the step rounding
-            _print(f"ringplug run: runs {orbits_text(patch.t_run / patch.period)} "
-                   f"({patch.t_run:.9g} s), the whole number of output intervals "
-                   f"({patch.output_interval:.6g} s each) nearest the asked {patch.t_end:.9g} s")
+        note = patch.length_note()
+        if note is not None:
+            _print(f"ringplug run: {note}")
         try:
             patch.run(out, progress=not args.no_progress, overwrite=True)
         except Interrupted as exc:

@@ -450,6 +450,23 @@ class Patch:
         """
         return self._n_total() * self.config.dt
 
+    def length_note(self) -> str | None:
+        """Why a run covers `t_run` and not `t_end`, or None if they differ only by the
+        rounding of its outputs to whole steps (up to half a step each)."""
+        c = self.config
+        n_out = self._steps(c.output_every, 0.25)
+        intervals = self._n_total() // n_out
+        if abs(self.t_run - self.t_end) <= (0.5 * intervals + 1.0) * c.dt:
+            return None
+        why = ("the shortest run is one output interval"
+               if round(self.t_end / c.dt / n_out) < 1 else
+               "a run ends at the output nearest the asked length")
+        return (f"runs {self.t_run / self.period:.4g} orbits ({self.t_run:.9g} s), not the "
+                f"asked {self.t_end / self.period:.4g} ({self.t_end:.9g} s): outputs come "
+                f"every {self.output_interval:.6g} s (output_every"
+                + (", whole gravity refreshes" if c.gravity != "none" else "")
+                + f") and {why}; set output_every to end elsewhere")
+
     @property
     def output_interval(self) -> float:
         """The time between two outputs (s): `output_every` in whole steps (gravity refreshes)."""

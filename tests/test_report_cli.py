@@ -153,7 +153,8 @@ def test_run_says_when_its_length_is_rounded_to_whole_outputs(tmp_path, capsys):
     out = tmp_path / "s.h5"
     text = _stdout(capsys, ["run", str(cfg), "-o", str(out), "--orbits", "0.3", "--no-progress"])
     line = next(ln for ln in text.splitlines() if ln.startswith("ringplug run: runs "))
-    assert "0.25 orbits" in line and "nearest the asked" in line
+    assert line.startswith("ringplug run: runs 0.25 orbits (8067.5 s), not the asked 0.3 ")
+    assert "a run ends at the output nearest the asked length" in line
     period = 2 * math.pi / io.read_run(out).body["Omega"]
     t_last = io.read_run(out).timeseries["t"][-1]
     assert t_last == pytest.approx(0.25 * period, rel=1e-3)  # steps of 2.5 s in 8067.6 s
@@ -164,6 +165,28 @@ def test_run_says_when_its_length_is_rounded_to_whole_outputs(tmp_path, capsys):
     # too short for any mean: show says so once, without announcing means it lacks
     shown = _stdout(capsys, ["show", str(out)])
     assert "no means: the run is too short" in shown and "the means below" not in shown
+
+
+def test_run_states_the_length_it_runs_also_below_one_output(tmp_path, capsys):
+    # --orbits 0.1 announced "0.1 orbits" and then ran 0.25, "the whole number of
+    # output intervals nearest the asked" (0 would be nearer): every number stated is
+    # now what runs, and why (new-user trial).
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("tau0 = 0.1\nbox_x = 40.0\nbox_y = 40.0\n")
+    out = tmp_path / "s.h5"
+    text = _stdout(capsys, ["run", str(cfg), "-o", str(out), "--orbits", "0.1", "--no-progress"])
+    head, note = text.splitlines()[:2]
+    assert ", 0.25 orbits (~" in head and "0.1 orbits" not in head
+    assert note.startswith("ringplug run: runs 0.25 orbits (8067.5 s), not the asked 0.1 ")
+    assert "the shortest run is one output interval" in note and "nearest" not in note
+    assert io.read_run(out).timeseries["t"][-1] == 8067.5
+    # within the rounding of outputs to whole steps nothing is said: the default scene's
+    # 40 orbits run 11.5 s short (160 outputs of 3227 steps), less than half a step each
+    assert ringplug.Patch(cli.DEFAULT_SCENE, progress=False).length_note() is None
+    # with gravity, outputs are whole refresh intervals: 20 orbits run 19.89
+    note = ringplug.Patch(tau0=0.1, box_x=40.0, box_y=40.0, gravity="cutoff",
+                          gravity_cutoff=20.0, orbits=20).length_note()
+    assert note.startswith("runs 19.89 orbits") and "whole gravity refreshes" in note
 
 
 def test_run_file_books_its_cost_over_resumed_segments(tmp_path, capsys):
