@@ -121,18 +121,32 @@ struct rp_pair {
     uint32_t i, j;
 };
 
+/* A body's column coordinates and index, as the grid's radix sort moves them. */
+struct rp_grid_elem {
+    int32_t kx, ky;
+    uint32_t i, pad;
+};
+
+/* Most threads the grid build uses (more are not asked for on 2-64 cores). */
+#define RP_GRID_MAX_THREADS 64
+
 /* The neighbour grid: its buffers, reused from build to build.  Cells are
- * columns in x and y; within a column the bodies are sorted by z. */
+ * columns in x and y, numbered in the order of (x, y) column coordinates;
+ * within a column the bodies are sorted by z. */
 struct rp_grid {
     size_t cap_bodies;
-    uint32_t* cell_of;      /* column id of each body */
+    struct rp_grid_elem* elem[2];   /* the radix sort's two buffers */
     uint32_t* order;        /* body indices grouped by column, ascending z within one */
     double* zs;             /* z of order[s] */
+    double* zi;             /* z of body i */
     size_t cap_cells;
-    int64_t* cell_key;      /* 2 per column: integer column coordinates */
+    int64_t* cell_key;      /* 2 per column: integer column coordinates (x, y) */
     uint32_t* cell_start;   /* first slot in `order`, per column (+1 sentinel) */
-    size_t cap_table;
-    uint32_t* table;        /* open-addressing hash table of column ids, UINT32_MAX = empty */
+    uint32_t* row_start;    /* first column of each x row of columns (+1 sentinel) */
+    uint32_t* hist;         /* per-thread radix histograms */
+    size_t cap_hist;
+    struct rp_pair* part[RP_GRID_MAX_THREADS];   /* pairs found by threads 1.. */
+    size_t part_cap[RP_GRID_MAX_THREADS];
 };
 
 /* Free the grid's buffers (the struct itself is the caller's). */
@@ -153,13 +167,21 @@ enum {
  * O(N + pairs checked), independent of the box volume: only occupied columns
  * are stored (in a hash table), so an empty 90% of the box costs nothing, and
  * a thick layer costs no more than a thin one of the same volume density.
- * `threads`: the thread setting (threads.h) of the sort within columns and the
- * sweep; the pairs come in the same order for any thread count.
+ * `threads`: the thread setting (threads.h) of the build; the pairs come in
+ * the same order for any thread count.
  * Returns RP_GRID_OK, or RP_GRID_BOX_TOO_SMALL when a periodic side is shorter
  * than three ranges (four along y for a sheared box), or RP_GRID_NOMEM. */
 int rp_grid_pairs(struct rp_grid* g, const struct rp_box* box, const struct rp_body* b,
                   size_t N, double range, double skin,
                   struct rp_pair** pairs, size_t* cap, size_t* n_pairs, int threads);
+
+/* For tests and benchmarks: the candidate pairs of r's particles (wrapped
+ * into the box; range 2 max r + skin) as rp_grid_pairs finds them under the
+ * thread setting `threads`, `repeats` times over the same buffers (for
+ * timing): the first `cap` pairs written to out (i, j per pair), their number
+ * returned, or an RP_GRID_* code (< 0; -10: a bad box or skin). */
+long long rp_grid_pairs_sim(struct reb_simulation* r, double skin, int threads,
+                            uint32_t* out, size_t cap, int repeats);
 
 /* The smallest periodic box side (m) rp_grid_pairs accepts for an interaction
  * range `range`, along x, y (sheared or not) and z. */
