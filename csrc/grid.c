@@ -148,7 +148,7 @@ static int rp_grid_reserve(struct rp_grid* g, size_t N, int team){
         g->cap_bodies = N;
     }
     if (g->cap_cells < N){
-        int64_t* k = realloc(g->cell_key, 2*N*sizeof(*k));
+        int32_t* k = realloc(g->cell_key, 2*N*sizeof(*k));
         if (k) g->cell_key = k;
         uint32_t* s = realloc(g->cell_start, (N + 1)*sizeof(*s));
         if (s) g->cell_start = s;
@@ -331,7 +331,7 @@ static void rp_sort_by_z(double* z, uint32_t* o, size_t n){
 }
 
 /* First column in [lo, hi) of one row whose y coordinate is >= iy. */
-static inline uint32_t rp_row_lower(const int64_t* key, uint32_t lo, uint32_t hi, int64_t iy){
+static inline uint32_t rp_row_lower(const int32_t* key, uint32_t lo, uint32_t hi, int64_t iy){
     while (lo < hi){
         const uint32_t m = lo + (hi - lo)/2;
         if (key[2*(size_t)m + 1] < iy) lo = m + 1;
@@ -352,7 +352,7 @@ static int rp_grid_sweep(const struct rp_grid* g, uint32_t n_rows, const struct 
     const struct rp_axis ax = *ax_, ay = *ay_;
     struct rp_pairbuf pb = *pb_;
     const double f_slip = box->sheared ? box->slip*ay.inv_h : 0.;
-    const int64_t* key = g->cell_key;
+    const int32_t* key = g->cell_key;
     const uint32_t* row = g->row_start;
     /* the row of c0: the last row starting at or before it */
     uint32_t r = 0, hi = n_rows;

@@ -140,7 +140,7 @@ struct rp_grid {
     double* zs;             /* z of order[s] */
     double* zi;             /* z of body i */
     size_t cap_cells;
-    int64_t* cell_key;      /* 2 per column: integer column coordinates (x, y) */
+    int32_t* cell_key;      /* 2 per column: integer column coordinates (x, y) */
     uint32_t* cell_start;   /* first slot in `order`, per column (+1 sentinel) */
     uint32_t* row_start;    /* first column of each x row of columns (+1 sentinel) */
     uint32_t* hist;         /* per-thread radix histograms */
