@@ -193,6 +193,34 @@ static void rp_contacts_free(void* p){
 #define RP_FLAG_LAW 4u
 
 
+/* a[k] += a[k - 1] for k = 1..n-1 (running sums, in place), on nt threads: each
+ * sums a contiguous block, then adds the blocks before it (integers: the same
+ * sums in any grouping). */
+static void rp_prefix_sum(uint32_t* a, size_t n, int nt){
+#ifdef RP_OPENMP
+    if (nt > 64) nt = 64;
+    if (nt > 1 && n >= 2){
+        uint32_t block_sum[64];
+        #pragma omp parallel num_threads(nt)
+        {
+            size_t lo, hi;
+            rp_static_range(n, &lo, &hi);
+            const int t = omp_get_thread_num();
+            for (size_t k = lo + 1; k < hi; k++) a[k] += a[k - 1];
+            block_sum[t] = hi > lo ? a[hi - 1] : 0;
+            #pragma omp barrier
+            uint32_t off = 0;
+            for (int u = 0; u < t; u++) off += block_sum[u];
+            if (off) for (size_t k = lo; k < hi; k++) a[k] += off;
+        }
+        return;
+    }
+#else
+    (void)nt;
+#endif
+    for (size_t k = 1; k < n; k++) a[k] += a[k - 1];
+}
+
 /* Grow *p to hold n elements of `size` bytes; 0 on success. */
 static int rp_grow(void** p, size_t* cap, size_t n, size_t size){
     if (*cap >= n) return 0;
@@ -280,14 +308,21 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
             s->pst_b = q;
         }
     }
-    /* CSR by i (counting sort), then j ascending within each row. */
+    /* CSR by i (counting sort), then j ascending within each row: the list does
+     * not depend on the grid's pair order.  The passes over the particles are
+     * threaded (each row its own; the prefix sum is exact in any grouping), the
+     * two over the pairs are not (a few per particle, one store each). */
+    const int nt = rp_threads_for(s->threads, N);
     uint32_t* row = s->row_b;
     uint32_t* col = s->col_b;
-    memset(row, 0, (N + 1)*sizeof(*row));
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+    for (size_t i = 0; i <= N; i++) row[i] = 0;
     for (size_t p = 0; p < np; p++) row[s->pairs[p].i + 1]++;
-    for (size_t i = 0; i < N; i++) row[i + 1] += row[i];
+    rp_prefix_sum(row + 1, N, nt);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++) s->cursor[i] = row[i];
     for (size_t p = 0; p < np; p++) col[s->cursor[s->pairs[p].i]++] = s->pairs[p].j;
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         for (uint32_t a = row[i] + 1; a < row[i + 1]; a++){
             const uint32_t v = col[a];
@@ -303,6 +338,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     uint8_t* flag = s->flag_b;
     memset(flag, 0, np);
     if (s->N_list == N && s->N_list > 0){
+        #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
         for (size_t i = 0; i < N; i++){
             uint32_t a = s->row[i];
             const uint32_t a_end = s->row[i + 1];
@@ -327,6 +363,7 @@ static int rp_contacts_build(struct reb_simulation* r, struct rp_contacts* s,
     tc = s->cap_list; s->cap_list = s->cap_list_b; s->cap_list_b = tc;
     s->N_list = N;
     s->list_gen++;
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t i = 0; i < N; i++){
         double* q = s->ref + 4*i;
         q[0] = s->body[i].x; q[1] = s->body[i].y; q[2] = s->body[i].z; q[3] = s->body[i].r;
@@ -1192,9 +1229,12 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
         return -1;
     }
     uint32_t* const trow = s->trow;
-    memset(trow, 0, (N + 1)*sizeof(*trow));
+    const int nt = rp_threads_for(s->threads, N);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+    for (size_t j = 0; j <= N; j++) trow[j] = 0;
     for (size_t p = 0; p < n_list; p++) trow[s->col[p] + 1]++;
-    for (size_t j = 0; j < N; j++) trow[j + 1] += trow[j];
+    rp_prefix_sum(trow + 1, N, nt);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t j = 0; j < N; j++) s->cursor[j] = trow[j];
     for (size_t i = 0; i < N; i++){
         for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++) s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
