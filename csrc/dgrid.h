@@ -80,22 +80,14 @@ static inline void rp_dgrid_free(struct rp_dgrid* g){
 }
 
 /* Build the grid of the n particles (x, y) over the rectangle of lower corner
- * (x0, y0) and sides Wx, Wy >= 0 (m), for neighbours closer than `radius`.
- * Returns 0 or RP_DGRID_ENOMEM (nothing is then allocated). */
-static inline int rp_dgrid_build_rect(struct rp_dgrid* g, int n, const double* x,
-                                      const double* y, double x0, double Wx, double y0,
-                                      double Wy, int periodic_y, double radius){
-    double nx = floor(RP_DGRID_REACH*Wx/radius), ny = floor(RP_DGRID_REACH*Wy/radius);
-    if (!(nx >= 1.)) nx = 1.;
-    if (!(ny >= 1.)) ny = 1.;
-    const double most = 2.*(double)n + 64.;
-    if (nx*ny > most){
-        const double s = sqrt(nx*ny/most);
-        nx = floor(nx/s);
-        ny = floor(ny/s);
-    }
-    g->nx = nx < 1. ? 1 : (int)nx;
-    g->ny = ny < 1. ? 1 : (int)ny;
+ * (x0, y0) and sides Wx, Wy >= 0 (m) with nx x ny >= 1 cells.  Returns 0 or
+ * RP_DGRID_ENOMEM (nothing is then allocated). */
+static inline int rp_dgrid_build_cells(struct rp_dgrid* g, int n, const double* x,
+                                       const double* y, double x0, double Wx, double y0,
+                                       double Wy, int periodic_y, int nx, int ny,
+                                       double radius){
+    g->nx = nx < 1 ? 1 : nx;
+    g->ny = ny < 1 ? 1 : ny;
     g->periodic_y = periodic_y;
     g->x0 = x0;
     g->y0 = y0;
@@ -126,6 +118,35 @@ static inline int rp_dgrid_build_rect(struct rp_dgrid* g, int n, const double* x
     free(fill);
     free(cell);
     return 0;
+}
+
+/* Cell counts along sides Wx, Wy for cells at least radius/reach wide (m),
+ * at most 2n + 64 cells (coarser cells then: still exact, only slower to scan). */
+static inline void rp_dgrid_counts(int n, double Wx, double Wy, double radius, int reach,
+                                   int* nx_out, int* ny_out){
+    double nx = floor(reach*Wx/radius), ny = floor(reach*Wy/radius);
+    if (!(nx >= 1.)) nx = 1.;
+    if (!(ny >= 1.)) ny = 1.;
+    const double most = 2.*(double)n + 64.;
+    if (nx*ny > most){
+        const double s = sqrt(nx*ny/most);
+        nx = floor(nx/s);
+        ny = floor(ny/s);
+    }
+    *nx_out = nx < 1. ? 1 : (int)nx;
+    *ny_out = ny < 1. ? 1 : (int)ny;
+}
+
+/* Build the grid of the n particles (x, y) over the rectangle of lower corner
+ * (x0, y0) and sides Wx, Wy >= 0 (m), for neighbours closer than `radius`
+ * (cells at least radius/RP_DGRID_REACH wide).  Returns 0 or RP_DGRID_ENOMEM
+ * (nothing is then allocated). */
+static inline int rp_dgrid_build_rect(struct rp_dgrid* g, int n, const double* x,
+                                      const double* y, double x0, double Wx, double y0,
+                                      double Wy, int periodic_y, double radius){
+    int nx, ny;
+    rp_dgrid_counts(n, Wx, Wy, radius, RP_DGRID_REACH, &nx, &ny);
+    return rp_dgrid_build_cells(g, n, x, y, x0, Wx, y0, Wy, periodic_y, nx, ny, radius);
 }
 
 /* The grid over a whole periodic box Lx x Ly centred on 0 (y periodic). */

@@ -49,6 +49,14 @@
 #include "dgrid.h"
 #include "threads.h"
 
+#ifndef RP_ALWAYS_INLINE
+#if defined(__GNUC__)
+#define RP_ALWAYS_INLINE static inline __attribute__((always_inline))
+#else
+#define RP_ALWAYS_INLINE static inline
+#endif
+#endif
+
 /* ringplug's own module; REBOUND's REB_GRAVITY_* values are all >= 0. */
 #define RP_GRAVITY_CUTOFF (-1)
 
@@ -63,10 +71,6 @@ int rp_gravity_module(const char* name){
     if (strcmp(name, "cutoff") == 0) return RP_GRAVITY_CUTOFF;
     return INT_MIN;
 }
-
-/* Status codes of rp_gravity_cutoff_accelerations. */
-#define RP_CUTOFF_ENOMEM (-1)
-#define RP_CUTOFF_EBADARG (-2)
 
 #define RP_NEVER UINT64_MAX
 
@@ -98,36 +102,79 @@ static void rp_gravity_free(void* p){
 
 /* ------------------------------------------------- the cut-off kernel --- */
 
-/* Scratch of rp_cutoff_range: G/d^3 times the separation, per partner. */
+/* The cell grid of the cut-off gravity: cells at least R/RP_CUTOFF_REACH wide
+ * (a little more: see rp_gravity_cutoff_accelerations_isa), and each query
+ * scans, column by column, only the rows of cells within sqrt(R^2 - dx^2) of
+ * its own position (dx: its distance to the column).  The pairs tried then
+ * cover about (1 + 4/(pi reach)) times the disc of radius R (1.16 for reach
+ * 8), against 2.0 for the square stencil of 5 x 5 cells R/2 wide used before. */
+#define RP_CUTOFF_REACH 8
+/* At most two row ranges (the y wrap) per column, at most 2 reach + 2 columns. */
+#define RP_CUTOFF_RANGES (2*(2*RP_CUTOFF_REACH + 3))
+/* Scratch of rp_cutoff_range: the query's terms, per partner. */
 #define RP_CUTOFF_CHUNK 256
+/* The query's sums are taken in this many interleaved partial sums, partner
+ * k of a range into sum k % RP_CUTOFF_LANES, then added as (0 + 1) + (2 + 3):
+ * the order is fixed by the grid alone, whatever vector width the compiler
+ * picks (the SSE2 and the AVX2 kernels below give the same bits). */
+#define RP_CUTOFF_LANES 4
+#if defined(__GNUC__)
+#define RP_CUTOFF_V2 1   /* GCC's and Clang's vector types: one add per lane, in order */
+typedef double rp_v2 __attribute__((vector_size(2*sizeof(double))));
+#endif
 
-/* Add the pairs between the query particle k (position q, mass mk, its
- * acceleration in ak) and the particles in slots [lo, hi) of the sorted
- * arrays: the same force with opposite signs on both members.  Ly is the y
- * period (0 and half_Ly = inf when y is not periodic).  The first loop has no
- * branch and no reduction, so it vectorises (the square roots and divisions
- * are the cost); the sums for k follow in a second, cheap loop, in a fixed
- * order (results do not depend on the vector width). */
-static inline void rp_cutoff_range(int lo, int hi,
-                                   const double* restrict X, const double* restrict Y,
-                                   const double* restrict Z, const double* restrict M,
-                                   double* restrict AX, double* restrict AY, double* restrict AZ,
-                                   double qx, double qy, double qz, double mk,
-                                   double Ly, double half_Ly, double R2, double eps2, double G,
-                                   double* ak){
-    double T[3][RP_CUTOFF_CHUNK];
-    double ax = 0., ay = 0., az = 0.;
+/* The kernels' instruction sets: the build's own (x86-64: SSE2), and an AVX2
+ * copy chosen at run time where the CPU has it.  No FMA in either (target
+ * "avx2" does not enable it, and -std=c99 keeps GCC from contracting a*b + c),
+ * so both round every operation alike. */
+#define RP_CUTOFF_ISA_BEST 0
+#define RP_CUTOFF_ISA_BASE 1
+#define RP_CUTOFF_ISA_AVX2 2
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__AVX2__) && defined(__has_attribute)
+#if __has_attribute(target)
+#define RP_CUTOFF_HAVE_AVX2 1
+#endif
+#endif
+
+struct rp_cutoff_work {
+    const struct rp_dgrid* g;
+    const double *X, *Y, *Z, *M;   /* cell order */
+    double *AX, *AY, *AZ;
+    double Lyp, half_Ly;           /* y period and half of it (0, inf: none) */
+    double R2, eps2, G;
+    double Rp;                     /* the cut-off with a margin for round-off (m) */
+    double pad;                    /* margin on the cells' boundaries (m) */
+    double Lx, slip, invLy;        /* the box (periodic only) */
+    double face_x;                 /* queries through the x faces: x > face_x */
+    int n, periodic;
+};
+
+/* Add the pairs between the query (position q, mass mk) and the particles in
+ * slots [lo, hi): the same force with opposite signs on both members; the
+ * query's terms go into its partial sums s[3][RP_CUTOFF_LANES].  The loop has
+ * no branch and no reduction, so it vectorises (its square roots and
+ * divisions are the cost). */
+RP_ALWAYS_INLINE void rp_cutoff_range(int lo, int hi,
+                                      const double* restrict X, const double* restrict Y,
+                                      const double* restrict Z, const double* restrict M,
+                                      double* restrict AX, double* restrict AY,
+                                      double* restrict AZ, double qx, double qy, double qz,
+                                      double mk, double Ly, double half_Ly, double R2,
+                                      double eps2, double G,
+                                      double s[restrict 3][RP_CUTOFF_LANES]){
+    double P[3][RP_CUTOFF_CHUNK];
     for (int b0 = lo; b0 < hi; b0 += RP_CUTOFF_CHUNK){
         const int n = (hi - b0 < RP_CUTOFF_CHUNK) ? hi - b0 : RP_CUTOFF_CHUNK;
         const double* restrict Xb = X + b0;
         const double* restrict Yb = Y + b0;
         const double* restrict Zb = Z + b0;
+        const double* restrict Mb = M + b0;
         double* restrict AXb = AX + b0;
         double* restrict AYb = AY + b0;
         double* restrict AZb = AZ + b0;
-        double* restrict tx = T[0];
-        double* restrict ty = T[1];
-        double* restrict tz = T[2];
+        double* restrict px = P[0];
+        double* restrict py = P[1];
+        double* restrict pz = P[2];
         for (int b = 0; b < n; b++){
             const double dx = Xb[b] - qx;
             double dy = Yb[b] - qy;
@@ -139,86 +186,191 @@ static inline void rp_cutoff_range(int lo, int hi,
             const double q0 = G/(s2*sqrt(s2));
             /* Coincident particles (r2 = 0) and pairs beyond the cut-off: nothing. */
             const double q = ((r2 < R2) & (r2 > 0.)) ? q0 : 0.;
-            tx[b] = q*dx;
-            ty[b] = q*dy;
-            tz[b] = q*dz;
-            AXb[b] -= mk*tx[b];
-            AYb[b] -= mk*ty[b];
-            AZb[b] -= mk*tz[b];
+            const double tx = q*dx, ty = q*dy, tz = q*dz;
+            AXb[b] -= mk*tx;
+            AYb[b] -= mk*ty;
+            AZb[b] -= mk*tz;
+            px[b] = Mb[b]*tx;
+            py[b] = Mb[b]*ty;
+            pz[b] = Mb[b]*tz;
         }
-        const double* restrict Mb = M + b0;
-        for (int b = 0; b < n; b++){
-            ax += Mb[b]*tx[b];
-            ay += Mb[b]*ty[b];
-            az += Mb[b]*tz[b];
+        const int n4 = (n + RP_CUTOFF_LANES - 1)/RP_CUTOFF_LANES*RP_CUTOFF_LANES;
+        for (int b = n; b < n4; b++){   /* +0 changes no sum */
+            px[b] = 0.;
+            py[b] = 0.;
+            pz[b] = 0.;
         }
+#ifdef RP_CUTOFF_V2
+        /* The compiler's vectoriser would take these sums one by one in order;
+         * vectors of two lanes take them four at a time, lane by lane. */
+        rp_v2 s0[3], s1[3];
+        for (int k = 0; k < 3; k++){
+            memcpy(&s0[k], s[k], sizeof(rp_v2));
+            memcpy(&s1[k], s[k] + 2, sizeof(rp_v2));
+        }
+        for (int b = 0; b < n4; b += RP_CUTOFF_LANES){
+            for (int k = 0; k < 3; k++){
+                rp_v2 v0, v1;
+                memcpy(&v0, P[k] + b, sizeof(v0));
+                memcpy(&v1, P[k] + b + 2, sizeof(v1));
+                s0[k] += v0;
+                s1[k] += v1;
+            }
+        }
+        for (int k = 0; k < 3; k++){
+            memcpy(s[k], &s0[k], sizeof(rp_v2));
+            memcpy(s[k] + 2, &s1[k], sizeof(rp_v2));
+        }
+#else
+        for (int b = 0; b < n4; b += RP_CUTOFF_LANES){
+            for (int l = 0; l < RP_CUTOFF_LANES; l++){
+                s[0][l] += px[b + l];
+                s[1][l] += py[b + l];
+                s[2][l] += pz[b + l];
+            }
+        }
+#endif
     }
-    ak[0] += ax;
-    ak[1] += ay;
-    ak[2] += az;
 }
 
-/* Slot ranges [lo, hi) of the stencil cells of a query point, consecutive
- * cells merged.  With `own_cell` >= 0 (the query's own copy of the box) only
- * cells after own_cell, and in own_cell the slots after own_slot, are kept:
- * the stencil being symmetric, each pair is then visited once, from the member
- * in the lower cell (lower slot within a cell). */
-static int rp_cutoff_ranges(const struct rp_dgrid* g, double qx, double qy,
-                            int own_cell, int own_slot, int* lo, int* hi){
-    int cells[RP_DGRID_STENCIL];
-    const int nc = rp_dgrid_cells_near(g, qx, qy, cells);
+/* Append the slots [start of row j0, end of row j1] of column ix from slot
+ * `from` on to the ranges, merged with the last one where they meet. */
+RP_ALWAYS_INLINE int rp_cutoff_push(const struct rp_dgrid* g, int ix, int j0, int j1,
+                                    int from, int nr, int* lo, int* hi){
+    int l = g->start[ix*g->ny + j0];
+    const int h = g->start[ix*g->ny + j1 + 1];
+    if (l < from) l = from;
+    if (l >= h) return nr;
+    if (nr > 0 && hi[nr - 1] == l){
+        hi[nr - 1] = h;
+    }else{
+        lo[nr] = l;
+        hi[nr] = h;
+        nr++;
+    }
+    return nr;
+}
+
+/* Slot ranges [lo, hi) of the cells that can hold a particle within the
+ * cut-off of the point (qx, qy): columns cx0 ... cx1 at most, in each the rows
+ * within sqrt(Rp^2 - dx^2) of qy (dx: the distance to the column; y wrapped
+ * when periodic), in increasing slot order, only slots >= from.  With from =
+ * the query's slot + 1 (its own copy of the box) each pair is visited once,
+ * from its member of lower slot: a pair within the cut-off lies in the ranges
+ * of both members (the margins pad and Rp - R cover the round-off of the
+ * cells' boundaries and of r2 < R2). */
+RP_ALWAYS_INLINE int rp_cutoff_window(const struct rp_cutoff_work* w, double qx, double qy,
+                                      int cx0, int cx1, int from, int* lo, int* hi){
+    const struct rp_dgrid* g = w->g;
+    const double Rp = w->Rp, pad = w->pad;
+    int ix0 = rp_dgrid_cell_x(g, qx - Rp), ix1 = rp_dgrid_cell_x(g, qx + Rp);
+    if (ix0 < cx0) ix0 = cx0;
+    if (ix1 > cx1) ix1 = cx1;
+    if (ix1 > ix0 + 2*RP_CUTOFF_REACH + 1) ix1 = ix0 + 2*RP_CUTOFF_REACH + 1;   /* (cells >= Rp/reach) */
+    const int ny = g->ny;
     int nr = 0;
-    for (int i = 0; i < nc; i++){
-        const int c = cells[i];
-        if (own_cell >= 0 && c < own_cell) continue;
-        const int l = (c == own_cell) ? own_slot + 1 : g->start[c];
-        const int h = g->start[c + 1];
-        if (l >= h) continue;
-        if (nr > 0 && hi[nr - 1] == l){
-            hi[nr - 1] = h;
-        }else{
-            lo[nr] = l;
-            hi[nr] = h;
-            nr++;
+    for (int ix = ix0; ix <= ix1; ix++){
+        const double xl = g->x0 + ix*g->hx - pad, xh = g->x0 + (ix + 1)*g->hx + pad;
+        const double d = qx < xl ? xl - qx : (qx > xh ? qx - xh : 0.);
+        const double h2 = Rp*Rp - d*d;
+        if (!(h2 > 0.)) continue;
+        const double hw = sqrt(h2);
+        if (!g->periodic_y){
+            nr = rp_cutoff_push(g, ix, rp_dgrid_cell_y(g, qy - hw), rp_dgrid_cell_y(g, qy + hw),
+                                from, nr, lo, hi);
+            continue;
+        }
+        const double f0 = floor((qy - hw - g->y0)/g->hy), f1 = floor((qy + hw - g->y0)/g->hy);
+        if (!(f1 - f0 + 1. < (double)ny)){   /* the window holds the whole period */
+            nr = rp_cutoff_push(g, ix, 0, ny - 1, from, nr, lo, hi);
+            continue;
+        }
+        int j0 = (int)f0, j1 = (int)f1;
+        while (j0 < 0){ j0 += ny; j1 += ny; }
+        while (j0 >= ny){ j0 -= ny; j1 -= ny; }
+        if (j1 < ny){
+            nr = rp_cutoff_push(g, ix, j0, j1, from, nr, lo, hi);
+        }else{   /* through the y face: the low rows, then the high ones */
+            nr = rp_cutoff_push(g, ix, 0, j1 - ny, from, nr, lo, hi);
+            nr = rp_cutoff_push(g, ix, j0, ny - 1, from, nr, lo, hi);
         }
     }
     return nr;
 }
 
-/**
- * The cut-off gravity of n point masses (see the head comment), as
- * accelerations acc[3i + a] (m/s^2), overwritten.
- *
- * x, y, z (m), m (kg): the particles.  periodic: 1 for a (sheared) periodic
- * box Lx x Ly (m) centred on 0 whose +x image is displaced by `slip` (m) in y,
- * with Lx, Ly >= 2 cutoff; 0 for no images (Lx, Ly, slip unused).  Particles
- * may lie outside the box: they are wrapped into it first (x into
- * [-Lx/2, Lx/2) shifting y by the slip, y into [-Ly/2, Ly/2)), as REBOUND's
- * boundary would.  cutoff (m) > 0, softening (m) >= 0, G (m^3 kg^-1 s^-2).
- * Returns 0, RP_CUTOFF_EBADARG (arguments out of range, non-finite positions)
- * or RP_CUTOFF_ENOMEM.  Cost O(n + pairs within the stencils).
- */
-/* The queries of x columns [c0, c1) of the grid, pairs inside the box and
- * through the y faces (each pair from its member in the lower cell). */
-static void rp_cutoff_columns(const struct rp_dgrid* g, int c0, int c1,
-                              const double* X, const double* Y, const double* Z,
-                              const double* M, double* AX, double* AY, double* AZ,
-                              double Lyp, double half_Ly, double R2, double eps2, double G){
-    int lo[RP_DGRID_STENCIL], hi[RP_DGRID_STENCIL];
-    for (int c = c0*g->ny; c < c1*g->ny; c++){
-        for (int a = g->start[c]; a < g->start[c + 1]; a++){
-            double ak[3] = {0., 0., 0.};
-            const int nr = rp_cutoff_ranges(g, X[a], Y[a], c, a, lo, hi);
-            for (int r = 0; r < nr; r++){
-                rp_cutoff_range(lo[r], hi[r], X, Y, Z, M, AX, AY, AZ, X[a], Y[a], Z[a], M[a],
-                                Lyp, half_Ly, R2, eps2, G, ak);
-            }
-            AX[a] += ak[0];
-            AY[a] += ak[1];
-            AZ[a] += ak[2];
+/* One query: its pairs with the slots of its window; its own sum added. */
+RP_ALWAYS_INLINE void rp_cutoff_query(const struct rp_cutoff_work* w, int a, double qx,
+                                      double qy, int cx0, int cx1, int from){
+    int lo[RP_CUTOFF_RANGES], hi[RP_CUTOFF_RANGES];
+    double s[3][RP_CUTOFF_LANES] = {{0.}};
+    const int nr = rp_cutoff_window(w, qx, qy, cx0, cx1, from, lo, hi);
+    for (int r = 0; r < nr; r++){
+        rp_cutoff_range(lo[r], hi[r], w->X, w->Y, w->Z, w->M, w->AX, w->AY, w->AZ, qx, qy,
+                        w->Z[a], w->M[a], w->Lyp, w->half_Ly, w->R2, w->eps2, w->G, s);
+    }
+    w->AX[a] += (s[0][0] + s[0][1]) + (s[0][2] + s[0][3]);
+    w->AY[a] += (s[1][0] + s[1][1]) + (s[1][2] + s[1][3]);
+    w->AZ[a] += (s[2][0] + s[2][1]) + (s[2][2] + s[2][3]);
+}
+
+/* The queries of x columns [c0, c1) of the grid in slot order, pairs inside the
+ * box and through the y faces; a query writes to its own and the next
+ * RP_CUTOFF_REACH columns only. */
+RP_ALWAYS_INLINE void rp_cutoff_columns_body(const struct rp_cutoff_work* w, int c0, int c1){
+    const struct rp_dgrid* g = w->g;
+    for (int ix = c0; ix < c1; ix++){
+        const int a1 = g->start[(ix + 1)*g->ny];
+        for (int a = g->start[ix*g->ny]; a < a1; a++){
+            rp_cutoff_query(w, a, w->X[a], w->Y[a], ix, ix + RP_CUTOFF_REACH, a + 1);
         }
     }
 }
+
+/* Pairs through the x faces, visited from the member near the +x face only:
+ * its image in the -x copy of the box is at x - Lx, y - slip.  (Lx >= 2R: no
+ * pair is near through both copies.) */
+RP_ALWAYS_INLINE void rp_cutoff_faces_body(const struct rp_cutoff_work* w){
+    for (int a = 0; a < w->n; a++){
+        if (!(w->X[a] > w->face_x)) continue;
+        double qy = w->Y[a] - w->slip;
+        qy -= w->g->Ly*rp_nearest(qy*w->invLy);
+        rp_cutoff_query(w, a, w->X[a] - w->Lx, qy, 0, w->g->nx - 1, 0);
+    }
+}
+
+static void rp_cutoff_columns_base(const struct rp_cutoff_work* w, int c0, int c1){
+    rp_cutoff_columns_body(w, c0, c1);
+}
+
+static void rp_cutoff_faces_base(const struct rp_cutoff_work* w){
+    rp_cutoff_faces_body(w);
+}
+
+#ifdef RP_CUTOFF_HAVE_AVX2
+__attribute__((target("avx2")))
+static void rp_cutoff_columns_avx2(const struct rp_cutoff_work* w, int c0, int c1){
+    rp_cutoff_columns_body(w, c0, c1);
+}
+
+__attribute__((target("avx2")))
+static void rp_cutoff_faces_avx2(const struct rp_cutoff_work* w){
+    rp_cutoff_faces_body(w);
+}
+#endif
+
+/* Whether the AVX2 kernel can run here (built, and the CPU and OS have it). */
+int rp_gravity_cutoff_has_avx2(void){
+#ifdef RP_CUTOFF_HAVE_AVX2
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+#else
+    return 0;
+#endif
+}
+
+/* Status codes of rp_gravity_cutoff_accelerations. */
+#define RP_CUTOFF_ENOMEM (-1)
+#define RP_CUTOFF_EBADARG (-2)
+#define RP_CUTOFF_ENOISA (-3)
 
 /**
  * The cut-off gravity of n point masses (see the head comment), as
@@ -230,26 +382,33 @@ static void rp_cutoff_columns(const struct rp_dgrid* g, int c0, int c1,
  * may lie outside the box: they are wrapped into it first (x into
  * [-Lx/2, Lx/2) shifting y by the slip, y into [-Ly/2, Ly/2)), as REBOUND's
  * boundary would.  cutoff (m) > 0, softening (m) >= 0, G (m^3 kg^-1 s^-2).
- * threads: the thread setting (threads.h).  Returns 0, RP_CUTOFF_EBADARG
- * (arguments out of range, non-finite positions) or RP_CUTOFF_ENOMEM.  Cost
- * O(n + pairs within the stencils).
+ * threads: the thread setting (threads.h).  isa: RP_CUTOFF_ISA_BEST (the AVX2
+ * kernel where the CPU has it), _BASE (the build's own), _AVX2 (that one, or
+ * RP_CUTOFF_ENOISA where it cannot run); all give the same bits.  Returns 0,
+ * RP_CUTOFF_EBADARG (arguments out of range, non-finite positions),
+ * RP_CUTOFF_ENOMEM or RP_CUTOFF_ENOISA.  Cost O(n + pairs within the windows).
  *
  * Threads: a query writes to its partners, which lie in its own and the next
- * two x columns of the grid.  Strips of two columns are therefore swept in
- * two passes, even strips then odd ones, each strip by one thread in slot
- * order: strips of one pass write disjoint particles, and every sum is taken
- * in an order fixed by the grid alone, so any thread count gives the same
- * bits.  The queries through the x faces follow in one serial pass.
+ * RP_CUTOFF_REACH x columns of the grid.  Strips of RP_CUTOFF_REACH columns
+ * are therefore swept in two passes, even strips then odd ones, each strip by
+ * one thread in slot order: strips of one pass write disjoint particles, and
+ * every sum is taken in an order fixed by the grid alone, so any thread count
+ * gives the same bits.  The queries through the x faces follow in one serial
+ * pass.
  */
-int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double* y,
-                                            const double* z, const double* m, int periodic,
-                                            double Lx, double Ly, double slip, double cutoff,
-                                            double softening, double G, double* acc,
-                                            int threads){
+int rp_gravity_cutoff_accelerations_isa(int n, const double* x, const double* y,
+                                        const double* z, const double* m, int periodic,
+                                        double Lx, double Ly, double slip, double cutoff,
+                                        double softening, double G, double* acc,
+                                        int threads, int isa){
     if (n < 0 || !(cutoff > 0.) || !isfinite(cutoff) || !(softening >= 0.)
             || !isfinite(softening) || !isfinite(G)) return RP_CUTOFF_EBADARG;
     if (periodic && !(isfinite(Lx) && isfinite(Ly) && isfinite(slip)
                       && Lx >= 2.*cutoff && Ly >= 2.*cutoff)) return RP_CUTOFF_EBADARG;
+    if (isa != RP_CUTOFF_ISA_BEST && isa != RP_CUTOFF_ISA_BASE && isa != RP_CUTOFF_ISA_AVX2)
+        return RP_CUTOFF_EBADARG;
+    const int avx2 = isa == RP_CUTOFF_ISA_BASE ? 0 : rp_gravity_cutoff_has_avx2();
+    if (isa == RP_CUTOFF_ISA_AVX2 && !avx2) return RP_CUTOFF_ENOISA;
     if (n == 0) return 0;
     const size_t N = (size_t)n;
     const int nt = rp_threads_for(threads, N);
@@ -293,12 +452,17 @@ int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double
         return RP_CUTOFF_EBADARG;
     }
     /* x: the particles' own extent (a mostly empty box costs nothing);
-     * y: the period, or the extent without images. */
+     * y: the period, or the extent without images.  Margins: pad (a million
+     * times the round-off of the coordinates) on the cells' boundaries, Rp =
+     * R + 2 pad for the windows, and cells at least (Rp + 2 pad)/reach wide, so
+     * that no partner of a query lies more than RP_CUTOFF_REACH columns on. */
+    const double y0 = periodic ? -0.5*Ly : ylo, Wy = periodic ? Ly : yhi - ylo;
+    const double pad = 1e-12*(fabs(xlo) + fabs(xhi) + fabs(y0) + fabs(y0 + Wy) + cutoff);
+    const double Rp = cutoff + 2.*pad;
+    int gnx, gny;
+    rp_dgrid_counts(n, xhi - xlo, Wy, Rp + 2.*pad, RP_CUTOFF_REACH, &gnx, &gny);
     struct rp_dgrid g;
-    const int err = periodic
-        ? rp_dgrid_build_rect(&g, n, wx, wy, xlo, xhi - xlo, -0.5*Ly, Ly, 1, cutoff)
-        : rp_dgrid_build_rect(&g, n, wx, wy, xlo, xhi - xlo, ylo, yhi - ylo, 0, cutoff);
-    if (err){
+    if (rp_dgrid_build_cells(&g, n, wx, wy, xlo, xhi - xlo, y0, Wy, periodic, gnx, gny, Rp) != 0){
         free(w);
         return RP_CUTOFF_ENOMEM;
     }
@@ -308,42 +472,31 @@ int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double
         X[s] = wx[i]; Y[s] = wy[i]; Z[s] = z[i]; M[s] = m[i];
         AX[s] = 0.; AY[s] = 0.; AZ[s] = 0.;
     }
-    const double R2 = cutoff*cutoff, eps2 = softening*softening;
-    const double Lyp = periodic ? Ly : 0., half_Ly = periodic ? 0.5*Ly : INFINITY;
-    /* Two columns per strip: a query reaches RP_DGRID_REACH = 2 columns on. */
-    const int n_strips = (g.nx + 1)/2;
+    const struct rp_cutoff_work work = {
+        .g = &g, .X = X, .Y = Y, .Z = Z, .M = M, .AX = AX, .AY = AY, .AZ = AZ,
+        .Lyp = periodic ? Ly : 0., .half_Ly = periodic ? 0.5*Ly : INFINITY,
+        .R2 = cutoff*cutoff, .eps2 = softening*softening, .G = G, .Rp = Rp, .pad = pad,
+        .Lx = Lx, .slip = slip, .invLy = invLy, .face_x = 0.5*Lx - cutoff, .n = n,
+        .periodic = periodic,
+    };
+    void (*columns)(const struct rp_cutoff_work*, int, int) = rp_cutoff_columns_base;
+    void (*faces)(const struct rp_cutoff_work*) = rp_cutoff_faces_base;
+#ifdef RP_CUTOFF_HAVE_AVX2
+    if (avx2){
+        columns = rp_cutoff_columns_avx2;
+        faces = rp_cutoff_faces_avx2;
+    }
+#endif
+    const int n_strips = (g.nx + RP_CUTOFF_REACH - 1)/RP_CUTOFF_REACH;
     const int snt = n_strips > 1 ? nt : 1;
     for (int pass = 0; pass < 2; pass++){
         #pragma omp parallel for schedule(dynamic, 1) num_threads(snt) if(snt > 1)
         for (int k = pass; k < n_strips; k += 2){
-            const int c1 = 2*k + 2 < g.nx ? 2*k + 2 : g.nx;
-            rp_cutoff_columns(&g, 2*k, c1, X, Y, Z, M, AX, AY, AZ, Lyp, half_Ly, R2, eps2, G);
+            const int c0 = k*RP_CUTOFF_REACH;
+            columns(&work, c0, c0 + RP_CUTOFF_REACH < g.nx ? c0 + RP_CUTOFF_REACH : g.nx);
         }
     }
-    /* Pairs through the x faces, visited from the member near the +x face
-     * only: its image in the -x copy of the box is at x - Lx, y - slip.
-     * (Lx >= 2R: no pair is near through both copies.) */
-    if (periodic){
-        int lo[RP_DGRID_STENCIL], hi[RP_DGRID_STENCIL];
-        const int ncell = g.nx*g.ny;
-        for (int c = 0; c < ncell; c++){
-            for (int a = g.start[c]; a < g.start[c + 1]; a++){
-                if (!(X[a] > 0.5*Lx - cutoff)) continue;
-                double ak[3] = {0., 0., 0.};
-                const double qx = X[a] - Lx;
-                double qy = Y[a] - slip;
-                qy -= Ly*rp_nearest(qy*invLy);
-                const int nr = rp_cutoff_ranges(&g, qx, qy, -1, -1, lo, hi);
-                for (int r = 0; r < nr; r++){
-                    rp_cutoff_range(lo[r], hi[r], X, Y, Z, M, AX, AY, AZ, qx, qy, Z[a], M[a],
-                                    Lyp, half_Ly, R2, eps2, G, ak);
-                }
-                AX[a] += ak[0];
-                AY[a] += ak[1];
-                AZ[a] += ak[2];
-            }
-        }
-    }
+    if (periodic) faces(&work);
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t s = 0; s < N; s++){
         const size_t i = (size_t)g.order[s];
@@ -354,6 +507,16 @@ int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double
     rp_dgrid_free(&g);
     free(w);
     return 0;
+}
+
+/* The same with the best kernel. */
+int rp_gravity_cutoff_accelerations_threads(int n, const double* x, const double* y,
+                                            const double* z, const double* m, int periodic,
+                                            double Lx, double Ly, double slip, double cutoff,
+                                            double softening, double G, double* acc,
+                                            int threads){
+    return rp_gravity_cutoff_accelerations_isa(n, x, y, z, m, periodic, Lx, Ly, slip, cutoff,
+                                               softening, G, acc, threads, RP_CUTOFF_ISA_BEST);
 }
 
 /* The same with the default thread setting (OMP_NUM_THREADS, else one). */
