@@ -31,7 +31,12 @@
  *       minimum-image convention): a larger R is refused.  Neighbours come
  *       from the cell grid of dgrid.h over the particles' own x extent and the
  *       box's y period, so a build is O(N) and a mostly empty (T2) box costs
- *       nothing extra; each pair is visited once by a symmetric stencil.
+ *       nothing extra; each particle tries only the cells that can hold a
+ *       partner within R of it, and each pair is visited once, from its
+ *       member of lower slot in the grid's order.  The sums follow an order
+ *       fixed by the grid alone: the same bits for any thread count, and from
+ *       the SSE2 and the AVX2 kernels alike (chosen at run time by the CPU;
+ *       RP_CUTOFF_ISA_*).
  *
  * Parameters (struct rp_gravity):
  *   module    (int, REB_GRAVITY_TREE, REB_GRAVITY_BASIC or RP_GRAVITY_CUTOFF, required)
@@ -102,12 +107,13 @@ static void rp_gravity_free(void* p){
 
 /* ------------------------------------------------- the cut-off kernel --- */
 
-/* The cell grid of the cut-off gravity: cells at least R/RP_CUTOFF_REACH wide
- * (a little more: see rp_gravity_cutoff_accelerations_isa), and each query
- * scans, column by column, only the rows of cells within sqrt(R^2 - dx^2) of
- * its own position (dx: its distance to the column).  The pairs tried then
- * cover about (1 + 4/(pi reach)) times the disc of radius R (1.16 for reach
- * 8), against 2.0 for the square stencil of 5 x 5 cells R/2 wide used before. */
+/* The cell grid of the cut-off gravity: cells at least R/reach wide (a little
+ * more: see rp_gravity_cutoff_accelerations_isa), reach = 2 ... RP_CUTOFF_REACH
+ * by the density, and each query scans, column by column, only the rows of
+ * cells within sqrt(R^2 - dx^2) of its own position (dx: its distance to the
+ * column).  The pairs tried then cover about (1 + 4/(pi reach)) times the
+ * disc of radius R (1.16 for reach 8), against 2.0 for the square stencil of
+ * 5 x 5 cells R/2 wide used before. */
 #define RP_CUTOFF_REACH 8
 /* At most two row ranges (the y wrap) per column, at most 2 reach + 2 columns. */
 #define RP_CUTOFF_RANGES (2*(2*RP_CUTOFF_REACH + 3))
@@ -146,7 +152,7 @@ struct rp_cutoff_work {
     double pad;                    /* margin on the cells' boundaries (m) */
     double Lx, slip, invLy;        /* the box (periodic only) */
     double face_x;                 /* queries through the x faces: x > face_x */
-    int n, periodic;
+    int n, reach;
 };
 
 /* Add the pairs between the query (position q, mass mk) and the particles in
@@ -194,12 +200,9 @@ RP_ALWAYS_INLINE void rp_cutoff_range(int lo, int hi,
             py[b] = Mb[b]*ty;
             pz[b] = Mb[b]*tz;
         }
-        const int n4 = (n + RP_CUTOFF_LANES - 1)/RP_CUTOFF_LANES*RP_CUTOFF_LANES;
-        for (int b = n; b < n4; b++){   /* +0 changes no sum */
-            px[b] = 0.;
-            py[b] = 0.;
-            pz[b] = 0.;
-        }
+        /* Whole groups of four partners, then the last partial group (its
+         * partner l into lane l, as if the group were padded with +0). */
+        const int n4 = n/RP_CUTOFF_LANES*RP_CUTOFF_LANES;
 #ifdef RP_CUTOFF_V2
         /* The compiler's vectoriser would take these sums one by one in order;
          * vectors of two lanes take them four at a time, lane by lane. */
@@ -230,6 +233,11 @@ RP_ALWAYS_INLINE void rp_cutoff_range(int lo, int hi,
             }
         }
 #endif
+        for (int l = 0; l < n - n4; l++){
+            s[0][l] += px[n4 + l];
+            s[1][l] += py[n4 + l];
+            s[2][l] += pz[n4 + l];
+        }
     }
 }
 
@@ -266,7 +274,7 @@ RP_ALWAYS_INLINE int rp_cutoff_window(const struct rp_cutoff_work* w, double qx,
     int ix0 = rp_dgrid_cell_x(g, qx - Rp), ix1 = rp_dgrid_cell_x(g, qx + Rp);
     if (ix0 < cx0) ix0 = cx0;
     if (ix1 > cx1) ix1 = cx1;
-    if (ix1 > ix0 + 2*RP_CUTOFF_REACH + 1) ix1 = ix0 + 2*RP_CUTOFF_REACH + 1;   /* (cells >= Rp/reach) */
+    if (ix1 > ix0 + 2*w->reach + 1) ix1 = ix0 + 2*w->reach + 1;   /* (cells >= Rp/reach) */
     const int ny = g->ny;
     int nr = 0;
     for (int ix = ix0; ix <= ix1; ix++){
@@ -315,13 +323,13 @@ RP_ALWAYS_INLINE void rp_cutoff_query(const struct rp_cutoff_work* w, int a, dou
 
 /* The queries of x columns [c0, c1) of the grid in slot order, pairs inside the
  * box and through the y faces; a query writes to its own and the next
- * RP_CUTOFF_REACH columns only. */
+ * w->reach columns only. */
 RP_ALWAYS_INLINE void rp_cutoff_columns_body(const struct rp_cutoff_work* w, int c0, int c1){
     const struct rp_dgrid* g = w->g;
     for (int ix = c0; ix < c1; ix++){
         const int a1 = g->start[(ix + 1)*g->ny];
         for (int a = g->start[ix*g->ny]; a < a1; a++){
-            rp_cutoff_query(w, a, w->X[a], w->Y[a], ix, ix + RP_CUTOFF_REACH, a + 1);
+            rp_cutoff_query(w, a, w->X[a], w->Y[a], ix, ix + w->reach, a + 1);
         }
     }
 }
@@ -389,8 +397,8 @@ int rp_gravity_cutoff_has_avx2(void){
  * RP_CUTOFF_ENOMEM or RP_CUTOFF_ENOISA.  Cost O(n + pairs within the windows).
  *
  * Threads: a query writes to its partners, which lie in its own and the next
- * RP_CUTOFF_REACH x columns of the grid.  Strips of RP_CUTOFF_REACH columns
- * are therefore swept in two passes, even strips then odd ones, each strip by
+ * `reach` x columns of the grid.  Strips of `reach` columns are therefore
+ * swept in two passes, even strips then odd ones, each strip by
  * one thread in slot order: strips of one pass write disjoint particles, and
  * every sum is taken in an order fixed by the grid alone, so any thread count
  * gives the same bits.  The queries through the x faces follow in one serial
@@ -455,12 +463,21 @@ int rp_gravity_cutoff_accelerations_isa(int n, const double* x, const double* y,
      * y: the period, or the extent without images.  Margins: pad (a million
      * times the round-off of the coordinates) on the cells' boundaries, Rp =
      * R + 2 pad for the windows, and cells at least (Rp + 2 pad)/reach wide, so
-     * that no partner of a query lies more than RP_CUTOFF_REACH columns on. */
+     * that no partner of a query lies more than `reach` columns on. */
     const double y0 = periodic ? -0.5*Ly : ylo, Wy = periodic ? Ly : yhi - ylo;
     const double pad = 1e-12*(fabs(xlo) + fabs(xhi) + fabs(y0) + fabs(y0 + Wy) + cutoff);
     const double Rp = cutoff + 2.*pad;
+    /* Cells per cut-off: finer cells trim the windows closer to the disc but
+     * cut them into shorter ranges; measured best at ~30 partners per disc
+     * and cell (4 at tau = 0.05, where a disc holds ~125 particles; the most,
+     * 8, at tau = 0.5).  A function of the particles only: same bits for any
+     * thread count. */
+    const double area = (xhi - xlo)*Wy;
+    const double disc = area > 0. ? (double)n*M_PI*cutoff*cutoff/area : (double)n;
+    const int reach = disc >= 30.*RP_CUTOFF_REACH ? RP_CUTOFF_REACH
+                    : (disc >= 60. ? (int)(disc/30.) : 2);
     int gnx, gny;
-    rp_dgrid_counts(n, xhi - xlo, Wy, Rp + 2.*pad, RP_CUTOFF_REACH, &gnx, &gny);
+    rp_dgrid_counts(n, xhi - xlo, Wy, Rp + 2.*pad, reach, &gnx, &gny);
     struct rp_dgrid g;
     if (rp_dgrid_build_cells(&g, n, wx, wy, xlo, xhi - xlo, y0, Wy, periodic, gnx, gny, Rp) != 0){
         free(w);
@@ -477,7 +494,7 @@ int rp_gravity_cutoff_accelerations_isa(int n, const double* x, const double* y,
         .Lyp = periodic ? Ly : 0., .half_Ly = periodic ? 0.5*Ly : INFINITY,
         .R2 = cutoff*cutoff, .eps2 = softening*softening, .G = G, .Rp = Rp, .pad = pad,
         .Lx = Lx, .slip = slip, .invLy = invLy, .face_x = 0.5*Lx - cutoff, .n = n,
-        .periodic = periodic,
+        .reach = reach,
     };
     void (*columns)(const struct rp_cutoff_work*, int, int) = rp_cutoff_columns_base;
     void (*faces)(const struct rp_cutoff_work*) = rp_cutoff_faces_base;
@@ -487,13 +504,13 @@ int rp_gravity_cutoff_accelerations_isa(int n, const double* x, const double* y,
         faces = rp_cutoff_faces_avx2;
     }
 #endif
-    const int n_strips = (g.nx + RP_CUTOFF_REACH - 1)/RP_CUTOFF_REACH;
+    const int n_strips = (g.nx + reach - 1)/reach;
     const int snt = n_strips > 1 ? nt : 1;
     for (int pass = 0; pass < 2; pass++){
         #pragma omp parallel for schedule(dynamic, 1) num_threads(snt) if(snt > 1)
         for (int k = pass; k < n_strips; k += 2){
-            const int c0 = k*RP_CUTOFF_REACH;
-            columns(&work, c0, c0 + RP_CUTOFF_REACH < g.nx ? c0 + RP_CUTOFF_REACH : g.nx);
+            const int c0 = k*reach;
+            columns(&work, c0, c0 + reach < g.nx ? c0 + reach : g.nx);
         }
     }
     if (periodic) faces(&work);

@@ -24,7 +24,11 @@ accelerations in between.  `add_self_gravity` does that with one of three module
     by the slip Ψ Lx t wrapped into [-Ly/2, Ly/2) (correct for either sign of Ψ,
     unlike REBOUND 5.2's ghost boxes for Ψ > 0), y is periodic, z is not.  The
     neighbour search is a cell grid in C over the particles' own radial extent,
-    O(N) per evaluation whatever the box's empty fraction (T2).
+    O(N) per evaluation whatever the box's empty fraction (T2); each particle
+    tries only the cells that can hold a partner within R of it.  The sums are
+    taken in an order fixed by the particles alone, so the result has the same
+    bits for any thread count and with or without the AVX2 copy of the kernel
+    that runs where the CPU has it.
 
 The simulation's own ``sim.gravity`` is set to ``"none"`` so REBOUND does not
 evaluate gravity a second time.
@@ -44,6 +48,7 @@ from . import checks
 from ._cstruct import StateRef
 from ._lib import lib
 from .hill import extras_for, record_effect, refuse_non_si_gravity, refuse_own_additional_forces
+from .threads import MAX_THREADS
 
 __all__ = ["CUTOFF_RP", "SelfGravity", "add_self_gravity", "check_cutoff", "cutoff_accelerations"]
 
@@ -65,11 +70,22 @@ lib.rp_gravity_cutoff_setup.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes
                                         ctypes.c_double, ctypes.c_double]
 lib.rp_gravity_refreshes.restype = ctypes.c_int64
 lib.rp_gravity_refreshes.argtypes = [ctypes.c_void_p]
-lib.rp_gravity_cutoff_accelerations.restype = ctypes.c_int
-lib.rp_gravity_cutoff_accelerations.argtypes = [
+lib.rp_gravity_cutoff_accelerations_isa.restype = ctypes.c_int
+lib.rp_gravity_cutoff_accelerations_isa.argtypes = [
     ctypes.c_int, _dp, _dp, _dp, _dp, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-    ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double, _dp,
+    ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double, _dp, ctypes.c_int,
+    ctypes.c_int,
 ]
+lib.rp_gravity_cutoff_has_avx2.restype = ctypes.c_int
+lib.rp_gravity_cutoff_has_avx2.argtypes = []
+# The cut-off kernel's instruction sets (csrc/gravity.c's RP_CUTOFF_ISA_*): the best
+# this CPU runs, the build's own (x86-64: SSE2), its AVX2 copy.  All give the same bits.
+_KERNELS = {"best": 0, "base": 1, "avx2": 2}
+
+
+def _cutoff_kernels() -> tuple[str, ...]:
+    """The cut-off kernels that run on this machine (tests and benchmarks)."""
+    return ("base", "avx2") if lib.rp_gravity_cutoff_has_avx2() else ("base",)
 
 
 class SelfGravity:
@@ -284,7 +300,8 @@ def add_self_gravity(sim: rebound.Simulation, module: str = "tree", every: int =
 
 def cutoff_accelerations(positions: ArrayLike, masses: ArrayLike, cutoff: float, *,
                          G: float = 6.67430e-11, box: tuple[float, float] | None = None,
-                         slip: float = 0.0, softening: float = 0.0) -> NDArray[np.float64]:
+                         slip: float = 0.0, softening: float = 0.0,
+                         threads: int = 0) -> NDArray[np.float64]:
     r"""The cut-off gravity of point masses (the ``"cutoff"`` module's kernel), once.
 
     Parameters
@@ -305,12 +322,27 @@ def cutoff_accelerations(positions: ArrayLike, masses: ArrayLike, cutoff: float,
         in a shear box; 0 in a plain periodic box).
     softening : float
         Plummer softening length (m), ≥ 0.
+    threads : int
+        Threads, 1 to `ringplug.threads.MAX_THREADS`; 0: ``OMP_NUM_THREADS`` if set,
+        else 1.  The result is the same for any value.
 
     Returns
     -------
     ndarray, shape (N, 3)
         Accelerations (m/s²).
     """
+    return _cutoff_accelerations(positions, masses, cutoff, G=G, box=box, slip=slip,
+                                 softening=softening, threads=threads)
+
+
+def _cutoff_accelerations(positions: ArrayLike, masses: ArrayLike, cutoff: float, *,
+                          G: float = 6.67430e-11, box: tuple[float, float] | None = None,
+                          slip: float = 0.0, softening: float = 0.0, threads: int = 0,
+                          kernel: str = "best") -> NDArray[np.float64]:
+    """`cutoff_accelerations` with a choice of kernel (``_KERNELS``; tests)."""
+    nthreads = checks.integer("threads", threads, 0, MAX_THREADS)
+    if kernel not in _KERNELS:
+        raise ValueError(f"kernel must be one of {sorted(_KERNELS)}, got {kernel!r}")
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     m = np.ascontiguousarray(masses, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 3 or m.shape != (pos.shape[0],):
@@ -325,12 +357,14 @@ def cutoff_accelerations(positions: ArrayLike, masses: ArrayLike, cutoff: float,
         Lx = Ly = 0.0
     x, y, z = (np.ascontiguousarray(pos[:, i]) for i in range(3))
     acc = np.empty((pos.shape[0], 3), dtype=np.float64)
-    err = lib.rp_gravity_cutoff_accelerations(
+    err = lib.rp_gravity_cutoff_accelerations_isa(
         pos.shape[0], x.ctypes.data_as(_dp), y.ctypes.data_as(_dp), z.ctypes.data_as(_dp),
         m.ctypes.data_as(_dp), int(box is not None), Lx, Ly, float(slip), R, eps, float(G),
-        acc.ctypes.data_as(_dp))
+        acc.ctypes.data_as(_dp), nthreads, _KERNELS[kernel])
     if err == -1:
         raise MemoryError("out of memory in the cut-off gravity")
+    if err == -3:
+        raise ValueError(f"the {kernel} cut-off kernel cannot run on this machine")
     if err:
         raise ValueError("cut-off gravity: non-finite positions, masses, G or slip")
     return acc

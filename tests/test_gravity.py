@@ -147,6 +147,81 @@ def test_cutoff_handles_rectangular_boxes_particles_outside_them_and_no_images()
     assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
 
 
+def _crowded(rng: np.random.Generator, n: int, xs: tuple[float, float], Ly: float,
+             R: float) -> tuple[np.ndarray, np.ndarray]:
+    """Particles over x in xs, |y| < Ly/2: a uniform layer, a quarter crowded within R
+    of the x and y faces (pairs through every face and corner), a few coincident."""
+    x = rng.uniform(*xs, n)
+    y = rng.uniform(-Ly / 2, Ly / 2, n)
+    k = n // 8
+    x[:k] = xs[1] - rng.uniform(0.0, R, k)
+    x[k:2 * k] = xs[0] + rng.uniform(0.0, R, k)
+    y[2 * k:3 * k] = Ly / 2 - rng.uniform(0.0, R, k)
+    y[3 * k:4 * k] = -Ly / 2 + rng.uniform(0.0, R, k)
+    pos = np.column_stack([x, y, rng.normal(0.0, 2.0, n)])
+    pos[-3:] = pos[-6:-3]   # coincident pairs: no force between them
+    return pos, rng.uniform(1e3, 1e4, n)
+
+
+# (n, Lx, Ly, particles' x range, R): a dense square box whose cut-off is almost half
+# of it (the finest cells), a dilute one (the coarsest), one between, and a long box
+# whose particles fill a strip (the grid covers the strip; many strips for threads).
+_CUTOFF_SCENES = {
+    "dense": (1500, 100.0, 100.0, (-50.0, 50.0), 49.0),
+    "dilute": (1500, 100.0, 100.0, (-50.0, 50.0), 12.0),
+    "between": (1500, 100.0, 100.0, (-50.0, 50.0), 21.0),
+    "wide": (1600, 400.0, 60.0, (-200.0, 200.0), 25.0),
+    "strip": (1200, 400.0, 100.0, (-60.0, 40.0), 30.0),
+}
+
+
+@pytest.mark.parametrize("scene", list(_CUTOFF_SCENES))
+def test_every_cutoff_kernel_and_thread_count_gives_the_direct_sum_with_one_set_of_bits(
+        scene: str) -> None:
+    """The cell grid's windows keep exactly the pairs closer than R: each kernel this
+    CPU runs (the build's own SSE2 and, where the CPU has it, the AVX2 copy chosen at
+    run time) with 1 and 2 threads equals the O(N^2) sum over the minimum images, and
+    all of them give the same bits (the sums' order is fixed by the grid alone)."""
+    from ringplug.gravity import _cutoff_accelerations, _cutoff_kernels
+
+    n, Lx, Ly, xs, R = _CUTOFF_SCENES[scene]
+    rng = np.random.default_rng(21)
+    pos, m = _crowded(rng, n, xs, Ly, R)
+    slip = -0.37 * Ly
+    want = _brute_force(pos, m, R, (Lx, Ly), slip)
+    got = {(k, t): _cutoff_accelerations(pos, m, R, G=G, box=(Lx, Ly), slip=slip,
+                                         threads=t, kernel=k)
+           for k in _cutoff_kernels() for t in (1, 2)}
+    ref = got["base", 1]
+    # sums of up to ~1000 terms in another order than the direct sum's: round-off
+    assert np.abs(ref - want).max() <= 1e-13 * np.abs(want).max()
+    for key, a in got.items():
+        assert np.array_equal(a.view(np.int64), ref.view(np.int64)), key
+    best = _cutoff_accelerations(pos, m, R, G=G, box=(Lx, Ly), slip=slip)
+    assert np.array_equal(best.view(np.int64), ref.view(np.int64))
+    # without images: the plain pairs closer than R (the grid then spans the extent)
+    free = {k: _cutoff_accelerations(pos, m, R, G=G, threads=2, kernel=k)
+            for k in _cutoff_kernels()}
+    want = _brute_force(pos, m, R, None, 0.0)
+    assert np.abs(free["base"] - want).max() <= 1e-13 * np.abs(want).max()
+    assert all(np.array_equal(a.view(np.int64), free["base"].view(np.int64))
+               for a in free.values())
+
+
+def test_cutoff_kernel_choice_is_checked() -> None:
+    from ringplug.gravity import _cutoff_accelerations, _cutoff_kernels
+
+    pos, m = np.zeros((2, 3)), np.ones(2)
+    pos[1, 0] = 1.0
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        _cutoff_accelerations(pos, m, 5.0, kernel="avx512")
+    with pytest.raises(ValueError, match="threads"):
+        cutoff_accelerations(pos, m, 5.0, threads=-1)
+    if "avx2" not in _cutoff_kernels():
+        with pytest.raises(ValueError, match="cannot run on this machine"):
+            _cutoff_accelerations(pos, m, 5.0, kernel="avx2")
+
+
 def test_cutoff_gravity_of_boundary_none_and_periodic_simulations() -> None:
     rng = np.random.default_rng(5)
     for boundary in ("none", "periodic"):
