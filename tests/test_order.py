@@ -101,3 +101,22 @@ def test_sort_moves_spins_with_their_particles() -> None:
     assert lib.rp_sim_sort(ctypes.addressof(s2),
                            order.ctypes.data_as(ctypes.POINTER(ctypes.c_int64))) == 0
     assert np.array_equal(c.spins(), spins[order])
+
+
+def test_sort_same_order_for_any_thread_count_and_idempotent() -> None:
+    """The re-sort's order is a total order of the particles (x column, y, old index),
+    so the counting sort with its per-column sorts on 1 or 2 threads gives one answer;
+    N = 4000 is above the 2048 items under which a loop stays on one thread
+    (csrc/threads.h).  Sorting a sorted patch moves nothing."""
+    ps = []
+    for threads in (1, 2):
+        p = Patch(N=4000, tau0=0.3, seed=8, sort_every=0, threads=threads, progress=False)
+        p.steps(100)
+        p.sort()
+        ps.append(p)
+    assert not np.array_equal(ps[0].ids, np.arange(4000))
+    assert np.array_equal(ps[0].ids, ps[1].ids)
+    assert np.array_equal(_by_id(ps[0]), _by_id(ps[1]))
+    ids = ps[1].ids.copy()
+    ps[1].sort()
+    assert np.array_equal(ps[1].ids, ids)
