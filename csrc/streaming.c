@@ -77,12 +77,15 @@ struct rp_streaming {
     int tested;             /* ghill marked the armed step's crossings: counts below */
     uint64_t tested_z, tested_x;
     uint64_t folded_starts, folded_tests;   /* steps folded so far (tests, benchmarks) */
+    double* bsum;           /* 2 per block: the crossing sums of each block (threads) */
+    size_t cap_bsum;
 };
 
 static void rp_streaming_free(void* p){
     struct rp_streaming* s = p;
     free(s->start);
     free(s->mark);
+    free(s->bsum);
     free(s);
 }
 
@@ -149,6 +152,32 @@ static void rp_streaming_start(struct reb_simulation* r, struct rebx_operator* o
     s->armed = 1;
 }
 
+/* The crossing sums of block b: sum of m |v| at mid-step over its crossings, in
+ * particle order. */
+static inline void rp_block_sums(const uint8_t* mark, const double* q,
+                                 const struct reb_particle* ps, size_t N, size_t b,
+                                 double* sz, double* sx){
+    double bz = 0., bx = 0.;
+    const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
+    for (size_t i = b*RP_STREAMING_BLOCK; i < end; i++){
+        if (i + 8 <= end && (i & 7u) == 0){
+            uint64_t w;
+            memcpy(&w, mark + i, sizeof w);
+            if (w == 0){   /* eight particles without a crossing */
+                i += 7;
+                continue;
+            }
+        }
+        if (mark[i] == 0) continue;
+        const double* a = q + 4*i;
+        const struct reb_particle* p = &ps[i];
+        if (mark[i] & 1u) bz += p->m*fabs(0.5*(a[3] + p->vz));
+        if (mark[i] & 2u) bx += p->m*fabs(0.5*(a[2] + p->vx));
+    }
+    *sz = bz;
+    *sx = bx;
+}
+
 static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op, const double dt){
     struct rp_streaming* s = rp_streaming_of(r, op);
     if (s == NULL) return;
@@ -191,27 +220,32 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
     double qz = 0., qx = 0.;
     /* unrecorded: ghill refused the step before moving a particle, so the
      * particles are the start state and nothing crossed (the sums add +0.0, as
-     * blocks without crossings do) */
-    for (size_t b = 0; b < (unrecorded ? 0 : nb); b++){
-        double bz = 0., bx = 0.;
-        const size_t end = (b + 1)*RP_STREAMING_BLOCK < N ? (b + 1)*RP_STREAMING_BLOCK : N;
-        for (size_t i = b*RP_STREAMING_BLOCK; i < end; i++){
-            if (i + 8 <= end && (i & 7u) == 0){
-                uint64_t w;
-                memcpy(&w, mark + i, sizeof w);
-                if (w == 0){   /* eight particles without a crossing */
-                    i += 7;
-                    continue;
-                }
-            }
-            if (mark[i] == 0) continue;
-            const double* a = q + 4*i;
-            const struct reb_particle* p = &ps[i];
-            if (mark[i] & 1u) bz += p->m*fabs(0.5*(a[3] + p->vz));
-            if (mark[i] & 2u) bx += p->m*fabs(0.5*(a[2] + p->vx));
+     * blocks without crossings do).  Blocks on the threads, each summed in
+     * order by one of them, then added in block order: the serial sums. */
+    const size_t nbs = unrecorded ? 0 : nb;
+    const int bt = rp_threads_for(rp_sim_threads(r), N);
+    if (bt > 1 && nbs > 1 && s->cap_bsum < 2*nbs){
+        double* a = realloc(s->bsum, 2*nbs*sizeof(*a));
+        if (a){
+            s->bsum = a;
+            s->cap_bsum = 2*nbs;
         }
-        qz += bz;
-        qx += bx;
+    }
+    if (bt > 1 && nbs > 1 && s->cap_bsum >= 2*nbs){
+        double* const bs = s->bsum;
+        #pragma omp parallel for schedule(static) num_threads(bt)
+        for (size_t b = 0; b < nbs; b++) rp_block_sums(mark, q, ps, N, b, &bs[2*b], &bs[2*b + 1]);
+        for (size_t b = 0; b < nbs; b++){
+            qz += bs[2*b];
+            qx += bs[2*b + 1];
+        }
+    }else{
+        for (size_t b = 0; b < nbs; b++){
+            double bz, bx;
+            rp_block_sums(mark, q, ps, N, b, &bz, &bx);
+            qz += bz;
+            qx += bx;
+        }
     }
     s->pub.sums.q_z += qz;
     s->pub.sums.q_x += qx;

@@ -60,17 +60,20 @@ def test_same_bits_for_any_thread_count_above_the_prefetch_size(gravity):
     """From N = 32768 on ghill's two loops prefetch ahead of themselves, up to the end
     of each thread's share (csrc/hill.c): a prefetch moves no value, so 1 and 2
     threads still give the same bits, and the loops' split stays libgomp's static
-    one (the contact counts and list builds agree too)."""
+    one (the contact counts, list builds and streaming sums agree too)."""
     runs = []
     for nt in (1, 2):
         p = ringplug.Patch(N=40000, tau0=0.3, seed=8, threads=nt, progress=False,
                            gravity=gravity, gravity_every=5)
         p.sim.steps(12)
         runs.append((_state(p.sim), p.contacts.impacts, p.contacts.builds,
-                     p.contacts.folded_copies))
+                     p.contacts.folded_copies, p.streaming.peek()))
     assert np.array_equal(runs[0][0], runs[1][0])
     assert runs[0][1:] == runs[1][1:]
     assert runs[0][3] > 0   # the folded loops (with their prefetch) ran
+    # the crossing sums: 5 blocks of 8192 particles, summed on the threads block by
+    # block, then in block order (csrc/streaming.c)
+    assert runs[0][4].n_cross_z > 0 and runs[0][4].q_z > 0.
 
 
 @pytest.mark.parametrize("kw", [
