@@ -15,12 +15,18 @@ before a change, from ``git archive``), alternating, one thread:
   warm-up (S = ``--cg-steps``), so that set-up and warm-up cancel.
 * the kernel alone: one refresh (``ringplug.gravity.cutoff_accelerations``) on the
   particles after the warm-up, CPU us per particle, best of ``--repeats``.
+* with ``--slope N ...``: issue 15's slope of the cost per particle-step against N
+  (square boxes at tau0 = 0.05, no gravity and the cut-off every 50 steps, through
+  bench_scaling.py's `make` and `cost`: best CPU time of 2 repeats after
+  ``--slope-warmup`` steps), for both trees, and the log-log slope of each.
 
     python benchmarks/bench_gravity_cutoff.py --baseline /tmp/main-tree [--callgrind]
-        [--steps 300] [--warmup 100] [--repeats 3] [--cases wakes t1] [--no-write]
+        [--steps 300] [--warmup 100] [--repeats 3] [--cases wakes t1]
+        [--slope 1000 10000 100000 1000000] [--no-write]
 
 Results: section "Cut-off gravity: cost in a ring patch (bench_gravity_cutoff.py)"
-of benchmarks/BENCHMARKS.md.  Run time ~1 min (plus ~10 min with --callgrind).
+of benchmarks/BENCHMARKS.md.  Run time ~1 min, plus ~6 min with --callgrind and ~4 min
+with --slope up to 1e6.
 """
 
 from __future__ import annotations
@@ -72,22 +78,36 @@ def child(case: str, warmup: int, steps: int, repeats: int) -> None:
                       "steps_per_orbit": p.period / sim.dt}))
 
 
+def slope_child(n: int, gravity: str, warmup: int) -> None:
+    from bench_scaling import cost, make
+
+    print(json.dumps(cost(make(n, gravity), warmup, 2, gravity)))
+
+
+def slope(rows: list[dict]) -> float:
+    import numpy as np
+
+    return float(np.polyfit(np.log([r["N"] for r in rows]), np.log([r["cpu"] for r in rows]),
+                            1)[0])
+
+
 def run(tree: str, args: list[str], valgrind: list[str] | None = None) -> str:
     env = dict(os.environ, PYTHONPATH=tree, OMP_NUM_THREADS="1")
     with tempfile.TemporaryDirectory() as d:   # not the repository: import from PYTHONPATH
-        cmd = (valgrind or []) + [sys.executable, os.path.abspath(__file__), "--child", *args]
+        cmd = (valgrind or []) + [sys.executable, os.path.abspath(__file__), *args]
         return subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=d,
                               env=env).stdout
 
 
 def timed(tree: str, case: str, warmup: int, steps: int, repeats: int) -> dict:
-    return json.loads(run(tree, [case, str(warmup), str(steps), str(repeats)]).splitlines()[-1])
+    out = run(tree, ["--child", case, str(warmup), str(steps), str(repeats)])
+    return json.loads(out.splitlines()[-1])
 
 
 def instructions(tree: str, case: str, warmup: int, steps: int) -> int:
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "cg.out")
-        run(tree, [case, str(warmup), str(steps), "1"],
+        run(tree, ["--child", case, str(warmup), str(steps), "1"],
             ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
              "--collect-atstart=no", "--toggle-collect=reb_simulation_step"])
         text = open(out).read()
@@ -98,6 +118,9 @@ def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         child(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))
         return
+    if len(sys.argv) > 1 and sys.argv[1] == "--slope-child":
+        slope_child(int(sys.argv[2]), sys.argv[3], int(sys.argv[4]))
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", required=True,
                     help="a source tree with its C library built in place (the reference)")
@@ -107,6 +130,8 @@ def main() -> None:
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--callgrind", action="store_true")
     ap.add_argument("--cg-steps", type=int, default=100)
+    ap.add_argument("--slope", type=int, nargs="+", default=None, metavar="N")
+    ap.add_argument("--slope-warmup", type=int, default=50)
     ap.add_argument("--no-write", action="store_true")
     a = ap.parse_args()
     if a.steps % 50 or a.warmup % 50 or a.cg_steps % 50:
@@ -136,6 +161,13 @@ def main() -> None:
                 row[name]["ir"] = (two - one) / (a.cg_steps * row["N"])
         rows.append(row)
         print(json.dumps(row), flush=True)
+    slopes: dict[tuple[str, str], list[dict]] = {}
+    for n in a.slope or []:
+        for gravity in ("none", "cutoff"):
+            for name, tree in trees.items():
+                out = run(tree, ["--slope-child", str(n), gravity, str(a.slope_warmup)])
+                slopes.setdefault((name, gravity), []).append(json.loads(out.splitlines()[-1]))
+                print(name, gravity, n, slopes[name, gravity][-1]["cpu"] * 1e9, flush=True)
     lines = [f"{machine()}; `python benchmarks/bench_gravity_cutoff.py --baseline "
              f"{a.baseline}{' --callgrind' if a.callgrind else ''}` ({a.steps} steps after "
              f"{a.warmup}, best of {a.repeats}, alternating processes, CPU time).", "",
@@ -152,6 +184,16 @@ def main() -> None:
         lines.append(f"| | | this / baseline | {t['ns'] / b['ns']:.3f} | | "
                      f"{t['kernel_us'] / b['kernel_us']:.3f} |"
                      + (f" {t['ir'] / b['ir']:.3f} |" if a.callgrind else ""))
+    if slopes:
+        lines += ["", f"Cost per particle-step against N (square boxes at tau0 = 0.05, "
+                  f"bench_scaling.py's patches, {a.slope_warmup} warm-up steps, best of 2, CPU "
+                  "time; ns per particle-step):", "",
+                  "| tree | gravity | " + " | ".join(f"N = {n}" for n in a.slope)
+                  + " | log-log slope |", "|---|---|" + "---|" * (len(a.slope) + 1)]
+        for (name, gravity), rows in slopes.items():
+            lines.append(f"| {name} | {gravity} | "
+                         + " | ".join(f"{r['cpu'] * 1e9:.1f}" for r in rows)
+                         + f" | {slope(rows):.3f} |")
     print("\n".join(lines))
     if not a.no_write:
         write_section("Cut-off gravity: cost in a ring patch (bench_gravity_cutoff.py)",

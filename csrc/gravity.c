@@ -397,12 +397,12 @@ int rp_gravity_cutoff_has_avx2(void){
  * RP_CUTOFF_ENOMEM or RP_CUTOFF_ENOISA.  Cost O(n + pairs within the windows).
  *
  * Threads: a query writes to its partners, which lie in its own and the next
- * `reach` x columns of the grid.  Strips of `reach` columns are therefore
- * swept in two passes, even strips then odd ones, each strip by
- * one thread in slot order: strips of one pass write disjoint particles, and
- * every sum is taken in an order fixed by the grid alone, so any thread count
- * gives the same bits.  The queries through the x faces follow in one serial
- * pass.
+ * `reach` x columns of the grid.  Strips of w = ceil(reach/2) columns are
+ * therefore swept in p = ceil(reach/w) + 1 passes (3), strip k in pass k % p,
+ * each strip by one thread in slot order: the strips of one pass lie p strips
+ * apart and write disjoint particles, and every sum is taken in an order fixed
+ * by the grid alone, so any thread count gives the same bits.  The queries
+ * through the x faces follow in one serial pass.
  */
 int rp_gravity_cutoff_accelerations_isa(int n, const double* x, const double* y,
                                         const double* z, const double* m, int periodic,
@@ -504,13 +504,17 @@ int rp_gravity_cutoff_accelerations_isa(int n, const double* x, const double* y,
         faces = rp_cutoff_faces_avx2;
     }
 #endif
-    const int n_strips = (g.nx + reach - 1)/reach;
+    /* Strips half a reach wide, in three passes: twice as many strips per pass
+     * as strips a reach wide in two, for the balance of the threads (a T1 box
+     * of 6 R: 4 strips per pass instead of 3). */
+    const int width = (reach + 1)/2, passes = (reach + width - 1)/width + 1;
+    const int n_strips = (g.nx + width - 1)/width;
     const int snt = n_strips > 1 ? nt : 1;
-    for (int pass = 0; pass < 2; pass++){
+    for (int pass = 0; pass < passes; pass++){
         #pragma omp parallel for schedule(dynamic, 1) num_threads(snt) if(snt > 1)
-        for (int k = pass; k < n_strips; k += 2){
-            const int c0 = k*reach;
-            columns(&work, c0, c0 + reach < g.nx ? c0 + reach : g.nx);
+        for (int k = pass; k < n_strips; k += passes){
+            const int c0 = k*width;
+            columns(&work, c0, c0 + width < g.nx ? c0 + width : g.nx);
         }
     }
     if (periodic) faces(&work);
