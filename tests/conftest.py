@@ -81,3 +81,16 @@ def replace_extras_unchecked(sim):
         warnings.filterwarnings("ignore", "REBOUNDx overwrites")
         hill._EXTRAS_INIT(new, sim)
     return new
+
+
+def spread_spheres(rng, n: int, half_width: float, gap: float = 2.2):
+    """``n`` points in a ``2 half_width`` m square (z normal with 1 m spread), each
+    pair more than ``gap`` m apart: unit spheres that start without overlapping."""
+    import numpy as np
+
+    pts: list = []
+    while len(pts) < n:
+        q = np.array([*rng.uniform(-half_width, half_width, 2), rng.normal(0, 1)])
+        if all(np.linalg.norm(q - p) > gap for p in pts):
+            pts.append(q)
+    return pts

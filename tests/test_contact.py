@@ -10,6 +10,7 @@ import re
 import numpy as np
 import pytest
 import rebound
+from conftest import spread_spheres
 from scipy.integrate import solve_ivp
 
 import ringplug
@@ -794,12 +795,7 @@ def test_add_contacts_gives_adaptive_integrators_the_contact_step(integrator):
     # sim.dt (ias15: fixed, bs: at most); 800 steps of 2.5 s, 12 per contact.
     rng = np.random.default_rng(1)
     sim = shear_sim(KEPLER, 40.0, dt=2.5, integrator=integrator)
-    pts: list[np.ndarray] = []
-    while len(pts) < 60:
-        q = np.array([*rng.uniform(-20, 20, 2), rng.normal(0, 1)])
-        if all(np.linalg.norm(q - p) > 2.2 for p in pts):
-            pts.append(q)
-    for q in pts:
+    for q in spread_spheres(rng, 60, 20.0):
         sim.add(m=sphere_mass(1.0), r=1.0, x=q[0], y=q[1], z=q[2], vx=rng.normal(0, 5e-3),
                 vy=KEPLER.Psi * q[0] + rng.normal(0, 5e-3), vz=rng.normal(0, 2e-3))
     contacts = ringplug.add_contacts(sim, 0.5, t_contact=30.0)

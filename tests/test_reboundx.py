@@ -22,7 +22,7 @@ import pytest
 import rebound
 import reboundx
 import scipy.constants
-from conftest import replace_extras_unchecked
+from conftest import replace_extras_unchecked, spread_spheres
 from scipy.linalg import expm
 
 import ringplug
@@ -821,12 +821,7 @@ def patch_sim(integrator: str, seed: int = 1, friction: float = 0.0) -> rebound.
     sim.root_size = 60.0
     sim.dt = 2.5
     ringplug.attach(sim, FREQS, integrator)
-    pts: list[np.ndarray] = []
-    while len(pts) < 150:
-        q = np.array([*rng.uniform(-30, 30, 2), rng.normal(0, 1)])
-        if all(np.linalg.norm(q - p) > 2.2 for p in pts):
-            pts.append(q)
-    for q in pts:
+    for q in spread_spheres(rng, 150, 30.0):
         sim.add(m=3770.0, r=1.0, x=q[0], y=q[1], z=q[2], vx=rng.normal(0, 2e-3),
                 vy=FREQS.Psi * q[0] + rng.normal(0, 2e-3), vz=rng.normal(0, 1e-3))
     ringplug.add_contacts(sim, 0.5, t_contact=40.0, friction=friction)
