@@ -955,7 +955,9 @@ def contacts_step(sim: rebound.Simulation, t_contact: float) -> None:
     (measured: a 40 m box of 60 particles under either, within 1600 s).  So IAS15
     gets its fixed-step mode (``epsilon = 0``: every step is ``sim.dt``, which
     REBOUNDx's operators also need) and BS its largest step ``max_dt = |sim.dt|``
-    (it may still shorten the step).  IAS15's ``min_dt``, if 0, becomes
+    (it still shortens the step, near impacts to ~1e-3 s; it cannot be held at a fixed
+    one: with ``min_dt = max_dt`` it rejects the step over and over and ``sim.t`` stops,
+    so ``Patch.steps`` steps BS to each step's time instead).  IAS15's ``min_dt``, if 0, becomes
     ``t_contact``/1000 for the case that adaptive mode is switched on again: the
     dashpot force jumps from 0 to -c v_n at touch, which IAS15's error estimate sees
     at any step size, and it would shrink the step to ~1e-30 s.  Other integrators

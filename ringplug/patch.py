@@ -620,9 +620,43 @@ class Patch:
             chunk = end - sim.steps_done
             if k:
                 chunk = min(chunk, k - sim.steps_done % k)
-            sim.steps(chunk)
+            if self._bs:
+                self._bs_steps(chunk)
+            else:
+                sim.steps(chunk)
             if sim._status > 0:
                 return
+
+    @property
+    def _bs(self) -> bool:
+        return str(self.sim.integrator) == "bs"
+
+    def _bs_steps(self, n: int) -> None:
+        """``n`` steps' worth of time under BS, ending exactly at step ``steps_done + n``.
+
+        BS adapts its step below ``max_dt = dt`` (near impacts to ~1e-3 s) and cannot be
+        held at a fixed one (with ``min_dt = max_dt = dt`` it rejects the step again and
+        again and never moves on), so ``sim.steps(n)`` covered less than ``n dt`` (903 s
+        for 400 steps of 2.5 s).  Here it steps until ``t = (steps_done + n) dt``, the
+        last step shortened to land there, and ``steps_done`` then counts steps of ``dt``
+        (the cadences of outputs, snapshots, checkpoints and sorts), not BS's own.
+        """
+        sim, dt = self.sim, self.config.dt
+        end = sim.steps_done + n
+        target = end * dt
+        while sim.t < target:
+            full = sim.dt
+            last = sim.t + full >= target
+            if last:
+                sim.dt = target - sim.t
+            before = sim.t
+            sim.steps(1)
+            if sim._status > 0:
+                return
+            if last and sim.t != before:  # the shortened step was taken
+                sim.t, sim.dt = target, full
+                break
+        sim.steps_done = end
 
     def check_effects(self) -> None:
         """Refuse to continue a resumed run without the user's REBOUNDx effects.

@@ -405,5 +405,21 @@ def test_adaptive_integrators_take_the_patch_step(integrator: str) -> None:
     p = Patch(PatchConfig(integrator=integrator, box_x=60.0, box_y=60.0, tau0=0.3,
                           orbits=0.1, seed=3))
     p.steps(600)
-    assert p.sim.dt_last_done == p.config.dt
+    if integrator == "ias15":
+        assert p.sim.dt_last_done == p.config.dt
+    else:   # BS adapts below dt; a Patch lands it on the 600th step's time
+        assert p.sim.t == 600 * p.config.dt and p.sim.dt_last_done <= p.config.dt
     assert p.contacts.impacts > 0                   # the contacts did act
+
+
+def test_a_bs_run_outputs_and_ends_at_the_asked_times(tmp_path) -> None:
+    # A new user's BS run: REBOUND's BS shortens its step below max_dt = dt (to 3e-3 s
+    # near impacts), so 400 "steps" of 2.5 s covered 903 s and the outputs fell at
+    # 0, 903.38, 1903.38, 2879.0 s while the run said it covered 3000 s.
+    out = tmp_path / "bs.h5"
+    p = Patch(PatchConfig(integrator="bs", t_end=3000.0, output_every=1000.0, seed=1))
+    p.run(out, progress=False)
+    # exact: each output's time is set to the step it is due at, not summed
+    assert list(io.read_run(out).timeseries["t"]) == [0.0, 1000.0, 2000.0, 3000.0]
+    assert p.t_run == 3000.0 and p.sim.t == p.t_run
+    assert p.contacts.impacts > 0
