@@ -275,6 +275,8 @@ class PatchConfig:
                 continue
             if (k == "orbits" and d["t_end"] is not None) or (k == "tau0" and d["N"] is not None):
                 continue  # replaced by t_end (N): a file gives one of the pair
+            if k in _SPHEROID_KEYS and any(d[b] is not None for b in _BODY_KEYS):
+                continue  # unused (at their defaults: config_body refuses others)
             if isinstance(v, str):
                 lines.append(f"{k} = {json.dumps(v)}")
             elif isinstance(v, bool):
@@ -378,16 +380,34 @@ def refuse_body_clash(keys: Any, where: str) -> None:
     """Refuse explicitly given spheroid keys (mass, density, theta) beside keys that
     define the body or the ring's frequencies otherwise (frequencies, preset, GM, R, J):
     they would be ignored.  `config_body` sees only values, so it refuses them only
-    when they differ from the default."""
+    when they differ from the default.  Not refused in a whole configuration as ringplug
+    wrote it before it left them out (`_written_whole`)."""
     keys = set(keys)
-    spheroid = [k for k in ("mass", "density", "theta") if k in keys]
-    others = [k for k in ("frequencies", "preset", "GM", "R", "J") if k in keys]
-    if spheroid and others:
+    spheroid = [k for k in _SPHEROID_KEYS if k in keys]
+    others = [k for k in _BODY_KEYS if k in keys]
+    if spheroid and others and not _written_whole(keys):
         raise ValueError(f"{where} gives {', '.join(others)}, which define"
                          f"{'s' if len(others) == 1 else ''} the central body or the ring's "
                          f"frequencies, so {', '.join(spheroid)} would be ignored: drop "
                          f"{'it' if len(spheroid) == 1 else 'them'}, or drop "
                          f"{', '.join(others)}")
+
+
+_SPHEROID_KEYS = ("mass", "density", "theta")
+_BODY_KEYS = ("frequencies", "preset", "GM", "R", "J")
+
+
+def _written_whole(keys: set[str]) -> bool:
+    """Whether ``keys`` are a whole configuration as `PatchConfig.to_toml` wrote it up to
+    2026-12-17 (every key with a default, mass, density and theta among them, also
+    beside frequencies or a preset): there those three are the defaults ringplug wrote,
+    not a choice of the user's; `config_body` still refuses them off their defaults."""
+    fields = PatchConfig.__dataclass_fields__
+    always = {k for k, f in fields.items()
+              if k not in ("extra", "orbits", "tau0") and f.default is not None
+              and f.default is not dataclasses.MISSING}
+    return (always <= keys and bool(keys & {"t_end", "orbits"})
+            and bool(keys & {"N", "tau0"}))
 
 
 def given_keys(data: dict[str, Any]) -> set[str]:

@@ -112,6 +112,36 @@ def test_a_spheroid_key_given_at_its_default_beside_frequencies_is_refused_too(t
     assert config_from_mapping(c.to_dict()) == c
 
 
+def test_the_stored_configuration_of_a_frequencies_run_can_be_run_again(tmp_path) -> None:
+    # The file's config_toml stored mass, density and theta at their defaults beside
+    # frequencies, and load_config, `ringplug run stored.toml` (and --resume) refused it
+    # as a user's clash (new-user trial): they are no longer written; files written
+    # before, which give every key, load as what they ran; a user's mass is refused.
+    from ringplug import cli
+
+    out = tmp_path / "f.h5"
+    p = Patch(N=10, box_x=50.0, box_y=50.0, t_end=25.0, output_every=25.0,
+              frequencies=[2e-4, 2e-4, 2e-4])
+    p.run(out, progress=False)
+    text = io.read_run(out).attrs["config_toml"]
+    assert "mass" not in text and "theta" not in text
+    stored = tmp_path / "stored.toml"
+    stored.write_text(text)
+    assert load_config(stored) == p.config
+    assert cli.main(["run", str(stored), "-o", str(out), "--resume", "--no-progress"]) == 0
+    d = PatchConfig()
+    old = tmp_path / "old.toml"   # as ringplug wrote it before: every key
+    old.write_text(text + f"mass = {d.mass!r}\ndensity = {d.density!r}\ntheta = {d.theta!r}\n")
+    assert load_config(old) == p.config
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text + f"mass = {d.mass!r}\n")
+    with pytest.raises(ValueError, match="gives frequencies, .* so mass would be ignored"):
+        load_config(mine)
+    old.write_text(text + f"mass = 1e20\ndensity = {d.density!r}\ntheta = {d.theta!r}\n")
+    with pytest.raises(ValueError, match="so mass would be ignored"):
+        load_config(old)
+
+
 @pytest.mark.parametrize(
     "key, value, words",
     [
