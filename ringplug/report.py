@@ -234,7 +234,7 @@ def _body_text(c: Mapping[str, Any]) -> str:
 
 def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
                orbits: float | None = None, *, short: bool = False,
-               rp: float | None = None) -> str:
+               rp: float | None = None, asked: float | None = None) -> str:
     """One line naming a run's scene: body, θ, box, τ0, N, ε, gravity, length.
 
     Parameters
@@ -250,6 +250,9 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
     rp : float, optional
         The run's r_p (m; the ``rp`` series): for a size distribution sum r³/sum r²,
         not the ``radius`` key.
+    asked : float, optional
+        The asked run length in orbits, for a run that has not reached it: the line
+        then gives both ("1 orbit asked, 0.25 orbits reached").
     """
     c = config
     mixed = c.get("size_distribution") is not None
@@ -272,7 +275,9 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
     return (f"{_body_text(c)}; {c.get('box', 'T1')} box {box}, {fill}"
             + f", eps_n = {eps_text(c.get('eps_n'), c.get('eps_v_c'), c.get('eps_p'))}, "
               f"{grav_text}, dt = {c.get('dt'):g} s"
-            + (f", {orbits_text(length)}" if length is not None else ""))
+            + (f", {orbits_text(length)}" if length is not None and asked is None else "")
+            + (f", {orbits_text(asked)} asked, {orbits_text(length)} reached"
+               if length is not None and asked is not None else ""))
 
 
 def orbits_text(n: float) -> str:
@@ -476,14 +481,18 @@ def summary_dict(rec: Any, path: str = "") -> dict[str, Any]:
     n = int(np.asarray(ts["N"])[-1]) if len(ts.get("N", ())) else c.get("N")
     t = np.asarray(ts.get("t", ()), dtype=float)
     orbits = float(t[-1]) / units.period if t.size else None
+    # an unfinished run's scene gives the length asked beside the length reached
+    asked = (None if rec.attrs.get("complete") else
+             c["t_end"] / units.period if c.get("t_end") is not None else c.get("orbits"))
     out: dict[str, Any] = {
         "file": path,
         "provenance": {k: rec.attrs.get(k) for k in ("ringplug_version", "rebound_version",
                                                      "reboundx_version", "seed")},
         "complete": bool(rec.attrs.get("complete")),
         "error": rec.attrs.get("error") or None,
-        "scene": {"text": scene_text(c, n, orbits, rp=units.rp), "N": n, "orbits": orbits,
-                  "config": dict(c)},
+        "scene": {"text": scene_text(c, n, 0.0 if orbits is None and asked is not None
+                                     else orbits, rp=units.rp, asked=asked), "N": n,
+                  "orbits": orbits, "config": dict(c)},
         "ring_units": {"r_p": units.rp, "Omega": units.Omega, "period": units.period,
                        "velocity": units.rp * units.Omega},
     }
@@ -564,7 +573,8 @@ def format_summary(rec: Any, path: str = "") -> str:
     p = d["provenance"]
     lines = [f"{path}: ringplug {p['ringplug_version']}, REBOUND {p['rebound_version']}, "
              f"REBOUNDx {p['reboundx_version']}, seed {p['seed']}"
-             + ("" if d["complete"] else f" (not complete: {resume_command(path)} continues it)"),
+             + ("" if d["complete"] else " (not complete: stopped by the error below)"
+                if d["error"] else f" (not complete: {resume_command(path)} continues it)"),
              f"scene: {d['scene']['text']}"]
     if d["error"]:
         lines.append(f"stopped by an error: {d['error']}")

@@ -526,6 +526,13 @@ def test_a_run_stopped_by_an_error_says_how_to_continue_on_the_command_line(tmp_
     shown = _stdout(capsys, ["show", str(out)])
     assert "stopped by an error: " in shown and "sim.dt too long." in shown
     assert "resuming it with the same configuration meets the error again" in shown
+    # one piece of advice, not two: line 1 said "--resume continues it"; the scene
+    # gave the length reached (279 s) as the run's length
+    first, scene = shown.splitlines()[:2]
+    assert first.endswith("(not complete: stopped by the error below)")
+    assert "continues it" not in shown
+    reached = io.read_run(out).timeseries["t"][-1] / PERIOD
+    assert scene.endswith(f", 1 orbit asked, {reached:.4g} orbits reached")
 
 
 def test_show_of_an_unfinished_run_names_the_file_in_its_resume_command(tmp_path, capsys):
@@ -533,4 +540,5 @@ def test_show_of_an_unfinished_run_names_the_file_in_its_resume_command(tmp_path
     ringplug.Patch(box_x=40.0, box_y=40.0, tau0=0.1, orbits=0.5).save(out)
     shown = _stdout(capsys, ["show", str(out)])
     assert f"(not complete: ringplug run -o {out} --resume continues it)" in shown
+    assert shown.splitlines()[1].endswith(", 0.5 orbits asked, 0 orbits reached")
     assert f"(the run has not finished: ringplug run -o {out} --resume)" in shown
