@@ -41,8 +41,20 @@ class Interrupted(KeyboardInterrupt):
         The run file holding the checkpoint.
     """
 
-    def __init__(self, signum: int, output: str | None) -> None:
-        super().__init__(f"stopped by signal {signum}")
+    def __init__(self, signum: int, output: str | os.PathLike | None,
+                 t: float | None = None) -> None:
+        try:
+            name = signal.Signals(signum).name
+        except ValueError:
+            name = f"signal {signum}"
+        at = f" at t = {t:.9g} s" if t is not None else ""
+        if output is None:
+            why = f"stopped by {name}{at}; nothing was saved (no output file)"
+        else:
+            f = os.fspath(output)
+            why = (f"stopped by {name} after writing a checkpoint{at} to {f!r}: "
+                   f"continue with ringplug.Patch.resume({f!r}).run({f!r})")
+        super().__init__(why)
         self.signum = signum
         self.output = output
 
@@ -159,7 +171,7 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
                     cost.book(rec.attrs)
                     save_patch(patch, output)
                 if stop.signum:
-                    raise Interrupted(stop.signum, output)
+                    raise Interrupted(stop.signum, output, sim.t)
     finally:
         bar.close()
     summary = patch_summary(patch)

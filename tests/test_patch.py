@@ -16,7 +16,7 @@ import pytest
 import ringplug
 from ringplug import io
 from ringplug.diagnostics import particle_state
-from ringplug.patch import Patch, PatchConfig, config_from_mapping, load_config
+from ringplug.patch import Interrupted, Patch, PatchConfig, config_from_mapping, load_config
 
 # A small, quick patch: 1/9 of the T1 area at tau0 = 0.2, 2 orbits (period 32,270 s).
 SMALL = {"box_x": 100.0, "box_y": 100.0, "tau0": 0.2, "orbits": 2.0, "output_every": 8067.5,
@@ -222,6 +222,31 @@ def test_a_resumed_runs_progress_starts_at_its_checkpoint(tmp_path, capsys) -> N
     resumed.run(part, progress=True)
     first = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[0]
     assert "1.00/2.00 orbits" in first, first
+
+
+def test_ctrl_c_in_python_names_the_file_and_how_to_resume(tmp_path, monkeypatch) -> None:
+    # Patch.run interrupted ended with a bare "stopped by signal 2": no file, no
+    # resume call (the command line already named both).  The signal is delivered at
+    # the second output, while the run's handler is installed.
+    out = tmp_path / "run.h5"
+    p = Patch(**{**SMALL, "orbits": 40.0})
+    measure, calls = p.measure, []
+
+    def measure_then_signal():
+        calls.append(1)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+        return measure()
+
+    monkeypatch.setattr(p, "measure", measure_then_signal)
+    with pytest.raises(Interrupted) as e:
+        p.run(out, progress=False)
+    t = p.sim.t
+    assert str(e.value) == (f"stopped by SIGINT after writing a checkpoint at t = {t:.9g} s "
+                            f"to {str(out)!r}: continue with "
+                            f"ringplug.Patch.resume({str(out)!r}).run({str(out)!r})")
+    resumed = Patch.resume(out)                      # the hint is what works
+    assert resumed.sim.t == t
 
 
 def test_ctrl_c_leaves_a_usable_checkpoint_that_resumes(tmp_path) -> None:
