@@ -421,6 +421,16 @@ static int rp_is_ghill(const struct reb_simulation* r){
     return name != NULL && strcmp(name, "ghill") == 0;
 }
 
+/* IAS15's epsilon if the simulation runs IAS15 adaptive (epsilon > 0), else 0.
+ * add_contacts sets epsilon = 0 (every step sim.dt); set back, the step grows
+ * past a contact, and the step check below must name epsilon, not sim.dt. */
+static double rp_ias15_epsilon(const struct reb_simulation* r){
+    const char* name = r->integrator.name;
+    if (name == NULL || strcmp(name, "ias15") != 0 || r->integrator.state == NULL) return 0.;
+    const struct reb_integrator_ias15_state* s = r->integrator.state;
+    return s->epsilon > 0. ? s->epsilon : 0.;
+}
+
 /* 1 if the step check below refuses a step dt. */
 static int rp_dt_refused(const struct rp_contact_params* prm, double dt){
     return prm->check_dt && prm->t_contact > 0. && prm->min_steps > 0.
@@ -434,6 +444,15 @@ static int rp_dt_refused(const struct rp_contact_params* prm, double dt){
 static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_params* prm, int exact){
     if (!prm->check_dt || !(prm->t_contact > 0.)) return 0;
     const double dt = fabs(r->dt);
+    const double eps = rp_ias15_epsilon(r);
+    if (rp_dt_refused(prm, dt) && eps > 0.){
+        rp_fail(r, "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
+                "in %.3g steps; at least %g are needed: IAS15 is adaptive again "
+                "(sim.integrator.epsilon = %g) and its step grew: set sim.integrator.epsilon "
+                "= 0 and sim.dt <= %g s.", dt, prm->t_contact, prm->t_contact/dt, prm->min_steps, eps,
+                prm->t_contact/prm->min_steps);
+        return -1;
+    }
     if (rp_dt_refused(prm, dt)){
         rp_fail(r, "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
                 "in %.3g steps; at least %g are needed: shorten sim.dt (at most %g s) or "
@@ -445,8 +464,10 @@ static int rp_contacts_check_dt(struct reb_simulation* r, struct rp_contact_para
         char msg[512];
         snprintf(msg, sizeof msg,
                  "ringplug contacts: the step dt = %g s resolves a contact of t_contact = %g s "
-                 "in only %.3g steps (fewer than 10): restitution and overlaps will be off.",
-                 dt, prm->t_contact, prm->t_contact/dt);
+                 "in only %.3g steps (fewer than 10): restitution and overlaps will be off%s.",
+                 dt, prm->t_contact, prm->t_contact/dt,
+                 eps > 0. ? " (IAS15 is adaptive again, sim.integrator.epsilon > 0: set it "
+                            "to 0 for the fixed step sim.dt)" : "");
         reb_simulation_warning(r, msg);
         prm->dt_warned = 1;
     }

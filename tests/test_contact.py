@@ -811,6 +811,25 @@ def test_add_contacts_gives_adaptive_integrators_the_contact_step(integrator):
         assert largest <= 2.5
 
 
+def test_ias15_made_adaptive_again_is_refused_naming_epsilon_not_the_step():
+    # IAS15 set adaptive again after add_contacts grows its step past the contact
+    # (10 s, 40 s by t = 52.5 s here); the refusal said "shorten sim.dt" of a user who
+    # never lengthened it: the cause is epsilon.
+    rng = np.random.default_rng(1)
+    sim = shear_sim(KEPLER, 40.0, dt=2.5, integrator="ias15")
+    for q in spread_spheres(rng, 60, 20.0):
+        sim.add(m=sphere_mass(1.0), r=1.0, x=q[0], y=q[1], z=q[2], vx=rng.normal(0, 5e-3),
+                vy=KEPLER.Psi * q[0] + rng.normal(0, 5e-3), vz=rng.normal(0, 2e-3))
+    ringplug.add_contacts(sim, 0.5, t_contact=30.0)
+    sim.integrator.epsilon = 1e-9
+    with pytest.raises(RuntimeError) as e, pytest.warns(RuntimeWarning, match="epsilon > 0"):
+        while sim.t < 2000.0:
+            sim.steps(1)
+    assert ("are needed: IAS15 is adaptive again (sim.integrator.epsilon = 1e-09) and its "
+            "step grew: set sim.integrator.epsilon = 0 and sim.dt <= 10 s.") in str(e.value)
+    assert "shorten" not in str(e.value)
+
+
 def test_add_contacts_refuses_an_ias15_step_longer_than_a_third_of_a_contact():
     # ias15/bs now step at sim.dt: it is checked against t_contact as for the others
     sim = shear_sim(KEPLER, 40.0, dt=12.0, integrator="ias15")
