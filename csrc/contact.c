@@ -135,6 +135,13 @@ struct rp_contacts {
     size_t cap_mark;
     uint8_t* pmark;
     size_t cap_pmark;
+    /* Exact operator: per entry, the free-flight rejection's margin (m); per body,
+     * a bound on what the pairs have moved it since (m; valid where pmark is set):
+     * rp_reject_row. */
+    float* slack;
+    size_t cap_slack;
+    double* pbound;
+    size_t cap_pbound;
     /* Exact operator: a state byte per row (RP_ROW_*), and the list's transpose
      * (for each particle j, the rows i < j that hold j), made for the list of
      * generation t_gen; list_gen counts the lists (builds and loads). */
@@ -179,6 +186,8 @@ static void rp_contacts_free(void* p){
     free(s->ref);
     free(s->mark);
     free(s->pmark);
+    free(s->slack);
+    free(s->pbound);
     free(s->rstate);
     free(s->trow);
     free(s->tcol);
@@ -255,7 +264,9 @@ static int rp_reserve_particles(struct rp_contacts* s, size_t N){
 /* The per-entry and per-particle scratch bytes for n_list entries and N particles. */
 static int rp_reserve_marks(struct rp_contacts* s, size_t n_list, size_t N){
     return rp_grow((void**)&s->mark, &s->cap_mark, n_list ? n_list : 1, 1)
-        || rp_grow((void**)&s->pmark, &s->cap_pmark, N ? N : 1, 1);
+        || rp_grow((void**)&s->pmark, &s->cap_pmark, N ? N : 1, 1)
+        || rp_grow((void**)&s->slack, &s->cap_slack, n_list ? n_list : 1, sizeof(float))
+        || rp_grow((void**)&s->pbound, &s->cap_pbound, N ? N : 1, sizeof(double));
 }
 
 static int rp_box_same(const struct rp_box* a, const struct rp_box* b){
@@ -1096,10 +1107,12 @@ struct rp_op_sums {
 
 /* One half of the operator on list pair p = (i, j): half 0 is P(h/2) F(-h/2),
  * half 1 is F(-h/2) P(h/2).  Returns 1 if it moved the pair, 0 if not, -1 on a
- * pass-through error. */
+ * pass-through error.  When it moved them, inc[0] and inc[1] bound what it moved
+ * bodies i and j by: |dx| + h/2 |dv| (m; rp_reject_row). */
 static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const struct rp_box* box,
                       struct reb_particle* ps, size_t i, uint32_t p, int half, double h,
-                      const struct rp_osc* osc_cal, int count_impacts, struct rp_op_sums* acc){
+                      const struct rp_osc* osc_cal, int count_impacts, struct rp_op_sums* acc,
+                      double inc[2]){
     struct rp_contact_params* const prm = &s->pub.params;
     struct rp_body* const bi = &s->body[i];
     const uint32_t j = s->col[p];
@@ -1194,6 +1207,9 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
     const double dd = d - dm, du = u - um;
     const double wi = bj->m/M, wj = bi->m/M;
     const double pxi = -wi*dd, pxj = wj*dd, vvi = -wi*du, vvj = wj*du;
+    /* 1 + 2^-30 covers |n| = 1 up to its rounding */
+    inc[0] = (fabs(pxi) + hh*fabs(vvi))*(1. + 0x1p-30);
+    inc[1] = (fabs(pxj) + hh*fabs(vvj))*(1. + 0x1p-30);
     bi->x += pxi*nx; bi->y += pxi*ny; bi->z += pxi*nz;
     bj->x += pxj*nx; bj->y += pxj*ny; bj->z += pxj*nz;
     bi->vx += vvi*nx; bi->vy += vvi*ny; bi->vz += vvi*nz;
@@ -1264,13 +1280,29 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
     return 0;
 }
 
-/* Body b has been moved by a pair: every row holding it (its own, and through
- * the transpose the rows i < b) must be swept entry by entry from now on. */
-static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, uint32_t b){
-    if (moved[b]) return;
+/* Body b has been moved by a pair, by at most inc (rp_op_pair): every row holding
+ * it (its own, and through the transpose the rows i < b) must be swept entry by
+ * entry from now on. */
+static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* bound, uint32_t b,
+                                 double inc){
+    if (moved[b]){
+        bound[b] += inc;
+        return;
+    }
     moved[b] = 1;
+    bound[b] = inc;
     s->rstate[b] |= RP_ROW_DIRTY;
     for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++) s->rstate[s->tcol[q]] |= RP_ROW_DIRTY;
+}
+
+/* Entry p = (i, j) rejected by rp_reject_row, and rejected again by rp_op_pair's
+ * test at the bodies' present state: neither body moved since (the same state),
+ * or their moves' bounds add up to less than the test's margin. */
+static inline int rp_still_rejected(const uint8_t* rej, const float* slack, const uint8_t* moved,
+                                    const double* bound, size_t i, uint32_t j, uint32_t p){
+    if (!rej[p]) return 0;
+    if (!moved[i] && !moved[j]) return 1;
+    return (double)slack[p] > (moved[i] ? bound[i] : 0.) + (moved[j] ? bound[j] : 0.);
 }
 
 int rp_contacts_operator_pending(struct reb_simulation* r){
@@ -1329,6 +1361,7 @@ struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double 
         c.col = s->col;
         c.flag = s->flag;
         c.rej = s->mark;
+        c.slack = s->slack;
         c.moved = s->pmark;
         c.rstate = s->rstate;
     }
@@ -1405,6 +1438,7 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     const int count_impacts = cnt->memory_valid;
     struct rp_op_sums acc = {0};
     acc.max_rel = cnt->max_overlap;
+    double inc[2];
     const uint32_t* const row = s->row;
     const uint32_t* const col = s->col;
     const size_t n_list = N ? row[N] : 0;
@@ -1425,6 +1459,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
      * which a row without non-zero flags (not FLAGGED) already has. */
     uint8_t* const rej = s->mark;
     uint8_t* const moved = s->pmark;
+    float* const slack = s->slack;
+    double* const bound = s->pbound;
     uint8_t* const rstate = s->rstate;
     const uint8_t* const flag = s->flag;
     const struct rp_body* const body = s->body;
@@ -1441,13 +1477,13 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     if (pending_only){
         #pragma omp for schedule(static) nowait
         for (size_t i = 0; i < N; i++){
-            if (rstate[i] & RP_ROW_PENDING) rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
+            if (rstate[i] & RP_ROW_PENDING) rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
         }
     }else{
         #pragma omp for schedule(static) nowait
         for (size_t i = 0; i < N; i++){
             moved[i] = 0;
-            rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, i, hh);
+            rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
         }
     }
     RP_PROF(4, 2);
@@ -1470,12 +1506,12 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         }
         if (!(rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY))) continue;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
-            if (rej[p] && !moved[i] && !moved[col[p]]) continue;
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc);
+            if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)) continue;
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc, inc);
             if (m < 0) return kicked;
             if (m){
-                rp_mark_moved(s, moved, (uint32_t)i);
-                rp_mark_moved(s, moved, col[p]);
+                rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
+                rp_mark_moved(s, moved, bound, col[p], inc[1]);
             }
         }
     }
@@ -1494,15 +1530,15 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
             continue;
         }
         for (uint32_t p = row[i + 1]; p-- > row[i];){
-            if (rej[p] && !moved[i] && !moved[col[p]]){
+            if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)){
                 s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
                 continue;
             }
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc);
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc, inc);
             if (m < 0) return kicked;
             if (m){
-                rp_mark_moved(s, moved, (uint32_t)i);
-                rp_mark_moved(s, moved, col[p]);
+                rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
+                rp_mark_moved(s, moved, bound, col[p], inc[1]);
             }
         }
     }

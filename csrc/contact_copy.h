@@ -51,6 +51,7 @@ struct rp_contacts_copy {
     const uint32_t* col;
     const uint8_t* flag;
     uint8_t* rej;            /* per entry: rejected */
+    float* slack;            /* per entry: the rejection's margin (rp_reject_row) */
     uint8_t* moved;          /* per particle: moved by a pair (zeroed here) */
     uint8_t* rstate;         /* per row: RP_ROW_* */
 };
@@ -185,13 +186,27 @@ static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct
                         c->with_window, c->with_list, NULL);
 }
 
+/* A margin (m) far above the rounding of the rejection test's gap (positions of
+ * at most the box's size, a few roundings each per move): below, rp_reject_row. */
+static inline double rp_reject_tol(const struct rp_box* box){
+    return 1e-10*(box->Lx + box->Ly + box->Lz);
+}
+
 /* The free-flight rejection of the operator's pairs (rp_op_pair's cheap test, the
  * same expressions bit for bit) for every entry of row i at the bodies' state
- * before the sweeps: rej per entry; returns the row's RP_ROW_LIVE / FLAGGED bits. */
+ * before the sweeps: rej per entry; returns the row's RP_ROW_LIVE / FLAGGED bits.
+ * slack per entry: gap - |v| h/2 - tol, rounded down (to float).  In real
+ * arithmetic a pair's gap falls by at most the bodies' displacements and its
+ * relative speed rises by at most their velocity changes, so while the bodies'
+ * moves since this test (bounded per body by the sweeps: sum of |dx| + h/2 |dv|)
+ * add up to less than slack the test still rejects the pair, with a margin tol
+ * above its rounding: the sweeps skip it without testing it again. */
 static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_body* body,
                                     const uint32_t* row, const uint32_t* col,
-                                    const uint8_t* flag, uint8_t* rej, size_t i, double hh){
+                                    const uint8_t* flag, uint8_t* rej, float* slack, size_t i,
+                                    double hh){
     const struct rp_body* bi = &body[i];
+    const double tol = rp_reject_tol(box);
     uint8_t live = 0, flagged = 0;
     for (uint32_t p = row[i]; p < row[i + 1]; p++){
         const struct rp_body* bj = &body[col[p]];
@@ -201,8 +216,12 @@ static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_bo
         /* without a branch on gap > 0 (pairs in contact and not alternate along a
          * dense row: a mispredicted branch each time) */
         const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
-        const uint8_t out = (gap > 0.) & (gap*gap > (vx*vx + vy*vy + vz*vz)*hh*hh);
+        const double v2 = vx*vx + vy*vy + vz*vz;
+        const uint8_t out = (gap > 0.) & (gap*gap > v2*hh*hh);
         rej[p] = out;
+        /* x - 2^-23 |x| then rounded to float lies below x */
+        const double m = gap - sqrt(v2)*hh - tol;
+        slack[p] = (float)(m - fabs(m)*0x1p-23);
         live |= !out;
         flagged |= flag[p] != 0;
     }
@@ -215,7 +234,7 @@ static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_bo
 static inline void rp_reject_lagged(const struct rp_contacts_copy* c, size_t k, size_t last){
     const uint32_t a = c->row[k], e = c->row[k + 1];
     c->rstate[k] = e == a || c->col[e - 1] <= last
-        ? rp_reject_row(&c->box, c->body, c->row, c->col, c->flag, c->rej, k, c->hh)
+        ? rp_reject_row(&c->box, c->body, c->row, c->col, c->flag, c->rej, c->slack, k, c->hh)
         : (uint8_t)RP_ROW_PENDING;
 }
 
