@@ -655,16 +655,39 @@ static void rp_osc_ec_es(const struct rp_osc* o, double t, double* EC, double* E
     }
 }
 
-static void rp_osc_evolve(const struct rp_osc* o, double t, double* d, double* u){
-    double EC, ES;
-    rp_osc_ec_es(o, t, &EC, &ES);
+static void rp_osc_evolve_with(const struct rp_osc* o, double EC, double ES, double* d, double* u){
     const double d0 = *d, u0 = *u;
     *d = d0*(EC + o->a*ES) + u0*ES;
     *u = u0*(EC - o->a*ES) - d0*o->w2*ES;
 }
 
-/* Time from (d, u) in contact to the first zero of f = omega^2 d + 2a u (inf if none). */
-static double rp_osc_end(const struct rp_osc* o, double d, double u){
+static void rp_osc_evolve(const struct rp_osc* o, double t, double* d, double* u){
+    double EC, ES;
+    rp_osc_ec_es(o, t, &EC, &ES);
+    rp_osc_evolve_with(o, EC, ES, d, u);
+}
+
+/* What the exact operator's pairs of one oscillator share in a step: a contact
+ * that lasts a whole half step evolves over t (EC, ES at t, the same bits as
+ * rp_osc_ec_es's), and an overdamped contact's end lies at or after t when the
+ * atanh argument of rp_osc_end_after is at least q_after (tanh(wd t) raised by
+ * 1e-12 twice, far above the rounding of tanh, atanh and the division by wd;
+ * infinity where not used). */
+struct rp_osc_step {
+    double t, EC, ES, q_after;
+};
+
+static struct rp_osc_step rp_osc_step_make(const struct rp_osc* o, double t){
+    struct rp_osc_step c = {.t = t, .q_after = INFINITY};
+    rp_osc_ec_es(o, t, &c.EC, &c.ES);
+    if (o->regime > 0 && t > 0.) c.q_after = tanh(o->wd*t*(1. + 1e-12))*(1. + 1e-12);
+    return c;
+}
+
+/* Time from (d, u) in contact to the first zero of f = omega^2 d + 2a u (inf if
+ * none); overdamped, also inf where the atanh argument is >= q_after (the zero
+ * lies at or after the step's t then: rp_osc_step). */
+static double rp_osc_end_after(const struct rp_osc* o, double d, double u, double q_after){
     const double f0 = o->w2*d + 2.*o->a*u;
     const double g0 = o->w2*u - 2.*o->a*(o->w2*d + 2.*o->a*u);   /* f'(0) */
     const double B = f0*o->a + g0;   /* f(t) e^{at} = f0 C + B S */
@@ -673,9 +696,15 @@ static double rp_osc_end(const struct rp_osc* o, double d, double u){
     }else if (o->regime > 0){
         const double Bw = B/o->wd;
         if (!(Bw < -f0)) return INFINITY;
-        return atanh(-f0/Bw)/o->wd;
+        const double x = -f0/Bw;
+        if (x >= q_after) return INFINITY;
+        return atanh(x)/o->wd;
     }
     return B < 0. ? -f0/B : INFINITY;
+}
+
+static double rp_osc_end(const struct rp_osc* o, double d, double u){
+    return rp_osc_end_after(o, d, u, INFINITY);
 }
 
 /* The clipped law's head-on impact at damping ratio zeta, in closed form. */
@@ -1070,8 +1099,10 @@ int* rp_contacts_threads_slot(struct reb_simulation* r, struct rebx_force* f){
  * and the centre of mass are kept.
  */
 /* The flow P(h) of (d, u); returns the time spent in contact, sets *in_contact
- * to whether the pair is in contact at the end. */
-static double rp_pair_flow(const struct rp_osc* o, double h, double* d, double* u, int* in_contact){
+ * to whether the pair is in contact at the end.  st: NULL, or what the pairs of
+ * oscillator o share in this step (used where the contact time left is st->t). */
+static double rp_pair_flow(const struct rp_osc* o, const struct rp_osc_step* st, double h,
+                           double* d, double* u, int* in_contact){
     double t = 0., tc = 0.;
     *in_contact = 0;
     const double f = o->w2*(*d) + 2.*o->a*(*u);
@@ -1087,9 +1118,12 @@ static double rp_pair_flow(const struct rp_osc* o, double h, double* d, double* 
         }
     }
     const double rest = h - t;
-    const double te = rp_osc_end(o, *d, *u);
+    /* a contact time left of st->t: te is only compared with it where te >= rest */
+    const int shared = st != NULL && rest == st->t;
+    const double te = rp_osc_end_after(o, *d, *u, shared ? st->q_after : INFINITY);
     if (te >= rest){
-        rp_osc_evolve(o, rest, d, u);
+        if (shared) rp_osc_evolve_with(o, st->EC, st->ES, d, u);
+        else rp_osc_evolve(o, rest, d, u);
         *in_contact = 1;
         return rest;
     }
@@ -1111,8 +1145,8 @@ struct rp_op_sums {
  * bodies i and j by: |dx| + h/2 |dv| (m; rp_reject_row). */
 static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const struct rp_box* box,
                       struct reb_particle* ps, size_t i, uint32_t p, int half, double h,
-                      const struct rp_osc* osc_cal, int count_impacts, struct rp_op_sums* acc,
-                      double inc[2]){
+                      const struct rp_osc* osc_cal, const struct rp_osc_step* st_cal,
+                      int count_impacts, struct rp_op_sums* acc, double inc[2]){
     struct rp_contact_params* const prm = &s->pub.params;
     struct rp_body* const bi = &s->body[i];
     const uint32_t j = s->col[p];
@@ -1167,17 +1201,18 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
         osc_fix = rp_osc_make(sqrt(prm->k/mstar), 0.5*prm->c/mstar);
         osc = &osc_fix;
     }
+    const struct rp_osc_step* const st = osc == osc_cal ? st_cal : NULL;
     double d, u;
     int in_contact;
     double tc;
     if (half == 0){
         d = dm - um*hh;
         u = um;
-        tc = rp_pair_flow(osc, hh, &d, &u, &in_contact);
+        tc = rp_pair_flow(osc, st, hh, &d, &u, &in_contact);
     }else{
         d = dm;
         u = um;
-        tc = rp_pair_flow(osc, hh, &d, &u, &in_contact);
+        tc = rp_pair_flow(osc, st, hh, &d, &u, &in_contact);
     }
     const int keep_law = in_contact || d >= 0.;   /* overlapping at the half's end */
     if (half == 1) d -= u*hh;
@@ -1431,9 +1466,13 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     if (!(h > 0.)) return kicked;
     struct rp_osc osc_cal;
     const struct rp_osc* osc = NULL;
+    struct rp_osc_step st_cal;
+    const struct rp_osc_step* ost = NULL;
     if (prm->omega0 > 0.){
         osc_cal = rp_osc_make(prm->omega0, prm->zeta*prm->omega0);
         osc = &osc_cal;
+        st_cal = rp_osc_step_make(osc, 0.5*h);   /* rp_op_pair's flows are over h/2 */
+        ost = &st_cal;
     }
     const int count_impacts = cnt->memory_valid;
     struct rp_op_sums acc = {0};
@@ -1507,7 +1546,7 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         if (!(rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY))) continue;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
             if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)) continue;
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, count_impacts, &acc, inc);
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts, &acc, inc);
             if (m < 0) return kicked;
             if (m){
                 rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
@@ -1534,7 +1573,7 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
                 s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
                 continue;
             }
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, count_impacts, &acc, inc);
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts, &acc, inc);
             if (m < 0) return kicked;
             if (m){
                 rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
