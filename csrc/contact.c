@@ -655,7 +655,8 @@ static void rp_osc_ec_es(const struct rp_osc* o, double t, double* EC, double* E
     }
 }
 
-static void rp_osc_evolve_with(const struct rp_osc* o, double EC, double ES, double* d, double* u){
+static void rp_osc_evolve_with(const struct rp_osc* o, double EC, double ES, double* d,
+                               double* u){
     const double d0 = *d, u0 = *u;
     *d = d0*(EC + o->a*ES) + u0*ES;
     *u = u0*(EC - o->a*ES) - d0*o->w2*ES;
@@ -1318,8 +1319,8 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
 /* Body b has been moved by a pair, by at most inc (rp_op_pair): every row holding
  * it (its own, and through the transpose the rows i < b) must be swept entry by
  * entry from now on. */
-static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* bound, uint32_t b,
-                                 double inc){
+static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* bound,
+                                 uint32_t b, double inc){
     if (moved[b]){
         bound[b] += inc;
         return;
@@ -1333,8 +1334,9 @@ static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* 
 /* Entry p = (i, j) rejected by rp_reject_row, and rejected again by rp_op_pair's
  * test at the bodies' present state: neither body moved since (the same state),
  * or their moves' bounds add up to less than the test's margin. */
-static inline int rp_still_rejected(const uint8_t* rej, const float* slack, const uint8_t* moved,
-                                    const double* bound, size_t i, uint32_t j, uint32_t p){
+static inline int rp_still_rejected(const uint8_t* rej, const float* slack,
+                                    const uint8_t* moved, const double* bound, size_t i,
+                                    uint32_t j, uint32_t p){
     if (!rej[p]) return 0;
     if (!moved[i] && !moved[j]) return 1;
     return (double)slack[p] > (moved[i] ? bound[i] : 0.) + (moved[j] ? bound[j] : 0.);
@@ -1516,7 +1518,9 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     if (pending_only){
         #pragma omp for schedule(static) nowait
         for (size_t i = 0; i < N; i++){
-            if (rstate[i] & RP_ROW_PENDING) rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
+            if (rstate[i] & RP_ROW_PENDING){
+                rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
+            }
         }
     }else{
         #pragma omp for schedule(static) nowait
@@ -1546,7 +1550,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         if (!(rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY))) continue;
         for (uint32_t p = row[i]; p < row[i + 1]; p++){
             if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)) continue;
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts, &acc, inc);
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts, &acc,
+                                     inc);
             if (m < 0) return kicked;
             if (m){
                 rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
@@ -1573,7 +1578,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
                 s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
                 continue;
             }
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts, &acc, inc);
+            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts, &acc,
+                                     inc);
             if (m < 0) return kicked;
             if (m){
                 rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
