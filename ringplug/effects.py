@@ -126,14 +126,10 @@ def decode(text: Any) -> list[dict[str, Any]]:
     return data
 
 
+@functools.lru_cache(maxsize=256)
 def _in_reboundx(kind: str, name: str) -> bool:
     """Whether REBOUNDx's library has a force or operator of that name (``load_force`` /
-    ``load_operator`` know it), asked on a scratch simulation."""
-    return _in_reboundx_cached(kind, name)
-
-
-@functools.lru_cache(maxsize=256)
-def _in_reboundx_cached(kind: str, name: str) -> bool:
+    ``load_operator`` know it), asked once per name on a scratch simulation."""
     scratch = rebound.Simulation()
     rebx = reboundx.Extras(scratch)
     try:
