@@ -57,6 +57,11 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(why)
         self.signum = signum
         self.output = output
+        self._t = t
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # picklable (a Dask worker sends a run's exception to the client)
+        return (type(self), (self.signum, self.output, self._t))
 
 
 class _StopSignals:
@@ -217,6 +222,10 @@ class RunStopped(RuntimeError):
     def __init__(self, message: str, cli_message: str) -> None:
         super().__init__(message)
         self.cli_message = cli_message
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # picklable (a Dask worker sends a run's exception to the client)
+        return (type(self), (str(self), self.cli_message))
 
 
 def stopped_by_error(patch: Patch, output: str | os.PathLike | None,

@@ -249,6 +249,20 @@ def test_ctrl_c_in_python_names_the_file_and_how_to_resume(tmp_path, monkeypatch
     assert resumed.sim.t == t
 
 
+def test_run_exceptions_survive_pickling() -> None:
+    # A Dask worker pickles a run's exception to send it to the client.
+    import pickle
+
+    from ringplug.runner import RunStopped
+
+    e = pickle.loads(pickle.dumps(Interrupted(signal.SIGTERM, "run.h5", 12.5)))
+    assert type(e) is Interrupted and (e.signum, e.output) == (signal.SIGTERM, "run.h5")
+    assert str(e) == str(Interrupted(signal.SIGTERM, "run.h5", 12.5))
+    e = pickle.loads(pickle.dumps(RunStopped("in Python", "on the command line")))
+    assert type(e) is RunStopped and (str(e), e.cli_message) == ("in Python",
+                                                                 "on the command line")
+
+
 def test_ctrl_c_leaves_a_usable_checkpoint_that_resumes(tmp_path) -> None:
     out = tmp_path / "run.h5"
     cfg = tmp_path / "run.toml"
