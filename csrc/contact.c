@@ -150,6 +150,8 @@ struct rp_contacts {
     uint32_t* trow;
     uint32_t* tcol;
     size_t cap_trow, cap_tcol;
+    uint32_t* erow;                  /* per entry: its row i (the rejection's flat loop) */
+    size_t cap_erow;
     uint64_t list_gen, t_gen;
     /* The copy loop of this step done by ghill's first loop (contact_copy.h). */
     int no_fold;                     /* 1: never (Python's Contacts.fold = False) */
@@ -191,6 +193,7 @@ static void rp_contacts_free(void* p){
     free(s->rstate);
     free(s->trow);
     free(s->tcol);
+    free(s->erow);
     free(s);
 }
 
@@ -1298,7 +1301,8 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
     if (s->t_gen == s->list_gen && s->t_gen != 0) return 0;
     const size_t n_list = N ? s->row[N] : 0;
     if (rp_grow((void**)&s->trow, &s->cap_trow, N + 1, sizeof(uint32_t))
-        || rp_grow((void**)&s->tcol, &s->cap_tcol, n_list ? n_list : 1, sizeof(uint32_t))){
+        || rp_grow((void**)&s->tcol, &s->cap_tcol, n_list ? n_list : 1, sizeof(uint32_t))
+        || rp_grow((void**)&s->erow, &s->cap_erow, n_list ? n_list : 1, sizeof(uint32_t))){
         return -1;
     }
     uint32_t* const trow = s->trow;
@@ -1310,7 +1314,10 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t j = 0; j < N; j++) s->cursor[j] = trow[j];
     for (size_t i = 0; i < N; i++){
-        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++) s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
+        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++){
+            s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
+            s->erow[p] = (uint32_t)i;
+        }
     }
     s->t_gen = s->list_gen;
     return 0;
@@ -1391,11 +1398,12 @@ struct rp_contacts_copy rp_contacts_copy_begin(struct reb_simulation* r, double 
     /* The rejection pass too, when the list of this step is known (it is if the
      * operator does not rebuild it: checked there by its generation). */
     if (c.with_list && N >= s->reject_from && !rp_reserve_marks(s, s->row[N], N)
-        && !rp_grow((void**)&s->rstate, &s->cap_rstate, N, 1)){
+        && !rp_grow((void**)&s->rstate, &s->cap_rstate, N, 1) && !rp_list_transpose(s, N)){
         c.reject = 1;
         c.hh = 0.5*fabs(dt);   /* the operator's h = |dt|, hh = 0.5*h */
         c.row = s->row;
         c.col = s->col;
+        c.erow = s->erow;
         c.flag = s->flag;
         c.rej = s->mark;
         c.slack = s->slack;
@@ -1510,8 +1518,10 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
      * list: not rebuilt since) and zeroed `moved`: only its pending rows are left */
     const int pending_only = rejected && s->list_gen == s->rejected_gen;
     if (pending_only) s->folded_rejections++;
+    const int none_left = pending_only && s->copied_sums.pending == 0;
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
     RP_PROF(4, 0);
+    if (!none_left){   /* else ghill's loop has tested every row */
     #pragma omp parallel num_threads(nt) if(nt > 1)
     {
     RP_PROF(4, 1);
@@ -1522,14 +1532,17 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
                 rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
             }
         }
-    }else{
-        #pragma omp for schedule(static) nowait
-        for (size_t i = 0; i < N; i++){
-            moved[i] = 0;
-            rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
-        }
+    }else if (N > 0){
+        /* the static schedule's rows by hand, each thread the entries of its own */
+        size_t lo, hi;
+        rp_static_range(N, &lo, &hi);
+        memset(moved + lo, 0, hi - lo);
+        memset(rstate + lo, 0, hi - lo);
+        rp_reject_entries(&box, body, s->erow, col, flag, rej, slack, rstate, row[lo], row[hi],
+                          hh, N - 1);
     }
     RP_PROF(4, 2);
+    }
     }
     RP_PROF(4, 3);
     RP_PROF(10, 0);

@@ -43,12 +43,13 @@ struct rp_contacts_copy {
     const double* add;       /* NULL, or the self-gravity's cached accelerations (3 per
                                 particle), which ghill's loop adds before the kick */
     struct rebx_force* gravity;   /* the self-gravity force of `add` */
-    /* The operator's free-flight rejection pass, run in the same loop a lag of
-     * RP_REJECT_LAG particles behind the copy (below); reject = 0: left to it. */
+    /* The operator's free-flight rejection pass, run in the same loop block by
+     * block right after the copy (rp_reject_block); reject = 0: left to it. */
     int reject;
     double hh;               /* half the step (s) */
     const uint32_t* row;     /* the current Verlet list (CSR, j ascending in a row) */
     const uint32_t* col;
+    const uint32_t* erow;    /* per entry: its row (rp_list_transpose) */
     const uint8_t* flag;
     uint8_t* rej;            /* per entry: rejected */
     float* slack;            /* per entry: the rejection's margin (rp_reject_row) */
@@ -66,19 +67,16 @@ struct rp_contacts_copy {
 #define RP_ROW_DIRTY 4u
 #define RP_ROW_PENDING 8u
 
-/* Rows the copy loop leaves behind before testing them: a row's partners lie in
- * its own and the next two grid columns of the cache order (order.c), a few
- * hundred particles on; 2048 bodies behind the copy (128 kB) are still in the
- * core's caches, where the separate pass read them from memory at large N. */
-#define RP_REJECT_LAG 2048
-
-/* From this many particles on by default: where the bodies (64 bytes each) no
- * longer fit the core's L2 cache when the separate pass reads them.  Measured
- * (bench_scaling.py --fold 4 --fold-what rejection: CPU, one thread, tau0 = 0.05
- * square boxes, alternating bursts): folded / separate 1.034 at N = 14324 (there
- * the separate pass's tight loop over cached bodies is faster), 0.946 at 1e5,
- * 0.854 at 1e6 without gravity; 0.995, 0.954, 0.898 with the cut-off gravity. */
-#define RP_REJECT_FROM 65536
+/* From this many particles on by default (0: always).  ghill's first loop
+ * copies downwards and tests each block's rows right after copying it: a row's
+ * partners j > i were copied just before, a few hundred particles on in the
+ * cache order (order.c), and are still in L1/L2, where the operator's separate
+ * pass after the loop read them again from farther out.  Measured (callgrind,
+ * T1 300 x 300 m, one thread, 100 steps after 200; benchmarks/BENCHMARKS.md,
+ * eighth pass): instructions folded / separate 0.994 at N = 1432 (tau0 = 0.05),
+ * 0.994 at 14324 (tau0 = 0.05, square box); at 14324, tau0 = 0.5 the rejection's
+ * wall time per step 115 -> 59 us (profile build, median over 600 steps). */
+#define RP_REJECT_FROM 0
 
 /* The bits of the double 1e300 (IEEE 754 binary64). */
 #define RP_BITS_1E300 UINT64_C(0x7e37e43c8800759c)
@@ -87,6 +85,7 @@ struct rp_contacts_copy {
 struct rp_contacts_copy_sums {
     double rmax, v2max, u2max;
     int ok, radius_changed;
+    uint64_t pending;        /* entries the folded rejection left pending (+) */
 };
 
 /* Called by ghill before its first drift, with r->t at the mid-step time and
@@ -228,14 +227,51 @@ static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_bo
     return (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
 }
 
-/* Row k, once the copy loop has written body `last` (and every body of its chunk
- * from k on): tested if all its partners are copied (j <= last: a row's j are
- * ascending), else left pending for the operator. */
-static inline void rp_reject_lagged(const struct rp_contacts_copy* c, size_t k, size_t last){
-    const uint32_t a = c->row[k], e = c->row[k + 1];
-    c->rstate[k] = e == a || c->col[e - 1] <= last
-        ? rp_reject_row(&c->box, c->body, c->row, c->col, c->flag, c->rej, c->slack, k, c->hh)
-        : (uint8_t)RP_ROW_PENDING;
+/* The same test as rp_reject_row, entry by entry, for the entries [p0, p1) of
+ * whole rows (erow: each entry's row; the rows' rstate zeroed before): one loop
+ * over the entries instead of one per row, whose lengths (mostly 0, 1 or 2 in a
+ * ring) the branch predictor cannot guess.  An entry whose partner j lies above
+ * `last` (not copied yet) makes its row pending; the operator tests that row
+ * again whole (rp_reject_row). */
+static inline uint64_t rp_reject_entries(const struct rp_box* box, const struct rp_body* body,
+                                         const uint32_t* erow, const uint32_t* col,
+                                         const uint8_t* flag, uint8_t* rej, float* slack,
+                                         uint8_t* rstate, uint32_t p0, uint32_t p1, double hh,
+                                         size_t last){
+    const double tol = rp_reject_tol(box);
+    uint64_t pending = 0;
+    for (uint32_t p = p0; p < p1; p++){
+        const uint32_t i = erow[p], j = col[p];
+        if (j > last){
+            rstate[i] |= RP_ROW_PENDING;
+            pending++;
+            continue;
+        }
+        const struct rp_body* bi = &body[i];
+        const struct rp_body* bj = &body[j];
+        double dx, dy, dz, dvy;
+        rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
+        const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
+        const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
+        const double v2 = vx*vx + vy*vy + vz*vz;
+        const uint8_t out = (gap > 0.) & (gap*gap > v2*hh*hh);
+        rej[p] = out;
+        const double m = gap - sqrt(v2)*hh - tol;
+        slack[p] = (float)(m - fabs(m)*0x1p-23);
+        rstate[i] |= (uint8_t)((out ? 0u : RP_ROW_LIVE) | (flag[p] ? RP_ROW_FLAGGED : 0u));
+    }
+    return pending;
+}
+
+/* Rows [b0, b1) of the chunk [.., hi) ghill's first loop copies downwards, once
+ * it has copied every body from b0 up to hi: the rows with all partners below hi
+ * are tested, the others (partners in a later thread's chunk) left pending. */
+static inline uint64_t rp_reject_block(const struct rp_contacts_copy* c, size_t b0, size_t b1,
+                                       size_t hi){
+    memset(c->moved + b0, 0, b1 - b0);
+    memset(c->rstate + b0, 0, b1 - b0);
+    return rp_reject_entries(&c->box, c->body, c->erow, c->col, c->flag, c->rej, c->slack, c->rstate,
+                      c->row[b0], c->row[b1], c->hh, hi - 1);
 }
 
 #endif

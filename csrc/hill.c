@@ -505,7 +505,8 @@ static void rp_ghill_synchronize(struct reb_simulation* r, void* state){
 #define RP_PREFETCH_AHEAD 16
 #define RP_PREFETCH_FROM 32768
 
-/* ghill's first loop over particles [b0, b1): the start record, the drift, the
+/* ghill's first loop over particles [b0, b1), downwards (the prefetches stop
+ * at `end`, the chunk's first particle): the start record, the drift, the
  * acceleration reset (plus the cached gravity) and the operator's copy, each
  * where its flag says (constants in the calls for the common cases; the
  * generic call passes what the step has). */
@@ -516,9 +517,9 @@ RP_ALWAYS_INLINE void rp_ghill_first_run(struct reb_particle* ps, size_t b0, siz
                                          double* v2max, double* u2max, int* ok,
                                          int* radius_changed, int rec, int reset, int add,
                                          int copy, int kick_on, int window, int list, int pf){
-    for (size_t i = b0; i < b1; i++){
+    for (size_t i = b1; i-- > b0;){
         if (pf){
-            const size_t j = i + RP_PREFETCH_AHEAD < end ? i + RP_PREFETCH_AHEAD : end - 1;
+            const size_t j = i >= end + RP_PREFETCH_AHEAD ? i - RP_PREFETCH_AHEAD : end;
             __builtin_prefetch((const char*)&ps[j], 1);
             __builtin_prefetch((const char*)&ps[j] + 64, 1);
             if (rec) __builtin_prefetch(record + 4*j, 1);
@@ -640,6 +641,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
                                                           : (struct rp_contacts_copy){0};
     double rmax = 0., v2max = 0., u2max = 0.;
     int ok = 1, radius_changed = 0;
+    uint64_t rows_pending = 0;
     /* The usual steps, whose first loop is compiled without the tests of what
      * they all do (rp_ghill_first_run): the start record, the reset, the
      * folded copy with its kick, window and list; with or without gravity. */
@@ -650,50 +652,53 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     RP_PROF(8, 0);
     RP_PROF(2, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1) \
-        reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
+        reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed) \
+        reduction(+:rows_pending)
     {
     RP_PROF(2, 1);
     double* const record = fold.start;
     const struct rp_contacts_copy cp = copy;   /* private: no reloads through pointers */
-    /* By hand, in blocks, the static schedule's chunk [lo, hi) of this thread:
-     * after each block the rows RP_REJECT_LAG behind get the operator's
-     * free-flight rejection (contact_copy.h), in a loop of their own (the drift
-     * loop stays lean); the chunk's last rows at its end, those with partners
-     * in a later chunk left pending. */
+    /* By hand, in blocks from the top down, the static schedule's chunk [lo, hi)
+     * of this thread: after each block its rows get the operator's free-flight
+     * rejection (contact_copy.h), in a loop of their own (the drift loop stays
+     * lean), rows with a partner in a later chunk left pending.  Downwards: the
+     * partners j > i of a row are copied by then, and the last loop, which runs
+     * upwards, starts with the particles this loop touched last, and ends with
+     * those the next step's first loop starts with (each pass finds part of
+     * its data still in L2; any order gives the same bits: each iteration
+     * touches its own particle, the reductions are max, &, | and integer +). */
     size_t lo, hi;
     rp_static_range(N, &lo, &hi);
-    size_t next = lo;   /* the first row not yet tested */
-    for (size_t b0 = lo; b0 < hi; b0 += RP_COPY_BLOCK){
-        const size_t b1 = hi - b0 > RP_COPY_BLOCK ? b0 + RP_COPY_BLOCK : hi;
+    for (size_t b1 = hi; b1 > lo; b1 = b1 - lo > RP_COPY_BLOCK ? b1 - RP_COPY_BLOCK : lo){
+        const size_t b0 = b1 - lo > RP_COPY_BLOCK ? b1 - RP_COPY_BLOCK : lo;
         if (common && pf){
-            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 0, 1, 1, 1, 1, 1);
         }else if (common){
-            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 0, 1, 1, 1, 1, 0);
         }else if (common_g && pf){
-            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 1, 1, 1, 1, 1, 1);
         }else if (common_g){
-            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 1, 1, 1, 1, 1, 0);
         }else{
-            rp_ghill_first_run(ps, b0, b1, hi, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, record != NULL, reset, cp.add != NULL,
                                cp.state != NULL, cp.kick != 0., cp.with_window, cp.with_list,
                                pf);
         }
         if (cp.reject){
-            for (size_t i = b0; i < b1; i++) cp.moved[i] = 0;
-            const size_t upto = b1 == hi ? hi : (b1 - lo > RP_REJECT_LAG ? b1 - RP_REJECT_LAG : lo);
-            for (; next < upto; next++) rp_reject_lagged(&cp, next, b1 - 1);
+            rows_pending += rp_reject_block(&cp, b0, b1, hi);
         }
     }
     RP_PROF(2, 2);
     }
     RP_PROF(2, 3);
     rp_streaming_fold_started(&fold);
-    const struct rp_contacts_copy_sums copied = {rmax, v2max, u2max, ok, radius_changed};
+    const struct rp_contacts_copy_sums copied = {rmax, v2max, u2max, ok, radius_changed,
+                                                   rows_pending};
     rp_contacts_copy_done(r, &copy, &copied);
     RP_PROF(13, 0);
     rp_update_acceleration(r, reset);

@@ -740,14 +740,13 @@ class Contacts:
         """From how many particles on ghill's folded copy loop also runs the exact
         operator's free-flight rejection test of the list's pairs.
 
-        With the copy folded (`fold`) and the list of the step known, ghill tests
-        each row of the list a fixed lag behind its copy, while the bodies are still
-        in the core's caches, instead of the operator's separate pass over them
-        (csrc/contact_copy.h): the same tests, the same bits.  It pays where the
-        bodies leave the caches (default from 65536 particles: -5 % CPU time per
-        particle-step at N = 1e5, -15 % at 1e6) and costs below (+3 % at N = 14324,
-        where the separate pass reads bodies still cached).  0: at any N; a larger
-        N than the simulation's: never.
+        With the copy folded (`fold`) and the list of the step known, ghill's first
+        loop, which copies downwards, tests each block's rows right after copying
+        them, while the bodies are still in the core's caches, instead of the
+        operator's separate pass over them (csrc/contact_copy.h): the same tests,
+        the same bits.  Default 0 (at any N): it costs no more instructions at
+        N = 1432 and halves the test's time in the dense T1 patch (N = 14324,
+        tau0 = 0.5).  A larger N than the simulation's: never.
         """
         return int(lib.rp_contacts_set_reject_from(self._address, -1))
 

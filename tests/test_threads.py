@@ -129,12 +129,11 @@ def test_folded_copy_loop_same_bits_as_the_operators(threads, gravity):
 @pytest.mark.parametrize("threads", [1, 2])
 def test_folded_rejection_same_bits_as_the_operators_pass(threads, gravity):
     """ghill's first loop also runs the exact operator's free-flight rejection test,
-    each row a lag of 2048 particles behind its copy, rows with a partner not yet
-    copied (in a later thread's chunk, or further ahead) left to the operator
-    (csrc/contact_copy.h): the same tests on the same bodies, so the same bits,
-    impacts and builds as the operator's own pass.  N = 6000 (> the lag plus a
-    block): rows tested mid-chunk, in the chunk's tail and pending; the cache-order
-    sort puts most partners within the lag, the drift since moves some beyond."""
+    copying downwards and testing each block's rows right after it, rows with a
+    partner in a later thread's chunk left to the operator (csrc/contact_copy.h):
+    the same tests on the same bodies, so the same bits, impacts and builds as the
+    operator's own pass.  N = 6000 (many blocks of 256): with 2 threads the rows
+    at the top of the first chunk are pending."""
     runs = {}
     for from_n in (0, 10**9):
         p = ringplug.Patch(N=6000, tau0=0.3, seed=6, threads=threads, progress=False,
@@ -154,7 +153,7 @@ def test_folded_rejection_same_bits_as_the_operators_pass(threads, gravity):
 
 def test_fold_rejection_from_refuses_bad_values():
     p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
-    assert p.contacts.fold_rejection_from == 65536   # the default (contact_copy.h)
+    assert p.contacts.fold_rejection_from == 0   # the default (contact_copy.h)
     for bad in (-1, 1.5, True, "3"):
         with pytest.raises(ValueError, match="fold_rejection_from"):
             p.contacts.fold_rejection_from = bad
