@@ -137,7 +137,7 @@ struct rp_contacts {
     size_t cap_pmark;
     /* Exact operator: per entry, the free-flight rejection's margin (m); per body,
      * a bound on what the pairs have moved it since (m; valid where pmark is set):
-     * rp_reject_row. */
+     * rp_reject_entries. */
     float* slack;
     size_t cap_slack;
     double* pbound;
@@ -1146,7 +1146,7 @@ struct rp_op_sums {
 /* One half of the operator on list pair p = (i, j): half 0 is P(h/2) F(-h/2),
  * half 1 is F(-h/2) P(h/2).  Returns 1 if it moved the pair, 0 if not, -1 on a
  * pass-through error.  When it moved them, inc[0] and inc[1] bound what it moved
- * bodies i and j by: |dx| + h/2 |dv| (m; rp_reject_row). */
+ * bodies i and j by: |dx| + h/2 |dv| (m; rp_reject_entries). */
 static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const struct rp_box* box,
                       struct reb_particle* ps, size_t i, uint32_t p, int half, double h,
                       const struct rp_osc* osc_cal, const struct rp_osc_step* st_cal,
@@ -1338,7 +1338,7 @@ static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* 
     for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++) s->rstate[s->tcol[q]] |= RP_ROW_DIRTY;
 }
 
-/* Entry p = (i, j) rejected by rp_reject_row, and rejected again by rp_op_pair's
+/* Entry p = (i, j) rejected by rp_reject_entries, and rejected again by rp_op_pair's
  * test at the bodies' present state: neither body moved since (the same state),
  * or their moves' bounds add up to less than the test's margin. */
 static inline int rp_still_rejected(const uint8_t* rej, const float* slack,
@@ -1529,7 +1529,9 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         #pragma omp for schedule(static) nowait
         for (size_t i = 0; i < N; i++){
             if (rstate[i] & RP_ROW_PENDING){
-                rstate[i] = rp_reject_row(&box, body, row, col, flag, rej, slack, i, hh);
+                rstate[i] = 0;
+                rp_reject_entries(&box, body, s->erow, col, flag, rej, slack, rstate, row[i],
+                                  row[i + 1], hh, N - 1);
             }
         }
     }else if (N > 0){

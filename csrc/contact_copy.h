@@ -52,7 +52,7 @@ struct rp_contacts_copy {
     const uint32_t* erow;    /* per entry: its row (rp_list_transpose) */
     const uint8_t* flag;
     uint8_t* rej;            /* per entry: rejected */
-    float* slack;            /* per entry: the rejection's margin (rp_reject_row) */
+    float* slack;            /* per entry: the rejection's margin (rp_reject_entries) */
     uint8_t* moved;          /* per particle: moved by a pair (zeroed here) */
     uint8_t* rstate;         /* per row: RP_ROW_* */
 };
@@ -186,53 +186,25 @@ static inline void rp_contacts_copy_one(const struct rp_contacts_copy* c, struct
 }
 
 /* A margin (m) far above the rounding of the rejection test's gap (positions of
- * at most the box's size, a few roundings each per move): below, rp_reject_row. */
+ * at most the box's size, a few roundings each per move): below, rp_reject_entries. */
 static inline double rp_reject_tol(const struct rp_box* box){
     return 1e-10*(box->Lx + box->Ly + box->Lz);
 }
 
 /* The free-flight rejection of the operator's pairs (rp_op_pair's cheap test, the
- * same expressions bit for bit) for every entry of row i at the bodies' state
- * before the sweeps: rej per entry; returns the row's RP_ROW_LIVE / FLAGGED bits.
+ * same expressions bit for bit) for the entries [p0, p1) of whole rows at the
+ * bodies' state before the sweeps (erow: each entry's row; the rows' rstate
+ * zeroed before): rej per entry, and each row's RP_ROW_LIVE / FLAGGED bits.  One
+ * loop over the entries, not one per row, whose lengths (mostly 0, 1 or 2 in a
+ * ring) the branch predictor cannot guess.  An entry whose partner j lies above
+ * `last` (not copied yet) makes its row pending (returned: their count); the
+ * operator tests that row again.
  * slack per entry: gap - |v| h/2 - tol, rounded down (to float).  In real
  * arithmetic a pair's gap falls by at most the bodies' displacements and its
  * relative speed rises by at most their velocity changes, so while the bodies'
  * moves since this test (bounded per body by the sweeps: sum of |dx| + h/2 |dv|)
  * add up to less than slack the test still rejects the pair, with a margin tol
  * above its rounding: the sweeps skip it without testing it again. */
-static inline uint8_t rp_reject_row(const struct rp_box* box, const struct rp_body* body,
-                                    const uint32_t* row, const uint32_t* col,
-                                    const uint8_t* flag, uint8_t* rej, float* slack, size_t i,
-                                    double hh){
-    const struct rp_body* bi = &body[i];
-    const double tol = rp_reject_tol(box);
-    uint8_t live = 0, flagged = 0;
-    for (uint32_t p = row[i]; p < row[i + 1]; p++){
-        const struct rp_body* bj = &body[col[p]];
-        double dx, dy, dz, dvy;
-        rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
-        const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
-        /* without a branch on gap > 0 (pairs in contact and not alternate along a
-         * dense row: a mispredicted branch each time) */
-        const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
-        const double v2 = vx*vx + vy*vy + vz*vz;
-        const uint8_t out = (gap > 0.) & (gap*gap > v2*hh*hh);
-        rej[p] = out;
-        /* x - 2^-23 |x| then rounded to float lies below x */
-        const double m = gap - sqrt(v2)*hh - tol;
-        slack[p] = (float)(m - fabs(m)*0x1p-23);
-        live |= !out;
-        flagged |= flag[p] != 0;
-    }
-    return (uint8_t)((live ? RP_ROW_LIVE : 0u) | (flagged ? RP_ROW_FLAGGED : 0u));
-}
-
-/* The same test as rp_reject_row, entry by entry, for the entries [p0, p1) of
- * whole rows (erow: each entry's row; the rows' rstate zeroed before): one loop
- * over the entries instead of one per row, whose lengths (mostly 0, 1 or 2 in a
- * ring) the branch predictor cannot guess.  An entry whose partner j lies above
- * `last` (not copied yet) makes its row pending; the operator tests that row
- * again whole (rp_reject_row). */
 static inline uint64_t rp_reject_entries(const struct rp_box* box, const struct rp_body* body,
                                          const uint32_t* erow, const uint32_t* col,
                                          const uint8_t* flag, uint8_t* rej, float* slack,
@@ -252,10 +224,13 @@ static inline uint64_t rp_reject_entries(const struct rp_box* box, const struct 
         double dx, dy, dz, dvy;
         rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
         const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
+        /* without a branch on gap > 0 (pairs in contact and not alternate along a
+         * dense row: a mispredicted branch each time) */
         const double vx = bi->vx - bj->vx, vy = bi->vy - bj->vy - dvy, vz = bi->vz - bj->vz;
         const double v2 = vx*vx + vy*vy + vz*vz;
         const uint8_t out = (gap > 0.) & (gap*gap > v2*hh*hh);
         rej[p] = out;
+        /* x - 2^-23 |x| then rounded to float lies below x */
         const double m = gap - sqrt(v2)*hh - tol;
         slack[p] = (float)(m - fabs(m)*0x1p-23);
         rstate[i] |= (uint8_t)((out ? 0u : RP_ROW_LIVE) | (flag[p] ? RP_ROW_FLAGGED : 0u));
@@ -270,8 +245,8 @@ static inline uint64_t rp_reject_block(const struct rp_contacts_copy* c, size_t 
                                        size_t hi){
     memset(c->moved + b0, 0, b1 - b0);
     memset(c->rstate + b0, 0, b1 - b0);
-    return rp_reject_entries(&c->box, c->body, c->erow, c->col, c->flag, c->rej, c->slack, c->rstate,
-                      c->row[b0], c->row[b1], c->hh, hi - 1);
+    return rp_reject_entries(&c->box, c->body, c->erow, c->col, c->flag, c->rej, c->slack,
+                             c->rstate, c->row[b0], c->row[b1], c->hh, hi - 1);
 }
 
 #endif
