@@ -493,13 +493,12 @@ static struct rp_contacts_copy rp_copy_make(const struct reb_simulation* r, stru
                                             const struct rp_box* box, size_t N, double window,
                                             double kick){
     const int have_list = !s->need_build && N == s->N_list && N > 0;
-    double in[3];
+    double in[3], quiet[3];
     rp_box_inner(box, in);
+    rp_box_quiet(box, quiet);
     return (struct rp_contacts_copy){
         .in_x = in[0], .in_y = in[1], .in_z = in[2],
-        .sep_x = box->periodic_xy ? 0.5*box->Lx : INFINITY,
-        .sep_y = box->periodic_xy ? 0.5*box->Ly : INFINITY,
-        .sep_z = box->periodic_xy && box->periodic_z ? 0.5*box->Lz : INFINITY,
+        .sep_x = quiet[0], .sep_y = quiet[1], .sep_z = quiet[2],
         .state = s, .box = *box, .psi = box->Psi,
         .psi_dt = have_list ? box->Psi*(r->t - s->t_build) : 0.,
         .kick = kick, .ref = s->ref, .body = s->body,
@@ -1338,6 +1337,39 @@ static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* 
     for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++) s->rstate[s->tcol[q]] |= RP_ROW_DIRTY;
 }
 
+/* Of the n <= 8 row states st[0..n), the first from the k-th on with a bit of
+ * `mask` (its offset), or n: with n = 8 all eight bytes as one word on
+ * little-endian GCC-like compilers (the lowest set byte by its trailing
+ * zeros), else byte by byte. */
+static inline size_t rp_rows_next(const uint8_t* st, size_t n, size_t k, uint8_t mask){
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    if (n == 8){
+        if (k >= 8) return 8;
+        uint64_t w;
+        memcpy(&w, st, sizeof w);
+        w &= (0x0101010101010101ull*mask) << (8*k);
+        return w ? (size_t)__builtin_ctzll(w) >> 3 : 8;
+    }
+#endif
+    for (; k < n; k++) if (st[k] & mask) return k;
+    return n;
+}
+
+/* The same downwards: the last below the k-th (k <= n), or n. */
+static inline size_t rp_rows_prev(const uint8_t* st, size_t n, size_t k, uint8_t mask){
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    if (n == 8){
+        if (k == 0) return 8;
+        uint64_t w;
+        memcpy(&w, st, sizeof w);
+        w &= (0x0101010101010101ull*mask) >> (8*(8 - k));
+        return w ? (size_t)(63 - __builtin_clzll(w)) >> 3 : 8;
+    }
+#endif
+    while (k-- > 0) if (st[k] & mask) return k;
+    return n;
+}
+
 /* Entry p = (i, j) rejected by rp_reject_entries, and rejected again by rp_op_pair's
  * test at the bodies' present state: neither body moved since (the same state),
  * or their moves' bounds add up to less than the test's margin. */
@@ -1520,8 +1552,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     if (pending_only) s->folded_rejections++;
     const int none_left = pending_only && s->copied_sums.pending == 0;
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
-    RP_PROF(4, 0);
     if (!none_left){   /* else ghill's loop has tested every row */
+    RP_PROF(4, 0);
     #pragma omp parallel num_threads(nt) if(nt > 1)
     {
     RP_PROF(4, 1);
@@ -1545,62 +1577,57 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     }
     RP_PROF(4, 2);
     }
-    }
     RP_PROF(4, 3);
+    }
     RP_PROF(10, 0);
-    /* Most rows need nothing: eight row states are tested at once (a group with
-     * none set is skipped; marks only appear while a row is processed, and each
-     * row's state is read again when the sweep reaches it). */
-    const uint64_t any0 = 0x0101010101010101ull*(RP_ROW_LIVE | RP_ROW_DIRTY);
-    const uint64_t any1 = 0x0101010101010101ull*(RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED);
-    for (size_t i = 0; i < N; i++){
-        if ((i & 7u) == 0 && i + 8 <= N){
-            uint64_t w;
-            memcpy(&w, rstate + i, sizeof w);
-            if (!(w & any0)){
-                i += 7;
-                continue;
-            }
-        }
-        if (!(rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY))) continue;
-        for (uint32_t p = row[i]; p < row[i + 1]; p++){
-            if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)) continue;
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts, &acc,
-                                     inc);
-            if (m < 0) return kicked;
-            if (m){
-                rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
-                rp_mark_moved(s, moved, bound, col[p], inc[1]);
+    /* Most rows need nothing: the sweeps go from one row whose state has a bit
+     * of the mask to the next, eight row states at a time (rp_rows_next); marks
+     * only appear while a row is processed, and the group's states are read
+     * again after each row. */
+    const uint8_t any0 = RP_ROW_LIVE | RP_ROW_DIRTY;
+    const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
+    for (size_t g = 0; g < N; g += 8){
+        const size_t n = N - g < 8 ? N - g : 8;
+        for (size_t k = rp_rows_next(rstate + g, n, 0, any0); k < n;
+             k = rp_rows_next(rstate + g, n, k + 1, any0)){
+            const size_t i = g + k;
+            for (uint32_t p = row[i]; p < row[i + 1]; p++){
+                if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)) continue;
+                const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts,
+                                         &acc, inc);
+                if (m < 0) return kicked;
+                if (m){
+                    rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
+                    rp_mark_moved(s, moved, bound, col[p], inc[1]);
+                }
             }
         }
     }
-    for (size_t i = N; i-- > 0;){
-        if ((i & 7u) == 7u){
-            uint64_t w;
-            memcpy(&w, rstate + i - 7, sizeof w);
-            if (!(w & any1)){
-                i -= 7;
+    for (size_t g = N ? (N - 1) & ~(size_t)7 : 0; N > 0; g -= 8){
+        const size_t n = N - g < 8 ? N - g : 8;
+        for (size_t k = rp_rows_prev(rstate + g, n, n, any1); k < n;
+             k = rp_rows_prev(rstate + g, n, k, any1)){
+            const size_t i = g + k;
+            const uint8_t st = rstate[i];
+            if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
+                if (st & RP_ROW_FLAGGED) memset(s->flag + row[i], 0, row[i + 1] - row[i]);
                 continue;
             }
-        }
-        const uint8_t st = rstate[i];
-        if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
-            if (st & RP_ROW_FLAGGED) memset(s->flag + row[i], 0, row[i + 1] - row[i]);
-            continue;
-        }
-        for (uint32_t p = row[i + 1]; p-- > row[i];){
-            if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)){
-                s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
-                continue;
-            }
-            const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts, &acc,
-                                     inc);
-            if (m < 0) return kicked;
-            if (m){
-                rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
-                rp_mark_moved(s, moved, bound, col[p], inc[1]);
+            for (uint32_t p = row[i + 1]; p-- > row[i];){
+                if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)){
+                    s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
+                    continue;
+                }
+                const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts,
+                                         &acc, inc);
+                if (m < 0) return kicked;
+                if (m){
+                    rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
+                    rp_mark_moved(s, moved, bound, col[p], inc[1]);
+                }
             }
         }
+        if (g == 0) break;
     }
     RP_PROF(10, 3);
     cnt->max_overlap = acc.max_rel;

@@ -211,6 +211,9 @@ static inline uint64_t rp_reject_entries(const struct rp_box* box, const struct 
                                          uint8_t* rstate, uint32_t p0, uint32_t p1, double hh,
                                          size_t last){
     const double tol = rp_reject_tol(box);
+    double quiet[3];
+    rp_box_quiet(box, quiet);
+    const double qx = quiet[0], qy = quiet[1], qz = quiet[2];
     uint64_t pending = 0;
     for (uint32_t p = p0; p < p1; p++){
         const uint32_t i = erow[p], j = col[p];
@@ -221,8 +224,10 @@ static inline uint64_t rp_reject_entries(const struct rp_box* box, const struct 
         }
         const struct rp_body* bi = &body[i];
         const struct rp_body* bj = &body[j];
-        double dx, dy, dz, dvy;
-        rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
+        double dx = bj->x - bi->x, dy = bj->y - bi->y, dz = bj->z - bi->z, dvy = 0.;
+        if (!(fabs(dx) <= qx && fabs(dy) < qy && fabs(dz) < qz)){
+            rp_box_separation(box, bi, bj, &dx, &dy, &dz, &dvy);
+        }
         const double gap = sqrt(dx*dx + dy*dy + dz*dz) - (bi->r + bj->r);
         /* without a branch on gap > 0 (pairs in contact and not alternate along a
          * dense row: a mispredicted branch each time) */

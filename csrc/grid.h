@@ -116,6 +116,15 @@ static inline void rp_box_separation(const struct rp_box* b, const struct rp_bod
     *dx = x; *dy = y; *dz = z; *dvy = v;
 }
 
+/* The half-sides inside which rp_box_separation moves nothing: it returns
+ * d = r_j - r_i and dvy = 0 when |dx| <= q[0], |dy| < q[1] and |dz| < q[2]
+ * (infinity along open sides), one test for nearly every pair. */
+static inline void rp_box_quiet(const struct rp_box* b, double q[3]){
+    q[0] = b->periodic_xy ? 0.5*b->Lx : INFINITY;
+    q[1] = b->periodic_xy ? 0.5*b->Ly : INFINITY;
+    q[2] = b->periodic_xy && b->periodic_z ? 0.5*b->Lz : INFINITY;
+}
+
 /* A candidate pair, i < j (particle indices). */
 struct rp_pair {
     uint32_t i, j;
