@@ -1381,6 +1381,30 @@ static inline int rp_still_rejected(const uint8_t* rej, const float* slack,
     return (double)slack[p] > (moved[i] ? bound[i] : 0.) + (moved[j] ? bound[j] : 0.);
 }
 
+/* Entry p = (i, j) in a sweep of the given half: skipped while still rejected
+ * (in the second half with its flag zeroed, as rp_op_pair's rejection does),
+ * else the pair's flow, and the moved bodies marked.  Returns 0, or -1 after
+ * rp_op_pair reported an error. */
+static inline int rp_sweep_entry(struct reb_simulation* r, struct rp_contacts* s,
+                                 const struct rp_box* box, struct reb_particle* ps, size_t i,
+                                 uint32_t p, int half, double h, const struct rp_osc* osc,
+                                 const struct rp_osc_step* ost, int count_impacts,
+                                 struct rp_op_sums* acc){
+    const uint32_t j = s->col[p];
+    if (rp_still_rejected(s->mark, s->slack, s->pmark, s->pbound, i, j, p)){
+        if (half == 1) s->flag[p] = 0;
+        return 0;
+    }
+    double inc[2];
+    const int m = rp_op_pair(r, s, box, ps, i, p, half, h, osc, ost, count_impacts, acc, inc);
+    if (m < 0) return -1;
+    if (m){
+        rp_mark_moved(s, s->pmark, s->pbound, (uint32_t)i, inc[0]);
+        rp_mark_moved(s, s->pmark, s->pbound, j, inc[1]);
+    }
+    return 0;
+}
+
 int rp_contacts_operator_pending(struct reb_simulation* r){
     return rp_contacts_exact_state(r) != NULL;
 }
@@ -1519,7 +1543,6 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     const int count_impacts = cnt->memory_valid;
     struct rp_op_sums acc = {0};
     acc.max_rel = cnt->max_overlap;
-    double inc[2];
     const uint32_t* const row = s->row;
     const uint32_t* const col = s->col;
     const size_t n_list = N ? row[N] : 0;
@@ -1541,7 +1564,6 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     uint8_t* const rej = s->mark;
     uint8_t* const moved = s->pmark;
     float* const slack = s->slack;
-    double* const bound = s->pbound;
     uint8_t* const rstate = s->rstate;
     const uint8_t* const flag = s->flag;
     const struct rp_body* const body = s->body;
@@ -1592,13 +1614,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
              k = rp_rows_next(rstate + g, n, k + 1, any0)){
             const size_t i = g + k;
             for (uint32_t p = row[i]; p < row[i + 1]; p++){
-                if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)) continue;
-                const int m = rp_op_pair(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts,
-                                         &acc, inc);
-                if (m < 0) return kicked;
-                if (m){
-                    rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
-                    rp_mark_moved(s, moved, bound, col[p], inc[1]);
+                if (rp_sweep_entry(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts, &acc)){
+                    return kicked;
                 }
             }
         }
@@ -1614,16 +1631,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
                 continue;
             }
             for (uint32_t p = row[i + 1]; p-- > row[i];){
-                if (rp_still_rejected(rej, slack, moved, bound, i, col[p], p)){
-                    s->flag[p] = 0;   /* what rp_op_pair's rejection does in this half */
-                    continue;
-                }
-                const int m = rp_op_pair(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts,
-                                         &acc, inc);
-                if (m < 0) return kicked;
-                if (m){
-                    rp_mark_moved(s, moved, bound, (uint32_t)i, inc[0]);
-                    rp_mark_moved(s, moved, bound, col[p], inc[1]);
+                if (rp_sweep_entry(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts, &acc)){
+                    return kicked;
                 }
             }
         }
