@@ -43,8 +43,8 @@ def write_section(title: str, body: str, path: str = MARKDOWN) -> None:
         os.close(fd)   # releases the lock
 
 
-def machine() -> str:
-    """One line naming this machine, its load and the software versions."""
+def machine(threads: str = "one thread") -> str:
+    """One line naming this machine, its load, the threads used and the software versions."""
     import rebound
     import reboundx
 
@@ -62,7 +62,7 @@ def machine() -> str:
     except OSError:
         rev = "?"
     return (f"{time.strftime('%Y-%m-%d %H:%M')}, {cpu}, {os.cpu_count()} cores, load average "
-            f"{load:.1f} at start, one thread; ringplug {ringplug.__version__} (git {rev}), "
+            f"{load:.1f} at start, {threads}; ringplug {ringplug.__version__} (git {rev}), "
             f"REBOUND {rebound.__version__}, REBOUNDx {reboundx.__version__}")
 
 

@@ -26,7 +26,7 @@ cannot show, CPU time otherwise):
   steps (a multiple of 50), the refresh steps timed apart from the others, the
   cost per orbit extrapolated, and the peak memory of the process.
 
-    python benchmarks/bench_threads.py [--quick] [--parts threads ceiling setup large tree]
+    python benchmarks/bench_threads.py [--quick] [--parts threads ceiling setup large tree orbit]
 
 Results go to the section "Threads, cache order, large patches (bench_threads.py)"
 of benchmarks/BENCHMARKS.md (not with --no-write).  Full run: ~7 min on an idle
@@ -190,6 +190,21 @@ def part_large(cases: list[tuple[str, int, float]], steps: int, threads: int) ->
     return rows
 
 
+def part_orbit(n: int, threads: int) -> list[str]:
+    """One whole orbit (P/dt steps) of the square tau0 = 0.05 patch with the cut-off
+    gravity every 50 steps, timed end to end (not extrapolated), with its peak memory."""
+    p = square(n, TAU0, gravity="cutoff", gravity_every=50, threads=threads)
+    steps = round(p.period / 2.5)
+    with Timer() as t:
+        p.steps(steps)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6   # kB -> GB
+    print(f"orbit N={p.sim.N} cutoff, {threads} thread(s): {steps} steps, {t.cpu:.0f} CPU s, "
+          f"{t.wall:.0f} s wall, peak RSS {rss:.2f} GB", flush=True)
+    return ["| N | threads | steps (one orbit) | CPU s | wall s | peak RSS (GB) |",
+            "|---|---|---|---|---|---|",
+            f"| {p.sim.N} | {threads} | {steps} | {t.cpu:.0f} | {t.wall:.0f} | {rss:.2f} |"]
+
+
 def part_tree(n: int, refreshes: int) -> list[str]:
     """CPU seconds of one gravity refresh of REBOUND's tree against its ghost boxes and
     opening angle, and of the cut-off gravity, at the same N (tau0 = 0.05)."""
@@ -227,14 +242,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter timings, smaller boxes")
     ap.add_argument("--parts", nargs="+", default=["threads", "ceiling", "setup", "large", "tree"],
-                    choices=["threads", "ceiling", "setup", "large", "tree"])
+                    choices=["threads", "ceiling", "setup", "large", "tree", "orbit"],
+                    help="'orbit' (not in the default: ~10 CPU min) times a whole orbit "
+                         "of N = 1e6 with the cut-off gravity")
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--large-steps", type=int, default=None)
     ap.add_argument("--threads", type=int, default=1, help="threads of the 'large' part")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     repeats = args.repeats or (2 if args.quick else 3)
-    where = machine()
+    where = machine(threads="threads as given in each table")
     out = [f"{where}; `python benchmarks/bench_threads.py"
            + (" --quick" if args.quick else "") + "`.", ""]
     t0 = time.perf_counter()
@@ -264,6 +281,11 @@ def main() -> None:
         out += ["", f"What a refresh costs (N = {n}, tau0 = 0.05, one thread; a step with the "
                 "refresh minus a step without, CPU time):", ""]
         out += part_tree(n, 2 if args.quick else 3)
+    if "orbit" in args.parts:
+        n = 100_000 if args.quick else 1_000_000
+        out += ["", f"One whole self-gravitating orbit (N = {n}, tau0 = 0.05 square box, "
+                "cut-off gravity every 50 steps; set-up not included):", ""]
+        out += part_orbit(n, args.threads)
     print(f"total {time.perf_counter() - t0:.0f} s wall", flush=True)
     text = "\n".join(out)
     if args.no_write:
