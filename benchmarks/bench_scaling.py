@@ -37,6 +37,7 @@ from _report import HERE, Timer, machine, write_section  # noqa: E402
 import ringplug  # noqa: E402
 
 TAU0 = 0.05
+GRAVITIES = ("none", "cutoff", "tree")
 WORK = 2.0e7   # particle-steps per timed repeat (about a CPU second without gravity)
 
 
@@ -129,7 +130,11 @@ def main() -> None:
     ap.add_argument("--fold-what", choices=["all", "rejection"], default="all",
                     help="with --fold: every folded pass (all) or only the exact operator's "
                          "rejection test in the folded copy loop, at any N (rejection)")
+    ap.add_argument("--gravity", nargs="+", choices=GRAVITIES, default=list(GRAVITIES),
+                    help="the gravities of the scaling (default all; fewer need --no-write)")
     args = ap.parse_args()
+    if set(args.gravity) != set(GRAVITIES) and not args.no_write:
+        ap.error("--gravity with fewer than all three needs --no-write")
     if args.no_t2 and not args.no_write:
         ap.error("--no-t2 needs --no-write (the section holds both tables)")
     if args.fold:
@@ -141,7 +146,7 @@ def main() -> None:
     repeats = args.repeats or (1 if args.quick else 2)
     where = machine()
     scaling: dict[str, list[dict]] = {}
-    for gravity in ("none", "cutoff", "tree"):
+    for gravity in args.gravity:
         rows = []
         for n in sizes:
             r = cost(make(n, gravity), args.warmup, repeats, gravity)
@@ -151,7 +156,7 @@ def main() -> None:
                   f"{r['builds']:.3f}", flush=True)
         scaling[gravity] = rows
     t2 = []
-    for gravity in () if args.no_t2 else ("none", "cutoff", "tree"):
+    for gravity in () if args.no_t2 else args.gravity:
         for n in (1432, 14324):
             r1 = cost(make(n, gravity, "T1"), args.warmup, repeats, gravity)
             r2 = cost(make(n, gravity, "T2"), args.warmup, repeats, gravity)
@@ -171,13 +176,15 @@ def main() -> None:
     for i, n in enumerate(sizes):
         side = math.sqrt(n * math.pi / TAU0)
         cells = [f"{scaling[g][i]['cpu'] * 1e9:.1f} ({scaling[g][i]['wall'] * 1e9:.0f})"
-                 for g in ("none", "cutoff", "tree")]
+                 if g in scaling else "-" for g in GRAVITIES]
         lines.append(f"| {n} | {side:.0f} | " + " | ".join(cells) + " |")
     lines.append("| log-log slope | | " + " | ".join(
-        f"{slope(scaling[g]):+.3f}" for g in ("none", "cutoff", "tree")) + " |")
-    lines += ["", "T2 (3000 x 300 rp, particles in the central 300 rp) against T1 (300 x 300 rp) "
-              "at the same N:", "",
-              "| gravity | N | T1 (ns/particle-step) | T2 | T2 / T1 |", "|---|---|---|---|---|"]
+        f"{slope(scaling[g]):+.3f}" if g in scaling and len(sizes) > 1 else "-"
+        for g in GRAVITIES) + " |")
+    if t2:
+        lines += ["", "T2 (3000 x 300 rp, particles in the central 300 rp) against T1 "
+                  "(300 x 300 rp) at the same N:", "",
+                  "| gravity | N | T1 (ns/particle-step) | T2 | T2 / T1 |", "|---|---|---|---|---|"]
     for r in t2:
         lines.append(f"| {r['gravity']} | {r['N']} | {r['T1']['cpu'] * 1e9:.1f} | "
                      f"{r['T2']['cpu'] * 1e9:.1f} | {r['T2']['cpu'] / r['T1']['cpu']:.2f} |")

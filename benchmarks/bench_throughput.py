@@ -211,7 +211,12 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=None)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1432, 14324])
     ap.add_argument("--no-write", action="store_true", help="do not touch BENCHMARKS.md")
+    ap.add_argument("--no-gravity", action="store_true",
+                    help="only the non-gravitating comparison (the one-thread target; with "
+                         "--no-write: a run short enough for a quiet window)")
     args = ap.parse_args()
+    if args.no_gravity and not args.no_write:
+        ap.error("--no-gravity needs --no-write (the section holds every comparison)")
     if args.steps is None:
         args.steps = 500 if args.quick else 5000
     if args.repeats is None:
@@ -220,7 +225,7 @@ def main() -> None:
         args.warmup = 200 if args.quick else 2000
     where = machine()
     rows = []
-    for gravity in (False, True):
+    for gravity in (False,) if args.no_gravity else (False, True):
         for n in args.sizes:
             rows.extend(scenario(n, gravity, args))
     lines = [
