@@ -707,8 +707,10 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
             "as Dask tasks, one HDF5 file per run, and gather summary.csv and "
             "summary.png (the quantities against the grid, ringplug compare's figure), "
             "showing runs done, running, failed and the time left.  Completed "
-            "runs are skipped, interrupted ones resumed, failed ones retried.  Exits with "
-            "status 1 when any run failed (the table says which and why)."
+            "runs are skipped, interrupted ones resumed, failed ones retried.  --only "
+            "runs part of the grid, --gather runs nothing and tabulates the files "
+            "present.  Exits with status 1 when any run failed (the table says which "
+            "and why)."
         ),
     )
     p.add_argument("sweep", help="sweep TOML file")
@@ -716,14 +718,31 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=_count("--workers", 1, _MAX_WORKERS), default=None,
                    help=f"local workers (default: cores; at most {_MAX_WORKERS}, four per core)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--only", action="append", default=[], metavar="KEY=V1,V2",
+                   help="keep only these values of grid key KEY (repeatable, one key each; "
+                        "numbers compare numerically); the runs keep the names and files "
+                        "they have in the whole sweep, in the order listed")
+    p.add_argument("--gather", action="store_true",
+                   help="run nothing: write summary.csv, the cost line and summary.png "
+                        "from the run files present (status ok, incomplete, failed or "
+                        "not run per run)")
 
     def run(a: argparse.Namespace) -> int:
-        from .sweep import load_sweep, run_sweep
+        from .sweep import gather_sweep, load_sweep, parse_selection, run_sweep
 
         spec = load_sweep(a.sweep)
-        checks.creatable_dir(spec.output_dir, what="sweep output_dir")
-        table = run_sweep(spec, scheduler=a.scheduler, n_workers=a.workers,
-                          progress=not a.no_progress)
+        if a.only:
+            try:
+                spec = spec.only(parse_selection(a.only))
+            except ValueError as exc:  # named as the user typed it
+                text = str(exc)
+                raise ValueError("--only: " + text.removeprefix("only: ")) from None
+        if a.gather:
+            table = gather_sweep(spec)
+        else:
+            checks.creatable_dir(spec.output_dir, what="sweep output_dir")
+            table = run_sweep(spec, scheduler=a.scheduler, n_workers=a.workers,
+                              progress=not a.no_progress)
         from .plots import use_file_backend
         from .sweep import summary_figure
 

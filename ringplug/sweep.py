@@ -14,6 +14,12 @@ temporary name and renamed, so a killed worker loses at most the run it was
 doing (Dask reschedules it) and never a finished result.  A failing run is
 retried ``retries`` times, then reported in the table with its error.
 
+Part of a sweep: `SweepSpec.only` keeps chosen values of grid keys (the runs keep
+the names and files they have in the whole sweep, so a subset run now and the
+whole sweep later share their files), and `gather_sweep` writes ``summary.csv``
+from the run files that exist, running nothing (status ``ok``, ``incomplete``,
+``failed`` or ``not run`` per run).
+
 Sweep file (TOML)::
 
     output_dir = "sweep-theta"     # relative to the sweep file
@@ -41,14 +47,15 @@ import os
 import socket
 import sys
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from . import checks
 from .cluster import ClusterSpec, cluster_spec, start_cluster
 
-__all__ = ["SweepSpec", "failed_runs", "load_sweep", "run_one", "run_sweep", "run_sweeps",
+__all__ = ["SweepSpec", "cost_text", "failed_runs", "gather_sweep", "load_sweep",
+           "matches_value", "parse_selection", "run_one", "run_sweep", "run_sweeps",
            "summary_figure"]
 
 _MAX_RUNS = 100_000
@@ -121,6 +128,145 @@ class SweepSpec:
                               ).hexdigest()[:8]
         safe = "".join(ch if ch.isalnum() or ch in "=.-_" else "_" for ch in "_".join(parts))
         return f"{safe}_{digest}" if safe else digest
+
+    def only(self, selection: Mapping[str, Sequence[Any]]) -> SweepSpec:
+        """A copy whose grid keeps only the listed values of the named grid keys.
+
+        Parameters
+        ----------
+        selection : mapping of str to sequence
+            Grid key → the values to keep.  A value matches a grid value by
+            `matches_value`: numbers numerically (``"1"`` and ``1`` match ``1.0``),
+            strings exactly, lists element by element (``"[0.6, 1, 1]"`` matches
+            ``[0.6, 1.0, 1.0]``).  Keys not named keep all their values.
+
+        Returns
+        -------
+        SweepSpec
+            The same base, output directory, retries and cluster; the grid keeps the
+            grid's own value objects, so `run_name` and the run files are exactly
+            those of this sweep (a subset run, then the whole sweep, reuse the
+            files).  Within a named key the values follow the order of
+            ``selection`` (listed twice, or matched twice, counts once): the order
+            in which `run_sweep` submits the runs, and so which ones a scheduler
+            starts first.  The order of the keys is the grid's.
+
+        Raises
+        ------
+        ValueError
+            A key that is not a grid key, no value for a key, or a value that is not
+            among the key's values (the message names the key and its values).
+        TypeError
+            ``selection`` not a mapping, or a key's values not a list.
+        """
+        if not isinstance(selection, Mapping):
+            raise TypeError(f"only: selection must be a mapping of grid key to values, got "
+                            f"{checks.describe(selection)}")
+        grid = {k: list(v) for k, v in self.grid.items()}
+        for key, wanted in selection.items():
+            if key not in self.grid:
+                keys = ", ".join(self.grid) or "none"
+                raise ValueError(f"only: {checks.unknown_names([key], self.grid)} is not a "
+                                 f"grid key (grid keys: {keys})")
+            if isinstance(wanted, (str, bytes)) or not isinstance(wanted, Sequence):
+                raise TypeError(f"only: the values of {key} must be a list, got "
+                                f"{checks.describe(wanted)}")
+            if not wanted:
+                raise ValueError(f"only: no value given for grid key {key} (its values: "
+                                 f"{_values_text(self.grid[key])})")
+            kept: list[int] = []
+            for w in wanted:
+                hit = [i for i, v in enumerate(self.grid[key]) if matches_value(w, v)]
+                if not hit:
+                    shown = w if isinstance(w, str) else _value_text(w)  # as typed
+                    raise ValueError(f"only: {key} = {shown} is not a value of grid "
+                                     f"key {key} (its values: {_values_text(self.grid[key])})")
+                kept += [i for i in hit if i not in kept]
+            grid[key] = [self.grid[key][i] for i in kept]
+        return replace(self, base=dict(self.base), grid=grid)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def matches_value(given: Any, value: Any) -> bool:
+    """Whether ``given`` (a value typed by a user, often a string) names ``value``.
+
+    The rules of `SweepSpec.only`: a number matches a number or a string that parses
+    as the same number (``"1"``, ``"1.0"`` and ``1`` match ``1.0``; NaN matches
+    nothing); a string matches the same string only; a bool matches the same bool or
+    ``"true"``/``"false"``; None matches None or ``"none"``/``"null"``; a list matches
+    a list of the same length whose elements match, or a string that is such a list
+    in JSON (``"[0.6, 1, 1]"``).
+    """
+    if isinstance(value, bool):
+        if isinstance(given, str):
+            return given.strip().lower() == str(value).lower()
+        return isinstance(given, bool) and given is value
+    if _is_number(value):
+        if isinstance(given, str):
+            try:
+                given = float(given)
+            except ValueError:
+                return False
+        return _is_number(given) and float(given) == float(value)
+    if isinstance(value, str):
+        return isinstance(given, str) and given == value
+    if value is None:
+        return given is None or (isinstance(given, str)
+                                 and given.strip().lower() in ("none", "null"))
+    if isinstance(value, (list, tuple)):
+        if isinstance(given, str):
+            try:
+                given = json.loads(given)
+            except ValueError:
+                return False
+        return (isinstance(given, (list, tuple)) and len(given) == len(value)
+                and all(matches_value(g, v) for g, v in zip(given, value, strict=True)))
+    return given == value
+
+
+def parse_selection(texts: Sequence[str]) -> dict[str, list[str]]:
+    """A `SweepSpec.only` selection from ``KEY=V1,V2`` texts (the command line's ``--only``).
+
+    The values are split at commas outside brackets, so a list value stays whole
+    (``scaled_frequencies=[0.6,1,1],[1,1,0.6]``); they stay strings, which
+    `matches_value` compares with the grid's values.  A key given twice gets the
+    values of both, in order.
+
+    Raises
+    ------
+    ValueError
+        A text without ``=``, with no key, or with no value.
+    """
+    out: dict[str, list[str]] = {}
+    for text in texts:
+        key, eq, values = str(text).partition("=")
+        key = key.strip()
+        parts, depth, cur = [], 0, ""
+        for ch in values:
+            depth += (ch == "[") - (ch == "]")
+            if ch == "," and depth == 0:
+                parts.append(cur.strip())
+                cur = ""
+            else:
+                cur += ch
+        parts.append(cur.strip())
+        parts = [v for v in parts if v]
+        if not eq or not key or not parts:
+            raise ValueError(f"a selection is KEY=V1,V2 (a grid key and its values, e.g. "
+                             f"theta=0.5,2.0), got {text!r}")
+        out.setdefault(key, []).extend(parts)
+    return out
+
+
+def _value_text(v: Any) -> str:
+    return json.dumps(v) if isinstance(v, (list, tuple, str)) or v is None else str(v)
+
+
+def _values_text(values: Sequence[Any]) -> str:
+    return ", ".join(_value_text(v) for v in values)
 
 
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
@@ -423,11 +569,13 @@ def _running(client: Any, keys: set[str]) -> int:
 
 
 def cost_text(table: str | os.PathLike) -> str:
-    """One line from a sweep's ``summary.csv``: the CPU hours of its runs (each run's
-    whole cost, over all its segments) and how the runs computed by this sweep were
-    spread over the workers."""
+    """One line from a sweep's ``summary.csv``: the CPU hours of its finished (``ok``)
+    runs (each run's whole cost, over all its segments), how the runs computed by
+    this sweep were spread over the workers, and how many rows were not counted
+    (``incomplete``, ``failed``, ``not run``)."""
     with open(table, newline="") as fh:
-        rows = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
+        every = list(csv.DictReader(fh))
+    rows = [r for r in every if r.get("status") == "ok"]
 
     def num(v: Any) -> float:
         try:
@@ -450,22 +598,145 @@ def cost_text(table: str | os.PathLike) -> str:
     if by:
         text += "; by the worker that finished each: " + ", ".join(
             f"{w}: {runs(len(c))}, {sum(c) / 3600:.3g} CPU-h" for w, c in sorted(by.items()))
+    others = [(s, sum(r.get("status") == s for r in every)) for s in STATUSES[1:]]
+    if any(n for _, n in others):
+        text += (f"; of the table's {runs(len(every))}, " + ", ".join(
+            f"{n} {s}" for s, n in others if n) + " (not counted)")
     return text
 
 
 def _row(spec: SweepSpec, fut: Any, config: dict[str, Any], path: str) -> dict[str, Any]:
-    row: dict[str, Any] = {k: config.get(k) for k in spec.grid}
-    row["file"] = os.path.basename(path)
+    row = _row_head(spec, config, path)
     try:
         summary = fut.result()
         row.update(status="ok", error="")
-        row.update({k: v for k, v in summary.items()
-                    if isinstance(v, (int, float, str, bool)) or v is None})
+        row.update(_table_values(summary))
     except Exception as exc:  # reported in the table, the sweep goes on
         text = " ".join(str(exc).split())
         row.update(status="failed", error=f"{type(exc).__name__}: {text}")
         print(f"ringplug sweep: run {row['file']} failed: {row['error']}", file=sys.stderr)
     return row
+
+
+def _row_head(spec: SweepSpec, config: dict[str, Any], path: str) -> dict[str, Any]:
+    """A table row's grid values and file name."""
+    row: dict[str, Any] = {k: config.get(k) for k in spec.grid}
+    row["file"] = os.path.basename(path)
+    return row
+
+
+def _table_values(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The scalar entries of a run's summary (and cost), as the table holds them."""
+    return {k: v for k, v in summary.items()
+            if isinstance(v, (int, float, str, bool)) or v is None}
+
+
+#: The statuses of a sweep's table: `run_sweep` writes ok and failed; `gather_sweep`
+#: also incomplete (a checkpoint short of t_end) and not run (no file).
+STATUSES = ("ok", "incomplete", "failed", "not run")
+
+
+def gather_sweep(spec: SweepSpec) -> str:
+    """Write ``summary.csv`` from the run files in ``spec.output_dir``, running nothing.
+
+    No cluster is started and no run is started or continued: each run of ``spec``
+    is looked up by its file name (`SweepSpec.run_name`) and reported as
+
+    * ``ok``: the file is complete; its summary and cost, as `run_sweep` gives them;
+    * ``incomplete``: the file holds a checkpoint short of the run's end (a run
+      stopped, killed, or still going); ``error`` says how far it got, and the
+      columns ``t_checkpoint`` (s, the simulated time of its checkpoint) and
+      ``done_fraction`` (``t_checkpoint`` / ``t_end``) give it as numbers; its cost
+      columns are those of the segments run so far;
+    * ``failed``: the file cannot be read (damaged, foreign, unreadable, without a
+      checkpoint; ``error`` says why), or its run stopped with an error (``error``
+      is the one the file records; resuming it meets the same error, as a run is
+      deterministic), with ``t_checkpoint``/``done_fraction`` when it has a
+      checkpoint;
+    * ``not run``: there is no file.  A run that failed before it wrote its first
+      checkpoint (e.g. refused at its start) left no file, so it is reported so too.
+
+    The columns are those of `run_sweep`'s table (same order and format, `cost_text`,
+    `summary_figure` and `failed_runs` read it alike) plus ``t_checkpoint`` and
+    ``done_fraction``, blank for ``ok`` and ``not run`` rows.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep (or a part of it, `SweepSpec.only`); ``output_dir`` is created if it
+        does not exist.
+
+    Returns
+    -------
+    str
+        Path of the table.
+    """
+    checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
+    rows = []
+    for config in spec.runs():
+        path = os.path.join(spec.output_dir, spec.run_name(config) + ".h5")
+        row = _row_head(spec, config, path)
+        if not os.path.lexists(path):
+            row.update(status="not run", error="")
+        else:
+            row.update(_gathered(config, path))
+        rows.append(row)
+    table = os.path.join(spec.output_dir, "summary.csv")
+    _write_table(table, rows, [*spec.grid, "file", "status", "error"])
+    return table
+
+
+def _gathered(config: dict[str, Any], path: str) -> dict[str, Any]:
+    """Status, error and values of one existing run file (`gather_sweep`)."""
+    from . import io
+
+    try:
+        rec = io.read_run(path)
+    except Exception as exc:  # a damaged or foreign file is a row, not the end of the table
+        text = " ".join(str(getattr(exc, "strerror", None) or exc).split())
+        return {"status": "failed", "error": f"{type(exc).__name__}: {text}"}
+    if rec.attrs.get("complete"):
+        return {"status": "ok", "error": "", **_table_values({**rec.summary,
+                                                              **_cost(rec.attrs)})}
+    blob = rec.checkpoint.get("simulation")
+    if blob is None or getattr(blob, "size", 0) == 0:
+        return {"status": "failed", "error": "RunFileError: not complete and without a "
+                "checkpoint (/checkpoint/simulation missing or empty)", **_cost(rec.attrs)}
+    t_ckpt = _checkpoint_time(rec)
+    t_end = _run_end(config, rec)
+    fraction = t_ckpt / t_end if t_end > 0 else math.nan
+    progress = {"t_checkpoint": t_ckpt, "done_fraction": fraction, **_cost(rec.attrs)}
+    if rec.attrs.get("error"):
+        text = " ".join(str(rec.attrs["error"]).split())
+        return {"status": "failed", "error": f"stopped with an error at {text}", **progress}
+    return {"status": "incomplete",
+            "error": (f"checkpoint at t = {t_ckpt:.6g} s of t_end = {t_end:.6g} s "
+                      f"({100 * fraction:.3g}%)"), **progress}
+
+
+def _checkpoint_time(rec: Any) -> float:
+    """Simulated time of a run file's checkpoint (s).
+
+    Checkpoints fall on outputs, so the last measurement before the checkpoint
+    (``/checkpoint/measure_t``) is at its time; files written before that was stored
+    end their time series at it.  (A run stopped by an error saves the series past
+    its checkpoint: the checkpoint's own time is what a resume starts from.)
+    """
+    t = rec.checkpoint.get("measure_t")
+    if t is not None and getattr(t, "size", 0) and math.isfinite(float(t[0])):
+        return float(t[0])
+    series = rec.timeseries.get("t")
+    return float(series[-1]) if series is not None and len(series) else 0.0
+
+
+def _run_end(config: dict[str, Any], rec: Any) -> float:
+    """The run's end t_end (s): its configuration's, or its orbits times its period."""
+    from .patch import config_from_mapping
+
+    c = config_from_mapping(config)
+    if c.t_end is not None:
+        return float(c.t_end)
+    return float(c.orbits) * float(rec.body.get("period", math.nan))
 
 
 def summary_figure(table: str | os.PathLike, spec: SweepSpec,
@@ -508,6 +779,9 @@ def summary_figure(table: str | os.PathLike, spec: SweepSpec,
 
 
 def failed_runs(table: str | os.PathLike) -> list[str]:
-    """The files of the runs a sweep's ``summary.csv`` reports as not ``ok``."""
+    """The files of the runs a sweep's ``summary.csv`` reports as ``failed``.
+
+    Runs that are ``incomplete`` or ``not run`` (`gather_sweep`) are not failures.
+    """
     with open(table, newline="") as fh:
-        return [r.get("file", "") for r in csv.DictReader(fh) if r.get("status") != "ok"]
+        return [r.get("file", "") for r in csv.DictReader(fh) if r.get("status") == "failed"]
