@@ -7,6 +7,20 @@ and the per-run HDF5 files, and writes its figures (PNG) and tables (CSV and
 Markdown) into an output directory.  This module holds what they share: the
 command line, running a grid, reading its table, trend signs, tables and plots.
 All quantities are SI (t_v, w_r in particle radii, as the paper plots them).
+
+Part of a reproduction (`select_sweeps`): ``--only KEY=V1,V2`` (repeatable) makes a
+script work on those runs only.  KEY is a grid key of a script's sweep (``theta``,
+``gravity``, ...: the sweep keeps those values, `ringplug.sweep.SweepSpec.only`, with
+the run names and files of the whole sweep) or a key of its base configuration
+(``box=T2`` in section5_wakes.py, whose sweeps T1 and T2 differ in their base: a
+sweep whose base value is not listed is left out, and so is a sweep that does not set
+KEY at all).  A KEY or value that none of the script's sweeps has is refused before
+anything runs.  ``--analyse-only`` runs nothing: each sweep's table is gathered from
+the run files present (`ringplug.sweep.gather_sweep`), with the same ``--only``
+meaning (a left-out sweep is not read either, so its points are missing; without
+``--only`` everything present is read).  Runs that are missing, incomplete or failed
+are NaN (blank points) in the figures, and a claim that needs them says "not
+evaluated: runs missing".
 """
 
 from __future__ import annotations
@@ -16,8 +30,9 @@ import csv
 import json
 import math
 import os
+import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import matplotlib
@@ -27,8 +42,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ringplug import io  # noqa: E402
-from ringplug.sweep import SweepSpec, run_sweep  # noqa: E402
+from ringplug import checks, io  # noqa: E402
+from ringplug.sweep import (  # noqa: E402
+    SweepSpec,
+    gather_sweep,
+    matches_value,
+    parse_selection,
+    run_sweep,
+)
 
 #: The paper's Section 5 axis ratios.
 THETAS = [0.4, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0]
@@ -37,7 +58,8 @@ PERIOD_SPHERE = 32270.287802354644
 
 
 def parser(doc: str) -> argparse.ArgumentParser:
-    """The common command line: ``--full``, ``--out``, ``--scheduler``, ``--workers``."""
+    """The common command line: ``--full``, ``--out``, ``--scheduler``, ``--workers``,
+    ``--t-end``, ``--only``, ``--analyse-only``."""
     p = argparse.ArgumentParser(description=doc.splitlines()[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="\n".join(doc.splitlines()[1:]))
@@ -50,7 +72,98 @@ def parser(doc: str) -> argparse.ArgumentParser:
                    help="LocalCluster workers (default: the number of cores)")
     p.add_argument("--t-end", type=float, default=None,
                    help="override every run's length (s), e.g. for a quick smoke test")
+    add_selection_options(p)
     return p
+
+
+def add_selection_options(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--only KEY=V1,V2`` (repeatable) and ``--analyse-only`` (module docstring)."""
+    p.add_argument("--only", action="append", default=[], metavar="KEY=V1,V2",
+                   help="work on these runs only (repeatable): KEY a grid key (keeps those "
+                        "values, in the order listed) or a base key (leaves out the sweeps "
+                        "whose value is not listed); numbers compare numerically")
+    p.add_argument("--analyse-only", action="store_true",
+                   help="run nothing: the figures and tables from the run files present "
+                        "(missing runs blank, their claims not evaluated)")
+
+
+def _refuse(message: str) -> None:
+    """Bad ``--only``: one line on stderr and exit status 2, before anything runs."""
+    print(f"{os.path.basename(sys.argv[0])}: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def _text(values: Iterable[Any]) -> str:
+    out: list[str] = []
+    for v in values:
+        t = json.dumps(v) if isinstance(v, (list, tuple)) else str(v)
+        if t not in out:
+            out.append(t)
+    return ", ".join(out)
+
+
+def select_sweeps(specs: Mapping[str, SweepSpec],
+                  args: argparse.Namespace) -> dict[str, SweepSpec | None]:
+    """Apply ``--only`` to a script's sweeps: each kept (restricted) or None (left out).
+
+    Every key and value of ``--only`` must belong to at least one of ``specs`` (as a
+    grid key's value or a base value); otherwise the script stops with one line
+    naming the key and the values its sweeps have, exit status 2.  Per sweep, a grid
+    key keeps the listed values it has (`SweepSpec.only`; none of them: left out);
+    a base key, or a key the sweep does not set, leaves the sweep out unless its
+    value is listed.
+    """
+    only = getattr(args, "only", None) or []
+    if not only:
+        return dict(specs)
+    try:
+        sel = parse_selection(only)
+    except ValueError as exc:
+        _refuse(f"--only: {exc}")
+    for key, wanted in sel.items():
+        values = [v for s in specs.values() for v in
+                  (s.grid[key] if key in s.grid else [s.base[key]] if key in s.base else [])]
+        if not any(key in s.grid or key in s.base for s in specs.values()):
+            grid_keys = sorted({k for s in specs.values() for k in s.grid})
+            base_keys = sorted({k for s in specs.values() for k in s.base} - set(grid_keys))
+            _refuse(f"--only: {checks.unknown_names([key], grid_keys + base_keys)} is not a "
+                    f"parameter of this script's runs (grid keys: {', '.join(grid_keys)}; "
+                    f"base keys: {', '.join(base_keys)})")
+        for w in wanted:
+            if not any(matches_value(w, v) for v in values):
+                _refuse(f"--only: {key} = {w} is not a value of this script's runs (their "
+                        f"values: {_text(values)})")
+    out: dict[str, SweepSpec | None] = {}
+    for name, spec in specs.items():
+        keep: dict[str, list[str]] = {}
+        left_out = None
+        for key, wanted in sel.items():
+            if key in spec.grid:
+                hit = [w for w in wanted if any(matches_value(w, v) for v in spec.grid[key])]
+                if not hit:
+                    left_out = f"its {key} values are {_text(spec.grid[key])}"
+                keep[key] = hit
+            elif key in spec.base:
+                if not any(matches_value(w, spec.base[key]) for w in wanted):
+                    left_out = f"its {key} is {_text([spec.base[key]])}"
+            else:
+                left_out = f"it does not set {key}"
+            if left_out:
+                break
+        if left_out:
+            print(f"{name}: left out by --only ({left_out})")
+            out[name] = None
+        else:
+            out[name] = spec.only(keep)
+    return out
+
+
+def status_text(rows: Sequence[dict[str, Any]]) -> str:
+    """'3 ok, 1 incomplete, 28 not run' of a table's rows."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[str(r.get("status"))] = counts.get(str(r.get("status")), 0) + 1
+    return ", ".join(f"{n} {s}" for s, n in counts.items()) or "no runs"
 
 
 def with_t_end(base: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
@@ -62,24 +175,56 @@ def run_grid(name: str, base: dict[str, Any], grid: dict[str, list[Any]], out: s
              args: argparse.Namespace) -> list[dict[str, Any]]:
     """Run one grid with `run_sweep` into ``out/name`` and return its rows.
 
+    `run_grids` for one grid: the same ``--only`` and ``--analyse-only``.
+    """
+    return run_grids({name: (base, grid)}, out, args)[name]
+
+
+def run_grids(grids: Mapping[str, tuple[dict[str, Any], dict[str, list[Any]]]], out: str,
+              args: argparse.Namespace) -> dict[str, list[dict[str, Any]]]:
+    """Run each grid (name → (base, grid)) with `run_sweep` into ``out/name``, one after
+    the other; return each one's rows.
+
     Finished runs are not repeated (the sweep skips complete files), so a script
-    that was stopped can simply be started again.
+    that was stopped can simply be started again.  ``--only`` restricts the grids
+    (`select_sweeps`: all checked before any runs); a grid it leaves out gives no
+    rows.  ``--analyse-only`` gathers each table from the files present
+    (`gather_sweep`) instead of running.
 
     Returns
     -------
-    list of dict
-        One row per run: the grid keys, ``status``, ``file`` (absolute path) and
+    dict of str to list of dict
+        Per grid, one row per run: the grid keys, ``status`` (ok, failed, and with
+        ``--analyse-only`` also incomplete and not run), ``file`` (absolute path) and
         every summary ``<q>_mean``/``<q>_err`` as floats.
     """
-    spec = SweepSpec(base=base, grid=grid, output_dir=os.path.join(out, name), retries=1)
-    t0 = time.time()
-    table = run_sweep(spec, scheduler=args.scheduler, n_workers=args.workers, progress=True)
-    print(f"{name}: {len(spec.runs())} runs in {time.time() - t0:.0f} s -> {table}")
-    return read_table(table)
+    specs = {name: SweepSpec(base=base, grid=grid, output_dir=os.path.join(out, name),
+                             retries=1) for name, (base, grid) in grids.items()}
+    chosen = select_sweeps(specs, args)
+    os.makedirs(out, exist_ok=True)  # once --only is known to be good: bad input writes nothing
+    result: dict[str, list[dict[str, Any]]] = {}
+    for name, spec in chosen.items():
+        if spec is None:
+            result[name] = []
+            continue
+        t0 = time.time()
+        if getattr(args, "analyse_only", False):
+            table = gather_sweep(spec)
+            rows = read_table(table)
+            print(f"{name}: {len(spec.runs())} runs gathered, none run ({status_text(rows)}) "
+                  f"-> {table}")
+        else:
+            table = run_sweep(spec, scheduler=args.scheduler, n_workers=args.workers,
+                              progress=True)
+            rows = read_table(table)
+            print(f"{name}: {len(spec.runs())} runs in {time.time() - t0:.0f} s -> {table}")
+        result[name] = rows
+    return result
 
 
 def read_table(path: str) -> list[dict[str, Any]]:
-    """Read a sweep's ``summary.csv``; numbers become floats, JSON lists lists."""
+    """Read a sweep's ``summary.csv``; numbers become floats, JSON lists lists, and the
+    blank means and errors of runs not finished NaN."""
     rows = []
     with open(path, newline="") as fh:
         for r in csv.DictReader(fh):
@@ -91,7 +236,8 @@ def read_table(path: str) -> list[dict[str, Any]]:
                 try:
                     row[k] = float(v)
                 except ValueError:
-                    row[k] = v
+                    # a run not finished has no summary: its means and errors are NaN
+                    row[k] = math.nan if v == "" and k.endswith(("_mean", "_err")) else v
             row["file"] = os.path.join(os.path.dirname(path), r["file"])
             rows.append(row)
     return rows

@@ -18,7 +18,12 @@ Q ~ 0.8).  This part runs at the paper's size by default (10 orbits).
 Writes figB19.png, figB20.png, salo.csv/.md (the averaged values of the last half
 of each run, with 1-sigma errors) into the output directory (default ``repro-salo``).
 
+Part of it: ``--only gravity=none`` (the grid key of both sweeps);
+``--analyse-only`` runs nothing and makes the figures and table from the run files
+present (a run not finished is a row saying so).
+
 Run:  python examples/salo_validation.py [--full] [--out DIR] [--scheduler ADDR]
+                                         [--only KEY=V1,V2 ...] [--analyse-only]
 """
 
 from __future__ import annotations
@@ -56,18 +61,18 @@ def averages(file: str) -> dict[str, tuple[float, float]]:
 def main(argv: list[str] | None = None) -> None:
     args = rp.parser(__doc__).parse_args(argv)
     out = args.out or "repro-salo"
-    os.makedirs(out, exist_ok=True)
     L = 1000.0 if args.full else 200.0
     orbits = 20.0
-    b19 = rp.run_grid("B19", rp.with_t_end({**SALO, "box_x": L, "box_y": L,
-                                             "t_end": orbits * rp.PERIOD_SPHERE}, args),
-                      {"gravity": ["none", "cutoff"]}, out, args)
     b20_base = {**SALO, "N": 1000, "box_x": 65.0, "box_y": 65.0, "eps_n": 0.5,
                 "gravity_cutoff": 30.0, "ghost_boxes": 2,
                 "t_end": (20.0 if args.full else 10.0) * rp.PERIOD_SPHERE,
                 "snapshot_every": rp.PERIOD_SPHERE}
-    b20 = rp.run_grid("B20", rp.with_t_end(b20_base, args), {"gravity": ["none", "tree"]},
-                      out, args)
+    grids = rp.run_grids({
+        "B19": (rp.with_t_end({**SALO, "box_x": L, "box_y": L,
+                               "t_end": orbits * rp.PERIOD_SPHERE}, args),
+                {"gravity": ["none", "cutoff"]}),
+        "B20": (rp.with_t_end(b20_base, args), {"gravity": ["none", "tree"]})}, out, args)
+    b19, b20 = grids["B19"], grids["B20"]
 
     # -- Figure B.19 -------------------------------------------------------------------
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
@@ -109,8 +114,9 @@ def main(argv: list[str] | None = None) -> None:
     table = []
     for case, rows in (("B.19", b19), ("B.20", b20)):
         for r in rows:
-            if r["status"] != "ok":
-                table.append([case, r["gravity"], "", "failed: " + str(r.get("error"))])
+            if r["status"] != "ok":  # failed, incomplete or not run (--analyse-only)
+                why = f"{r['status']}: {r.get('error')}" if r.get("error") else r["status"]
+                table.append([case, r["gravity"], why] + [math.nan] * 11)
                 continue
             a = averages(r["file"])
             n = len(io.read_run(r["file"]).snapshots["x"][0])

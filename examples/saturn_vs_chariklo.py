@@ -55,8 +55,15 @@ t_v, ω_c, Q and r_h per body and gravity, in the paper's units and SI, with err
 chariklo-ratios.md/.csv (oblate/spherical Chariklo and the other pairs, with the
 propagated error and |ratio − 1|/σ), chariklo-runs.png and chariklo-snapshots.png.
 
+Part of the ring runs: ``--only gravity=none`` (the grid key of every body's sweep),
+``--only preset=saturn`` or ``--only theta=0.7`` (base keys: the bodies whose base has
+that value; a body that does not set the key is left out); ``--analyse-only`` runs
+nothing and makes the tables and figures from the run files present (a pair with a
+run missing: "not evaluated: runs missing").
+
 Run:  python examples/saturn_vs_chariklo.py [--chariklo-zeta paper] [--plot fig15.png]
       python examples/saturn_vs_chariklo.py --run [--full] [--out DIR] [--scheduler ADDR]
+                                            [--only KEY=V1,V2 ...] [--analyse-only]
 """
 
 from __future__ import annotations
@@ -83,7 +90,7 @@ from ringplug import (  # noqa: E402
     io,
     preset,
 )
-from ringplug.sweep import SweepSpec, run_sweeps  # noqa: E402
+from ringplug.sweep import SweepSpec, gather_sweep, run_sweeps  # noqa: E402
 
 SATURN_MASS = 5.68e26  # kg
 SATURN_DENSITY = 687.0  # kg/m^3
@@ -286,6 +293,8 @@ def collect(case: Case, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]
                              "steady": str(r.get("steady")) == "True",
                              "t_steady": r.get("t_steady", math.nan),
                              "reason": r.get("steady_reason", r.get("error", ""))}
+        if d["status"] != "ok":  # failed, incomplete or not run: say which
+            d["reason"] = f"{d['status']}: {r['error']}" if r.get("error") else d["status"]
         d["N"] = d["orbits"] = math.nan
         if d["status"] == "ok":
             ts = io.read_run(d["file"]).timeseries
@@ -306,29 +315,45 @@ def collect(case: Case, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]
 def run_rings(args: argparse.Namespace) -> None:
     """The ring runs, their table, ratios and figures (``--run``)."""
     out = args.out
-    os.makedirs(out, exist_ok=True)
     cs = cases(args.chariklo_density)
     specs = {}
     for i, c in enumerate(cs):
         base = run_config(c, i, args)
         specs[c.key] = SweepSpec(base=base, grid={"gravity": ["none", "cutoff"]},
                                  output_dir=os.path.join(out, "runs", c.key), retries=1)
-    n_runs = sum(len(s.runs()) for s in specs.values())
+    chosen = {k: s for k, s in rp.select_sweeps(specs, args).items() if s is not None}
+    os.makedirs(out, exist_ok=True)  # once --only is known to be good
+    n_runs = sum(len(s.runs()) for s in chosen.values())
     size = "full (Table 2)" if args.full else "default"
-    print(f"\nRing runs ({size} size): {n_runs} runs on Dask ...")
-    timing = run_all(specs, args)
-    print(f"{n_runs} runs in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s of worker CPU "
-          f"on {timing['workers']} workers")
-    res = {c.key: collect(c, rp.read_table(timing["tables"][c.key])) for c in cs}
-    first = rp.read_table(timing["tables"][cs[0].key])[0]
-    cfg = io.read_run(first["file"]).config
-    n_part = res[cs[0].key]["none"]["N"]
+    if args.analyse_only:
+        print(f"\nRing runs ({size} size): {n_runs} runs gathered from {out}, none run")
+        timing = {"tables": {k: gather_sweep(s) for k, s in chosen.items()},
+                  "wall": math.nan, "cpu": math.nan, "workers": 0}
+    elif chosen:
+        print(f"\nRing runs ({size} size): {n_runs} runs on Dask ...")
+        timing = run_all(chosen, args)
+        print(f"{n_runs} runs in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s of worker "
+              f"CPU on {timing['workers']} workers")
+    else:
+        timing = {"tables": {}, "wall": 0.0, "cpu": 0.0, "workers": 0}
+    res = {c.key: collect(c, rp.read_table(timing["tables"][c.key]))
+           if c.key in timing["tables"] else {} for c in cs}
+    finished = [d for r in res.values() for d in r.values() if d["status"] == "ok"]
+    cfg = specs[cs[0].key].base  # the runs' shared size (each body's own dt and seed)
+    n_part = next((d["N"] for d in finished), math.nan)
     orbits = cfg["orbits"]
-    meta = (f"T1 box {cfg['box_x']:g} x {cfg['box_y']:g} r_p, N = {n_part:g}, "
-            f"r_p = {PARTICLE['radius']:g} m, ρ_p = {PARTICLE['particle_density']:g} kg/m³, "
-            f"ε = {PARTICLE['eps_n']}, {orbits:g} orbits per run, dt = P/{STEPS_PER_ORBIT:.0f}, "
-            f"SG = cut-off gravity {50:g} r_p every 50 steps; {n_runs} runs in "
-            f"{timing['wall']:.0f} s wall, {timing['cpu']:.0f} s worker CPU")
+    if args.analyse_only:
+        how = (f"analysed from the files present: {len(finished)} of {n_runs} runs "
+               "finished (--analyse-only, none run here)")
+    else:
+        how = (f"{n_runs} runs in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s worker "
+               "CPU")
+    meta = (f"T1 box {cfg['box_x']:g} x {cfg['box_y']:g} r_p, N = "
+            + (f"{n_part:g}" if math.isfinite(n_part) else "? (no run finished)")
+            + f", r_p = {PARTICLE['radius']:g} m, ρ_p = {PARTICLE['particle_density']:g} "
+            f"kg/m³, ε = {PARTICLE['eps_n']}, {orbits:g} orbits per run, "
+            f"dt = P/{STEPS_PER_ORBIT:.0f}, SG = cut-off gravity {50:g} r_p every 50 steps; "
+            + how)
     write_runs_table(os.path.join(out, "chariklo-runs"), cs, res, meta)
     write_ratio_table(os.path.join(out, "chariklo-ratios"), cs, res, meta)
     plot_runs(os.path.join(out, "chariklo-runs.png"), cs, res, timing["tables"])
@@ -360,6 +385,8 @@ def write_runs_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
             row += [contacts, d["orbits"], d["reason"]]
             rows.append(row)
             steady = f"yes, from {ts:.1f}" if d["steady"] else "**no**"
+            if d["status"] != "ok":
+                steady = f"**{d['status']}**"
             rhs = f"{rh['r_h']:.3f} ({rh['r_h_kepler']:.3f})"
             md.append([c.label, lab, f"{c.r / 1e3:.1f}", f"{row[3]:.2f}", f"{f.Omega:.4e}",
                        f"{row[5]:.4f}", f"{row[6]:.4f}", rhs,
@@ -386,7 +413,10 @@ def write_ratio_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
     for num, den, what in PAIRS:
         for g, lab in GRAVITY.items():
             a, b = res[num].get(g), res[den].get(g)
-            if a is None or b is None:
+            if a is None or b is None or a["status"] != "ok" or b["status"] != "ok":
+                for q in QUANTITIES:  # left out by --only, or not finished
+                    rows.append([what, lab, q, math.nan, math.nan, math.nan, math.nan, "no",
+                                 "not evaluated: runs missing"])
                 continue
             steady = a["steady"] and b["steady"]
             for q in QUANTITIES:
@@ -509,6 +539,7 @@ def main(argv: list[str] | None = None) -> None:
     r.add_argument("--output-every", type=float, default=0.25, metavar="ORBITS",
                    help="time-series cadence in orbits (default 0.25)")
     r.add_argument("--seed", type=int, default=1, help="seed of the initial conditions")
+    rp.add_selection_options(r)
     args = p.parse_args(argv)
     for name in ("orbits", "tau", "box", "output_every"):
         v = getattr(args, name)

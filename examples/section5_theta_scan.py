@@ -17,13 +17,20 @@ c_x/κ model), fig9.png (p_x parts), fig10.png (T1 vs T2), fig11a.png (Q),
 section5.csv/.md (every number plotted) and claims.md/.csv (each claim of Sec. 5,
 its measured value and whether it holds), plus the runs' HDF5 files.
 
+Part of it: ``--only theta=0.5,5 --only box=T1`` runs those runs only (any grid key:
+theta, box, gravity); ``--analyse-only`` runs nothing and makes the figures and
+tables from the run files present (missing points blank, claims that need them "not
+evaluated: runs missing").
+
 Run:  python examples/section5_theta_scan.py [--full] [--out DIR] [--scheduler ADDR]
+                                             [--only KEY=V1,V2 ...] [--analyse-only]
 """
 
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 
 import _repro as rp
 import matplotlib.pyplot as plt
@@ -63,14 +70,14 @@ def ratio_spread(a: np.ndarray, b: np.ndarray) -> float:
 def main(argv: list[str] | None = None) -> None:
     args = rp.parser(__doc__).parse_args(argv)
     out = args.out or "repro-section5"
-    os.makedirs(out, exist_ok=True)
     th = rp.THETAS
     rows = rp.run_grid("runs", rp.with_t_end(base_config(args.full), args),
                        {"theta": th, "box": ["T1", "T2"], "gravity": ["none", "cutoff"]},
                        out, args)
     failed = [r for r in rows if r["status"] != "ok"]
     if failed:
-        print(f"{len(failed)} runs failed; their points are missing")
+        print(f"{len(failed)} runs not finished ({rp.status_text(failed)}); their points "
+              "are missing")
     rp.add_spreading_rate(rows)
     fr = frequencies(th)
 
@@ -184,103 +191,183 @@ def main(argv: list[str] | None = None) -> None:
 
     # -- the claims -------------------------------------------------------------------
     claims = []
+    verdict = {True: "yes", False: "no", None: "cannot tell"}
 
-    def claim(text: str, measured: str, holds: bool | None) -> None:
-        claims.append([text, measured, {True: "yes", False: "no", None: "cannot tell"}[holds]])
+    def claim(text: str, needs: list[tuple[str, str]],
+              evaluate: Callable[[], tuple[str, bool | None]]) -> None:
+        """Evaluate a claim that reads the (box, gravity) series ``needs``, if their runs
+        all finished; otherwise say so."""
+        missing = sum(r.get("status") != "ok" for b, g in needs for r in runs[(b, g)])
+        if missing:
+            claims.append([text, f"not evaluated: runs missing ({missing} of "
+                           f"{len(needs) * len(th)} not finished)", "not evaluated"])
+            return
+        try:
+            measured, holds = evaluate()
+        except (ValueError, np.linalg.LinAlgError) as exc:  # e.g. a quantity NaN at every θ
+            claims.append([text, f"not evaluated: {exc}", "not evaluated"])
+            return
+        claims.append([text, measured, verdict[holds]])
 
     thv = np.array(th)
-    for g in ("none", "cutoff"):
+
+    def fig5a_shape(g: str) -> tuple[str, bool]:
         tv, tve = col("T1", g, "t_v")
         i = int(np.nanargmin(tv))
         interior = 0 < i < len(th) - 1 and tv[0] - tv[i] > 2 * math.hypot(tve[0], tve[i]) \
             and tv[-1] - tv[i] > 2 * math.hypot(tve[-1], tve[i])
-        claim(f"Fig 5a ({lab[g]}): t_v first falls with θ, has a minimum, then rises",
-              f"t_v = {tv[0]:.2f} (θ=0.4), min {tv[i]:.2f} at θ={th[i]}, {tv[-1]:.2f} (θ=5)",
-              bool(interior))
-    i_ng = int(np.nanargmin(col("T1", "none", "t_v")[0]))
-    i_sg = int(np.nanargmin(col("T1", "cutoff", "t_v")[0]))
-    claim("Fig 5a: the minimum of t_v is at a lower θ with self-gravity",
-          f"θ_min NG = {th[i_ng]}, SG = {th[i_sg]}", th[i_sg] < th[i_ng])
-    d = col("T1", "cutoff", "t_v")[0] - col("T1", "none", "t_v")[0]
-    claim("Fig 5a: t_v(SG) > t_v(NG) at every θ", f"SG − NG = {np.round(d, 2).tolist()}",
-          bool(np.all(d > 0)))
-    claim("Fig 5a: the SG − NG difference grows towards prolate θ",
-          f"slope of (SG − NG) vs ln θ = {np.polyfit(np.log(thv), d, 1)[0]:.3g} r_p",
-          bool(np.polyfit(np.log(thv), d, 1)[0] > 0))
+        return (f"t_v = {tv[0]:.2f} (θ=0.4), min {tv[i]:.2f} at θ={th[i]}, {tv[-1]:.2f} (θ=5)",
+                bool(interior))
+
     for g in ("none", "cutoff"):
+        claim(f"Fig 5a ({lab[g]}): t_v first falls with θ, has a minimum, then rises",
+              [("T1", g)], lambda g=g: fig5a_shape(g))
+
+    def fig5a_minimum() -> tuple[str, bool]:
+        i_ng = int(np.nanargmin(col("T1", "none", "t_v")[0]))
+        i_sg = int(np.nanargmin(col("T1", "cutoff", "t_v")[0]))
+        return f"θ_min NG = {th[i_ng]}, SG = {th[i_sg]}", th[i_sg] < th[i_ng]
+
+    t1_both = [("T1", "none"), ("T1", "cutoff")]
+    claim("Fig 5a: the minimum of t_v is at a lower θ with self-gravity", t1_both,
+          fig5a_minimum)
+
+    def tv_diff() -> np.ndarray:
+        return col("T1", "cutoff", "t_v")[0] - col("T1", "none", "t_v")[0]
+
+    claim("Fig 5a: t_v(SG) > t_v(NG) at every θ", t1_both,
+          lambda: (f"SG − NG = {np.round(tv_diff(), 2).tolist()}", bool(np.all(tv_diff() > 0))))
+    claim("Fig 5a: the SG − NG difference grows towards prolate θ", t1_both,
+          lambda: (f"slope of (SG − NG) vs ln θ = "
+                   f"{np.polyfit(np.log(thv), tv_diff(), 1)[0]:.3g} r_p",
+                   bool(np.polyfit(np.log(thv), tv_diff(), 1)[0] > 0)))
+
+    def fig5b(g: str) -> tuple[str, bool]:
         cv = ratio_spread(col("T1", g, "t_v")[0], col("T1", g, "c_z")[0] / fr["nu"])
         rho = np.corrcoef(col("T1", g, "t_v")[0], col("T1", g, "c_z")[0] / fr["nu"])[0, 1]
-        claim(f"Fig 5b ({lab[g]}): t_v ∝ c_z/ν (eq. 10)",
-              f"t_v ν/c_z varies by {100 * cv:.1f}% over θ; correlation {rho:.3f}",
-              bool(cv < 0.1))
+        return (f"t_v ν/c_z varies by {100 * cv:.1f}% over θ; correlation {rho:.3f}",
+                bool(cv < 0.1))
+
     for g in ("none", "cutoff"):
+        claim(f"Fig 5b ({lab[g]}): t_v ∝ c_z/ν (eq. 10)", [("T1", g)], lambda g=g: fig5b(g))
+
+    def fig6(g: str) -> tuple[str, bool]:
         s, c = col("T1", g, "p_z_str")[0], col("T1", g, "p_z_coll")[0]
-        claim(f"Fig 6 ({lab[g]}): the streaming part dominates p_z at most θ",
-              f"p_z,str > p_z,coll at {int(np.sum(s > c))} of {len(th)} θ; "
-              f"coll/str = {np.round(c / s, 2).tolist()}", bool(np.sum(s > c) > len(th) / 2))
+        return (f"p_z,str > p_z,coll at {int(np.sum(s > c))} of {len(th)} θ; "
+                f"coll/str = {np.round(c / s, 2).tolist()}", bool(np.sum(s > c) > len(th) / 2))
+
+    for g in ("none", "cutoff"):
+        claim(f"Fig 6 ({lab[g]}): the streaming part dominates p_z at most θ", [("T1", g)],
+              lambda g=g: fig6(g))
+
+    def fig7a(box: str, g: str) -> tuple[str, bool]:
+        m, e = col(box, g, "T_g")
+        arrow, el = rp.trend(th, m, e)
+        lo = np.polyfit(np.log(thv[thv <= 1]), np.log(m[thv <= 1]), 1)[0]
+        hi = np.polyfit(np.log(thv[thv >= 1]), np.log(m[thv >= 1]), 1)[0]
+        return (f"trend {arrow}; d ln T_g/d ln θ = {lo:.2f} (θ≤1), {hi:.2f} (θ≥1)",
+                arrow.startswith("↓") and lo < hi)
+
     for box in ("T1", "T2"):
         for g in ("none", "cutoff"):
-            m, e = col(box, g, "T_g")
-            arrow, el = rp.trend(th, m, e)
-            lo = np.polyfit(np.log(thv[thv <= 1]), np.log(m[thv <= 1]), 1)[0]
-            hi = np.polyfit(np.log(thv[thv >= 1]), np.log(m[thv >= 1]), 1)[0]
             claim(f"Fig 7a/10 ({box} {lab[g]}): T_g falls monotonically with θ, more steeply "
-                  "for θ < 1", f"trend {arrow}; d ln T_g/d ln θ = {lo:.2f} (θ≤1), "
-                  f"{hi:.2f} (θ≥1)", arrow.startswith("↓") and lo < hi)
-    for box in ("T1",):
-        dn = col(box, "cutoff", "omega_c")[0] - col(box, "none", "omega_c")[0]
-        ratio = col(box, "cutoff", "omega_c")[0] / col(box, "none", "omega_c")[0]
-        claim("Fig 7b: self-gravity raises ω_c at every θ",
-              f"ω_c(SG)/ω_c(NG) = {np.round(ratio, 2).tolist()}", bool(np.all(dn > 0)))
-        claim("Fig 7b: the SG − NG difference in ω_c grows with θ",
-              f"slope of ln(SG/NG) vs ln θ = {np.polyfit(np.log(thv), np.log(ratio), 1)[0]:.3g}",
-              bool(np.polyfit(np.log(thv), np.log(ratio), 1)[0] > 0))
-    for g in ("none", "cutoff"):
+                  "for θ < 1", [(box, g)], lambda box=box, g=g: fig7a(box, g))
+
+    def omega_ratio() -> np.ndarray:
+        return col("T1", "cutoff", "omega_c")[0] / col("T1", "none", "omega_c")[0]
+
+    def fig7b_raised() -> tuple[str, bool]:
+        dn = col("T1", "cutoff", "omega_c")[0] - col("T1", "none", "omega_c")[0]
+        return f"ω_c(SG)/ω_c(NG) = {np.round(omega_ratio(), 2).tolist()}", bool(np.all(dn > 0))
+
+    claim("Fig 7b: self-gravity raises ω_c at every θ", t1_both, fig7b_raised)
+    claim("Fig 7b: the SG − NG difference in ω_c grows with θ", t1_both,
+          lambda: (f"slope of ln(SG/NG) vs ln θ = "
+                   f"{np.polyfit(np.log(thv), np.log(omega_ratio()), 1)[0]:.3g}",
+                   bool(np.polyfit(np.log(thv), np.log(omega_ratio()), 1)[0] > 0)))
+
+    def fig8a(g: str) -> tuple[str, bool]:
         m, e = col("T2", g, "w_r")
         arrow, el = rp.trend(th, m, e)
-        claim(f"Fig 8a ({lab[g]}): w_r falls with θ (T2)",
-              f"w_r = {np.round(m, 1).tolist()} r_p; trend {arrow}", arrow.startswith("↓"))
-    dw = col("T2", "cutoff", "w_r")[0] - col("T2", "none", "w_r")[0]
-    claim("Fig 8a: w_r(SG) > w_r(NG)", f"SG − NG = {np.round(dw, 1).tolist()} r_p",
-          bool(np.all(dw > 0)))
+        return f"w_r = {np.round(m, 1).tolist()} r_p; trend {arrow}", arrow.startswith("↓")
+
     for g in ("none", "cutoff"):
+        claim(f"Fig 8a ({lab[g]}): w_r falls with θ (T2)", [("T2", g)], lambda g=g: fig8a(g))
+
+    t2_both = [("T2", "none"), ("T2", "cutoff")]
+
+    def fig8a_sg() -> tuple[str, bool]:
+        dw = col("T2", "cutoff", "w_r")[0] - col("T2", "none", "w_r")[0]
+        return f"SG − NG = {np.round(dw, 1).tolist()} r_p", bool(np.all(dw > 0))
+
+    claim("Fig 8a: w_r(SG) > w_r(NG)", t2_both, fig8a_sg)
+
+    def fig8b(g: str) -> tuple[str, bool | None]:
         w = col("T2", g, "w_r")[0]
         model = col("T2", g, "c_x")[0] / fr["kappa"]
         spread = np.nanmax(w) / np.nanmin(w) - 1
         rho = np.corrcoef(w, model)[0, 1]
-        claim(f"Fig 8b ({lab[g]}): w_r ∝ c_x/κ (eq. 11)",
-              f"correlation of w_r with c_x/κ {rho:.3f}; w_r varies by only "
-              f"{100 * spread:.1f}% over θ", None if spread < 0.05 else bool(rho > 0.9))
+        return (f"correlation of w_r with c_x/κ {rho:.3f}; w_r varies by only "
+                f"{100 * spread:.1f}% over θ", None if spread < 0.05 else bool(rho > 0.9))
+
     for g in ("none", "cutoff"):
+        claim(f"Fig 8b ({lab[g]}): w_r ∝ c_x/κ (eq. 11)", [("T2", g)], lambda g=g: fig8b(g))
+
+    def fig9_trends(g: str) -> tuple[str, str]:
         s, c = col("T2", g, "p_x_str")[0], col("T2", g, "p_x_coll")[0]
         ts_, _ = rp.trend(th, s, col("T2", g, "p_x_str")[1])
         tc_, _ = rp.trend(th, c, col("T2", g, "p_x_coll")[1])
-        claim(f"Fig 9 ({lab[g]}): streaming dominates p_x", f"p_x,str > p_x,coll at "
-              f"{int(np.sum(s > c))} of {len(th)} θ", bool(np.sum(s > c) > len(th) / 2))
+        return ts_, tc_
+
+    def fig9_dominates(g: str) -> tuple[str, bool]:
+        s, c = col("T2", g, "p_x_str")[0], col("T2", g, "p_x_coll")[0]
+        return (f"p_x,str > p_x,coll at {int(np.sum(s > c))} of {len(th)} θ",
+                bool(np.sum(s > c) > len(th) / 2))
+
+    for g in ("none", "cutoff"):
+        claim(f"Fig 9 ({lab[g]}): streaming dominates p_x", [("T2", g)],
+              lambda g=g: fig9_dominates(g))
         if g == "none":
-            claim("Fig 9a (NG): p_x,str and p_x,coll both fall with θ",
-                  f"trends str {ts_}, coll {tc_}", ts_.startswith("↓") and tc_.startswith("↓"))
+            def fig9a() -> tuple[str, bool]:
+                ts_, tc_ = fig9_trends("none")
+                return f"trends str {ts_}, coll {tc_}", ts_.startswith("↓") and tc_.startswith("↓")
+
+            claim("Fig 9a (NG): p_x,str and p_x,coll both fall with θ", [("T2", g)], fig9a)
         else:
-            claim("Fig 9b (SG): p_x,coll rises and p_x,str falls with θ",
-                  f"trends str {ts_}, coll {tc_}", ts_.startswith("↓") and tc_.startswith("↑"))
+            def fig9b() -> tuple[str, bool]:
+                ts_, tc_ = fig9_trends("cutoff")
+                return f"trends str {ts_}, coll {tc_}", ts_.startswith("↓") and tc_.startswith("↑")
+
+            claim("Fig 9b (SG): p_x,coll rises and p_x,str falls with θ", [("T2", g)], fig9b)
+
+    def t2_over_t1(g: str, q: str) -> np.ndarray:
+        return col("T2", g, q)[0] / col("T1", g, q)[0]
+
     for q in ("t_v", "T_g", "omega_c"):
-        r = col("T2", "none", q)[0] / col("T1", "none", q)[0]
         claim(f"Fig 10 (NG): {q} nearly the same in T1 and T2",
-              f"T2/T1 = {np.nanmin(r):.2f} … {np.nanmax(r):.2f}",
-              bool(np.all(np.abs(r - 1) < 0.15)))
-    r = col("T2", "cutoff", "t_v")[0] / col("T1", "cutoff", "t_v")[0]
-    claim("Fig 10 (SG): t_v about the same in T1 and T2",
-          f"T2/T1 = {np.nanmin(r):.2f} … {np.nanmax(r):.2f}", bool(np.all(np.abs(r - 1) < 0.15)))
+              [("T1", "none"), ("T2", "none")],
+              lambda q=q: (f"T2/T1 = {np.nanmin(t2_over_t1('none', q)):.2f} … "
+                           f"{np.nanmax(t2_over_t1('none', q)):.2f}",
+                           bool(np.all(np.abs(t2_over_t1("none", q) - 1) < 0.15))))
+    sg_boxes = [("T1", "cutoff"), ("T2", "cutoff")]
+    claim("Fig 10 (SG): t_v about the same in T1 and T2", sg_boxes,
+          lambda: (f"T2/T1 = {np.nanmin(t2_over_t1('cutoff', 't_v')):.2f} … "
+                   f"{np.nanmax(t2_over_t1('cutoff', 't_v')):.2f}",
+                   bool(np.all(np.abs(t2_over_t1("cutoff", "t_v") - 1) < 0.15))))
     for q in ("T_g", "omega_c"):
-        r = col("T2", "cutoff", q)[0] / col("T1", "cutoff", q)[0]
-        claim(f"Fig 10 (SG): {q} significantly lower in T2 than in T1",
-              f"T2/T1 = {np.round(r, 2).tolist()}", bool(np.all(r < 0.9)))
-    for box in ("T1", "T2"):
+        claim(f"Fig 10 (SG): {q} significantly lower in T2 than in T1", sg_boxes,
+              lambda q=q: (f"T2/T1 = {np.round(t2_over_t1('cutoff', q), 2).tolist()}",
+                           bool(np.all(t2_over_t1("cutoff", q) < 0.9))))
+
+    def fig11a(box: str) -> tuple[str, bool]:
         m, e = col(box, "cutoff", "Q")
         arrow, _ = rp.trend(th, m, e)
+        return (f"Q = {np.round(m, 2).tolist()}; trend {arrow}",
+                arrow.startswith("↓") and bool(np.nanmin(m) > 2))
+
+    for box in ("T1", "T2"):
         claim(f"Fig 11a ({box}): Q falls with θ; at τ0 = 0.05 too high for wakes",
-              f"Q = {np.round(m, 2).tolist()}; trend {arrow}",
-              arrow.startswith("↓") and bool(np.nanmin(m) > 2))
+              [(box, "cutoff")], lambda box=box: fig11a(box))
     rp.write_table(os.path.join(out, "claims"), ["claim", "measured", "holds"], claims)
 
 

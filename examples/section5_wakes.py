@@ -16,7 +16,12 @@ Wake strength is measured as the clumping var(n)/mean(n) − 1 of the counts in
 second half of each run.  Writes fig11b.png, fig12.png, wakes.csv/.md and claims.md/.csv
 into the output directory (default ``repro-wakes``).
 
+Part of it: ``--only box=T2 --only theta=0.5,5`` runs Fig. 12's pair only (box is a
+key of the two sweeps' bases: the T1 sweep is left out); ``--analyse-only`` runs
+nothing and makes the figures and tables from the run files present.
+
 Run:  python examples/section5_wakes.py [--full] [--out DIR] [--scheduler ADDR]
+                                        [--only KEY=V1,V2 ...] [--analyse-only]
 """
 
 from __future__ import annotations
@@ -47,7 +52,6 @@ def wake_strength(file: str, lx: float, ly: float) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> None:
     args = rp.parser(__doc__).parse_args(argv)
     out = args.out or "repro-wakes"
-    os.makedirs(out, exist_ok=True)
     th = rp.THETAS
     side = 300.0 if args.full else 100.0
     t_end = 2.5e6 if args.full else 10 * rp.PERIOD_SPHERE
@@ -56,9 +60,10 @@ def main(argv: list[str] | None = None) -> None:
     boxes = {"T1": {"box": "T1", "box_x": side, "box_y": side},
              "T2": {"box": "T2", "box_x": 10 * side, "box_y": side, "strip": side}}
     runs = {}
+    grids = {b: (rp.with_t_end({**base, **geo}, args), {"theta": th}) for b, geo in boxes.items()}
+    by_box = rp.run_grids(grids, out, args)
     for b, geo in boxes.items():
-        rows = rp.run_grid(b, rp.with_t_end({**base, **geo}, args), {"theta": th}, out, args)
-        got = {r["theta"]: r for r in rows}
+        got = {r["theta"]: r for r in by_box[b]}
         runs[b] = [got.get(t, {}) for t in th]
         for r in runs[b]:
             if r.get("status") == "ok":
@@ -100,6 +105,15 @@ def main(argv: list[str] | None = None) -> None:
     rp.write_table(os.path.join(out, "wakes"), header, table)
     claims = []
     for box in runs:
+        missing = sum(r.get("status") != "ok" for r in runs[box])
+        if missing:  # every claim of a box reads all its θ
+            note = f"not evaluated: runs missing ({missing} of {len(th)} not finished)"
+            claims += [[f"Fig 11b ({box}): Q falls with θ at τ0 = 0.5", note, "not evaluated"],
+                       [f"Sec 5.3 ({box}): wakes at τ0 = 0.5 (clumping > 0, Q ≲ 2)", note,
+                        "not evaluated"],
+                       [f"Fig 12 ({box}): wakes stronger at θ = 5 than at θ = 0.5", note,
+                        "not evaluated"]]
+            continue
         q, qe = rp.column(runs[box], "Q")
         arrow, el = rp.trend(th, q, qe)
         claims.append([f"Fig 11b ({box}): Q falls with θ at τ0 = 0.5",

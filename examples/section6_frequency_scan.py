@@ -18,7 +18,13 @@ figD23.png (|ξ|, s_wr), scan.csv/.md (every number) and tableD4.md/.csv (the Ta
 D.4 trends measured as arrows next to the paper's) into the output directory
 (default ``repro-section6``).
 
+Part of it: ``--only 'scaled_frequencies=[1,1,1],[0.6,1,1]'`` runs those points only
+(the grid key is the list [κ*, Ω*, ν*]); ``--analyse-only`` runs nothing and makes the
+figures and tables from the run files present (a scan with a run missing gets no
+Table D.4 arrow: "not evaluated: runs missing").
+
 Run:  python examples/section6_frequency_scan.py [--full] [--out DIR] [--scheduler ADDR]
+                                                 [--only KEY=V1,V2 ...] [--analyse-only]
 """
 
 from __future__ import annotations
@@ -54,7 +60,6 @@ def scaled(scan: str, v: float) -> list[float]:
 def main(argv: list[str] | None = None) -> None:
     args = rp.parser(__doc__).parse_args(argv)
     out = args.out or "repro-section6"
-    os.makedirs(out, exist_ok=True)
     points = []
     for s, vals in SCANS.items():
         points += [scaled(s, v) for v in vals if scaled(s, v) not in points]
@@ -122,6 +127,11 @@ def main(argv: list[str] | None = None) -> None:
     for q, paper in PAPER_D4.items():
         row = [q]
         for s, p in zip(SCANS, paper, strict=True):
+            missing = sum(r.get("status") != "ok" for r in series[s])
+            if missing:  # a trend over part of the scan is not the paper's trend
+                row += [p, f"not evaluated: runs missing ({missing} of {len(SCANS[s])})",
+                        "not evaluated"]
+                continue
             m, e = rp.column(series[s], q)
             arrow, el = rp.trend(SCANS[s], m, e)
             same = arrow[:1] == p[:1]
@@ -132,7 +142,9 @@ def main(argv: list[str] | None = None) -> None:
     header = ["property"] + [f"{s} {c}" for s in ("κ*", "Ω*", "ν*")
                              for c in ("paper", "measured (elasticity)", "same sign")]
     rp.write_table(os.path.join(out, "tableD4"), header, d4)
-    print(f"Table D.4: {agree} of {total} trend directions agree with the paper")
+    skipped = len(PAPER_D4) * len(SCANS) - total
+    print(f"Table D.4: {agree} of {total} trend directions agree with the paper"
+          + (f" ({skipped} not evaluated: runs missing)" if skipped else ""))
 
 
 if __name__ == "__main__":
