@@ -53,6 +53,9 @@ def averages(file: str) -> dict[str, tuple[float, float]]:
     for q, y in series.items():
         y = y[sel]
         y = y[np.isfinite(y)]
+        if len(y) < 4:  # a run too short to average (e.g. --t-end for a smoke test)
+            out[q] = (math.nan, math.nan)
+            continue
         b = block_average(y)
         out[q] = (float(b.mean), float(b.error))
     return out

@@ -104,30 +104,34 @@ def main(argv: list[str] | None = None) -> None:
              for box in runs for t, r in zip(th, runs[box], strict=True)]
     rp.write_table(os.path.join(out, "wakes"), header, table)
     claims = []
+
+    def not_evaluated(text: str, rs: list[dict]) -> bool:
+        """Record ``text`` as not evaluated if a run of ``rs`` did not finish."""
+        missing = sum(r.get("status") != "ok" for r in rs)
+        if missing:
+            claims.append([text, f"not evaluated: runs missing ({missing} of {len(rs)} not "
+                           "finished)", "not evaluated"])
+        return bool(missing)
+
     for box in runs:
-        missing = sum(r.get("status") != "ok" for r in runs[box])
-        if missing:  # every claim of a box reads all its θ
-            note = f"not evaluated: runs missing ({missing} of {len(th)} not finished)"
-            claims += [[f"Fig 11b ({box}): Q falls with θ at τ0 = 0.5", note, "not evaluated"],
-                       [f"Sec 5.3 ({box}): wakes at τ0 = 0.5 (clumping > 0, Q ≲ 2)", note,
-                        "not evaluated"],
-                       [f"Fig 12 ({box}): wakes stronger at θ = 5 than at θ = 0.5", note,
-                        "not evaluated"]]
-            continue
         q, qe = rp.column(runs[box], "Q")
-        arrow, el = rp.trend(th, q, qe)
-        claims.append([f"Fig 11b ({box}): Q falls with θ at τ0 = 0.5",
-                       f"Q = {np.round(q, 2).tolist()}; trend {arrow}",
-                       "yes" if arrow.startswith("↓") else "no"])
         c, ce = rp.column(runs[box], "clump")
-        claims.append([f"Sec 5.3 ({box}): wakes at τ0 = 0.5 (clumping > 0, Q ≲ 2)",
-                       f"clumping {np.nanmin(c):.2f} … {np.nanmax(c):.2f}, Q ≤ {np.nanmax(q):.2f}",
-                       "yes" if np.all(c > 3 * ce) and np.nanmax(q) < 2.5 else "no"])
+        text = f"Fig 11b ({box}): Q falls with θ at τ0 = 0.5"
+        if not not_evaluated(text, runs[box]):
+            arrow, el = rp.trend(th, q, qe)
+            claims.append([text, f"Q = {np.round(q, 2).tolist()}; trend {arrow}",
+                           "yes" if arrow.startswith("↓") else "no"])
+        text = f"Sec 5.3 ({box}): wakes at τ0 = 0.5 (clumping > 0, Q ≲ 2)"
+        if not not_evaluated(text, runs[box]):
+            claims.append([text, f"clumping {np.nanmin(c):.2f} … {np.nanmax(c):.2f}, "
+                           f"Q ≤ {np.nanmax(q):.2f}",
+                           "yes" if np.all(c > 3 * ce) and np.nanmax(q) < 2.5 else "no"])
         i, j = th.index(0.5), th.index(5.0)
-        stronger = c[j] - c[i] > 2 * math.hypot(ce[i], ce[j])
-        claims.append([f"Fig 12 ({box}): wakes stronger at θ = 5 than at θ = 0.5",
-                       f"clumping {c[i]:.2f} ± {ce[i]:.2f} (θ=0.5), {c[j]:.2f} ± {ce[j]:.2f} (θ=5)",
-                       "yes" if stronger else "no"])
+        text = f"Fig 12 ({box}): wakes stronger at θ = 5 than at θ = 0.5"
+        if not not_evaluated(text, [runs[box][i], runs[box][j]]):  # the pair alone
+            stronger = c[j] - c[i] > 2 * math.hypot(ce[i], ce[j])
+            claims.append([text, f"clumping {c[i]:.2f} ± {ce[i]:.2f} (θ=0.5), {c[j]:.2f} ± "
+                           f"{ce[j]:.2f} (θ=5)", "yes" if stronger else "no"])
     rp.write_table(os.path.join(out, "claims"), ["claim", "measured", "holds"], claims)
 
 

@@ -148,3 +148,88 @@ def test_tidal_r_h_is_one_at_the_roche_radius_of_an_oblate_body() -> None:
     rh = ns["roche_parameter"](chariklo.frequencies(r_roche), 900.0)
     assert rh["r_h"] == pytest.approx(1.0, rel=1e-9)
     assert abs(rh["r_h_kepler"] - 1.0) > 1e-3
+
+
+# -- part of a reproduction: --only and --analyse-only ------------------------------
+
+EXAMPLES = SCRIPT.parent
+
+
+def test_a_script_makes_its_tables_and_figures_from_no_runs_at_all(tmp_path: Path) -> None:
+    # --analyse-only on an empty directory: nothing runs, every point is missing and
+    # every claim says it was not evaluated.
+    out = tmp_path / "wakes"
+    res = subprocess.run([sys.executable, str(EXAMPLES / "section5_wakes.py"), "--analyse-only",
+                          "--out", str(out)], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "Traceback" not in res.stderr
+    wakes = read(out / "wakes.csv")
+    assert len(wakes) == 16 and all(math.isnan(float(r["Q"])) for r in wakes)
+    claims = read(out / "claims.csv")
+    assert len(claims) == 6
+    assert all(r["holds"] == "not evaluated" and r["measured"].startswith(
+        "not evaluated: runs missing (") for r in claims)
+    assert [r["measured"].split("(")[1] for r in claims][:3] == [
+        "8 of 8 not finished)", "8 of 8 not finished)", "2 of 2 not finished)"]  # Fig 12: a pair
+    for box in ("T1", "T2"):
+        assert {r["status"] for r in read(out / box / "summary.csv")} == {"not run"}
+    for name in ("fig11b.png", "fig12.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert not list(out.rglob("*.h5"))
+
+
+@pytest.mark.parametrize("only, words", [
+    ("box=T3", ["--only: box = T3", "their values: T1, T2"]),
+    ("bxo=T2", ["--only: bxo (did you mean box?)", "grid keys: theta"]),
+    ("theta", ["--only", "KEY=V1,V2"]),
+])
+def test_a_bad_only_stops_a_script_in_one_line_before_anything_is_written(
+        tmp_path: Path, only: str, words: list[str]) -> None:
+    res = subprocess.run([sys.executable, str(EXAMPLES / "section5_wakes.py"), "--only", only,
+                          "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                         timeout=120, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_analyse_only_makes_the_tables_from_the_runs_that_exist(tiny_run: Path,
+                                                                tmp_path: Path) -> None:
+    # The tiny run's files, less the self-gravitating Chariklo ones: the tables keep a
+    # row per body and gravity, the missing runs say so, their ratios are not evaluated.
+    import shutil
+
+    out = tmp_path / "part"
+    shutil.copytree(tiny_run / "runs", out / "runs")
+    for body in ("chariklo", "chariklo-sphere"):
+        sg = [r for r in read(out / "runs" / body / "summary.csv") if r["gravity"] == "cutoff"]
+        (out / "runs" / body / sg[0]["file"]).unlink()
+    before = {p: p.stat().st_mtime for p in (out / "runs").rglob("*.h5")}
+    cmd = [sys.executable, str(SCRIPT), "--theta-range", "0.4", "5", "3", "--run",
+           "--analyse-only", "--orbits", "1", "--N", "50", "--output-every", "0.0625",
+           "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert {p: p.stat().st_mtime for p in (out / "runs").rglob("*.h5")} == before  # none ran
+    runs = {(r["body"], r["gravity"]): r for r in read(out / "chariklo-runs.csv")}
+    assert len(runs) == 2 * len(BODIES)
+    for body in ("Chariklo, oblate, 400 km", "Chariklo, sphere, 400 km"):
+        assert runs[(body, "SG")]["steady_reason"] == "not run"
+        assert math.isnan(float(runs[(body, "SG")]["T_g_paper"]))
+        assert math.isfinite(float(runs[(body, "NG")]["T_g_paper"]))
+    full = {(r["body"], r["gravity"]): r for r in read(tiny_run / "chariklo-runs.csv")}
+    key = ("Saturn-like, θ = 1", "SG")
+    assert runs[key]["T_g_paper"] == full[key]["T_g_paper"]  # the same files, the same numbers
+    shape = [r for r in read(out / "chariklo-ratios.csv")
+             if r["pair"].startswith("Chariklo's shape at 400 km")]
+    assert {r["gravity"]: r["verdict"] for r in shape if r["quantity"] == "T_g"}["SG"] == \
+        "not evaluated: runs missing"
+    assert all(r["verdict"] != "not evaluated: runs missing" for r in shape
+               if r["gravity"] == "NG")
+    assert "analysed from the files present: 12 of 14 runs finished" in \
+        (out / "chariklo-runs.md").read_text()

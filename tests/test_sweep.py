@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -173,3 +175,181 @@ def test_a_mistyped_sweep_key_is_refused_with_the_closest_known_key(tmp_path) ->
     path.write_text("[bsae]\ntau0 = 0.1\n[grid]\ntheta = [1.0]\n")
     with pytest.raises(ValueError, match=r"^unknown sweep keys: bsae \(did you mean base\?\)"):
         load_sweep(path)
+
+
+# -- part of a sweep: SweepSpec.only, gather_sweep --------------------------------------
+
+def test_only_keeps_the_whole_sweeps_run_names_in_the_order_listed() -> None:
+    full = SweepSpec(base=BASE, grid={"theta": [0.8, 1.0, 2.0], "gravity": ["none", "tree"]},
+                     output_dir="o")
+    names = {tuple(sorted(c.items())): full.run_name(c) for c in full.runs()}
+    part = full.only({"theta": ["2", 1], "gravity": ["tree"]})
+    # the grid's own values (2.0, not "2"), in the order the selection lists them
+    assert part.grid == {"theta": [2.0, 1.0], "gravity": ["tree"]}
+    assert [c["theta"] for c in part.runs()] == [2.0, 1.0]
+    for c in part.runs():
+        assert part.run_name(c) == names[tuple(sorted(c.items()))]
+    assert full.grid["theta"] == [0.8, 1.0, 2.0]  # the original is left as it was
+    assert full.only({"theta": ["1", "1.0", 1.0]}).grid["theta"] == [1.0]  # one match, once
+
+
+@pytest.mark.parametrize("selection, words", [
+    ({"thta": [1.0]}, ["thta", "did you mean theta", "grid keys: theta, gravity"]),
+    ({"tau0": [0.1]}, ["tau0", "not a grid key"]),  # in the base, not the grid
+    ({"theta": [3.0]}, ["theta = 3.0", "its values: 0.8, 1.0"]),
+    ({"gravity": ["None"]}, ["gravity = None", 'its values: "none", "tree"']),  # exact
+    ({"theta": []}, ["no value", "theta"]),
+])
+def test_only_refuses_a_key_or_value_the_grid_does_not_have(selection, words) -> None:
+    spec = SweepSpec(base=BASE, grid={"theta": [0.8, 1.0], "gravity": ["none", "tree"]},
+                     output_dir="o")
+    with pytest.raises(ValueError) as err:
+        spec.only(selection)
+    text = str(err.value)
+    assert "\n" not in text
+    for w in words:
+        assert w in text, text
+
+
+def test_selection_text_keeps_list_values_whole() -> None:
+    from ringplug.sweep import parse_selection
+
+    assert parse_selection(["theta=0.5,2", "gravity=none", "theta=5"]) == {
+        "theta": ["0.5", "2", "5"], "gravity": ["none"]}
+    sel = parse_selection(["scaled_frequencies=[1,1,1],[0.6, 1, 1]"])
+    assert sel == {"scaled_frequencies": ["[1,1,1]", "[0.6, 1, 1]"]}
+    spec = SweepSpec(base=BASE, grid={"scaled_frequencies": [[1.0, 1.0, 1.0], [0.6, 1.0, 1.0],
+                                                             [1.4, 1.0, 1.0]]}, output_dir="o")
+    assert spec.only(sel).grid["scaled_frequencies"] == [[1.0, 1.0, 1.0], [0.6, 1.0, 1.0]]
+    for bad in ("theta", "theta=", "=1", "theta=,"):
+        with pytest.raises(ValueError, match="KEY=V1,V2"):
+            parse_selection([bad])
+
+
+def _stop_mid_run(config: dict, path) -> float:
+    """Run ``config`` into ``path`` and stop it by SIGTERM once its first checkpoint is
+    written (what a batch scheduler does at the end of a job); return the time of the
+    checkpoint it left, as a resume sees it."""
+    from ringplug import Patch
+    from ringplug.patch import config_from_mapping
+    from ringplug.runner import Interrupted
+
+    def stop() -> None:
+        while not os.path.exists(path):
+            time.sleep(0.02)
+        os.kill(os.getpid(), signal.SIGTERM)  # the run stops after its next checkpoint
+
+    threading.Thread(target=stop, daemon=True).start()
+    with pytest.raises(Interrupted):
+        Patch(config_from_mapping(config), progress=False).run(path, progress=False)
+    return Patch.resume(path).sim.t
+
+
+def test_gather_reports_ok_incomplete_failed_and_not_run_without_running(tmp_path) -> None:
+    from ringplug.sweep import cost_text, failed_runs, gather_sweep, summary_figure
+
+    out = tmp_path / "out"
+    spec = SweepSpec(base=BASE, grid={"orbits": [0.5, 1.0, 1.5, 20.0]}, output_dir=str(out))
+    run_sweep(spec.only({"orbits": [0.5]}), n_workers=1, progress=False)
+    cfg = {c["orbits"]: c for c in spec.runs()}
+    path = {o: out / f"{spec.run_name(c)}.h5" for o, c in cfg.items()}
+    (path[1.5]).write_bytes(b"not a run file")
+    t_ckpt = _stop_mid_run(cfg[20.0], path[20.0])
+    assert 0 < t_ckpt < 0.5 * 20 * 32270.0  # stopped early in a 20-orbit run
+    done = {f: os.path.getmtime(f) for f in out.glob("*.h5")}
+    table = gather_sweep(spec)
+    assert {f: os.path.getmtime(f) for f in out.glob("*.h5")} == done  # nothing ran
+    by = {float(r["orbits"]): r for r in rows(table)}
+    assert [float(r["orbits"]) for r in rows(table)] == [0.5, 1.0, 1.5, 20.0]
+    assert {o: r["status"] for o, r in by.items()} == {
+        0.5: "ok", 1.0: "not run", 1.5: "failed", 20.0: "incomplete"}
+    rec = io.read_run(path[0.5])
+    assert float(by[0.5]["T_g_mean"]) == rec.summary["T_g_mean"]
+    assert float(by[0.5]["cpu_seconds"]) == rec.attrs["cpu_seconds"]
+    assert by[1.0]["file"] == path[1.0].name and by[1.0]["T_g_mean"] == ""
+    assert "not an HDF5 file" in by[1.5]["error"]
+    inc = by[20.0]
+    assert float(inc["t_checkpoint"]) == pytest.approx(t_ckpt, rel=1e-12)
+    period = io.read_run(path[20.0]).body["period"]
+    assert float(inc["done_fraction"]) == pytest.approx(t_ckpt / (20 * period), rel=1e-9)
+    assert inc["error"].startswith(f"checkpoint at t = {t_ckpt:.6g} s of t_end")
+    # the same columns, in the same order, as run_sweep's table for the finished run
+    header = list(rows(table)[0])
+    assert header[:6] == ["orbits", "file", "status", "error", "t_steady", "steady"]
+    assert header.index("T_g_err") == header.index("T_g_mean") + 1
+    assert failed_runs(table) == [path[1.5].name]  # not the incomplete, not the missing
+    text = cost_text(table)
+    assert text.startswith("ringplug sweep: 1 run, ")
+    assert "of the table's 4 runs, 1 incomplete, 1 failed, 1 not run" in text
+    assert summary_figure(table, spec) is not None  # from the one finished run
+
+
+def test_a_subset_run_then_the_whole_sweep_reuses_the_subsets_files(tmp_path) -> None:
+    spec = SweepSpec(base=BASE, grid={"eps_n": [0.1, 0.5]}, output_dir=str(tmp_path / "out"))
+    first = rows(run_sweep(spec.only({"eps_n": ["0.5"]}), n_workers=2, progress=False))
+    assert [(r["eps_n"], r["status"]) for r in first] == [("0.5", "ok")]
+    f = tmp_path / "out" / first[0]["file"]
+    mtime = os.path.getmtime(f)
+    whole = {r["eps_n"]: r for r in rows(run_sweep(spec, n_workers=2, progress=False))}
+    assert set(whole) == {"0.1", "0.5"} and all(r["status"] == "ok" for r in whole.values())
+    assert whole["0.5"]["file"] == first[0]["file"]
+    assert os.path.getmtime(f) == mtime  # read, not run again
+    assert whole["0.5"]["cpu_seconds"] == first[0]["cpu_seconds"]
+    assert whole["0.5"]["T_g_mean"] == first[0]["T_g_mean"]
+
+
+def _cli(*argv: str, cwd) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "ringplug.cli", *argv], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+SWEEP_TOML = ('output_dir = "res"\n[base]\nbox_x = 50.0\nbox_y = 50.0\ntau0 = 0.1\n'
+              'orbits = 0.5\noutput_every = 1613.5\nseed = 1\n[grid]\n'
+              'eps_n = [0.1, 0.5]\ntheta = [0.8, 1.0]\n')
+
+
+@pytest.mark.parametrize("only, words", [
+    ("theta", ["--only", "KEY=V1,V2", "'theta'"]),
+    ("thta=1", ["--only", "thta", "did you mean theta", "grid keys: eps_n, theta"]),
+    ("theta=2", ["--only", "theta = 2", "its values: 0.8, 1.0"]),
+])
+def test_cli_only_refuses_bad_selections_in_one_line_and_writes_nothing(tmp_path, only,
+                                                                        words) -> None:
+    (tmp_path / "s.toml").write_text(SWEEP_TOML)
+    for extra in ([], ["--gather"]):
+        res = _cli("sweep", "s.toml", "--only", only, *extra, cwd=tmp_path)
+        assert res.returncode == 2, res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+        assert lines[0].startswith("ringplug sweep: error: --only: ")
+        for w in words:
+            assert w in lines[0], lines[0]
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_cli_runs_a_subset_and_gathers_the_files_present(tmp_path) -> None:
+    (tmp_path / "s.toml").write_text(SWEEP_TOML)
+    res = _cli("sweep", "s.toml", "--only", "theta=1", "--only", "eps_n=0.5,0.1",
+               "--workers", "2", "--no-progress", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    got = rows(tmp_path / "res" / "summary.csv")
+    # eps_n in the order listed, only theta = 1.0
+    assert [(r["eps_n"], r["theta"], r["status"]) for r in got] == [
+        ("0.5", "1.0", "ok"), ("0.1", "1.0", "ok")]
+    files = {p: os.path.getmtime(p) for p in (tmp_path / "res").glob("*.h5")}
+    assert len(files) == 2
+    res = _cli("sweep", "s.toml", "--gather", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert {p: os.path.getmtime(p) for p in (tmp_path / "res").glob("*.h5")} == files
+    got = rows(res.stdout.strip())
+    assert [(r["eps_n"], r["theta"], r["status"]) for r in got] == [
+        ("0.1", "0.8", "not run"), ("0.1", "1.0", "ok"), ("0.5", "0.8", "not run"),
+        ("0.5", "1.0", "ok")]
+    assert "2 runs" in res.stderr and "2 not run (not counted)" in res.stderr
+    assert (tmp_path / "res" / "summary.png").stat().st_size > 10_000
+    # a damaged file is a failed row, and the exit status says so
+    (tmp_path / "res" / got[0]["file"]).write_bytes(b"junk")
+    res = _cli("sweep", "s.toml", "--gather", "--only", "theta=0.8", cwd=tmp_path)
+    assert res.returncode == 1 and "Traceback" not in res.stderr, res.stderr
+    got = rows(tmp_path / "res" / "summary.csv")
+    assert [r["status"] for r in got] == ["failed", "not run"]
