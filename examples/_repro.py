@@ -8,19 +8,20 @@ Markdown) into an output directory.  This module holds what they share: the
 command line, running a grid, reading its table, trend signs, tables and plots.
 All quantities are SI (t_v, w_r in particle radii, as the paper plots them).
 
-Part of a reproduction (`select_sweeps`): ``--only KEY=V1,V2`` (repeatable) makes a
-script work on those runs only.  KEY is a grid key of a script's sweep (``theta``,
-``gravity``, ...: the sweep keeps those values, `ringplug.sweep.SweepSpec.only`, with
+Part of a reproduction (`select_sweeps`): ``--only KEY=V1,V2`` (repeatable) chooses
+the runs that are *run*.  KEY is a grid key of a script's sweep (``theta``,
+``gravity``, ...: the sweep runs those values, `ringplug.sweep.SweepSpec.only`, with
 the run names and files of the whole sweep) or a key of its base configuration
 (``box=T2`` in section5_wakes.py, whose sweeps T1 and T2 differ in their base: a
-sweep whose base value is not listed is left out, and so is a sweep that does not set
-KEY at all).  A KEY or value that none of the script's sweeps has is refused before
-anything runs.  ``--analyse-only`` runs nothing: each sweep's table is gathered from
-the run files present (`ringplug.sweep.gather_sweep`), with the same ``--only``
-meaning (a left-out sweep is not read either, so its points are missing; without
-``--only`` everything present is read).  Runs that are missing, incomplete or failed
-are NaN (blank points) in the figures, and a claim that needs them says "not
-evaluated: runs missing".
+sweep whose base value is not listed is not run, and neither is a sweep that does not
+set KEY at all).  A KEY or value that none of the script's sweeps has is refused
+before anything runs.  The tables, figures and claims always cover every sweep
+whole, gathered from every run file present (`ringplug.sweep.gather_sweep`): the runs
+just made, those of earlier calls, and those of the sweeps ``--only`` did not run.
+``--analyse-only`` runs nothing and gathers the same way; with ``--only`` it is
+refused (there is nothing to choose).  Runs that are missing, incomplete or failed
+are NaN in the tables (their ``status`` column says which, `status_of`) and absent
+from the figures, and a claim that needs them says "not evaluated: runs missing".
 """
 
 from __future__ import annotations
@@ -44,9 +45,11 @@ import numpy as np  # noqa: E402
 
 from ringplug import checks, io  # noqa: E402
 from ringplug.sweep import (  # noqa: E402
+    STATUSES,
     SweepSpec,
     gather_sweep,
     matches_value,
+    no_run_files_text,
     parse_selection,
     run_sweep,
 )
@@ -71,7 +74,10 @@ def parser(doc: str) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="LocalCluster workers (default: the number of cores)")
     p.add_argument("--t-end", type=float, default=None,
-                   help="override every run's length (s), e.g. for a quick smoke test")
+                   help="override every run's t_end (s), e.g. for a quick smoke test; a run "
+                        "ends at its first output at or after it (outputs every 1/4 orbit "
+                        "unless a script sets output_every).  It is part of the run file "
+                        "names: give it to --analyse-only too")
     add_selection_options(p)
     return p
 
@@ -79,12 +85,15 @@ def parser(doc: str) -> argparse.ArgumentParser:
 def add_selection_options(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """``--only KEY=V1,V2`` (repeatable) and ``--analyse-only`` (module docstring)."""
     p.add_argument("--only", action="append", default=[], metavar="KEY=V1,V2",
-                   help="work on these runs only (repeatable): KEY a grid key (keeps those "
-                        "values, in the order listed) or a base key (leaves out the sweeps "
-                        "whose value is not listed); numbers compare numerically")
+                   help="run these runs only (repeatable: other keys narrow the runs "
+                        "further, the same key again adds values): KEY a grid key (runs "
+                        "those values, in the order listed) or a base key (runs only the "
+                        "sweeps whose value is listed); numbers compare numerically.  The "
+                        "figures and tables still cover every run whose file is present")
     p.add_argument("--analyse-only", action="store_true",
                    help="run nothing: the figures and tables from the run files present "
-                        "(missing runs blank, their claims not evaluated)")
+                        "(missing runs NaN in the tables with their status, absent from "
+                        "the figures, their claims not evaluated); not with --only")
 
 
 def _refuse(message: str) -> None:
@@ -114,6 +123,9 @@ def select_sweeps(specs: Mapping[str, SweepSpec],
     value is listed.
     """
     only = getattr(args, "only", None) or []
+    if only and getattr(args, "analyse_only", False):
+        _refuse("--analyse-only runs nothing and reads every run present; --only chooses "
+                "runs to run: give one of them")
     if not only:
         return dict(specs)
     try:
@@ -151,19 +163,34 @@ def select_sweeps(specs: Mapping[str, SweepSpec],
             if left_out:
                 break
         if left_out:
-            print(f"{name}: left out by --only ({left_out})")
+            print(f"{name}: not run by --only ({left_out}); its files present are read")
             out[name] = None
         else:
             out[name] = spec.only(keep)
     return out
 
 
+def runs_text(n: int) -> str:
+    """'1 run', '3 runs'."""
+    return f"{n} run" + ("" if n == 1 else "s")
+
+
+def status_of(row: Mapping[str, Any]) -> str:
+    """A run's status for a script's table: ok, incomplete (with how far it got),
+    failed or not run (also for a run absent from its sweep's table)."""
+    status = str(row.get("status") or "not run")
+    done = row.get("done_fraction")
+    if status == "incomplete" and isinstance(done, float) and math.isfinite(done):
+        return f"incomplete ({100 * done:.0f}%)"
+    return status
+
+
 def status_text(rows: Sequence[dict[str, Any]]) -> str:
     """'3 ok, 1 incomplete, 28 not run' of a table's rows."""
-    counts: dict[str, int] = {}
+    counts = {s: 0 for s in STATUSES}  # in the order of the sweep's statuses
     for r in rows:
         counts[str(r.get("status"))] = counts.get(str(r.get("status")), 0) + 1
-    return ", ".join(f"{n} {s}" for s, n in counts.items()) or "no runs"
+    return ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "no runs"
 
 
 def with_t_end(base: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
@@ -173,7 +200,7 @@ def with_t_end(base: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]
 
 def run_grid(name: str, base: dict[str, Any], grid: dict[str, list[Any]], out: str,
              args: argparse.Namespace) -> list[dict[str, Any]]:
-    """Run one grid with `run_sweep` into ``out/name`` and return its rows.
+    """Run one grid with `run_sweep` into ``out/name`` and return its rows (every run's).
 
     `run_grids` for one grid: the same ``--only`` and ``--analyse-only``.
     """
@@ -186,38 +213,46 @@ def run_grids(grids: Mapping[str, tuple[dict[str, Any], dict[str, list[Any]]]], 
     the other; return each one's rows.
 
     Finished runs are not repeated (the sweep skips complete files), so a script
-    that was stopped can simply be started again.  ``--only`` restricts the grids
-    (`select_sweeps`: all checked before any runs); a grid it leaves out gives no
-    rows.  ``--analyse-only`` gathers each table from the files present
-    (`gather_sweep`) instead of running.
+    that was stopped can simply be started again.  ``--only`` restricts what is run
+    (`select_sweeps`: all checked before any runs); the rows are still every run of
+    every grid, those not run now gathered from their files (`gather_sweep`; a grid
+    ``--only`` leaves out is gathered whole).  ``--analyse-only`` gathers every
+    table instead of running.  When a grid has no run file at all, one line says so
+    and how many files of other configurations its directory holds.
 
     Returns
     -------
     dict of str to list of dict
-        Per grid, one row per run: the grid keys, ``status`` (ok, failed, and with
-        ``--analyse-only`` also incomplete and not run), ``file`` (absolute path) and
-        every summary ``<q>_mean``/``<q>_err`` as floats.
+        Per grid, one row per run: the grid keys, ``status`` (ok, failed, and for runs
+        not made by this call also incomplete and not run), ``file`` (absolute path),
+        ``done_fraction`` of an incomplete run, and every summary
+        ``<q>_mean``/``<q>_err`` as floats.
     """
     specs = {name: SweepSpec(base=base, grid=grid, output_dir=os.path.join(out, name),
                              retries=1) for name, (base, grid) in grids.items()}
     chosen = select_sweeps(specs, args)
     os.makedirs(out, exist_ok=True)  # once --only is known to be good: bad input writes nothing
     result: dict[str, list[dict[str, Any]]] = {}
-    for name, spec in chosen.items():
-        if spec is None:
-            result[name] = []
-            continue
+    for name, whole in specs.items():
+        part = chosen[name]
         t0 = time.time()
-        if getattr(args, "analyse_only", False):
-            table = gather_sweep(spec)
+        if getattr(args, "analyse_only", False) or part is None:
+            table = gather_sweep(whole)
             rows = read_table(table)
-            print(f"{name}: {len(spec.runs())} runs gathered, none run ({status_text(rows)}) "
-                  f"-> {table}")
+            print(f"{name}: {runs_text(len(whole.runs()))} gathered, none run "
+                  f"({status_text(rows)}) -> {table}")
+            line = no_run_files_text(whole, table, "other options, e.g. --t-end, --full?")
+            if line and getattr(args, "analyse_only", False):
+                print(f"{os.path.basename(sys.argv[0])}: {name}: {line}", file=sys.stderr)
         else:
-            table = run_sweep(spec, scheduler=args.scheduler, n_workers=args.workers,
+            table = run_sweep(part, scheduler=args.scheduler, n_workers=args.workers,
                               progress=True)
+            n = len(part.runs())
+            if n != len(whole.runs()):  # --only: the table is the whole sweep's
+                table = gather_sweep(whole, ran=table)
             rows = read_table(table)
-            print(f"{name}: {len(spec.runs())} runs in {time.time() - t0:.0f} s -> {table}")
+            print(f"{name}: {runs_text(n)} in {time.time() - t0:.0f} s; of its "
+                  f"{runs_text(len(rows))}: {status_text(rows)} -> {table}")
         result[name] = rows
     return result
 

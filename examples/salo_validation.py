@@ -18,9 +18,10 @@ Q ~ 0.8).  This part runs at the paper's size by default (10 orbits).
 Writes figB19.png, figB20.png, salo.csv/.md (the averaged values of the last half
 of each run, with 1-sigma errors) into the output directory (default ``repro-salo``).
 
-Part of it: ``--only gravity=none`` (the grid key of both sweeps);
-``--analyse-only`` runs nothing and makes the figures and table from the run files
-present (a run not finished is a row saying so).
+Part of it: ``--only gravity=none`` (the grid key of both sweeps) runs those runs
+only (the figures and table still show every run present); ``--analyse-only`` runs
+nothing and makes the figures and table from the run files present (a run not
+finished is a row saying so).
 
 Run:  python examples/salo_validation.py [--full] [--out DIR] [--scheduler ADDR]
                                          [--only KEY=V1,V2 ...] [--analyse-only]
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     table = []
     for case, rows in (("B.19", b19), ("B.20", b20)):
         for r in rows:
-            if r["status"] != "ok":  # failed, incomplete or not run (--analyse-only)
+            if r["status"] != "ok":  # failed, incomplete or not run
                 why = f"{r['status']}: {r.get('error')}" if r.get("error") else r["status"]
                 table.append([case, r["gravity"], why] + [math.nan] * 11)
                 continue

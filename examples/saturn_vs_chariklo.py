@@ -57,9 +57,11 @@ propagated error and |ratio − 1|/σ), chariklo-runs.png and chariklo-snapshots
 
 Part of the ring runs: ``--only gravity=none`` (the grid key of every body's sweep),
 ``--only preset=saturn`` or ``--only theta=0.7`` (base keys: the bodies whose base has
-that value; a body that does not set the key is left out); ``--analyse-only`` runs
-nothing and makes the tables and figures from the run files present (a pair with a
-run missing: "not evaluated: runs missing").
+that value; a body that does not set the key is not run) runs those runs only; the
+tables and figures still cover every body, from every run file present.
+``--analyse-only`` runs nothing and makes the tables and figures from the run files
+present (a pair with a run missing: "not evaluated: runs missing"); not with
+``--only``.
 
 Run:  python examples/saturn_vs_chariklo.py [--chariklo-zeta paper] [--plot fig15.png]
       python examples/saturn_vs_chariklo.py --run [--full] [--out DIR] [--scheduler ADDR]
@@ -90,7 +92,7 @@ from ringplug import (  # noqa: E402
     io,
     preset,
 )
-from ringplug.sweep import SweepSpec, gather_sweep, run_sweeps  # noqa: E402
+from ringplug.sweep import SweepSpec, gather_sweep, no_run_files_text, run_sweeps  # noqa: E402
 
 SATURN_MASS = 5.68e26  # kg
 SATURN_DENSITY = 687.0  # kg/m^3
@@ -323,19 +325,30 @@ def run_rings(args: argparse.Namespace) -> None:
                                  output_dir=os.path.join(out, "runs", c.key), retries=1)
     chosen = {k: s for k, s in rp.select_sweeps(specs, args).items() if s is not None}
     os.makedirs(out, exist_ok=True)  # once --only is known to be good
-    n_runs = sum(len(s.runs()) for s in chosen.values())
+    n_runs = sum(len(s.runs()) for s in specs.values())
+    n_now = sum(len(s.runs()) for s in chosen.values())
     size = "full (Table 2)" if args.full else "default"
     if args.analyse_only:
-        print(f"\nRing runs ({size} size): {n_runs} runs gathered from {out}, none run")
-        timing = {"tables": {k: gather_sweep(s) for k, s in chosen.items()},
-                  "wall": math.nan, "cpu": math.nan, "workers": 0}
+        print(f"\nRing runs ({size} size): {rp.runs_text(n_runs)} gathered from {out}, "
+              "none run")
+        timing = {"tables": {}, "wall": math.nan, "cpu": math.nan, "workers": 0}
     elif chosen:
-        print(f"\nRing runs ({size} size): {n_runs} runs on Dask ...")
+        print(f"\nRing runs ({size} size): {rp.runs_text(n_now)} on Dask ...")
         timing = run_all(chosen, args)
-        print(f"{n_runs} runs in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s of worker "
-              f"CPU on {timing['workers']} workers")
+        print(f"{rp.runs_text(n_now)} in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s "
+              f"of worker CPU on {timing['workers']} workers")
     else:
         timing = {"tables": {}, "wall": 0.0, "cpu": 0.0, "workers": 0}
+    # the tables and figures cover every body's sweep whole, from every file present
+    for key, spec in specs.items():
+        ran = timing["tables"].get(key)
+        if ran is None or len(chosen[key].runs()) != len(spec.runs()):
+            timing["tables"][key] = gather_sweep(spec, ran=ran)
+        if ran is None:
+            line = no_run_files_text(spec, timing["tables"][key],
+                                     "other options, e.g. --orbits, --N, --full?")
+            if line:
+                print(f"{os.path.basename(sys.argv[0])}: {key}: {line}", file=sys.stderr)
     res = {c.key: collect(c, rp.read_table(timing["tables"][c.key]))
            if c.key in timing["tables"] else {} for c in cs}
     finished = [d for r in res.values() for d in r.values() if d["status"] == "ok"]
@@ -346,8 +359,10 @@ def run_rings(args: argparse.Namespace) -> None:
         how = (f"analysed from the files present: {len(finished)} of {n_runs} runs "
                "finished (--analyse-only, none run here)")
     else:
-        how = (f"{n_runs} runs in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s worker "
-               "CPU")
+        how = (f"{rp.runs_text(n_now)} in {timing['wall']:.0f} s wall, {timing['cpu']:.0f} s "
+               "worker CPU"
+               + (f"; {len(finished)} of {n_runs} runs finished, read from the files present"
+                  if n_now != n_runs else ""))
     meta = (f"T1 box {cfg['box_x']:g} x {cfg['box_y']:g} r_p, N = "
             + (f"{n_part:g}" if math.isfinite(n_part) else "? (no run finished)")
             + f", r_p = {PARTICLE['radius']:g} m, ρ_p = {PARTICLE['particle_density']:g} "

@@ -19,8 +19,9 @@ its measured value and whether it holds), plus the runs' HDF5 files.
 
 Part of it: ``--only theta=0.5,5 --only box=T1`` runs those runs only (any grid key:
 theta, box, gravity); ``--analyse-only`` runs nothing and makes the figures and
-tables from the run files present (missing points blank, claims that need them "not
-evaluated: runs missing").
+tables from the run files present (missing runs absent from the figures, NaN in
+section5.csv/.md with their status, claims that need them "not evaluated: runs
+missing").  With ``--only`` the figures and tables still show every run present.
 
 Run:  python examples/section5_theta_scan.py [--full] [--out DIR] [--scheduler ADDR]
                                              [--only KEY=V1,V2 ...] [--analyse-only]
@@ -179,14 +180,15 @@ def main(argv: list[str] | None = None) -> None:
     # -- the numbers ------------------------------------------------------------------
     qs = ["t_v", "T_g", "c_x", "c_z", "omega_c", "w_r", "s_wr", "Q", "p_z_str", "p_z_coll",
           "p_x_str", "p_x_coll"]
-    header = ["box", "gravity", "theta", "steady"] + [f"{q}{s}" for q in qs for s in ("", "_err")]
+    header = (["box", "gravity", "theta", "status", "steady"]
+              + [f"{q}{s}" for q in qs for s in ("", "_err")])
     table = []
     for (box, g), rs in runs.items():
         for t, r in zip(th, rs, strict=True):
             vals = []
             for q in qs:
                 vals += [r.get(f"{q}_mean", math.nan), r.get(f"{q}_err", math.nan)]
-            table.append([box, lab[g], t, r.get("steady", "")] + vals)
+            table.append([box, lab[g], t, rp.status_of(r), r.get("steady", "")] + vals)
     rp.write_table(os.path.join(out, "section5"), header, table)
 
     # -- the claims -------------------------------------------------------------------

@@ -17,8 +17,11 @@ second half of each run.  Writes fig11b.png, fig12.png, wakes.csv/.md and claims
 into the output directory (default ``repro-wakes``).
 
 Part of it: ``--only box=T2 --only theta=0.5,5`` runs Fig. 12's pair only (box is a
-key of the two sweeps' bases: the T1 sweep is left out); ``--analyse-only`` runs
-nothing and makes the figures and tables from the run files present.
+key of the two sweeps' bases: the T1 sweep is not run); the figures and tables still
+show every run whose file is present.  ``--analyse-only`` runs nothing and makes the
+figures and tables from the run files present.  A missing run is NaN in wakes.csv/.md
+(its ``status`` column: ok, incomplete, failed or not run), absent from Fig. 11b (the
+panels count the missing ones) and a note in its Fig. 12 panel.
 
 Run:  python examples/section5_wakes.py [--full] [--out DIR] [--scheduler ADDR]
                                         [--only KEY=V1,V2 ...] [--analyse-only]
@@ -71,13 +74,21 @@ def main(argv: list[str] | None = None) -> None:
 
     # -- Figure 11b: Q ------------------------------------------------------------------
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    missing = {box: sum(r.get("status") != "ok" for r in runs[box]) for box in runs}
     for box, mk in (("T1", "-o"), ("T2", ":s")):
+        if missing[box] == len(th):  # no data: no legend entry
+            continue
         rp.errorbar(a, th, runs[box], "Q", box, mk)
         rp.errorbar(b, th, runs[box], "clump", box, mk)
+    note = "; ".join(f"{box}: {n} of {len(th)} runs missing" for box, n in missing.items()
+                     if n)
     for ax in (a, b):
         ax.set_xscale("log")
         ax.set_xlabel("θ")
-        ax.legend()
+        if ax.get_lines():
+            ax.legend()
+        if note:
+            ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=8, color="0.3")
     a.set_ylabel("Toomre Q")
     a.set_title("τ0 = 0.5, SG")
     b.set_ylabel("clumping var(n)/⟨n⟩ − 1")
@@ -91,13 +102,18 @@ def main(argv: list[str] | None = None) -> None:
         if r.get("status") == "ok":
             rp.snapshot_panel(ax, None, r["file"], f"T2, θ = {t}, final (Q = {r['Q_mean']:.2f}, "
                               f"clumping {r['clump_mean']:.2f})")
+        else:
+            ax.text(0.5, 0.5, f"T2, θ = {t:g}: {rp.status_of(r)}", transform=ax.transAxes,
+                    ha="center", va="center", fontsize=11)
+            ax.set_xticks([])
+            ax.set_yticks([])
     axes[-1].set_xlabel("x (r_p)")
     rp.save(fig, os.path.join(out, "fig12.png"))
 
     # -- numbers and claims ---------------------------------------------------------------
-    header = ["box", "theta", "Q", "Q_err", "clumping", "clumping_err", "T_g", "t_v", "w_r",
-              "omega_c"]
-    table = [[box, t, r.get("Q_mean", math.nan), r.get("Q_err", math.nan),
+    header = ["box", "theta", "status", "Q", "Q_err", "clumping", "clumping_err", "T_g", "t_v",
+              "w_r", "omega_c"]
+    table = [[box, t, rp.status_of(r), r.get("Q_mean", math.nan), r.get("Q_err", math.nan),
               r.get("clump_mean", math.nan), r.get("clump_err", math.nan),
               r.get("T_g_mean", math.nan), r.get("t_v_mean", math.nan),
               r.get("w_r_mean", math.nan), r.get("omega_c_mean", math.nan)]

@@ -19,7 +19,9 @@ D.4 trends measured as arrows next to the paper's) into the output directory
 (default ``repro-section6``).
 
 Part of it: ``--only 'scaled_frequencies=[1,1,1],[0.6,1,1]'`` runs those points only
-(the grid key is the list [κ*, Ω*, ν*]); ``--analyse-only`` runs nothing and makes the
+(the grid key is the list [κ*, Ω*, ν*]; the figures and tables still show every run
+present, a missing one NaN in scan.csv/.md with its status); ``--analyse-only`` runs
+nothing and makes the
 figures and tables from the run files present (a scan with a run missing gets no
 Table D.4 arrow: "not evaluated: runs missing").
 
@@ -113,13 +115,15 @@ def main(argv: list[str] | None = None) -> None:
 
     qs = ["T_g", "c_x", "c_y", "c_z", "omega_c", "n_s", "t_v", "w_r", "s_wr", "Q", "p_z",
           "p_z_str", "p_z_coll", "p_x", "p_x_str", "p_x_coll", "xi"]
-    header = ["kappa*", "Omega*", "nu*", "steady"] + [f"{q}{e}" for q in qs for e in ("", "_err")]
+    header = (["kappa*", "Omega*", "nu*", "status", "steady"]
+              + [f"{q}{e}" for q in qs for e in ("", "_err")])
     table = []
     for r in rows:
         vals = []
         for q in qs:
             vals += [r.get(f"{q}_mean", math.nan), r.get(f"{q}_err", math.nan)]
-        table.append(list(r["scaled_frequencies"]) + [r.get("steady", "")] + vals)
+        table.append(list(r["scaled_frequencies"]) + [rp.status_of(r), r.get("steady", "")]
+                     + vals)
     rp.write_table(os.path.join(out, "scan"), header, table)
 
     d4 = []

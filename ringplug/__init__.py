@@ -3,7 +3,7 @@
 SI units throughout (m, kg, s; G = scipy.constants.G).
 """
 
-from . import diagnostics
+from . import diagnostics, sweep  # sweep imports Dask only when a sweep runs
 from ._cstruct import StaleHandleError
 from ._lib import ReboundVersionError
 from ._version import __version__
@@ -61,4 +61,5 @@ __all__ = [
     "preset",
     "restore",
     "set_threads",
+    "sweep",
 ]

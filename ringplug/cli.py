@@ -19,6 +19,7 @@ import os
 import re
 import signal
 import sys
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
@@ -708,9 +709,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
             "summary.png (the quantities against the grid, ringplug compare's figure), "
             "showing runs done, running, failed and the time left.  Completed "
             "runs are skipped, interrupted ones resumed, failed ones retried.  --only "
-            "runs part of the grid, --gather runs nothing and tabulates the files "
-            "present.  Exits with status 1 when any run failed (the table says which "
-            "and why)."
+            "runs part of the grid; the table, the cost line and the figure still cover "
+            "the whole sweep, from every run file present.  --gather runs nothing and "
+            "tabulates the files present.  Exits with status 1 when any run failed (the "
+            "table says which and why).  Ctrl-C or SIGTERM stop the sweep (finished "
+            "runs are kept; running it again continues)."
         ),
     )
     p.add_argument("sweep", help="sweep TOML file")
@@ -719,30 +722,48 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                    help=f"local workers (default: cores; at most {_MAX_WORKERS}, four per core)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--only", action="append", default=[], metavar="KEY=V1,V2",
-                   help="keep only these values of grid key KEY (repeatable, one key each; "
-                        "numbers compare numerically); the runs keep the names and files "
-                        "they have in the whole sweep, in the order listed")
+                   help="run only these values of grid key KEY (repeatable: other keys "
+                        "narrow the runs further, the same key again adds values; numbers "
+                        "compare numerically); the runs keep the names and files they have "
+                        "in the whole sweep and start in the order listed; summary.csv "
+                        "and summary.png still cover the whole sweep")
     p.add_argument("--gather", action="store_true",
                    help="run nothing: write summary.csv, the cost line and summary.png "
-                        "from the run files present (status ok, incomplete, failed or "
-                        "not run per run)")
+                        "of the whole sweep from the run files present (status ok, "
+                        "incomplete, failed or not run per run); not with --only")
 
     def run(a: argparse.Namespace) -> int:
-        from .sweep import gather_sweep, load_sweep, parse_selection, run_sweep
+        from .sweep import (
+            gather_sweep,
+            load_sweep,
+            no_run_files_text,
+            parse_selection,
+            run_sweep,
+        )
 
+        if a.gather and a.only:
+            raise ValueError("--gather runs nothing and tabulates the whole sweep; --only "
+                             "chooses runs to run: give one of them")
         spec = load_sweep(a.sweep)
+        part = None
         if a.only:
             try:
-                spec = spec.only(parse_selection(a.only))
+                part = spec.only(parse_selection(a.only))
             except ValueError as exc:  # named as the user typed it
                 text = str(exc)
                 raise ValueError("--only: " + text.removeprefix("only: ")) from None
         if a.gather:
             table = gather_sweep(spec)
+            line = no_run_files_text(spec, table, "a sweep file changed since, e.g. its "
+                                     "[base]?")
+            if line:
+                print(f"ringplug sweep: {line}", file=sys.stderr)
         else:
             checks.creatable_dir(spec.output_dir, what="sweep output_dir")
-            table = run_sweep(spec, scheduler=a.scheduler, n_workers=a.workers,
+            table = run_sweep(part or spec, scheduler=a.scheduler, n_workers=a.workers,
                               progress=not a.no_progress)
+            if part is not None:  # the table and figure are the whole sweep's
+                table = gather_sweep(spec, ran=table)
         from .plots import use_file_backend
         from .sweep import summary_figure
 
@@ -750,6 +771,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         figure = summary_figure(table, spec)
         if figure:
             print(f"ringplug sweep: the runs against their grid in {figure}", file=sys.stderr)
+        else:
+            old = os.path.join(os.path.dirname(table), "summary.png")
+            print("ringplug sweep: no run is ok (finished): no figure drawn"
+                  + (f" ({old} is from before)" if os.path.exists(old) else ""),
+                  file=sys.stderr)
         from .sweep import cost_text, failed_runs
 
         print(cost_text(table), file=sys.stderr)
@@ -902,6 +928,14 @@ def _error_text(exc: BaseException) -> str:
     return _one_line(exc) or type(exc).__name__
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM outside a run: raise what a run raises, `ringplug.runner.Interrupted`
+    (a KeyboardInterrupt with the signal), with nothing saved."""
+    from .runner import Interrupted
+
+    raise Interrupted(signum, None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``ringplug`` with `argv` (default ``sys.argv[1:]``); returns the exit status.
 
@@ -927,11 +961,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     warnings.showwarning = _show_warning
     prefix = f"ringplug {args.command}: error:"
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM as Ctrl-C: the command unwinds (a sweep closes its cluster) and says so;
+        # a run in progress replaces this with its own stop at the next checkpoint
+        old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         status = int(args.func(args))
-    except KeyboardInterrupt:
-        print(f"ringplug {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (`_interrupt`)
+        signum = getattr(exc, "signum", signal.SIGINT)
+        by = "" if signum == signal.SIGINT else f" by {signal.Signals(signum).name}"
+        print(f"ringplug {args.command}: interrupted{by}", file=sys.stderr)
+        return 128 + signum
     except (RunFileError, ValueError, TypeError, FileNotFoundError, IsADirectoryError,
             NotADirectoryError, FileExistsError) as exc:
         print(f"{prefix} {_error_text(exc)}", file=sys.stderr)
@@ -946,6 +987,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{prefix} unexpected {type(exc).__name__}: {_error_text(exc)} (a bug: please "
               "report it; RINGPLUG_TRACEBACK=1 shows where)", file=sys.stderr)
         return 1
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     return 141 if _STDOUT_CLOSED and status == 0 else status
 
 

@@ -18,7 +18,11 @@ Part of a sweep: `SweepSpec.only` keeps chosen values of grid keys (the runs kee
 the names and files they have in the whole sweep, so a subset run now and the
 whole sweep later share their files), and `gather_sweep` writes ``summary.csv``
 from the run files that exist, running nothing (status ``ok``, ``incomplete``,
-``failed`` or ``not run`` per run).
+``failed`` or ``not run`` per run).  The command line's ``ringplug sweep FILE --only
+...`` runs the part, then writes the whole sweep's table (``gather_sweep(spec,
+ran=...)``), so its ``summary.csv`` and figure always cover every run present;
+`other_run_files` counts the files of the directory that are no run of the sweep
+(e.g. made with other options: file names hash the whole configuration).
 
 Sweep file (TOML)::
 
@@ -36,7 +40,6 @@ Sweep file (TOML)::
 
 from __future__ import annotations
 
-import asyncio
 import csv
 import hashlib
 import itertools
@@ -55,8 +58,8 @@ from . import checks
 from .cluster import ClusterSpec, cluster_spec, start_cluster
 
 __all__ = ["SweepSpec", "cost_text", "failed_runs", "gather_sweep", "load_sweep",
-           "matches_value", "parse_selection", "run_one", "run_sweep", "run_sweeps",
-           "summary_figure"]
+           "matches_value", "no_run_files_text", "other_run_files", "parse_selection",
+           "run_one", "run_sweep", "run_sweeps", "summary_figure"]
 
 _MAX_RUNS = 100_000
 
@@ -166,6 +169,9 @@ class SweepSpec:
         for key, wanted in selection.items():
             if key not in self.grid:
                 keys = ", ".join(self.grid) or "none"
+                if key in self.base:
+                    raise ValueError(f"only: {key} is a [base] key (the same in every run), "
+                                     f"not a grid key (grid keys: {keys})")
                 raise ValueError(f"only: {checks.unknown_names([key], self.grid)} is not a "
                                  f"grid key (grid keys: {keys})")
             if isinstance(wanted, (str, bytes)) or not isinstance(wanted, Sequence):
@@ -233,12 +239,14 @@ def parse_selection(texts: Sequence[str]) -> dict[str, list[str]]:
     The values are split at commas outside brackets, so a list value stays whole
     (``scaled_frequencies=[0.6,1,1],[1,1,0.6]``); they stay strings, which
     `matches_value` compares with the grid's values.  A key given twice gets the
-    values of both, in order.
+    values of both, in order (``["theta=0.5", "theta=2"]`` is ``theta=0.5,2``).
 
     Raises
     ------
     ValueError
-        A text without ``=``, with no key, or with no value.
+        A text without ``=``, with no key, with no value, or with an empty value
+        (``theta=1,,2``, ``theta=1,``: a value left out by mistake is refused, not
+        dropped).
     """
     out: dict[str, list[str]] = {}
     for text in texts:
@@ -253,10 +261,12 @@ def parse_selection(texts: Sequence[str]) -> dict[str, list[str]]:
             else:
                 cur += ch
         parts.append(cur.strip())
-        parts = [v for v in parts if v]
-        if not eq or not key or not parts:
+        if not eq or not key or not any(parts):
             raise ValueError(f"a selection is KEY=V1,V2 (a grid key and its values, e.g. "
                              f"theta=0.5,2.0), got {text!r}")
+        if not all(parts):
+            raise ValueError(f"{text!r} has an empty value (two commas in a row, or one at "
+                             f"an end): a selection is KEY=V1,V2 without empty values")
         out.setdefault(key, []).extend(parts)
     return out
 
@@ -416,7 +426,10 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, n_workers: int |
     -------
     str
         Path of the gathered table (CSV: the grid keys, ``status``, ``error``,
-        ``file``, and every summary mean/error).
+        ``file``, and every summary mean/error).  It has a row for each run of
+        ``spec`` only: for a part of a sweep (`SweepSpec.only`) that is the part's
+        rows.  The command line (``ringplug sweep FILE --only ...``) then rewrites it
+        for the whole sweep with ``gather_sweep(whole, ran=table)``.
     """
     return run_sweeps([spec], scheduler=scheduler, n_workers=n_workers, progress=progress)[0]
 
@@ -443,6 +456,8 @@ def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
     list of str
         The path of each sweep's table, in the order of ``specs``.
     """
+    import asyncio
+
     from dask.distributed import Client, LocalCluster, wait
 
     from .runner import progress_bar as _bar
@@ -636,7 +651,7 @@ def _table_values(summary: Mapping[str, Any]) -> dict[str, Any]:
 STATUSES = ("ok", "incomplete", "failed", "not run")
 
 
-def gather_sweep(spec: SweepSpec) -> str:
+def gather_sweep(spec: SweepSpec, ran: str | os.PathLike | None = None) -> str:
     """Write ``summary.csv`` from the run files in ``spec.output_dir``, running nothing.
 
     No cluster is started and no run is started or continued: each run of ``spec``
@@ -665,18 +680,37 @@ def gather_sweep(spec: SweepSpec) -> str:
     spec : SweepSpec
         The sweep (or a part of it, `SweepSpec.only`); ``output_dir`` is created if it
         does not exist.
+    ran : str or path-like, optional
+        A table that `run_sweep` has just written for a part of ``spec`` (typically
+        ``spec.only(...)``, into the same ``summary.csv``: it is read before it is
+        replaced).  Its rows stand for their runs as the runs reported them (``ok``,
+        or ``failed`` with the run's error, also for a run that failed before it
+        wrote a file); the other runs are gathered from their files.  This is what
+        ``ringplug sweep FILE --only ...`` does after running the part.
 
     Returns
     -------
     str
         Path of the table.
+
+    See Also
+    --------
+    other_run_files : the files of ``output_dir`` that are no run of ``spec``.
     """
+    known: dict[str, dict[str, Any]] = {}
+    if ran is not None:
+        with open(ran, newline="") as fh:
+            known = {r["file"]: r for r in csv.DictReader(fh) if r.get("file")}
     checks.output_dir(spec.output_dir, what="sweep output_dir", create=True)
     rows = []
     for config in spec.runs():
         path = os.path.join(spec.output_dir, spec.run_name(config) + ".h5")
         row = _row_head(spec, config, path)
-        if not os.path.lexists(path):
+        if row["file"] in known:
+            # the CSV's text, blank cells dropped: a run's own row has no gather columns
+            row.update({k: v for k, v in known[row["file"]].items()
+                        if k not in row and v != ""})
+        elif not os.path.lexists(path):
             row.update(status="not run", error="")
         else:
             row.update(_gathered(config, path))
@@ -684,6 +718,59 @@ def gather_sweep(spec: SweepSpec) -> str:
     table = os.path.join(spec.output_dir, "summary.csv")
     _write_table(table, rows, [*spec.grid, "file", "status", "error"])
     return table
+
+
+def other_run_files(spec: SweepSpec) -> list[str]:
+    """The ``.h5`` files in ``spec.output_dir`` that are no run of ``spec``.
+
+    A run's file name is its grid values and a hash of its whole configuration
+    (`SweepSpec.run_name`), so the runs of the same grid made with another base
+    (another ``t_end``, size or seed: in the reproduction scripts other options such
+    as ``--t-end`` or ``--full``) are files of the directory that `gather_sweep`
+    does not read.  This lists them, so that a table of ``not run`` rows can say why.
+
+    Returns
+    -------
+    list of str
+        Their names (not paths), sorted; empty when the directory does not exist.
+    """
+    if not os.path.isdir(spec.output_dir):
+        return []
+    mine = {spec.run_name(c) + ".h5" for c in spec.runs()}
+    return sorted(f for f in os.listdir(spec.output_dir)
+                  if f.endswith(".h5") and f not in mine)
+
+
+def no_run_files_text(spec: SweepSpec, table: str | os.PathLike, why: str) -> str | None:
+    """What to tell a user whose gathered table (`gather_sweep`) has no run file.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep gathered.
+    table : str or path-like
+        Its ``summary.csv``.
+    why : str
+        The likely cause of files of other configurations, as the caller knows it
+        (for the reproduction scripts: other options, e.g. ``--t-end``, ``--full``).
+
+    Returns
+    -------
+    str or None
+        None when some run of the table has a file; else "no run files of this
+        sweep in DIR", and, when `other_run_files` finds any, "; DIR holds K run
+        files of other configurations (WHY)".
+    """
+    with open(table, newline="") as fh:
+        if any(r.get("status") != "not run" for r in csv.DictReader(fh)):
+            return None
+    out = spec.output_dir
+    text = f"no run files of this sweep in {out}"
+    others = len(other_run_files(spec))
+    if others:
+        text += (f"; {out} holds {others} run file" + ("s of other configurations"
+                 if others > 1 else " of another configuration") + f" ({why})")
+    return text
 
 
 def _gathered(config: dict[str, Any], path: str) -> dict[str, Any]:

@@ -166,6 +166,9 @@ def test_a_script_makes_its_tables_and_figures_from_no_runs_at_all(tmp_path: Pat
     assert "Traceback" not in res.stderr
     wakes = read(out / "wakes.csv")
     assert len(wakes) == 16 and all(math.isnan(float(r["Q"])) for r in wakes)
+    assert {r["status"] for r in wakes} == {"not run"}
+    for box in ("T1", "T2"):
+        assert f"{box}: no run files of this sweep in {out / box}\n" in res.stderr
     claims = read(out / "claims.csv")
     assert len(claims) == 6
     assert all(r["holds"] == "not evaluated" and r["measured"].startswith(
@@ -195,6 +198,43 @@ def test_a_bad_only_stops_a_script_in_one_line_before_anything_is_written(
     for w in words:
         assert w in lines[0], lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_analyse_only_with_only_is_refused_in_one_line_before_anything_is_written(
+        tmp_path: Path) -> None:
+    res = subprocess.run([sys.executable, str(EXAMPLES / "section5_wakes.py"), "--analyse-only",
+                          "--only", "box=T2", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--analyse-only" in lines[0] and "--only" in lines[0], lines
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_partial_run_keeps_every_run_in_the_tables_and_figures(tmp_path: Path) -> None:
+    # One short T1 run (--t-end: the first output after 3000 s): the tables still have
+    # all 16 runs, the T2 sweep that --only leaves out is gathered (not run), and a later
+    # --analyse-only without --t-end finds the file under another configuration's name.
+    out = tmp_path / "w"
+    script = [sys.executable, str(EXAMPLES / "section5_wakes.py"), "--out", str(out)]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    res = subprocess.run(script + ["--t-end", "3000", "--only", "box=T1", "--only", "theta=1",
+                                   "--workers", "1"], capture_output=True, text=True,
+                         timeout=300, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "T1: 1 run in " in res.stdout and "T2: 8 runs gathered, none run" in res.stdout
+    wakes = {(r["box"], float(r["theta"])): r["status"] for r in read(out / "wakes.csv")}
+    assert len(wakes) == 16 and wakes.pop(("T1", 1.0)) == "ok"
+    assert set(wakes.values()) == {"not run"}
+    assert len(read(out / "T1" / "summary.csv")) == len(read(out / "T2" / "summary.csv")) == 8
+    assert len(list(out.rglob("*.h5"))) == 1
+    res = subprocess.run(script + ["--analyse-only"], capture_output=True, text=True,
+                         timeout=300, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert (f"T1: no run files of this sweep in {out / 'T1'}; {out / 'T1'} holds 1 run file "
+            "of another configuration (other options, e.g. --t-end, --full?)") in res.stderr
+    assert {r["status"] for r in read(out / "wakes.csv")} == {"not run"}
 
 
 def test_analyse_only_makes_the_tables_from_the_runs_that_exist(tiny_run: Path,

@@ -195,7 +195,8 @@ def test_only_keeps_the_whole_sweeps_run_names_in_the_order_listed() -> None:
 
 @pytest.mark.parametrize("selection, words", [
     ({"thta": [1.0]}, ["thta", "did you mean theta", "grid keys: theta, gravity"]),
-    ({"tau0": [0.1]}, ["tau0", "not a grid key"]),  # in the base, not the grid
+    ({"tau0": [0.1]}, ["tau0 is a [base] key (the same in every run), not a grid key "
+                       "(grid keys: theta, gravity)"]),  # in the base, not the grid
     ({"theta": [3.0]}, ["theta = 3.0", "its values: 0.8, 1.0"]),
     ({"gravity": ["None"]}, ["gravity = None", 'its values: "none", "tree"']),  # exact
     ({"theta": []}, ["no value", "theta"]),
@@ -224,6 +225,33 @@ def test_selection_text_keeps_list_values_whole() -> None:
     for bad in ("theta", "theta=", "=1", "theta=,"):
         with pytest.raises(ValueError, match="KEY=V1,V2"):
             parse_selection([bad])
+    for bad in ("theta=1,,2", "theta=1,", "theta=,1"):  # a value left out: refused
+        with pytest.raises(ValueError, match="has an empty value") as err:
+            parse_selection([bad])
+        assert "\n" not in str(err.value)
+
+
+def test_a_gathered_table_counts_the_files_of_other_configurations(tmp_path) -> None:
+    from ringplug.sweep import gather_sweep, no_run_files_text, other_run_files
+
+    spec = SweepSpec(base=BASE, grid={"theta": [0.8, 1.0]}, output_dir=str(tmp_path / "o"))
+    assert other_run_files(spec) == []  # no directory yet
+    longer = SweepSpec(base={**BASE, "orbits": 1.0}, grid=spec.grid,
+                       output_dir=spec.output_dir)
+    os.makedirs(spec.output_dir)
+    for c in longer.runs():  # names are all that is read: the hash differs
+        (tmp_path / "o" / f"{longer.run_name(c)}.h5").write_bytes(b"")
+    (tmp_path / "o" / "notes.txt").write_text("not a run")
+    table = gather_sweep(spec)
+    assert {r["status"] for r in rows(table)} == {"not run"}
+    assert other_run_files(spec) == sorted(f"{longer.run_name(c)}.h5" for c in longer.runs())
+    assert no_run_files_text(spec, table, "why?") == (
+        f"no run files of this sweep in {spec.output_dir}; {spec.output_dir} holds 2 run "
+        "files of other configurations (why?)")
+    assert no_run_files_text(longer, gather_sweep(longer), "why?") is None  # they exist
+    os.remove(tmp_path / "o" / f"{longer.run_name(longer.runs()[0])}.h5")
+    assert "holds 1 run file of another configuration (why?)" in \
+        no_run_files_text(spec, gather_sweep(spec), "why?")
 
 
 def _stop_mid_run(config: dict, path) -> float:
@@ -316,28 +344,54 @@ SWEEP_TOML = ('output_dir = "res"\n[base]\nbox_x = 50.0\nbox_y = 50.0\ntau0 = 0.
 def test_cli_only_refuses_bad_selections_in_one_line_and_writes_nothing(tmp_path, only,
                                                                         words) -> None:
     (tmp_path / "s.toml").write_text(SWEEP_TOML)
-    for extra in ([], ["--gather"]):
-        res = _cli("sweep", "s.toml", "--only", only, *extra, cwd=tmp_path)
-        assert res.returncode == 2, res.stderr
-        lines = res.stderr.strip().splitlines()
-        assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
-        assert lines[0].startswith("ringplug sweep: error: --only: ")
-        for w in words:
-            assert w in lines[0], lines[0]
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+    res = _cli("sweep", "s.toml", "--only", only, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert lines[0].startswith("ringplug sweep: error: --only: ")
+    for w in words:
+        assert w in lines[0], lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_cli_gather_refuses_only_in_one_line_and_writes_nothing(tmp_path) -> None:
+    # --only chooses what runs; --gather runs nothing and tabulates the whole sweep
+    (tmp_path / "s.toml").write_text(SWEEP_TOML)
+    res = _cli("sweep", "s.toml", "--gather", "--only", "theta=1", cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ringplug sweep: error: --gather "), lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_cli_help_says_a_repeated_only_key_adds_values() -> None:
+    from ringplug.cli import build_parser
+
+    sub = build_parser()._subparsers._group_actions[0].choices["sweep"]
+    text = " ".join(sub.format_help().split())
+    assert "the same key again adds values" in text
+    assert "one key each" not in text
 
 
 def test_cli_runs_a_subset_and_gathers_the_files_present(tmp_path) -> None:
     (tmp_path / "s.toml").write_text(SWEEP_TOML)
+    res = _cli("sweep", "s.toml", "--gather", cwd=tmp_path)  # nothing there yet
+    assert res.returncode == 0, res.stderr
+    assert f"ringplug sweep: no run files of this sweep in {tmp_path / 'res'}\n" in res.stderr
+    assert "no run is ok (finished): no figure drawn" in res.stderr
     res = _cli("sweep", "s.toml", "--only", "theta=1", "--only", "eps_n=0.5,0.1",
                "--workers", "2", "--no-progress", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    got = rows(tmp_path / "res" / "summary.csv")
-    # eps_n in the order listed, only theta = 1.0
-    assert [(r["eps_n"], r["theta"], r["status"]) for r in got] == [
-        ("0.5", "1.0", "ok"), ("0.1", "1.0", "ok")]
     files = {p: os.path.getmtime(p) for p in (tmp_path / "res").glob("*.h5")}
     assert len(files) == 2
+    # only theta = 1.0 ran, eps_n in the order listed; the table is the whole sweep's
+    assert sorted(p.name for p in files) == sorted(
+        r["file"] for r in rows(tmp_path / "res" / "summary.csv") if r["status"] == "ok")
+    subset = rows(tmp_path / "res" / "summary.csv")
+    assert [(r["eps_n"], r["theta"], r["status"]) for r in subset] == [
+        ("0.1", "0.8", "not run"), ("0.1", "1.0", "ok"), ("0.5", "0.8", "not run"),
+        ("0.5", "1.0", "ok")]
+    assert "2 runs" in res.stderr and "2 not run (not counted)" in res.stderr
     res = _cli("sweep", "s.toml", "--gather", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert {p: os.path.getmtime(p) for p in (tmp_path / "res").glob("*.h5")} == files
@@ -347,9 +401,54 @@ def test_cli_runs_a_subset_and_gathers_the_files_present(tmp_path) -> None:
         ("0.5", "1.0", "ok")]
     assert "2 runs" in res.stderr and "2 not run (not counted)" in res.stderr
     assert (tmp_path / "res" / "summary.png").stat().st_size > 10_000
+    assert got == subset  # the same table as the partial run wrote
     # a damaged file is a failed row, and the exit status says so
     (tmp_path / "res" / got[0]["file"]).write_bytes(b"junk")
-    res = _cli("sweep", "s.toml", "--gather", "--only", "theta=0.8", cwd=tmp_path)
+    res = _cli("sweep", "s.toml", "--gather", cwd=tmp_path)
     assert res.returncode == 1 and "Traceback" not in res.stderr, res.stderr
     got = rows(tmp_path / "res" / "summary.csv")
-    assert [r["status"] for r in got] == ["failed", "not run"]
+    assert [r["status"] for r in got] == ["failed", "ok", "not run", "ok"]
+    # a partial run then keeps the whole table: theta = 0.8, eps_n = 0.5 runs, the rest
+    # (the damaged file too) as gathered
+    res = _cli("sweep", "s.toml", "--only", "theta=0.8", "--only", "eps_n=0.5",
+               "--workers", "1", "--no-progress", cwd=tmp_path)
+    assert res.returncode == 1, res.stderr
+    assert [r["status"] for r in rows(tmp_path / "res" / "summary.csv")] == [
+        "failed", "ok", "ok", "ok"]
+
+
+def test_a_partial_run_reports_its_failed_runs_as_failed_in_the_whole_table(tmp_path) -> None:
+    # t_contact = 2 s is refused when the run starts, before it writes a file: gathered,
+    # it would be "not run"; the table says what the run said.
+    from ringplug.sweep import gather_sweep
+
+    spec = SweepSpec(base=BASE, grid={"t_contact": [None, 2.0, 3.0]}, retries=0,
+                     output_dir=str(tmp_path / "out"))
+    part = run_sweep(spec.only({"t_contact": ["2.0"]}), n_workers=1, progress=False)
+    assert [r["status"] for r in rows(part)] == ["failed"]
+    whole = {r["t_contact"]: r for r in rows(gather_sweep(spec, ran=part))}
+    assert whole["2.0"]["status"] == "failed" and "t_contact" in whole["2.0"]["error"]
+    assert whole[""]["status"] == whole["3.0"]["status"] == "not run"
+    assert not list((tmp_path / "out").glob("*.h5"))
+
+
+def test_sigterm_stops_a_sweep_with_one_line(tmp_path) -> None:
+    # a run of 50 orbits (~1 min): SIGTERM once the sweep's scheduler answers
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.replace("orbits = 0.5", "orbits = 50"))
+    proc = subprocess.Popen([sys.executable, "-m", "ringplug.cli", "sweep", "s.toml",
+                             "--only", "theta=1", "--only", "eps_n=0.1", "--workers", "1",
+                             "--no-progress"], cwd=tmp_path, stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "res").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "ringplug sweep: interrupted by SIGTERM" in err.splitlines()
+    assert "Traceback" not in err
