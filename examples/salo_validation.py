@@ -92,7 +92,12 @@ def main(argv: list[str] | None = None) -> None:
             ax.plot(orb, y, style, lw=1, label=label)
             ax.set_ylabel(yl)
     for ax in axes.flat:
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+        else:  # neither run finished: say so rather than draw empty axes
+            ax.text(0.5, 0.5, "; ".join(f"{g}: {rp.status_of(r)}" for r in b19
+                                        for g in [r["gravity"]]),
+                    transform=ax.transAxes, ha="center", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t (orbits)")
     fig.suptitle(f"Salo (1995) set-up, τ = 0.1, {L:g} m box")
@@ -112,15 +117,15 @@ def main(argv: list[str] | None = None) -> None:
     rp.save(fig, os.path.join(out, "figB20.png"))
 
     # -- the numbers -------------------------------------------------------------------
-    header = ["case", "gravity", "N", "c_x (m/s)", "c_x err", "c_z/c_x", "c_z/c_x err",
+    header = ["case", "gravity", "status", "N", "c_x (m/s)", "c_x err", "c_z/c_x", "c_z/c_x err",
               "t_v (r_p)", "t_v err", "Q", "Q err", "omega_c (1/s)", "omega_c err",
               "clumping final"]
     table = []
     for case, rows in (("B.19", b19), ("B.20", b20)):
         for r in rows:
-            if r["status"] != "ok":  # failed, incomplete or not run
-                why = f"{r['status']}: {r.get('error')}" if r.get("error") else r["status"]
-                table.append([case, r["gravity"], why] + [math.nan] * 11)
+            if r["status"] != "ok":  # failed, incomplete or not run: the status says which
+                why = rp.status_of(r) + (f": {r['error']}" if r.get("error") else "")
+                table.append([case, r["gravity"], why] + [math.nan] * 12)
                 continue
             a = averages(r["file"])
             n = len(io.read_run(r["file"]).snapshots["x"][0])
@@ -128,7 +133,7 @@ def main(argv: list[str] | None = None) -> None:
             for q in ("c_x", "c_z/c_x", "t_v", "Q", "omega_c"):
                 vals += list(a[q])
             c = clump.get((r["gravity"], "final"), math.nan) if case == "B.20" else math.nan
-            table.append([case, r["gravity"], n] + vals + [c])
+            table.append([case, r["gravity"], rp.status_of(r), n] + vals + [c])
     rp.write_table(os.path.join(out, "salo"), header, table)
 
 

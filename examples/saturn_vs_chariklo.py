@@ -291,7 +291,8 @@ def collect(case: Case, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]
     out = {}
     for r in rows:
         g = r["gravity"]
-        d: dict[str, Any] = {"status": r.get("status"), "file": r.get("file"),
+        d: dict[str, Any] = {"status": r.get("status"), "status_text": rp.status_of(r),
+                             "file": r.get("file"),
                              "steady": str(r.get("steady")) == "True",
                              "t_steady": r.get("t_steady", math.nan),
                              "reason": r.get("steady_reason", r.get("error", ""))}
@@ -377,8 +378,8 @@ def run_rings(args: argparse.Namespace) -> None:
 
 def write_runs_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
     """chariklo-runs.md/.csv: one row per body and gravity."""
-    header = ["body", "gravity", "r_km", "zeta", "Omega_1/s", "kappa/Omega", "nu/Omega", "r_h",
-              "r_h_kepler", "steady", "t_steady_orbits"]
+    header = ["body", "gravity", "status", "r_km", "zeta", "Omega_1/s", "kappa/Omega",
+              "nu/Omega", "r_h", "r_h_kepler", "steady", "t_steady_orbits"]
     for q in QUANTITIES:
         header += [f"{q}_paper", f"{q}_paper_err", f"{q}_SI", f"{q}_SI_err"]
     header += ["contacts_per_particle", "orbits_run", "steady_reason"]
@@ -391,8 +392,8 @@ def write_runs_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
             if d is None:
                 continue
             ts = d["t_steady"] / f.period if d["steady"] else math.nan
-            row = [c.label, lab, c.r / 1e3, float(c.body.zeta(c.r)), f.Omega, f.kappa / f.Omega,
-                   f.nu / f.Omega, rh["r_h"], rh["r_h_kepler"],
+            row = [c.label, lab, d["status_text"], c.r / 1e3, float(c.body.zeta(c.r)), f.Omega,
+                   f.kappa / f.Omega, f.nu / f.Omega, rh["r_h"], rh["r_h_kepler"],
                    "yes" if d["steady"] else "no", ts]
             for q in QUANTITIES:
                 row += [*d[q + "*"], *d[q]]
@@ -401,15 +402,16 @@ def write_runs_table(stem: str, cs: list[Case], res: dict, meta: str) -> None:
             rows.append(row)
             steady = f"yes, from {ts:.1f}" if d["steady"] else "**no**"
             if d["status"] != "ok":
-                steady = f"**{d['status']}**"
+                steady = "-"
+            status = d["status_text"] if d["status"] == "ok" else f"**{d['status_text']}**"
             rhs = f"{rh['r_h']:.3f} ({rh['r_h_kepler']:.3f})"
-            md.append([c.label, lab, f"{c.r / 1e3:.1f}", f"{row[3]:.2f}", f"{f.Omega:.4e}",
-                       f"{row[5]:.4f}", f"{row[6]:.4f}", rhs,
+            md.append([c.label, lab, status, f"{c.r / 1e3:.1f}", f"{row[4]:.2f}",
+                       f"{f.Omega:.4e}", f"{row[6]:.4f}", f"{row[7]:.4f}", rhs,
                        steady, pm(*d["T_g*"]), pm(*d["T_g"]), pm(*d["c_x*"]), pm(*d["c_x"]),
                        pm(*d["t_v*"]), pm(*d["omega_c*"]), pm(*d["omega_c"]), pm(*d["Q"]),
                        f"{contacts:.3f}"])
     rp.write_table(stem, header, rows)  # the .csv (and a raw .md, replaced below)
-    mdh = ["body", "grav.", "r (km)", "ζ", "Ω (1/s)", "κ/Ω", "ν/Ω", "r_h (Kepler)",
+    mdh = ["body", "grav.", "status", "r (km)", "ζ", "Ω (1/s)", "κ/Ω", "ν/Ω", "r_h (Kepler)",
            "steady (orbit)", "T_g/(r_pΩ)²", "T_g (m²/s²)", "c_x/(r_pΩ)", "c_x (m/s)",
            "t_v (r_p)", "ω_c (per orbit)", "ω_c (1/s)", "Q", "contacts/particle"]
     with open(stem + ".md", "w") as fh:

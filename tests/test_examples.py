@@ -54,6 +54,7 @@ def test_tables_and_figures_have_every_body_and_gravity(tiny_run: Path) -> None:
     assert [(r["body"], r["gravity"]) for r in rows] == [
         (b, g) for b in BODIES for g in ("NG", "SG")]
     for r in rows:
+        assert r["status"] == "ok"
         # every run says whether it found a steady state, and from when or why not
         assert r["steady"] in ("yes", "no")
         if r["steady"] == "yes":
@@ -182,6 +183,20 @@ def test_a_script_makes_its_tables_and_figures_from_no_runs_at_all(tmp_path: Pat
     assert not list(out.rglob("*.h5"))
 
 
+def test_salo_s_table_has_a_status_column_and_no_number_for_a_run_missing(
+        tmp_path: Path) -> None:
+    out = tmp_path / "salo"
+    res = subprocess.run([sys.executable, str(EXAMPLES / "salo_validation.py"), "--analyse-only",
+                          "--out", str(out)], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    rows = read(out / "salo.csv")
+    assert [(r["case"], r["gravity"]) for r in rows] == [
+        ("B.19", "none"), ("B.19", "cutoff"), ("B.20", "none"), ("B.20", "tree")]
+    assert {r["status"] for r in rows} == {"not run"}
+    assert all(math.isnan(float(r["N"])) and math.isnan(float(r["Q"])) for r in rows)
+
+
 @pytest.mark.parametrize("only, words", [
     ("box=T3", ["--only: box = T3", "their values: T1, T2"]),
     ("bxo=T2", ["--only: bxo (did you mean box?)", "grid keys: theta"]),
@@ -260,6 +275,7 @@ def test_analyse_only_makes_the_tables_from_the_runs_that_exist(tiny_run: Path,
     assert len(runs) == 2 * len(BODIES)
     for body in ("Chariklo, oblate, 400 km", "Chariklo, sphere, 400 km"):
         assert runs[(body, "SG")]["steady_reason"] == "not run"
+        assert (runs[(body, "SG")]["status"], runs[(body, "NG")]["status"]) == ("not run", "ok")
         assert math.isnan(float(runs[(body, "SG")]["T_g_paper"]))
         assert math.isfinite(float(runs[(body, "NG")]["T_g_paper"]))
     full = {(r["body"], r["gravity"]): r for r in read(tiny_run / "chariklo-runs.csv")}
