@@ -91,12 +91,13 @@ def main(argv: list[str] | None = None) -> None:
         for ax, (y, yl) in zip(axes.flat, panels, strict=True):
             ax.plot(orb, y, style, lw=1, label=label)
             ax.set_ylabel(yl)
-    for ax in axes.flat:
+    for ax, yl in zip(axes.flat, ("(a) c_x (mm/s)", "(b) c_z/c_x", "(c) t_v (r_p)",
+                                  "(d) Toomre Q"), strict=True):
+        ax.set_ylabel(yl)  # also on the panels of runs missing
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
         else:  # neither run finished: say so rather than draw empty axes
-            ax.text(0.5, 0.5, "; ".join(f"{g}: {rp.status_of(r)}" for r in b19
-                                        for g in [r["gravity"]]),
+            ax.text(0.5, 0.5, "; ".join(f"{r['gravity']}: {rp.status_of(r)}" for r in b19),
                     transform=ax.transAxes, ha="center", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t (orbits)")
