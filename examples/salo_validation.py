@@ -80,19 +80,17 @@ def main(argv: list[str] | None = None) -> None:
 
     # -- Figure B.19 -------------------------------------------------------------------
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    ylabels = ("(a) c_x (mm/s)", "(b) c_z/c_x", "(c) t_v (r_p)", "(d) Toomre Q")
     for g, style, label in (("cutoff", "-", "SG"), ("none", "--", "NG")):
         rows = rp.pick(b19, gravity=g)
         if not rows or rows[0]["status"] != "ok":
             continue
         ts = io.read_run(rows[0]["file"]).timeseries
         orb = np.asarray(ts["t"]) / rp.PERIOD_SPHERE
-        panels = [(ts["c_x"] * 1e3, "(a) c_x (mm/s)"), (ts["c_z"] / ts["c_x"], "(b) c_z/c_x"),
-                  (ts["t_v"], "(c) t_v (r_p)"), (ts["Q"], "(d) Toomre Q")]
-        for ax, (y, yl) in zip(axes.flat, panels, strict=True):
+        panels = (ts["c_x"] * 1e3, ts["c_z"] / ts["c_x"], ts["t_v"], ts["Q"])
+        for ax, y in zip(axes.flat, panels, strict=True):
             ax.plot(orb, y, style, lw=1, label=label)
-            ax.set_ylabel(yl)
-    for ax, yl in zip(axes.flat, ("(a) c_x (mm/s)", "(b) c_z/c_x", "(c) t_v (r_p)",
-                                  "(d) Toomre Q"), strict=True):
+    for ax, yl in zip(axes.flat, ylabels, strict=True):
         ax.set_ylabel(yl)  # also on the panels of runs missing
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
