@@ -5,8 +5,10 @@ cannot show, CPU time otherwise):
 
 * ``threads``: the T1-density patch (tau0 = 0.05 square box; N = 14324 and
   1e5), ghill with contacts, no gravity: particle-steps per wall second with 1
-  and 2 threads, alternating repeats (best of --repeats).  Target: 2 threads
-  >= 1.8x one.  Needs an otherwise idle machine.
+  and 2 threads, alternating repeats: best over best of --repeats, and the median
+  (quartiles) of each repeat's back-to-back pair, 2-thread rate over 1-thread rate
+  (robust where the machine's speed drifts between repeats).  Target: the paired
+  median of 2 threads >= 1.8x one.  Needs an otherwise idle machine.
 * ``ceiling`` (with ``threads``): the same patch stepped on one thread by one
   process alone, then by two processes at once (started together), particle-steps
   per wall second summed over the processes.  Two independent processes share
@@ -43,6 +45,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from _report import Timer, machine, write_section  # noqa: E402
@@ -59,24 +63,31 @@ def square(n: int, tau0: float = TAU0, **kw) -> ringplug.Patch:
 
 
 def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
-    rows = ["| N | 1 thread (particle-steps/s, wall) | 2 threads | speed-up | target >= 1.8 |",
-            "|---|---|---|---|---|"]
+    rows = ["| N | 1 thread (particle-steps/s, wall) | 2 threads | speed-up, best over best | "
+            "paired speed-up, median (quartiles) | target >= 1.8 |",
+            "|---|---|---|---|---|---|"]
     for n in sizes:
         p = square(n)
         steps = max(10, int(steps_work / n))
         p.steps(20)
         best = {1: 0.0, 2: 0.0}
+        pairs = []
         for _ in range(repeats):
+            rate = {}
             for nt in (1, 2):
                 ringplug.set_threads(p.sim, nt)
                 with Timer() as t:
                     p.steps(steps)
-                best[nt] = max(best[nt], n * steps / t.wall)
+                rate[nt] = n * steps / t.wall
+                best[nt] = max(best[nt], rate[nt])
+            pairs.append(rate[2] / rate[1])   # the two timings of one repeat, back to back
         ratio = best[2] / best[1]
+        q1, med, q3 = np.percentile(pairs, [25, 50, 75])
         print(f"threads N={n}: 1 thread {best[1]:.3e}, 2 threads {best[2]:.3e} p-steps/s "
-              f"wall: x{ratio:.2f}", flush=True)
-        rows.append(f"| {n} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | "
-                    f"{'met' if ratio >= 1.8 else 'not met'} |")
+              f"wall: x{ratio:.2f}; paired median x{med:.2f} (quartiles {q1:.2f}-{q3:.2f}, "
+              f"{len(pairs)} pairs)", flush=True)
+        rows.append(f"| {n} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | {med:.2f} "
+                    f"({q1:.2f}-{q3:.2f}) | {'met' if med >= 1.8 else 'not met'} |")
     return rows
 
 

@@ -104,17 +104,26 @@ def timed(sim: rebound.Simulation, steps: int) -> tuple[float, float]:
 
 
 def measure(cases: dict[str, rebound.Simulation], steps: dict[str, int], warmup: int,
-            repeats: int) -> dict[str, tuple[float, float]]:
-    """Best (wall, CPU) particle-steps per second of every case, timed alternately."""
+            repeats: int) -> tuple[dict[str, tuple[float, float]], dict[str, list[float]]]:
+    """Best (wall, CPU) particle-steps per second of every case, timed alternately, and
+    every repeat's CPU rate (for the paired ratios: the cases of one repeat run within a
+    few seconds of each other)."""
     for name, sim in cases.items():
         sim.steps(max(1, warmup * steps[name] // max(steps.values())))
     best = {name: (0.0, 0.0) for name in cases}
+    rates: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(repeats):
         for name, sim in cases.items():
             wall, cpu = timed(sim, steps[name])
             work = sim.N * steps[name]
             best[name] = (max(best[name][0], work / wall), max(best[name][1], work / cpu))
-    return best
+            rates[name].append(work / cpu)
+    return best, rates
+
+
+def paired_ratios(rp: list[float], stock: list[list[float]]) -> np.ndarray:
+    """Per repeat: ringplug's CPU rate over the faster stock search's in the same repeat."""
+    return np.asarray(rp) / np.max(np.asarray(stock), axis=0)
 
 
 def scenario(n: int, gravity: bool, args: argparse.Namespace) -> list[dict]:
@@ -152,7 +161,8 @@ def scenario(n: int, gravity: bool, args: argparse.Namespace) -> list[dict]:
         info[label] = {"code": "rebound", "gravity": "tree" if gravity else "none",
                        "collision": coll}
     warm = args.warmup if n == 1432 else max(20, args.warmup // 10)
-    best = measure(cases, steps, warm, args.repeats)
+    best, rates = measure(cases, steps, warm, args.repeats)
+    stock_rates = [rates[k] for k in cases if info[k]["code"] == "rebound"]
     stock = max((best[k][1], k) for k in cases if info[k]["code"] == "rebound")
     stock_w = max(best[k][0] for k in cases if info[k]["code"] == "rebound")
     rows = []
@@ -163,13 +173,17 @@ def scenario(n: int, gravity: bool, args: argparse.Namespace) -> list[dict]:
             row["ratio"] = c / stock[0]
             row["ratio_wall"] = w / stock_w
             row["stock"] = stock[1]
+            q = np.percentile(paired_ratios(rates[label], stock_rates), [25, 50, 75])
+            row["paired"] = (float(q[1]), float(q[0]), float(q[2]))
             done = max(1, cases[label].steps_done)
             row["impacts_per_step"] = patches[label].contacts.impacts / done
         else:
             row["collisions_per_step"] = cors[label].calls / max(1, cases[label].steps_done)
         rows.append(row)
         print(f"N={n:6d} {label:38s} {c:.3e} p-steps/s CPU ({w:.3e} wall)"
-              + (f"  ratio {row['ratio']:.1f} (wall {row['ratio_wall']:.1f})" if "ratio" in row
+              + (f"  ratio {row['ratio']:.1f} (wall {row['ratio_wall']:.1f}; paired median "
+                 f"{row['paired'][0]:.1f}, quartiles {row['paired'][1]:.1f}-{row['paired'][2]:.1f})"
+                 if "ratio" in row
                  else f"  collisions/step {row['collisions_per_step']:.2f}"), flush=True)
     return rows
 
@@ -235,23 +249,30 @@ def main() -> None:
         "(eps = 0.1), one ghost box per side without gravity, tree gravity with 2 x 2 ghost "
         f"boxes and opening angle 0.5 rad with it. Warm-up {args.warmup} steps (N = 1432), best "
         f"of {args.repeats} alternating repeats; rates per CPU second of this process (wall in "
-        f"brackets). Ratios against the faster stock collision search. {where}.",
+        f"brackets). Ratios against the faster stock collision search: best rate over best "
+        "rate, and the median (quartiles) of the paired ratios, each repeat's ringplug rate "
+        "over the faster stock rate of the same repeat (the timings of one repeat lie "
+        "seconds apart, so a machine whose speed drifts between repeats moves both sides); "
+        "a target counts as met when the paired median reaches it. "
+        f"{where}.",
         "",
-        "| N | code | particle-steps/s CPU (wall) | ratio CPU (wall) | impacts or collisions "
-        "per step | target | met |",
-        "|---|---|---|---|---|---|---|",
+        "| N | code | particle-steps/s CPU (wall) | ratio CPU (wall) | paired ratio, median "
+        "(quartiles) | impacts or collisions per step | target | met |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         kind = "none" if r["gravity"] == "none" and r["code"] == "ringplug" else "grav"
         target = TARGETS.get((kind, r["label"])) if r["code"] == "ringplug" else None
         if r["code"] == "ringplug":
-            met = ("met" if r["ratio"] >= target[0] else "not met") if target else ""
+            med, q1, q3 = r["paired"]
+            met = ("met" if med >= target[0] else "not met") if target else ""
             lines.append(f"| {r['N']} | {r['label']} | {r['cpu']:.3e} ({r['wall']:.2e}) | "
                          f"{r['ratio']:.1f} ({r['ratio_wall']:.1f}) | "
+                         f"{med:.1f} ({q1:.1f}-{q3:.1f}) | "
                          f"{r['impacts_per_step']:.3f} impacts | "
                          f"{target[1] if target else ''} | {met} |")
         else:
-            lines.append(f"| {r['N']} | {r['label']} | {r['cpu']:.3e} ({r['wall']:.2e}) | 1 | "
+            lines.append(f"| {r['N']} | {r['label']} | {r['cpu']:.3e} ({r['wall']:.2e}) | 1 | | "
                          f"{r['collisions_per_step']:.2f} collisions | | |")
     lines += ["", "![throughput](throughput.png)"]
     if not args.no_write:
