@@ -119,6 +119,7 @@ class PatchConfig:
         "ghill" (default), "rk4", or a REBOUND integrator name; "ias15" and "bs"
         take the step ``dt`` too (IAS15 in its fixed-step mode, BS with ``dt`` as
         its largest step): an adaptive step grows past a contact between impacts.
+        Read without regard to case, as REBOUND reads its names ("BS" is "bs").
     dt : float
         Time step (s).
     t_end : float or None
@@ -231,6 +232,9 @@ class PatchConfig:
         if not math.isfinite(self.friction):
             raise ValueError(f"friction must be finite and >= 0, got {self.friction!r}")
         self.eps_t = checks.in_range("eps_t", self.eps_t, 0.0, 1.0, lo_open=True)
+        if not isinstance(self.integrator, str):
+            raise TypeError(f"integrator must be a string, got {checks.describe(self.integrator)}")
+        self.integrator = self.integrator.lower()   # as REBOUND reads its names ("BS" = "bs")
         if self.friction > 0.0:
             if self.integrator != "ghill":
                 raise ValueError(f"friction > 0 needs integrator = 'ghill' (spins are "
@@ -243,8 +247,6 @@ class PatchConfig:
 
             self.size_distribution = SizeDistribution.from_mapping(
                 self.size_distribution).to_dict()
-        if not isinstance(self.integrator, str):
-            raise TypeError(f"integrator must be a string, got {checks.describe(self.integrator)}")
         for name in ("frequencies", "scaled_frequencies"):
             v = getattr(self, name)
             if v is not None:

@@ -371,7 +371,8 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     integrator : {"ghill", "rk4", "ias15", "bs"}
         ``"ghill"`` (default) and ``"rk4"`` carry the Hill terms themselves;
         ``"ias15"`` and ``"bs"`` get them as a velocity-dependent REBOUNDx force.
-        Every other integrator is refused (module docstring).
+        Every other integrator is refused (module docstring).  Case does not matter,
+        as in REBOUND (``"BS"`` is ``"bs"``).
     rebound_gravity : bool
         Say that REBOUND's own self-gravity (``sim.gravity`` other than ``"none"``,
         at every force evaluation) is wanted.  Without it such a ``sim.gravity``
@@ -411,6 +412,7 @@ def attach(sim: rebound.Simulation, freqs: Frequencies, integrator: str = "ghill
     checks.instance("freqs", freqs, Frequencies, "a ringplug.Frequencies")
     checks.instance("integrator", integrator, str, "a str")
     checks.instance("rebound_gravity", rebound_gravity, bool, "a bool")
+    integrator = integrator.lower()   # as REBOUND reads its names ("BS" = "bs")
     if _OWN_INTEGRATORS.get(integrator, integrator) in _FORCE_INTEGRATORS:
         refuse_own_additional_forces(sim)   # the Hill force would replace it
     if sim.boundary not in _ALLOWED_BOUNDARIES:

@@ -182,6 +182,15 @@ def test_bs_with_hill_force_matches_analytic_solution() -> None:
     assert err < 1e-8  # Gragg-Bulirsch-Stoer at its default tolerances (1e-9 per step)
 
 
+def test_attach_reads_integrator_names_without_regard_to_case() -> None:
+    sim = new_sim(ONE_PARTICLE)
+    ringplug.attach(sim, FREQS_DISTINCT, "BS")   # as REBOUND's sim.integrator = "BS"
+    assert str(sim.integrator) == "bs"
+    sim.integrate(FREQS_DISTINCT.period)
+    err = rel_err(state_of(sim)[0], analytic(FREQS_DISTINCT, ONE_PARTICLE, sim.t))
+    assert err < 1e-8
+
+
 def test_leapfrog_with_hill_force_is_refused() -> None:
     # Leapfrog takes the velocity-dependent Coriolis term at the start-of-step
     # velocity: the epicycles grow exponentially (tests/test_reboundx.py shows it).

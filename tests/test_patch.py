@@ -481,6 +481,16 @@ def test_adaptive_integrators_take_the_patch_step(integrator: str) -> None:
     assert p.contacts.impacts > 0                   # the contacts did act
 
 
+@pytest.mark.parametrize("name, expected", [("BS", "bs"), ("IAS15", "ias15"),
+                                            ("GHill", "ghill"), ("RK4", "rk4")])
+def test_integrator_names_are_read_without_regard_to_case(name: str, expected: str) -> None:
+    # REBOUND reads sim.integrator = "BS" as "bs"; a Patch refused it ("not known").
+    cfg = PatchConfig(integrator=name, box_x=40.0, box_y=40.0, tau0=0.05, seed=1)
+    assert cfg.integrator == expected
+    p = Patch(cfg)
+    assert str(p.sim.integrator) == ("ghill_rk4" if expected == "rk4" else expected)
+
+
 def test_a_bs_run_outputs_and_ends_at_the_asked_times(tmp_path) -> None:
     # A new user's BS run: REBOUND's BS shortens its step below max_dt = dt (to 3e-3 s
     # near impacts), so 400 "steps" of 2.5 s covered 903 s and the outputs fell at
