@@ -96,6 +96,10 @@ class SizeWarning(UserWarning):
     (Not a ResourceWarning: Python hides those by default.)"""
 
 
+# REBOUND's BS notice that a step was held at its largest step, max_dt (integrator_bs.c)
+_BS_AT_MAX_DT = "Maximum stepsize reached during ODE integration"
+
+
 def _available_memory() -> float:
     """Memory available to a new process (bytes): MemAvailable, else physical memory."""
     try:
@@ -644,18 +648,22 @@ class Patch:
         sim, dt = self.sim, self.config.dt
         end = sim.steps_done + n
         target = end * dt
-        while sim.t < target:
-            full = sim.dt
-            last = sim.t + full >= target
-            if last:
-                sim.dt = target - sim.t
-            before = sim.t
-            sim.steps(1)
-            if sim._status > 0:
-                return
-            if last and sim.t != before:  # the shortened step was taken
-                sim.t, sim.dt = target, full
-                break
+        with warnings.catch_warnings():
+            # REBOUND's BS says so each time it holds a step at max_dt, which is dt here
+            # on purpose (between impacts): one RuntimeWarning per step, not a problem
+            warnings.filterwarnings("ignore", message=_BS_AT_MAX_DT, category=RuntimeWarning)
+            while sim.t < target:
+                full = sim.dt
+                last = sim.t + full >= target
+                if last:
+                    sim.dt = target - sim.t
+                before = sim.t
+                sim.steps(1)
+                if sim._status > 0:
+                    return
+                if last and sim.t != before:  # the shortened step was taken
+                    sim.t, sim.dt = target, full
+                    break
         sim.steps_done = end
 
     def check_effects(self) -> None:

@@ -491,6 +491,19 @@ def test_integrator_names_are_read_without_regard_to_case(name: str, expected: s
     assert str(p.sim.integrator) == ("ghill_rk4" if expected == "rk4" else expected)
 
 
+def test_a_bs_patch_does_not_repeat_rebounds_max_step_notice() -> None:
+    # REBOUND's BS warns "Maximum stepsize reached" whenever it holds a step at max_dt,
+    # which a Patch sets to dt on purpose: it came once per step (50 for 50 steps).
+    import warnings
+
+    p = Patch(PatchConfig(integrator="bs", box_x=40.0, box_y=40.0, tau0=0.05, seed=1))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        p.steps(20)
+    assert p.sim.steps_done == 20
+    assert [str(w.message) for w in caught] == []
+
+
 def test_a_bs_run_outputs_and_ends_at_the_asked_times(tmp_path) -> None:
     # A new user's BS run: REBOUND's BS shortens its step below max_dt = dt (to 3e-3 s
     # near impacts), so 400 "steps" of 2.5 s covered 903 s and the outputs fell at
