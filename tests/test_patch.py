@@ -494,8 +494,6 @@ def test_integrator_names_are_read_without_regard_to_case(name: str, expected: s
 def test_a_bs_patch_does_not_repeat_rebounds_max_step_notice() -> None:
     # REBOUND's BS warns "Maximum stepsize reached" whenever it holds a step at max_dt,
     # which a Patch sets to dt on purpose: it came once per step (50 for 50 steps).
-    import warnings
-
     p = Patch(PatchConfig(integrator="bs", box_x=40.0, box_y=40.0, tau0=0.05, seed=1))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
