@@ -13,7 +13,9 @@ is λ_cr = 4π²Gσ/κ² ≈ 42 m here, so the default box holds two to three wa
 
 Wake strength is measured as the clumping var(n)/mean(n) − 1 of the counts in
 5 m × 5 m cells (0 for a uniform random layer), averaged over the snapshots of the
-second half of each run.  Writes fig11b.png, fig12.png, wakes.csv/.md and claims.md/.csv
+second half of each run, with `ringplug.diagnostics.block_average`'s error (the
+snapshots are correlated; ``clumping_err_converged`` in wakes.csv says where the error
+is only a lower bound).  Writes fig11b.png, fig12.png, wakes.csv/.md and claims.md/.csv
 into the output directory (default ``repro-wakes``).
 
 Part of it: ``--only box=T2 --only theta=0.5,5`` runs Fig. 12's pair only (box is a
@@ -37,19 +39,31 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ringplug import io
+from ringplug.diagnostics import block_average
 
 CELL = 5.0  # m, clumping cells: about λ_cr/8
 
 
-def wake_strength(file: str, lx: float, ly: float) -> tuple[float, float]:
-    """Mean and standard error of the clumping over the second half's snapshots."""
+def wake_strength(file: str, lx: float, ly: float) -> tuple[float, float, bool]:
+    """Mean and standard error of the clumping over the second half's snapshots.
+
+    The error is `ringplug.diagnostics.block_average`'s: snapshots half an orbit apart
+    are correlated (a wake lives about an orbit; a spreading T2 ring's clumping drifts),
+    so the naive error of independent samples would be too small.  The third value says
+    whether the blocking converged; when it did not (a series too short for its
+    correlation time) the error is a lower bound.  Fewer than 4 snapshots: the naive
+    error, not converged.
+    """
     rec = io.read_run(file)
     s = rec.snapshots
     t = np.asarray(s["t"])
     idx = [i for i in range(len(t)) if t[i] >= 0.5 * t[-1]]
     vals = np.array([rp.clumping(s["x"][i], s["y"][i], lx, ly, CELL) for i in idx])
+    if len(vals) >= 4:
+        b = block_average(vals)
+        return b.mean, b.error, b.converged
     err = vals.std(ddof=1) / math.sqrt(len(vals)) if len(vals) > 1 else math.nan
-    return float(vals.mean()), float(err)
+    return float(vals.mean()), float(err), False
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -70,7 +84,8 @@ def main(argv: list[str] | None = None) -> None:
         runs[b] = [got.get(t, {}) for t in th]
         for r in runs[b]:
             if r.get("status") == "ok":
-                r["clump_mean"], r["clump_err"] = wake_strength(r["file"], geo["box_x"], side)
+                r["clump_mean"], r["clump_err"], r["clump_converged"] = wake_strength(
+                    r["file"], geo["box_x"], side)
 
     # -- Figure 11b: Q ------------------------------------------------------------------
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
@@ -111,10 +126,11 @@ def main(argv: list[str] | None = None) -> None:
     rp.save(fig, os.path.join(out, "fig12.png"))
 
     # -- numbers and claims ---------------------------------------------------------------
-    header = ["box", "theta", "status", "Q", "Q_err", "clumping", "clumping_err", "T_g", "t_v",
-              "w_r", "omega_c"]
+    header = ["box", "theta", "status", "Q", "Q_err", "clumping", "clumping_err",
+              "clumping_err_converged", "T_g", "t_v", "w_r", "omega_c"]
     table = [[box, t, rp.status_of(r), r.get("Q_mean", math.nan), r.get("Q_err", math.nan),
               r.get("clump_mean", math.nan), r.get("clump_err", math.nan),
+              r.get("clump_converged", ""),
               r.get("T_g_mean", math.nan), r.get("t_v_mean", math.nan),
               r.get("w_r_mean", math.nan), r.get("omega_c_mean", math.nan)]
              for box in runs for t, r in zip(th, runs[box], strict=True)]

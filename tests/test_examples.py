@@ -239,7 +239,9 @@ def test_a_partial_run_keeps_every_run_in_the_tables_and_figures(tmp_path: Path)
                          timeout=300, env=env)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "T1: 1 run in " in res.stdout and "T2: 8 runs gathered, none run" in res.stdout
-    wakes = {(r["box"], float(r["theta"])): r["status"] for r in read(out / "wakes.csv")}
+    rows = read(out / "wakes.csv")
+    assert [r["clumping_err_converged"] for r in rows if r["status"] == "ok"] == ["False"]
+    wakes = {(r["box"], float(r["theta"])): r["status"] for r in rows}
     assert len(wakes) == 16 and wakes.pop(("T1", 1.0)) == "ok"
     assert set(wakes.values()) == {"not run"}
     assert len(read(out / "T1" / "summary.csv")) == len(read(out / "T2" / "summary.csv")) == 8
@@ -250,6 +252,41 @@ def test_a_partial_run_keeps_every_run_in_the_tables_and_figures(tmp_path: Path)
     assert (f"T1: no run files of this sweep in {out / 'T1'}; {out / 'T1'} holds 1 run file "
             "of another configuration (other options, e.g. --t-end, --full?)") in res.stderr
     assert {r["status"] for r in read(out / "wakes.csv")} == {"not run"}
+
+
+def test_wake_strength_gives_the_blocked_error_of_correlated_snapshots(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # Snapshots half an orbit apart are correlated: the clumping's error is
+    # block_average's (here about three times the naive one for an AR(1) series with
+    # lag-1 correlation 0.8), not that of independent samples.  The file and the
+    # clumping of each snapshot are stand-ins; the statistics are the script's own.
+    import importlib
+    import types
+
+    import numpy as np
+
+    from ringplug.diagnostics import block_average
+
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    wakes = importlib.import_module("section5_wakes")
+    rng = np.random.default_rng(3)
+    n = 512
+    series = np.empty(n)
+    series[0] = 0.0
+    for k in range(1, n):
+        series[k] = 0.8 * series[k - 1] + rng.normal()
+    series += 5.0
+    t = np.arange(2 * n, dtype=float)  # the first half of the run is not averaged
+    record = types.SimpleNamespace(snapshots={"t": t, "x": [k for k in range(2 * n)],
+                                              "y": [None] * (2 * n)})
+    monkeypatch.setattr(wakes.io, "read_run", lambda path: record)
+    values = np.concatenate([np.full(n, np.nan), series])
+    monkeypatch.setattr(wakes.rp, "clumping", lambda x, y, lx, ly, cell: values[x])
+    mean, err, converged = wakes.wake_strength("run.h5", 300.0, 300.0)
+    blocked = block_average(series)  # t >= t[-1]/2 = n - 1/2: snapshots n .. 2n - 1
+    assert (mean, err, converged) == (blocked.mean, blocked.error, blocked.converged)
+    naive = series.std(ddof=1) / math.sqrt(n)
+    assert 2.0 < err / naive < 4.5
 
 
 def test_analyse_only_makes_the_tables_from_the_runs_that_exist(tiny_run: Path,
