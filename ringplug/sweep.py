@@ -460,6 +460,7 @@ def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
 
     from dask.distributed import Client, LocalCluster, wait
 
+    from . import runner
     from .runner import progress_bar as _bar
     from .runner import stderr_is_tty
 
@@ -509,6 +510,7 @@ def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
         tracker = _Progress(len(futures))
         tty = stderr_is_tty()
         pending = set(futures)
+        shown = time.monotonic()
         try:
             while pending:
                 try:
@@ -519,10 +521,15 @@ def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
                     j, i, config, path = futures[fut]
                     rows[j][i] = _row(specs[j], fut, config, path)
                     tracker.finished(rows[j][i]["status"] == "ok")
-                    progress_bar.update(1)
                 tracker.running = _running(client, {f.key for f in pending})
-                # every 2 s on a terminal; in a log only when a run ends or a minute passed
-                progress_bar.set_postfix_str(tracker.text(), refresh=tty)
+                # The count and the text together, then one line: every 2 s on a
+                # terminal; in a log when a run ends or a minute has passed.
+                progress_bar.n += len(done)
+                progress_bar.set_postfix_str(tracker.text(), refresh=False)
+                now = time.monotonic()
+                if tty or done or now - shown >= runner.LOG_PROGRESS_INTERVAL:
+                    progress_bar.refresh()
+                    shown = now
         finally:
             progress_bar.close()
     finally:

@@ -170,6 +170,32 @@ def test_progress_counts_as_running_only_what_a_worker_can_execute() -> None:
         client.gather(futs)
 
 
+def test_each_progress_line_in_a_log_counts_what_its_text_says(tmp_path, capsys,
+                                                               monkeypatch) -> None:
+    # In a log (stderr not a terminal) a line is written when a run ends: its count of
+    # runs and its "done" must be of the same moment (a line once said "2/2 runs ...
+    # done 1, running 1, left 1").  Interval 0: every chance to write a line is taken.
+    import re
+
+    from ringplug import runner
+
+    monkeypatch.setattr(runner, "LOG_PROGRESS_INTERVAL", 0.0)
+    spec = SweepSpec(base=BASE, grid={"theta": [0.8, 1.0]}, output_dir=str(tmp_path / "out"))
+    table = run_sweep(spec, n_workers=1, progress=True)
+    assert all(r["status"] == "ok" for r in rows(table))
+    lines = [ln for ln in re.split(r"[\r\n]+", capsys.readouterr().err) if " runs [" in ln]
+    seen = set()
+    for ln in lines:
+        m = re.search(r"(\d)/2 runs \[.*done (\d), running \d, failed 0, left (\d)", ln)
+        if m is None:  # the bar's first line, before any postfix
+            assert "0/2 runs" in ln, ln
+            continue
+        n, done, left = map(int, m.groups())
+        assert n == done and left == 2 - done, ln
+        seen.add(n)
+    assert 2 in seen, lines
+
+
 def test_a_mistyped_sweep_key_is_refused_with_the_closest_known_key(tmp_path) -> None:
     path = tmp_path / "typo.toml"
     path.write_text("[bsae]\ntau0 = 0.1\n[grid]\ntheta = [1.0]\n")
