@@ -277,7 +277,7 @@ def test_wake_strength_gives_the_blocked_error_of_correlated_snapshots(
         series[k] = 0.8 * series[k - 1] + rng.normal()
     series += 5.0
     t = np.arange(2 * n, dtype=float)  # the first half of the run is not averaged
-    record = types.SimpleNamespace(snapshots={"t": t, "x": [k for k in range(2 * n)],
+    record = types.SimpleNamespace(snapshots={"t": t, "x": list(range(2 * n)),
                                               "y": [None] * (2 * n)})
     monkeypatch.setattr(wakes.io, "read_run", lambda path: record)
     values = np.concatenate([np.full(n, np.nan), series])

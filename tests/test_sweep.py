@@ -173,8 +173,9 @@ def test_progress_counts_as_running_only_what_a_worker_can_execute() -> None:
 def test_each_progress_line_in_a_log_counts_what_its_text_says(tmp_path, capsys,
                                                                monkeypatch) -> None:
     # In a log (stderr not a terminal) a line is written when a run ends: its count of
-    # runs and its "done" must be of the same moment (a line once said "2/2 runs ...
-    # done 1, running 1, left 1").  Interval 0: every chance to write a line is taken.
+    # runs and its "done" must be of the same moment (a line once said "1/1 runs [36:21,
+    # done 0, running 1, failed 0, left 1").  Interval 0: every chance to write a line is
+    # taken.
     import re
 
     from ringplug import runner
