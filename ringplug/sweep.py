@@ -461,8 +461,6 @@ def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
     from dask.distributed import Client, LocalCluster, wait
 
     from . import runner
-    from .runner import progress_bar as _bar
-    from .runner import stderr_is_tty
 
     specs = list(specs)
     if not specs:
@@ -505,10 +503,11 @@ def run_sweeps(specs: Sequence[SweepSpec], *, scheduler: str | None = None,
                 fut = client.submit(run_one, config, path, key=key, retries=spec.retries,
                                     pure=False)
                 futures[fut] = (j, i, config, path)
-        progress_bar = _bar(total=len(futures), disable=not progress, unit="run",
-                            bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}{postfix}]")
+        progress_bar = runner.progress_bar(
+            total=len(futures), disable=not progress, unit="run",
+            bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}{postfix}]")
         tracker = _Progress(len(futures))
-        tty = stderr_is_tty()
+        tty = runner.stderr_is_tty()
         pending = set(futures)
         shown = time.monotonic()
         try:
