@@ -197,8 +197,8 @@ PAIRS = (
     ("chariklo", "chariklo-sphere", "Chariklo's shape at 400 km (the paper's argument)"),
     ("chariklo-z11", "chariklo-sphere-z11", "Chariklo's shape at the paper's ζ = 11.05"),
     ("saturn-0.7", "saturn-sphere", "a Saturn-sized body's shape, θ = 0.7 (ζ = 2.95)"),
-    ("saturn-real", "saturn-sphere", "real Saturn (J2–J12) vs the sphere of its GM "
-     "(Saturn's own shape at 100,000 km)"),
+    ("saturn-real", "saturn-sphere", "real Saturn (J2–J12) vs the Saturn-like sphere "
+     "(GM 0.06 % below Saturn's; Saturn's own shape at 100,000 km)"),
     ("chariklo-sphere", "saturn-sphere", "spherical Chariklo vs spherical Saturn "
      "(NG: the same dynamics, a control)"),
 )

@@ -640,6 +640,9 @@ def _add_compare(sub: argparse._SubParsersAction) -> None:
             if q not in known:
                 raise ValueError(f"--quantity {q!r} is not a summary quantity; one of "
                                  f"{', '.join(sorted(known))}")
+        if a.quantity is not None and not a.plot:
+            # the table always shows every quantity: --quantity only chooses the figure's
+            raise ValueError("--quantity needs --plot FILE (the table shows every quantity)")
         recs = [io.read_run(path) for path in a.runs]
         if a.json:
             _print(json.dumps(_json_safe(compare_rows(recs, a.runs)), indent=2,

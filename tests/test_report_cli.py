@@ -341,10 +341,14 @@ def test_a_bridges_run_is_shown_plotted_and_compared(runs, capsys, tmp_path):
     plt.close("all")
 
 
-def test_compare_refuses_unknown_quantity_and_x_without_plot(runs, capsys):
+def test_compare_refuses_unknown_quantity_and_x_or_quantity_without_plot(runs, capsys):
     assert cli.main(["compare", str(runs["scene"]), "--quantity", "nonsense"]) == 2
     assert "--quantity 'nonsense'" in capsys.readouterr().err
     assert cli.main(["compare", str(runs["scene"]), "--x", "theta"]) == 2
+    assert "--x needs --plot" in capsys.readouterr().err
+    # a known quantity without a figure to choose it for was once ignored without a word
+    assert cli.main(["compare", str(runs["scene"]), "--quantity", "T_g"]) == 2
+    assert "--quantity needs --plot" in capsys.readouterr().err
 
 
 def test_movie_gif_has_one_frame_per_snapshot(runs, capsys):
