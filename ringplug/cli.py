@@ -513,14 +513,17 @@ def _run_run(args: argparse.Namespace) -> int:
             _print("ringplug run: the built-in default scene (ringplug.cli.DEFAULT_SCENE; "
                    "README: The default scene)")
         c = patch.config
+        cost = _duration(e["cpu_seconds"])
+        if args.resume:  # the estimate is the whole run's; what is left is its share
+            left = max(0.0, patch.t_run - patch.sim.t) / patch.t_run
+            cost = f"{_duration(e['cpu_seconds'] * left)} to go of {cost}"
         r_note = (f" ({c.preset}'s rings: the preset's default)"
                   if c.preset is not None and c.r_gc == default_r_gc(c.preset) else "")
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
                f"r_gc = {c.r_gc:.6g} m{r_note}, "
                f"Omega = {f.Omega:.6g} rad/s, kappa = {f.kappa:.6g} rad/s, "
                f"nu^2 = {f.nu2:.6g} s^-2, {orbits_text(patch.t_run / patch.period)} "
-               f"(~{_duration(e['cpu_seconds'])}, "
-               f"~{e['memory'] / 1e6:.0f} MB) -> {out}"
+               f"(~{cost}, ~{e['memory'] / 1e6:.0f} MB) -> {out}"
                + (f", resumed at t = {patch.sim.t:.6g} s" if args.resume else ""))
         note = patch.length_note()
         if note is not None:
@@ -876,16 +879,26 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 _SUBCOMMANDS.append(_add_crosscheck)
 
 
+class _Version(argparse.Action):
+    """``--version``: the version on its own line, then the C core's threading (argparse's
+    own version action re-wraps the text into one paragraph)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        from .threads import openmp_info
+
+        _print(f"ringplug {__version__}\n{openmp_info()}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``ringplug`` parser with every subcommand of `_SUBCOMMANDS` registered."""
     parser = _Parser(
         prog="ringplug",
         description="Local planetary-ring patches around non-spherical bodies (SI units).",
     )
-    from .threads import openmp_info
-
-    parser.add_argument("--version", action="version",
-                        version=f"ringplug {__version__}\n{openmp_info()}")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="show the version and the C core's threading, then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for add in _SUBCOMMANDS:
         add(sub)

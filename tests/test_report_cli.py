@@ -546,3 +546,28 @@ def test_show_of_an_unfinished_run_names_the_file_in_its_resume_command(tmp_path
     assert f"(not complete: ringplug run -o {out} --resume continues it)" in shown
     assert shown.splitlines()[1].endswith(", 0.5 orbits asked, 0 orbits reached")
     assert f"(the run has not finished: ringplug run -o {out} --resume)" in shown
+
+
+def test_version_is_its_own_first_line_then_the_threading(capsys) -> None:
+    # argparse's own version action once folded both into one wrapped paragraph
+    with pytest.raises(SystemExit) as exc:
+        cli.build_parser().parse_args(["--version"])
+    assert exc.value.code == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"ringplug {ringplug.__version__}"
+    assert len(lines) == 2 and "OpenMP" in lines[1]
+
+
+def test_a_resumed_runs_header_gives_the_cost_left_beside_the_whole_runs(tmp_path, capsys):
+    # the header once gave the whole run's estimate for a resume that had 2 of 42 orbits left
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("tau0 = 0.1\nbox_x = 40.0\nbox_y = 40.0\n")
+    out = tmp_path / "s.h5"
+    first = _stdout(capsys, ["run", str(cfg), "-o", str(out), "--orbits", "0.25",
+                             "--no-progress"]).splitlines()[0]
+    assert "to go of" not in first
+    head = _stdout(capsys, ["run", "-o", str(out), "--resume", "--orbits", "0.5",
+                            "--no-progress"]).splitlines()[0]
+    m = re.search(r"0\.5 orbits \(~(\d+) s to go of (\d+) s, ~\d+ MB\)", head)
+    assert m is not None, head
+    assert int(m.group(1)) <= int(m.group(2)) and "resumed at t = 8067.5 s" in head
