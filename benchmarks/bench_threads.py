@@ -17,6 +17,12 @@ cannot show, CPU time otherwise):
   a low ceiling says the machine, not the serial fraction, limits the threads.  The
   same for a pure-compute loop (no memory traffic) tells shared memory bandwidth
   (compute scales, ringplug does not) from shared cores (neither scales).
+* ``versus``: the two side by side within seconds: each repeat times this process's
+  patch on 1 thread, then on 2 threads, then two one-thread processes at once, back to
+  back, and gives the median (quartiles) of the repeats' 2-thread / 1-thread and
+  2-process / 1-thread ratios and of 2-thread / 2-process.  ``threads`` and ``ceiling``
+  time minutes apart, and on a VM whose speed moves between minutes a gap between them
+  may be the VM's; a paired 2-thread / 2-process ratio well below 1 is the threads' own.
 * ``setup``: wall time of `ringplug.Patch` placing N = 1e6 particles (target < 10 s).
 * ``tree``: the CPU cost of one refresh of REBOUND's tree against its ghost
   boxes (1 or 2 per side) and opening angle (0.5, 0.7, 1.0 rad), and of the
@@ -28,7 +34,8 @@ cannot show, CPU time otherwise):
   steps (a multiple of 50), the refresh steps timed apart from the others, the
   cost per orbit extrapolated, and the peak memory of the process.
 
-    python benchmarks/bench_threads.py [--quick] [--parts threads ceiling setup large tree orbit]
+    python benchmarks/bench_threads.py [--quick]
+        [--parts threads ceiling versus setup large tree orbit]
 
 Results go to the section "Threads, cache order, large patches (bench_threads.py)"
 of benchmarks/BENCHMARKS.md (not with --no-write).  Full run: ~7 min on an idle
@@ -154,6 +161,36 @@ def part_ceiling(sizes: list[int], steps_work: float, repeats: int) -> list[str]
     return rows
 
 
+def part_versus(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
+    rows = ["| N | 2 threads / 1 thread, paired median (quartiles) | 2 processes / 1 thread | "
+            "2 threads / 2 processes | pairs |", "|---|---|---|---|---|"]
+    for n in sizes:
+        p = square(n)
+        steps = max(10, int(steps_work / n))
+        p.steps(20)
+        thr, proc, both = [], [], []
+        for _ in range(repeats):
+            rate = {}
+            for nt in (1, 2):
+                ringplug.set_threads(p.sim, nt)
+                with Timer() as t:
+                    p.steps(steps)
+                rate[nt] = n * steps / t.wall
+            two = rates_together(n, steps, 2)   # started right after, the same steps each
+            thr.append(rate[2] / rate[1])
+            proc.append(two / rate[1])
+            both.append(rate[2] / two)
+        q = {k: np.percentile(v, [25, 50, 75]) for k, v in
+             (("thr", thr), ("proc", proc), ("both", both))}
+        print(f"versus N={n}: 2 threads / 1 x{q['thr'][1]:.2f}, 2 processes / 1 "
+              f"x{q['proc'][1]:.2f}, threads / processes {q['both'][1]:.2f} "
+              f"(medians of {repeats})", flush=True)
+        rows.append(f"| {n} | " + " | ".join(
+            f"{q[k][1]:.2f} ({q[k][0]:.2f}-{q[k][2]:.2f})" for k in ("thr", "proc", "both"))
+            + f" | {repeats} |")
+    return rows
+
+
 def part_setup(n: int) -> list[str]:
     with Timer() as t:
         p = square(n)
@@ -253,7 +290,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter timings, smaller boxes")
     ap.add_argument("--parts", nargs="+", default=["threads", "ceiling", "setup", "large", "tree"],
-                    choices=["threads", "ceiling", "setup", "large", "tree", "orbit"],
+                    choices=["threads", "ceiling", "versus", "setup", "large", "tree",
+                             "orbit"],
                     help="'orbit' (not in the default: ~10 CPU min) times a whole orbit "
                          "of N = 1e6 with the cut-off gravity")
     ap.add_argument("--repeats", type=int, default=None)
@@ -274,6 +312,10 @@ def main() -> None:
         out += ["What the machine allows two threads (one-thread processes, alone and two at "
                 "once, summed; wall time):", ""]
         out += part_ceiling([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
+    if "versus" in args.parts:
+        out += ["Threads against processes within seconds (each repeat: 1 thread, 2 threads, "
+                "two one-thread processes at once; wall time):", ""]
+        out += part_versus([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
     if "setup" in args.parts:
         out += part_setup(300_000 if args.quick else 1_000_000) + [""]
     if "large" in args.parts:
