@@ -69,6 +69,17 @@ def square(n: int, tau0: float = TAU0, **kw) -> ringplug.Patch:
                           progress=False, **kw)
 
 
+def thread_rates(p: ringplug.Patch, n: int, steps: int) -> dict[int, float]:
+    """Particle-steps per wall second of ``steps`` steps on 1, then on 2 threads."""
+    rate = {}
+    for nt in (1, 2):
+        ringplug.set_threads(p.sim, nt)
+        with Timer() as t:
+            p.steps(steps)
+        rate[nt] = n * steps / t.wall
+    return rate
+
+
 def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
     rows = ["| N | 1 thread (particle-steps/s, wall) | 2 threads | speed-up, best over best | "
             "paired speed-up, median (quartiles) | target >= 1.8 |",
@@ -80,12 +91,8 @@ def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]
         best = {1: 0.0, 2: 0.0}
         pairs = []
         for _ in range(repeats):
-            rate = {}
+            rate = thread_rates(p, n, steps)
             for nt in (1, 2):
-                ringplug.set_threads(p.sim, nt)
-                with Timer() as t:
-                    p.steps(steps)
-                rate[nt] = n * steps / t.wall
                 best[nt] = max(best[nt], rate[nt])
             pairs.append(rate[2] / rate[1])   # the two timings of one repeat, back to back
         ratio = best[2] / best[1]
@@ -170,12 +177,7 @@ def part_versus(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
         p.steps(20)
         thr, proc, both = [], [], []
         for _ in range(repeats):
-            rate = {}
-            for nt in (1, 2):
-                ringplug.set_threads(p.sim, nt)
-                with Timer() as t:
-                    p.steps(steps)
-                rate[nt] = n * steps / t.wall
+            rate = thread_rates(p, n, steps)
             two = rates_together(n, steps, 2)   # started right after, the same steps each
             thr.append(rate[2] / rate[1])
             proc.append(two / rate[1])
