@@ -22,7 +22,7 @@ import sys
 import threading
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from . import __version__, checks
 from .body import Spheroid, shear_rate, xi_of
 from .config import check_outside
 from .multipole import PRESETS, Multipole, preset
+
+if TYPE_CHECKING:
+    from .patch import Patch
 
 # The paper's θ range (Tables 1-2), used for figures when no --theta-range is given.
 _PAPER_THETA = (0.4, 5.0, 93)
@@ -513,10 +516,7 @@ def _run_run(args: argparse.Namespace) -> int:
             _print("ringplug run: the built-in default scene (ringplug.cli.DEFAULT_SCENE; "
                    "README: The default scene)")
         c = patch.config
-        cost = _duration(e["cpu_seconds"])
-        if args.resume:  # the estimate is the whole run's; what is left is its share
-            left = max(0.0, patch.t_run - patch.sim.t) / patch.t_run
-            cost = f"{_duration(e['cpu_seconds'] * left)} to go of {cost}"
+        cost = _cost_text(patch, args.resume)
         r_note = (f" ({c.preset}'s rings: the preset's default)"
                   if c.preset is not None and c.r_gc == default_r_gc(c.preset) else "")
         _print(f"ringplug run: N = {patch.sim.N}, box {patch.lx:g} x {patch.ly:g} m, "
@@ -542,6 +542,16 @@ def _run_run(args: argparse.Namespace) -> int:
             return 130
     _print(_summary_table(out))
     return 0
+
+
+def _cost_text(patch: Patch, resumed: bool) -> str:
+    """The run's CPU estimate for its start line; for a resumed run the share still to go
+    beside the whole run's (the estimate covers the whole run)."""
+    whole = patch.estimate["cpu_seconds"]
+    if not resumed:
+        return _duration(whole)
+    left = max(0.0, patch.t_run - patch.sim.t) / patch.t_run
+    return f"{_duration(whole * left)} to go of {_duration(whole)}"
 
 
 def _duration(seconds: float) -> str:

@@ -571,3 +571,16 @@ def test_a_resumed_runs_header_gives_the_cost_left_beside_the_whole_runs(tmp_pat
     m = re.search(r"0\.5 orbits \(~(\d+) s to go of (\d+) s, ~\d+ MB\)", head)
     assert m is not None, head
     assert int(m.group(1)) <= int(m.group(2)) and "resumed at t = 8067.5 s" in head
+
+
+def test_the_cost_to_go_is_the_share_of_the_run_left() -> None:
+    # the header test above runs a scene too small for its seconds to show the share
+    p = ringplug.Patch(cli.DEFAULT_SCENE, progress=False)
+    whole = p.estimate["cpu_seconds"]
+    assert whole > 20  # the default scene's ~41 s: large enough for the share to show
+    assert cli._cost_text(p, False) == cli._duration(whole)
+    p.sim.t = 0.75 * p.t_run
+    assert cli._cost_text(p, True) == \
+        f"{cli._duration(0.25 * whole)} to go of {cli._duration(whole)}"
+    p.sim.t = p.t_run
+    assert cli._cost_text(p, True).startswith("0 s to go of ")
