@@ -10,19 +10,22 @@ cannot show, CPU time otherwise):
   (robust where the machine's speed drifts between repeats).  Target: the paired
   median of 2 threads >= 1.8x one.  Needs an otherwise idle machine.
 * ``ceiling`` (with ``threads``): the same patch stepped on one thread by one
-  process alone, then by two processes at once (started together), particle-steps
-  per wall second summed over the processes.  Two independent processes share
-  nothing but the machine (its memory bandwidth, caches, a host's SMT sibling), so
-  their summed speed-up is the most two threads of this code could reach on it:
-  a low ceiling says the machine, not the serial fraction, limits the threads.  The
-  same for a pure-compute loop (no memory traffic) tells shared memory bandwidth
-  (compute scales, ringplug does not) from shared cores (neither scales).
+  process alone, then by two processes at once (started together).  Two independent
+  processes share nothing but the machine (its memory bandwidth, caches, a host's SMT
+  sibling), so their speed-up is the most two threads of this code could reach on it.
+  It is given two ways: the processes' particle-steps over the wall time until the
+  last of them ends (the makespan, which is how a 2-thread run is timed: the target's
+  like for like), and the sum of each process's own rate, which is higher whenever one
+  process ends first and the other then runs alone (it is not the machine's two-core
+  throughput).  The same for a pure-compute loop (no memory traffic) tells shared
+  memory bandwidth (compute scales, ringplug does not) from shared cores (neither
+  scales).
 * ``versus``: the two side by side within seconds: each repeat times this process's
   patch on 1 thread, then on 2 threads, then two one-thread processes at once, back to
   back, and gives the median (quartiles) of the repeats' 2-thread / 1-thread and
-  2-process / 1-thread ratios and of 2-thread / 2-process.  ``threads`` and ``ceiling``
-  time minutes apart, and on a VM whose speed moves between minutes a gap between them
-  may be the VM's; a paired 2-thread / 2-process ratio well below 1 is the threads' own.
+  2-process / 1-thread ratios (makespan, and the summed rates) and of 2-thread /
+  2-process (makespan).  ``threads`` and ``ceiling`` time minutes apart, and on a VM
+  whose speed moves between minutes a gap between them may be the VM's.
 * ``setup``: wall time of `ringplug.Patch` placing N = 1e6 particles (target < 10 s).
 * ``tree``: the CPU cost of one refresh of REBOUND's tree against its ghost
   boxes (1 or 2 per side) and opening angle (0.5, 0.7, 1.0 rad), and of the
@@ -128,9 +131,11 @@ def child_busy() -> None:
     print(f"{1e7 / t.wall:.6e}", flush=True)
 
 
-def rates_together(n: int, steps: int, k: int) -> float:
-    """Summed particle-steps per wall second of k single-thread processes run at once
-    (n = 0: loop iterations per second of the pure-compute loop)."""
+def rates_together(n: int, steps: int, k: int) -> tuple[float, float]:
+    """Particle-steps per wall second of k single-thread processes run at once, each
+    doing the same work (n = 0: loop iterations per second of the pure-compute loop):
+    over the makespan (all the work over the wall time until the slowest process ends,
+    k times the slowest rate), and summed over the processes' own rates."""
     cmd = [sys.executable, os.path.abspath(__file__), "--child-rate", str(n), str(steps)]
     if n == 0:
         cmd = [sys.executable, os.path.abspath(__file__), "--child-busy"]
@@ -142,54 +147,59 @@ def rates_together(n: int, steps: int, k: int) -> float:
     for q in procs:
         q.stdin.write("go\n")
         q.stdin.flush()
-    total = 0.0
+    rates = []
     for q in procs:
-        total += float(q.stdout.readline())
+        rates.append(float(q.stdout.readline()))
         q.wait()
-    return total
+    return k * min(rates), sum(rates)
 
 
 def part_ceiling(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
-    rows = ["| N | 1 process (particle-steps/s, wall) | 2 processes at once (sum) | "
-            "ceiling for 2 threads |", "|---|---|---|---|"]
+    rows = ["| N | 1 process (particle-steps/s, wall) | 2 processes at once, makespan | "
+            "ceiling for 2 threads (makespan) | 2 processes, sum of own rates | its ratio |",
+            "|---|---|---|---|---|---|"]
     for n in sizes:
         steps = max(10, int(steps_work / n))
-        one = max(rates_together(n, steps, 1) for _ in range(repeats))
-        two = max(rates_together(n, steps, 2) for _ in range(repeats))
-        print(f"ceiling N={n}: 1 process {one:.3e}, 2 processes {two:.3e} p-steps/s: "
-              f"x{two / one:.2f}", flush=True)
-        rows.append(f"| {n} | {one:.3e} | {two:.3e} | {two / one:.2f} |")
-    one = max(rates_together(0, 0, 1) for _ in range(repeats))
-    two = max(rates_together(0, 0, 2) for _ in range(repeats))
-    print(f"ceiling pure compute: 1 process {one:.3e}, 2 processes {two:.3e} iterations/s: "
-          f"x{two / one:.2f}", flush=True)
-    rows.append(f"| pure compute (a Python loop, iterations/s) | {one:.3e} | {two:.3e} | "
-                f"{two / one:.2f} |")
+        one = max(rates_together(n, steps, 1)[0] for _ in range(repeats))
+        two = [rates_together(n, steps, 2) for _ in range(repeats)]
+        span, summed = max(t[0] for t in two), max(t[1] for t in two)
+        print(f"ceiling N={n}: 1 process {one:.3e}, 2 processes {span:.3e} p-steps/s over "
+              f"the makespan: x{span / one:.2f} (summed own rates {summed:.3e}: "
+              f"x{summed / one:.2f})", flush=True)
+        rows.append(f"| {n} | {one:.3e} | {span:.3e} | {span / one:.2f} | {summed:.3e} | "
+                    f"{summed / one:.2f} |")
+    one = max(rates_together(0, 0, 1)[0] for _ in range(repeats))
+    two = [rates_together(0, 0, 2) for _ in range(repeats)]
+    span, summed = max(t[0] for t in two), max(t[1] for t in two)
+    print(f"ceiling pure compute: 1 process {one:.3e}, 2 processes {span:.3e} iterations/s "
+          f"over the makespan: x{span / one:.2f} (summed x{summed / one:.2f})", flush=True)
+    rows.append(f"| pure compute (a Python loop, iterations/s) | {one:.3e} | {span:.3e} | "
+                f"{span / one:.2f} | {summed:.3e} | {summed / one:.2f} |")
     return rows
 
 
 def part_versus(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
-    rows = ["| N | 2 threads / 1 thread, paired median (quartiles) | 2 processes / 1 thread | "
-            "2 threads / 2 processes | pairs |", "|---|---|---|---|---|"]
+    rows = ["| N | 2 threads / 1 thread, paired median (quartiles) | 2 processes / 1 thread, "
+            "makespan | 2 processes / 1 thread, summed own rates | 2 threads / 2 processes "
+            "(makespan) | pairs |", "|---|---|---|---|---|---|"]
     for n in sizes:
         p = square(n)
         steps = max(10, int(steps_work / n))
         p.steps(20)
-        thr, proc, both = [], [], []
+        thr, span, summed, both = [], [], [], []
         for _ in range(repeats):
             rate = thread_rates(p, n, steps)
             two = rates_together(n, steps, 2)   # started right after, the same steps each
             thr.append(rate[2] / rate[1])
-            proc.append(two / rate[1])
-            both.append(rate[2] / two)
-        q = {k: np.percentile(v, [25, 50, 75]) for k, v in
-             (("thr", thr), ("proc", proc), ("both", both))}
-        print(f"versus N={n}: 2 threads / 1 x{q['thr'][1]:.2f}, 2 processes / 1 "
-              f"x{q['proc'][1]:.2f}, threads / processes {q['both'][1]:.2f} "
-              f"(medians of {repeats})", flush=True)
-        rows.append(f"| {n} | " + " | ".join(
-            f"{q[k][1]:.2f} ({q[k][0]:.2f}-{q[k][2]:.2f})" for k in ("thr", "proc", "both"))
-            + f" | {repeats} |")
+            span.append(two[0] / rate[1])
+            summed.append(two[1] / rate[1])
+            both.append(rate[2] / two[0])
+        cols = [np.percentile(v, [25, 50, 75]) for v in (thr, span, summed, both)]
+        print(f"versus N={n}: 2 threads / 1 x{cols[0][1]:.2f}, 2 processes / 1 "
+              f"x{cols[1][1]:.2f} over the makespan (summed x{cols[2][1]:.2f}), threads / "
+              f"processes {cols[3][1]:.2f} (medians of {repeats})", flush=True)
+        rows.append(f"| {n} | " + " | ".join(f"{c[1]:.2f} ({c[0]:.2f}-{c[2]:.2f})" for c in cols)
+                    + f" | {repeats} |")
     return rows
 
 
@@ -312,7 +322,7 @@ def main() -> None:
         out += part_threads([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
     if "ceiling" in args.parts:
         out += ["What the machine allows two threads (one-thread processes, alone and two at "
-                "once, summed; wall time):", ""]
+                "once; wall time, over the makespan and summed):", ""]
         out += part_ceiling([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
     if "versus" in args.parts:
         out += ["Threads against processes within seconds (each repeat: 1 thread, 2 threads, "

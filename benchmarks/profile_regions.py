@@ -17,6 +17,7 @@ Wall time: needs an otherwise idle machine (run it through the machine's quiet
 wrapper); the marks cost ~40 ns each, ~30 per step.
 
     python benchmarks/profile_regions.py [--sizes 14324 100000] [--steps 600] [--repeats 2]
+        [--no-contacts]
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def build(tmp: str) -> str:
     return pkg
 
 
-def child(n: int, threads: int, steps: int, out: str) -> None:
+def child(n: int, threads: int, steps: int, out: str, contacts: bool = True) -> None:
     import ctypes
 
     import ringplug
@@ -68,6 +69,8 @@ def child(n: int, threads: int, steps: int, out: str) -> None:
         sys.exit("not a profiling build")
     side = math.sqrt(n * math.pi / 0.05)
     p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1, progress=False)
+    if not contacts:   # the drift alone: ghill's two loops, nothing serial of ringplug's
+        p.contacts._rebx.remove_force(p.contacts._force)
     ringplug.set_threads(p.sim, threads)
     p.steps(20)
     lib.rp_prof_reset()
@@ -133,14 +136,18 @@ def spans(path: str) -> dict[str, float]:
 
 
 def main() -> None:
-    if len(sys.argv) == 6 and sys.argv[1] == "--child":
-        child(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5])
+    if len(sys.argv) == 7 and sys.argv[1] == "--child":
+        child(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5],
+              sys.argv[6] == "contacts")
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[14324, 100000])
     ap.add_argument("--steps", type=int, default=600, help="steps at N = 14324 (fewer above)")
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs per thread count")
+    ap.add_argument("--no-contacts", action="store_true",
+                    help="remove the contact force: ghill's drift and kick alone")
     args = ap.parse_args()
+    what = "drift" if args.no_contacts else "contacts"
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         pkg = build(tmp)
@@ -153,12 +160,14 @@ def main() -> None:
                 for nt in (1, 2):
                     out = os.path.join(tmp, f"{n}_{nt}_{rep}.bin")
                     subprocess.run([sys.executable, os.path.abspath(__file__), "--child", str(n),
-                                    str(nt), str(steps), out], env=env, check=True, cwd=tmp)
+                                    str(nt), str(steps), out, what], env=env, check=True,
+                                   cwd=tmp)
                     runs[nt].append(spans(out))
             # the repeat with the shortest median step of each thread count
             best = {nt: min(rs, key=lambda d: d["step (total)"]) for nt, rs in runs.items()}
-            print(f"\nN = {n}, {steps} steps after 20, best of {args.repeats} alternating runs "
-                  "(medians over steps, us per step):\n")
+            print(f"\nN = {n}{' without contacts' if args.no_contacts else ''}, {steps} steps "
+                  f"after 20, best of {args.repeats} alternating runs (medians over steps, us "
+                  "per step):\n")
             print("| span | 1 thread | 2 threads |\n|---|---|---|")
             keys = list(best[2].keys())
             for k in keys:
