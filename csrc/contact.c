@@ -1370,6 +1370,20 @@ static inline size_t rp_rows_prev(const uint8_t* st, size_t n, size_t k, uint8_t
     return n;
 }
 
+/* Whether one of the 64 row states st[0..64) has a bit of `mask`: the eight words
+ * OR'd, one test.  In a ring nearly every row needs nothing in a step (tau0 =
+ * 0.05: ~1 row in 1000 at N = 14324), and the sweeps and the pending pass skip such
+ * blocks whole instead of testing their eight words one after the other. */
+static inline int rp_rows_any64(const uint8_t* st, uint8_t mask){
+    uint64_t w = 0;
+    for (int q = 0; q < 8; q++){
+        uint64_t x;
+        memcpy(&x, st + 8*q, sizeof x);
+        w |= x;
+    }
+    return (w & 0x0101010101010101ull*mask) != 0;
+}
+
 /* Entry p = (i, j) rejected by rp_reject_entries, and rejected again by rp_op_pair's
  * test at the bodies' present state: neither body moved since (the same state),
  * or their moves' bounds add up to less than the test's margin. */
@@ -1580,8 +1594,15 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     {
     RP_PROF(4, 1);
     if (pending_only){
-        #pragma omp for schedule(static) nowait
-        for (size_t i = 0; i < N; i++){
+        /* the static schedule's rows by hand (each row's test writes its own entries
+         * and state only: any split gives the same bits), 64 row states at a time */
+        size_t lo, hi;
+        rp_static_range(N, &lo, &hi);
+        for (size_t i = lo; i < hi; i++){
+            if ((i & 63) == 0 && hi - i >= 64 && !rp_rows_any64(rstate + i, RP_ROW_PENDING)){
+                i += 63;
+                continue;
+            }
             if (rstate[i] & RP_ROW_PENDING){
                 rstate[i] = 0;
                 rp_reject_entries(&box, body, s->erow, col, flag, rej, slack, rstate, row[i],
@@ -1603,12 +1624,17 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     }
     RP_PROF(10, 0);
     /* Most rows need nothing: the sweeps go from one row whose state has a bit
-     * of the mask to the next, eight row states at a time (rp_rows_next); marks
-     * only appear while a row is processed, and the group's states are read
-     * again after each row. */
+     * of the mask to the next, eight row states at a time (rp_rows_next), and
+     * skip a whole block of 64 (aligned) with none (rp_rows_any64); marks only
+     * appear while a row is processed, a block's and a group's states are read
+     * when the sweep reaches them, and the group's again after each row. */
     const uint8_t any0 = RP_ROW_LIVE | RP_ROW_DIRTY;
     const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
     for (size_t g = 0; g < N; g += 8){
+        if ((g & 63) == 0 && N - g >= 64 && !rp_rows_any64(rstate + g, any0)){
+            g += 56;   /* the block's last group, done */
+            continue;
+        }
         const size_t n = N - g < 8 ? N - g : 8;
         for (size_t k = rp_rows_next(rstate + g, n, 0, any0); k < n;
              k = rp_rows_next(rstate + g, n, k + 1, any0)){
@@ -1621,6 +1647,11 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         }
     }
     for (size_t g = N ? (N - 1) & ~(size_t)7 : 0; N > 0; g -= 8){
+        if ((g & 63) == 56 && g + 8 <= N && !rp_rows_any64(rstate + g - 56, any1)){
+            g -= 56;   /* the block's first group, done */
+            if (g == 0) break;
+            continue;
+        }
         const size_t n = N - g < 8 ? N - g : 8;
         for (size_t k = rp_rows_prev(rstate + g, n, n, any1); k < n;
              k = rp_rows_prev(rstate + g, n, k, any1)){

@@ -507,6 +507,40 @@ def test_exact_scheme_keeps_the_centre_of_mass_invariants_with_hundreds_of_conta
     assert np.abs(m @ w[:, :2] / m.sum()).max() < 1e-13 * scale
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_exact_scheme_resolves_a_pair_wherever_its_row_lies_among_the_row_blocks(threads):
+    # The operator's sweeps skip blocks of 64 row states (aligned) with nothing to do
+    # and go eight at a time inside a block; a pair's row is its lower index.
+    # Identical approaching pairs, one per block, whose rows lie at a block's first
+    # and last row, in its first and last group, inside one and in the tail after the
+    # last whole block, all else far apart: each must have had the same impact (the
+    # flow does not depend on y).  N = 2100 is split between two threads at 1050, so
+    # with two the pair (128, 1500) has its partner in the other thread's particles:
+    # ghill's loop leaves its row to the operator's pending pass.
+    sim = shear_sim(KEPLER, 8000.0, dt=1.0)
+    m0 = sphere_mass(0.5)
+    n = 2100
+    pairs = [(10, 11), (120, 121), (128, 1500), (255, 256), (312, 313), (383, 384),
+             (700, 701), (2090, 2091)]
+    first = {a: b for a, b in pairs}
+    second = {b: a for a, b in pairs}
+    for k in range(n):
+        y = 3.0 * second.get(k, k) - 3200.0
+        x, vx = (-0.55, 2e-3) if k in first else (0.55, -2e-3) if k in second else (0.0, 0.0)
+        sim.add(m=m0, r=0.5, x=x, y=y, vx=vx, vy=KEPLER.Psi * x)
+    ringplug.set_threads(sim, threads)
+    contacts = ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+    assert contacts.scheme == "exact"
+    sim.steps(200)
+    _, v = positions_velocities(sim)
+    dvx = np.array([v[b, 0] - v[a, 0] for a, b in pairs])
+    assert contacts.impacts == len(pairs)
+    assert np.all(dvx > 1e-3)                      # approached at 4e-3 m/s, now apart
+    np.testing.assert_allclose(dvx, dvx[0], rtol=1e-9, atol=0.0)
+    lone = [k for k in range(n) if k not in first and k not in second]
+    assert np.all(v[lone, 0] == 0.0)
+
+
 def cradle(integrator: str, dt: float, eps: float) -> np.ndarray:
     """Final velocities (over the impact speed) of a sphere hitting a touching pair."""
     sim = plain_sim(dt)
