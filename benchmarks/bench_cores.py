@@ -22,7 +22,16 @@ The kernels (cores.c says more):
 * ``handoff``: one cache line passed between the two threads: ns per one-way hand-off
   (the cost of each line a thread reads after the other core wrote it).
 
-    python benchmarks/bench_cores.py [--repeats 5] [--no-write]
+Then the ``uneven`` count (``--uneven R`` runs each, 0: skipped): cores.c's ``drift``
+kernel (ghill's step without contacts: two parallel regions per step over one array of
+14324 records, the Hill flow's arithmetic) on two threads, 1500 steps, each run a fresh
+process: R runs as the C program, and R runs called through ctypes from a Python process
+that has imported ringplug and set up a `Patch` first (as a user's script would).  A run
+is uneven when one thread's work per record in the first region exceeds the other's by
+30 %: on the AMD VM of 2026-12-18 a ringplug thread was slow like that for a whole run in
+part of the runs, and the C program never.
+
+    python benchmarks/bench_cores.py [--repeats 5] [--uneven 15] [--no-write]
 
 Results go to the section "Two cores with nothing of ringplug (bench_cores.py)" of
 benchmarks/BENCHMARKS.md.  ~2 min on an idle 2-core machine.
@@ -58,14 +67,48 @@ CASES = [("compute", 1_000_000, 60, "compute (multiply-add chains)"),
          ("serial", 14_324, 5_000, "halves, then thread 0 alone over all")]
 
 
-def build(tmp: str) -> str:
-    """Compile cores.c into tmp; returns the program's path."""
+def build(tmp: str) -> tuple[str, str]:
+    """Compile cores.c into tmp: the program and the shared library (main renamed
+    cores_main) for ctypes; returns both paths."""
     cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
     cc = shutil.which(cc) or shutil.which("cc") or "gcc"
-    exe = os.path.join(tmp, "cores")
-    subprocess.run([cc, "-O3", "-std=c99", "-fopenmp", os.path.join(HERE, "cores.c"), "-o",
-                    exe], check=True)
-    return exe
+    src = os.path.join(HERE, "cores.c")
+    exe, lib = os.path.join(tmp, "cores"), os.path.join(tmp, "cores.so")
+    flags = ["-O3", "-std=c99", "-fopenmp"]
+    subprocess.run([cc, *flags, src, "-o", exe, "-lm"], check=True)
+    subprocess.run([cc, *flags, "-fPIC", "-shared", "-Dmain=cores_main", src, "-o", lib, "-lm"],
+                   check=True)
+    return exe, lib
+
+
+# A user's script: ringplug imported and a patch set up, then the drift kernel through
+# ctypes (its printf goes to this process's stdout, flushed by the kernel).
+IN_PYTHON = """
+import ctypes, math, sys
+import ringplug
+n = 14324
+side = math.sqrt(n * math.pi / 0.05)
+ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1, progress=False)
+args = [b"cores", b"drift", b"2", str(n).encode(), b"1500"]
+argv = (ctypes.c_char_p * len(args))(*args)
+sys.exit(ctypes.CDLL(sys.argv[1]).cores_main(len(args), argv))
+"""
+
+
+def uneven(exe: str, lib: str, runs: int) -> tuple[int, int, list[float], list[float]]:
+    """Uneven two-thread runs of the drift kernel, as the C program and from Python,
+    and each run's ratio of the slower thread's work to the faster's."""
+    def ratio(out: str) -> float:
+        a, b = (float(v) for v in out.split()[:2])
+        return max(a, b) / min(a, b)
+
+    c_runs = [ratio(subprocess.run([exe, "drift", "2", "14324", "1500"], check=True,
+                                   capture_output=True, text=True).stdout)
+              for _ in range(runs)]
+    py_runs = [ratio(subprocess.run([sys.executable, "-c", IN_PYTHON, lib], check=True,
+                                    capture_output=True, text=True).stdout)
+               for _ in range(runs)]
+    return (sum(r > 1.3 for r in c_runs), sum(r > 1.3 for r in py_runs), c_runs, py_runs)
 
 
 def one_process(exe: str, kernel: str, threads: int, size: int, reps: int) -> list[float]:
@@ -105,13 +148,14 @@ def quartiles(v: list[float]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--uneven", type=int, default=15, help="runs of each kind (0: skip)")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     rows = ["| kernel | 1 thread (ns per unit) | 2 threads / 1, median (quartiles) | "
             "2 processes / 1 | 2 threads / 2 processes |", "|---|---|---|---|---|"]
     serial_rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        exe = build(tmp)
+        exe, lib = build(tmp)
         hand = [one_process(exe, "handoff", 2, 1_000_000, 1)[0] for _ in range(args.repeats)]
         print(f"handoff: {quartiles(hand)} ns per one-way hand-off", flush=True)
         for kernel, size, reps, label in CASES:
@@ -138,6 +182,16 @@ def main() -> None:
                 serial_rows.append(f"Thread 0's serial pass over the whole array right after "
                                    f"the parallel halves: {quartiles(ser)} x the time of one "
                                    "thread's pass (median, quartiles).")
+        if args.uneven > 0:
+            k_c, k_py, c_runs, py_runs = uneven(exe, lib, args.uneven)
+            line = (f"Uneven two-thread runs of the drift kernel (one thread's work > 1.3 x the "
+                    f"other's, 1500 steps, a fresh process each): as the C program {k_c} of "
+                    f"{args.uneven} (slower / faster thread: median {np.median(c_runs):.2f}, "
+                    f"largest {max(c_runs):.2f}); called from Python after ringplug's set-up "
+                    f"{k_py} of {args.uneven} (median {np.median(py_runs):.2f}, largest "
+                    f"{max(py_runs):.2f}).")
+            print(line, flush=True)
+            serial_rows += ["", line]
     body = [f"{machine(threads='1 and 2 threads')}; `python benchmarks/bench_cores.py "
             f"--repeats {args.repeats}`.", "",
             f"One-way hand-off of a cache line between the two cores: {quartiles(hand)} ns "

@@ -20,6 +20,13 @@
  *            pass's time is printed, the serial pass's after it
  *   handoff  two threads pass a counter in one cache line back and forth; SIZE:
  *            hand-offs; ns per one-way hand-off (needs 2 threads)
+ *   drift    ghill's step without contacts: a parallel region drifting each thread's
+ *            part of one record array in the Hill flow (downwards), then one kicking
+ *            and drifting it again (upwards), a fork and a join each; per thread the
+ *            first region's work per record
+ *
+ * Compiled with -Dmain=cores_main -shared, the same runs from a Python process
+ * through ctypes (bench_cores.py's `uneven` part).
  */
 #define _POSIX_C_SOURCE 200112L
 #include <omp.h>
@@ -27,6 +34,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <math.h>
 #include <time.h>
 
 struct rec { double v[16]; };
@@ -89,6 +97,59 @@ static size_t* random_cycle(size_t m, uint64_t seed){
 
 static volatile long handoff_line __attribute__((aligned(64)));
 
+/* The exact Hill flow over h of one record (x, y, z, vx, vy, vz in v[0..6)), as
+ * ghill's drift computes it, for Saturn-like Omega = kappa = nu. */
+struct flow { double two_omega, x0_per_c, c, s_k, k_s, omc_k2, psi_h, za, zb, zd; };
+
+static struct flow flow_make(double omega, double h){
+    const double s = sin(0.5*omega*h);
+    const struct flow f = {2.*omega, 2./omega, cos(omega*h), sin(omega*h)/omega,
+                           omega*sin(omega*h), 2.*s*s/(omega*omega), -1.5*omega*h,
+                           cos(omega*h), sin(omega*h)/omega, -omega*sin(omega*h)};
+    return f;
+}
+
+static inline void flow_apply(const struct flow* f, double* p){
+    const double C = p[4] + f->two_omega*p[0], x0 = f->x0_per_c*C, X = p[0] - x0;
+    const double vx = p[3], x = x0 + X*f->c + vx*f->s_k;
+    p[1] += f->psi_h*x0 - f->two_omega*(X*f->s_k + vx*f->omc_k2);
+    p[0] = x;
+    p[3] = vx*f->c - X*f->k_s;
+    p[4] = C - f->two_omega*x;
+    const double z = p[2], vz = p[5];
+    p[2] = f->za*z + f->zb*vz;
+    p[5] = f->zd*z + f->za*vz;
+}
+
+/* reps steps of the two regions over n records on nt threads; t_work[t]: thread t's
+ * time in the first region's loop (s) */
+static void drift_steps(struct rec* a, size_t n, long reps, int nt, double* t_work){
+    const struct flow f = flow_make(1.947e-4, 1.25);
+    for (long r = 0; r < reps; r++){
+        #pragma omp parallel num_threads(nt)
+        {
+            const int t = omp_get_thread_num();
+            const size_t lo = n*t/nt, hi = n*(t + 1)/nt;
+            const double s = now();
+            for (size_t i = hi; i-- > lo;){
+                flow_apply(&f, a[i].v);
+                a[i].v[6] = a[i].v[7] = a[i].v[8] = 0.;
+            }
+            t_work[t] += now() - s;
+        }
+        #pragma omp parallel num_threads(nt)
+        {
+            const int t = omp_get_thread_num();
+            const size_t lo = n*t/nt, hi = n*(t + 1)/nt;
+            for (size_t i = lo; i < hi; i++){
+                for (int k = 0; k < 3; k++) a[i].v[3 + k] += a[i].v[6 + k]*2.5;
+                flow_apply(&f, a[i].v);
+                if (!(fabs(a[i].v[1]) <= 150.)) a[i].v[1] -= a[i].v[1] > 0. ? 300. : -300.;
+            }
+        }
+    }
+}
+
 int main(int argc, char** argv){
     if (argc < 5){
         fprintf(stderr, "usage: cores KERNEL THREADS SIZE REPS [wait]\n");
@@ -102,6 +163,31 @@ int main(int argc, char** argv){
     const int shared = !strcmp(kernel, "halves") || !strcmp(kernel, "serial");
     if (nt < 1 || nt > 64 || n < 2 || reps < 1) return 2;
     if (!strcmp(kernel, "handoff") && nt != 2) return 2;
+    if (!strcmp(kernel, "drift")){
+        struct rec* a = lines(n*sizeof(struct rec));
+        uint64_t x = 88172645463325252ull;
+        for (size_t i = 0; i < n; i++){
+            for (int k = 0; k < 16; k++){
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                a[i].v[k] = (double)(x >> 11)*0x1p-53 - 0.5;
+            }
+            for (int k = 0; k < 3; k++) a[i].v[k] *= 300.;   /* m in a 300 m box */
+            for (int k = 3; k < 6; k++) a[i].v[k] *= 1e-3;   /* m/s */
+        }
+        double t_work[64] = {0};
+        drift_steps(a, n, 20, nt, t_work);   /* the threads started, the records touched */
+        for (int t = 0; t < nt; t++) t_work[t] = 0.;
+        drift_steps(a, n, reps, nt, t_work);
+        for (int t = 0; t < nt; t++){
+            const double units = (double)(n*(t + 1)/nt - n*t/nt)*(double)reps;
+            printf("%.4f%s", 1e9*t_work[t]/units, t + 1 < nt ? " " : "\n");
+        }
+        fflush(stdout);
+        free(a);
+        return 0;
+    }
     double t_par[64] = {0}, t_ser[64] = {0}, sink[64] = {0};
     struct rec* all = shared ? lines(n*sizeof(struct rec)) : NULL;
     #pragma omp parallel num_threads(nt)
