@@ -137,14 +137,32 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
     rec = patch.history
     rec.attrs.pop("error", None)  # of an earlier, resumed attempt
     cost = _Cost(rec.attrs)
-    if not rec.n_outputs:
-        rec.record(patch.measure())
-        patch._take_snapshot()
-        if output is not None:
-            # A resumable file from the first step on: an error or a kill before the
-            # first checkpoint still leaves a state to resume from.
-            cost.book(rec.attrs)
-            save_patch(patch, output)
+    # The handlers go in before the first file exists: a signal from whoever waits for
+    # the file (a batch system, a test) then stops the run at a checkpoint, never by
+    # the default action halfway through setting up.
+    stop = _StopSignals()
+    with stop:
+        if not rec.n_outputs:
+            rec.record(patch.measure())
+            patch._take_snapshot()
+            if output is not None:
+                # A resumable file from the first step on: an error or a kill before the
+                # first checkpoint still leaves a state to resume from.
+                cost.book(rec.attrs)
+                save_patch(patch, output)
+        _run_loop(patch, output, progress, stop, cost, n_total, (n_out, n_snap, n_ckpt))
+    summary = patch_summary(patch)
+    cost.book(rec.attrs)
+    if output is not None:
+        save_patch(patch, output, complete=True)
+    return summary
+
+
+def _run_loop(patch: Patch, output: str | None, progress: bool, stop: _StopSignals,
+              cost: _Cost, n_total: int, every: tuple[int, int, int]) -> None:
+    """The steps of `run_patch` from the first output on, under its signal handlers."""
+    sim, rec = patch.sim, patch.history
+    n_out, n_snap, n_ckpt = every
     orbits = patch.config.dt / patch.period  # per step
     # A resumed run's bar starts where its checkpoint left off (``initial``), so that its
     # first line in a log and its rate and time left count only this segment's orbits.
@@ -152,38 +170,31 @@ def run_patch(patch: Patch, output: str | None, progress: bool) -> dict[str, Any
                        unit="orbit", disable=not progress, dynamic_ncols=True,
                        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} orbits "
                                   "[{elapsed}<{remaining}, {rate_fmt}{postfix}]")
-    stop = _StopSignals()
     try:
-        with stop:
-            while sim.steps_done < n_total:
-                n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
-                try:
-                    patch.steps(n)
-                except Exception as e:  # an error reported by the C code (RuntimeError)
-                    raise stopped_by_error(patch, output, e) from e
-                if sim._status > 0:  # an error REBOUND's Python layer did not raise
-                    raise stopped_by_error(
-                        patch, output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
-                m = patch.measure()
-                rec.record(m)
-                if sim.steps_done % n_snap == 0:
-                    patch._take_snapshot()
-                # the float sum of the increments may pass the total by an ulp
-                bar.update(min(n * orbits, bar.total - bar.n))
-                bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts),
-                                refresh=False)  # the bar refreshes at its own interval
-                if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
-                    cost.book(rec.attrs)
-                    save_patch(patch, output)
-                if stop.signum:
-                    raise Interrupted(stop.signum, output, sim.t)
+        while sim.steps_done < n_total:
+            n = min(n_out - sim.steps_done % n_out, n_total - sim.steps_done)
+            try:
+                patch.steps(n)
+            except Exception as e:  # an error reported by the C code (RuntimeError)
+                raise stopped_by_error(patch, output, e) from e
+            if sim._status > 0:  # an error REBOUND's Python layer did not raise
+                raise stopped_by_error(
+                    patch, output, RuntimeError(f"REBOUND stopped with status {sim._status}"))
+            m = patch.measure()
+            rec.record(m)
+            if sim.steps_done % n_snap == 0:
+                patch._take_snapshot()
+            # the float sum of the increments may pass the total by an ulp
+            bar.update(min(n * orbits, bar.total - bar.n))
+            bar.set_postfix(T_g=f"{m['T_g']:.3g}", impacts=int(patch.contacts.impacts),
+                            refresh=False)  # the bar refreshes at its own interval
+            if output is not None and (sim.steps_done % n_ckpt == 0 or stop.signum):
+                cost.book(rec.attrs)
+                save_patch(patch, output)
+            if stop.signum:
+                raise Interrupted(stop.signum, output, sim.t)
     finally:
         bar.close()
-    summary = patch_summary(patch)
-    cost.book(rec.attrs)
-    if output is not None:
-        save_patch(patch, output, complete=True)
-    return summary
 
 
 class _Cost:

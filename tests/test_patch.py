@@ -249,6 +249,29 @@ def test_ctrl_c_in_python_names_the_file_and_how_to_resume(tmp_path, monkeypatch
     assert resumed.sim.t == t
 
 
+
+def test_the_runs_signal_handler_is_in_place_before_its_file_appears(tmp_path,
+                                                                      monkeypatch) -> None:
+    # Whoever waits for a run's file and then signals it (a batch system, the sweep
+    # tests) must meet the run's handler, which stops at a checkpoint: before, the
+    # first file was written before the handler went in, and a SIGTERM in between
+    # killed the process by the default action.
+    import ringplug.runner as runner
+
+    handlers = []
+    save = runner.save_patch
+
+    def save_and_look(*args, **kwargs):
+        handlers.append(signal.getsignal(signal.SIGTERM))
+        return save(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "save_patch", save_and_look)
+    before = signal.getsignal(signal.SIGTERM)
+    Patch(**SMALL).run(tmp_path / "run.h5", progress=False)
+    first = handlers[0]
+    assert getattr(first, "__func__", None) is runner._StopSignals._handle
+    assert signal.getsignal(signal.SIGTERM) is before          # given back at the end
+
 def test_run_exceptions_survive_pickling() -> None:
     # A Dask worker pickles a run's exception to send it to the client.
     import pickle
