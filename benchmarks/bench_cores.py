@@ -29,7 +29,7 @@ process: R runs as the C program, and R runs called through ctypes from a Python
 that has imported ringplug and set up a `Patch` first (as a user's script would).  A run
 is uneven when one thread's work per record in the first region exceeds the other's by
 30 %: on the AMD VM of 2026-12-18 a ringplug thread was slow like that for a whole run in
-part of the runs, and the C program never.
+part of the runs, and so was one of this kernel's, as the C program and from Python.
 
     python benchmarks/bench_cores.py [--repeats 5] [--uneven 15] [--no-write]
 
