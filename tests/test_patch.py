@@ -249,7 +249,6 @@ def test_ctrl_c_in_python_names_the_file_and_how_to_resume(tmp_path, monkeypatch
     assert resumed.sim.t == t
 
 
-
 def test_the_runs_signal_handler_is_in_place_before_its_file_appears(tmp_path,
                                                                       monkeypatch) -> None:
     # Whoever waits for a run's file and then signals it (a batch system, the sweep
@@ -271,6 +270,7 @@ def test_the_runs_signal_handler_is_in_place_before_its_file_appears(tmp_path,
     first = handlers[0]
     assert getattr(first, "__func__", None) is runner._StopSignals._handle
     assert signal.getsignal(signal.SIGTERM) is before          # given back at the end
+
 
 def test_run_exceptions_survive_pickling() -> None:
     # A Dask worker pickles a run's exception to send it to the client.
