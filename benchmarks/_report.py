@@ -83,6 +83,33 @@ class Timer:
         self.cpu = time.process_time() - self._c
 
 
+def start_together(cmd: list[str], k: int, env: dict[str, str] | None = None) -> list[str]:
+    """Run k copies of ``cmd`` whose timed parts start together: each prints "ready"
+    after its set-up and waits for a line on stdin; once all are ready each gets "go".
+    Returns each copy's next output line (its result), in start order."""
+    procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                              env=env) for _ in range(k)]
+    for q in procs:
+        if q.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"{' '.join(cmd)}: no 'ready'")
+    for q in procs:
+        q.stdin.write("go\n")
+        q.stdin.flush()
+    lines = []
+    for q in procs:
+        lines.append(q.stdout.readline())
+        q.wait()
+    return lines
+
+
+def median_quartiles(values: list[float]) -> str:
+    """"median (lower quartile-upper quartile)", two decimals."""
+    import numpy as np
+
+    q1, med, q3 = np.percentile(values, [25, 50, 75])
+    return f"{med:.2f} ({q1:.2f}-{q3:.2f})"
+
+
 def best_rate(fn: Callable[[], float], repeats: int) -> tuple[float, float]:
     """Run ``fn`` (returns work units done) ``repeats`` times; best units per wall
     second and per CPU second."""

@@ -51,7 +51,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _report import machine, write_section  # noqa: E402
+from _report import machine, start_together, write_section  # noqa: E402
+from _report import median_quartiles as quartiles  # noqa: E402
 
 import ringplug  # noqa: E402,F401  (first: machine() then imports rebound and reboundx)
 
@@ -124,25 +125,8 @@ def one_process(exe: str, kernel: str, threads: int, size: int, reps: int) -> li
 
 def two_processes(exe: str, kernel: str, size: int, reps: int) -> list[float]:
     """ns per unit of each of two one-thread processes whose timed parts start together."""
-    procs = [subprocess.Popen([exe, kernel, "1", str(size), str(reps), "wait"],
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-             for _ in range(2)]
-    for q in procs:
-        if q.stdout.readline().strip() != "ready":
-            raise RuntimeError(f"cores {kernel}: no 'ready'")
-    for q in procs:
-        q.stdin.write("go\n")
-        q.stdin.flush()
-    vals = []
-    for q in procs:
-        vals.append(float(q.stdout.readline().split()[0]))
-        q.wait()
-    return vals
-
-
-def quartiles(v: list[float]) -> str:
-    q1, med, q3 = np.percentile(v, [25, 50, 75])
-    return f"{med:.2f} ({q1:.2f}-{q3:.2f})"
+    lines = start_together([exe, kernel, "1", str(size), str(reps), "wait"], 2)
+    return [float(line.split()[0]) for line in lines]
 
 
 def main() -> None:

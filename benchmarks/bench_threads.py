@@ -51,7 +51,6 @@ import argparse
 import math
 import os
 import resource
-import subprocess
 import sys
 import time
 
@@ -59,7 +58,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _report import Timer, machine, write_section  # noqa: E402
+from _report import Timer, machine, median_quartiles, start_together, write_section  # noqa: E402
 
 import ringplug  # noqa: E402
 
@@ -139,18 +138,7 @@ def rates_together(n: int, steps: int, k: int) -> tuple[float, float]:
     cmd = [sys.executable, os.path.abspath(__file__), "--child-rate", str(n), str(steps)]
     if n == 0:
         cmd = [sys.executable, os.path.abspath(__file__), "--child-busy"]
-    env = dict(os.environ, OMP_NUM_THREADS="1")
-    procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                              env=env) for _ in range(k)]
-    for q in procs:
-        assert q.stdout.readline().strip() == "ready"
-    for q in procs:
-        q.stdin.write("go\n")
-        q.stdin.flush()
-    rates = []
-    for q in procs:
-        rates.append(float(q.stdout.readline()))
-        q.wait()
+    rates = [float(line) for line in start_together(cmd, k, dict(os.environ, OMP_NUM_THREADS="1"))]
     return k * min(rates), sum(rates)
 
 
@@ -194,11 +182,11 @@ def part_versus(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
             span.append(two[0] / rate[1])
             summed.append(two[1] / rate[1])
             both.append(rate[2] / two[0])
-        cols = [np.percentile(v, [25, 50, 75]) for v in (thr, span, summed, both)]
-        print(f"versus N={n}: 2 threads / 1 x{cols[0][1]:.2f}, 2 processes / 1 "
-              f"x{cols[1][1]:.2f} over the makespan (summed x{cols[2][1]:.2f}), threads / "
-              f"processes {cols[3][1]:.2f} (medians of {repeats})", flush=True)
-        rows.append(f"| {n} | " + " | ".join(f"{c[1]:.2f} ({c[0]:.2f}-{c[2]:.2f})" for c in cols)
+        med = [np.median(v) for v in (thr, span, summed, both)]
+        print(f"versus N={n}: 2 threads / 1 x{med[0]:.2f}, 2 processes / 1 "
+              f"x{med[1]:.2f} over the makespan (summed x{med[2]:.2f}), threads / "
+              f"processes {med[3]:.2f} (medians of {repeats})", flush=True)
+        rows.append(f"| {n} | " + " | ".join(median_quartiles(v) for v in (thr, span, summed, both))
                     + f" | {repeats} |")
     return rows
 
