@@ -76,6 +76,14 @@ static void* lines(size_t bytes){
     return p;
 }
 
+/* the next of Marsaglia's xorshift64 numbers */
+static inline uint64_t xorshift(uint64_t* x){
+    *x ^= *x << 13;
+    *x ^= *x >> 7;
+    *x ^= *x << 17;
+    return *x;
+}
+
 static size_t* random_cycle(size_t m, uint64_t seed){
     size_t* next = lines(m*64);
     size_t* perm = malloc(m*sizeof(size_t));
@@ -83,10 +91,7 @@ static size_t* random_cycle(size_t m, uint64_t seed){
     for (size_t i = 0; i < m; i++) perm[i] = i;
     uint64_t x = 88172645463325252ull ^ seed;
     for (size_t i = m - 1; i > 0; i--){
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        const size_t j = x % (i + 1), t = perm[i];
+        const size_t j = xorshift(&x) % (i + 1), t = perm[i];
         perm[i] = perm[j];
         perm[j] = t;
     }
@@ -167,12 +172,7 @@ int main(int argc, char** argv){
         struct rec* a = lines(n*sizeof(struct rec));
         uint64_t x = 88172645463325252ull;
         for (size_t i = 0; i < n; i++){
-            for (int k = 0; k < 16; k++){
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                a[i].v[k] = (double)(x >> 11)*0x1p-53 - 0.5;
-            }
+            for (int k = 0; k < 16; k++) a[i].v[k] = (double)(xorshift(&x) >> 11)*0x1p-53 - 0.5;
             for (int k = 0; k < 3; k++) a[i].v[k] *= 300.;   /* m in a 300 m box */
             for (int k = 3; k < 6; k++) a[i].v[k] *= 1e-3;   /* m/s */
         }
