@@ -611,53 +611,74 @@ RP_ALWAYS_INLINE void rp_ghill_last_run(struct reb_particle* ps, size_t lo, size
     }
 }
 
-static void rp_ghill_step(struct reb_simulation* r, void* state){
-    struct rp_ghill_state* g = state;
-    rp_handover_restore(r, &g->own, 1);
-    if (rp_hill_step_refused(r, &g->own.hill) || rp_extras_replaced(r, &g->own)) return;
-    if (rp_operators_adopt(r) != 0) return;
-    r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
-    const size_t N = r->N;
-    struct reb_particle* const ps = r->particles;
-    const double dt = r->dt;
-    const struct rp_flow f = rp_flow_make(&g->own.hill, 0.5*dt);
-    /* Each iteration touches its own particle only: any thread count gives
-     * the same bits. */
-    const int nt = rp_threads_for(g->own.threads, N);
-    const int reset = rp_own_reset(r);
-    /* Forces see the mid-step time: ghost-box slips are computed from r->t
-     * (nothing in the first loop reads it). */
-    r->t += 0.5*dt;
-    /* Contacts with the exact pair operator (contact.c) act between two half
-     * kicks of the other forces; without them the kick is the usual one. */
-    const int pending = rp_contacts_operator_pending(r);
-    const double kick = pending ? 0.5*dt : dt;
-    /* The streaming sums' passes over the particles, when left to ghill
-     * (streaming.h): the start record here, the crossing test in the last loop;
-     * and the operator's copy loop with its half kick, when the acceleration
-     * update between does nothing (contact_copy.h). */
-    const struct rp_streaming_fold fold = rp_streaming_fold_begin(r);
-    const struct rp_contacts_copy copy = pending && reset ? rp_contacts_copy_begin(r, dt, kick)
-                                                          : (struct rp_contacts_copy){0};
+/* ghill's last loop and what it needs, on the calling thread's static chunk (all
+ * particles outside a parallel region); its reductions go into *sane (&), *cross_z
+ * and *cross_x (+). */
+struct rp_last_region {
+    struct reb_particle* ps;
+    size_t N;
+    struct rp_last_loop L;
+    int known, pf;
+};
+
+static void rp_ghill_last_region(const struct rp_last_region* in, int* sane_out,
+                                 uint64_t* cross_z_out, uint64_t* cross_x_out){
+    RP_PROF(5, 1);
+    struct reb_particle* const ps = in->ps;
+    /* private copies: the stores to the particles cannot alias them */
+    const struct rp_flow f = *in->L.f;
+    struct rp_last_loop L = in->L;
+    L.f = &f;
+    const int known = in->known, pf = in->pf;
+    const double* const record = L.record;
+    int sane = 1;
+    uint64_t cross_z = 0, cross_x = 0;
+    /* libgomp's static split by hand: every thread keeps its first loop's particles */
+    size_t lo, hi;
+    rp_static_range(in->N, &lo, &hi);
+    if (known && record && !L.add && pf){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 1);
+    }else if (known && record && !L.add){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 0);
+    }else if (known && record && pf){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1, 1);
+    }else if (known && record){
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1, 0);
+    }else{
+        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, known, L.add != NULL,
+                          record != NULL, pf);
+    }
+    RP_PROF(5, 2);
+    *sane_out &= sane;
+    *cross_z_out += cross_z;
+    *cross_x_out += cross_x;
+}
+
+/* What ghill's first loop needs besides the particles' own state. */
+struct rp_first_region {
+    struct reb_particle* ps;
+    size_t N;
+    const struct rp_flow* f;
+    double* record;                    /* the streaming start record, or NULL */
+    const struct rp_contacts_copy* copy;
+    int common, common_g, pf;          /* the usual steps' loops (rp_ghill_step) */
+    int reset;                         /* the loop zeroes the accelerations (rp_own_reset) */
+};
+
+/* ghill's first loop on the calling thread's static chunk (all particles outside a
+ * parallel region); its reductions in *out. */
+static void rp_ghill_first_region(const struct rp_first_region* in,
+                                  struct rp_contacts_copy_sums* out){
+    RP_PROF(2, 1);
+    struct reb_particle* const ps = in->ps;
+    const size_t N = in->N;
+    const struct rp_flow f = *in->f;   /* private: no reloads through pointers */
+    double* const record = in->record;
+    const struct rp_contacts_copy cp = *in->copy;
+    const int common = in->common, common_g = in->common_g, pf = in->pf, reset = in->reset;
     double rmax = 0., v2max = 0., u2max = 0.;
     int ok = 1, radius_changed = 0;
     uint64_t rows_pending = 0;
-    /* The usual steps, whose first loop is compiled without the tests of what
-     * they all do (rp_ghill_first_run): the start record, the reset, the
-     * folded copy with its kick, window and list; with or without gravity. */
-    const int usual = fold.start && reset && copy.state && copy.kick != 0.
-                      && copy.with_window && copy.with_list;
-    const int common = usual && !copy.add, common_g = usual && copy.add;
-    const int pf = N >= RP_PREFETCH_FROM;
-    RP_PROF(8, 0);
-    RP_PROF(2, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1) \
-        reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed) \
-        reduction(+:rows_pending)
-    {
-    RP_PROF(2, 1);
-    double* const record = fold.start;
-    const struct rp_contacts_copy cp = copy;   /* private: no reloads through pointers */
     /* By hand, in blocks from the top down, the static schedule's chunk [lo, hi)
      * of this thread: after each block its rows get the operator's free-flight
      * rejection (contact_copy.h), in a loop of their own (the drift loop stays
@@ -694,11 +715,80 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         }
     }
     RP_PROF(2, 2);
+    out->rmax = rmax;
+    out->v2max = v2max;
+    out->u2max = u2max;
+    out->ok = ok;
+    out->radius_changed = radius_changed;
+    out->pending = rows_pending;
+}
+
+static void rp_ghill_step(struct reb_simulation* r, void* state){
+    struct rp_ghill_state* g = state;
+    rp_handover_restore(r, &g->own, 1);
+    if (rp_hill_step_refused(r, &g->own.hill) || rp_extras_replaced(r, &g->own)) return;
+    if (rp_operators_adopt(r) != 0) return;
+    r->gravity_ignore_terms = REB_GRAVITY_IGNORE_TERMS_NONE;
+    const size_t N = r->N;
+    struct reb_particle* const ps = r->particles;
+    const double dt = r->dt;
+    const struct rp_flow f = rp_flow_make(&g->own.hill, 0.5*dt);
+    /* Each iteration touches its own particle only: any thread count gives
+     * the same bits. */
+    const int nt = rp_threads_for(g->own.threads, N);
+    const int reset = rp_own_reset(r);
+    /* Forces see the mid-step time: ghost-box slips are computed from r->t
+     * (nothing in the first loop reads it). */
+    r->t += 0.5*dt;
+    /* Contacts with the exact pair operator (contact.c) act between two half
+     * kicks of the other forces; without them the kick is the usual one. */
+    const int pending = rp_contacts_operator_pending(r);
+    const double kick = pending ? 0.5*dt : dt;
+    /* The streaming sums' passes over the particles, when left to ghill
+     * (streaming.h): the start record here, the crossing test in the last loop;
+     * and the operator's copy loop with its half kick, when the acceleration
+     * update between does nothing (contact_copy.h). */
+    const struct rp_streaming_fold fold = rp_streaming_fold_begin(r);
+    const struct rp_contacts_copy copy = pending && reset ? rp_contacts_copy_begin(r, dt, kick)
+                                                          : (struct rp_contacts_copy){0};
+    /* The usual steps, whose first loop is compiled without the tests of what
+     * they all do (rp_ghill_first_run): the start record, the reset, the
+     * folded copy with its kick, window and list; with or without gravity. */
+    const int usual = fold.start && reset && copy.state && copy.kick != 0.
+                      && copy.with_window && copy.with_list;
+    const int common = usual && !copy.add, common_g = usual && copy.add;
+    const int pf = N >= RP_PREFETCH_FROM;
+    RP_PROF(8, 0);
+    RP_PROF(2, 0);
+    const struct rp_first_region first = {ps, N, &f, fold.start, &copy, common, common_g, pf,
+                                          reset};
+    /* With one thread the region's body is called directly: libgomp allocates and
+     * frees a team for every parallel region, its if clause false or not. */
+    struct rp_contacts_copy_sums copied;
+    if (nt > 1){
+        double rmax = 0., v2max = 0., u2max = 0.;
+        int ok = 1, radius_changed = 0;
+        uint64_t rows_pending = 0;
+        #pragma omp parallel num_threads(nt) \
+            reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed) \
+            reduction(+:rows_pending)
+        {
+        struct rp_contacts_copy_sums t;
+        rp_ghill_first_region(&first, &t);
+        rmax = t.rmax;
+        v2max = t.v2max;
+        u2max = t.u2max;
+        ok = t.ok;
+        radius_changed = t.radius_changed;
+        rows_pending = t.pending;
+        }
+        copied = (struct rp_contacts_copy_sums){rmax, v2max, u2max, ok, radius_changed,
+                                                rows_pending};
+    }else{
+        rp_ghill_first_region(&first, &copied);
     }
     RP_PROF(2, 3);
     rp_streaming_fold_started(&fold);
-    const struct rp_contacts_copy_sums copied = {rmax, v2max, u2max, ok, radius_changed,
-                                                   rows_pending};
     rp_contacts_copy_done(r, &copy, &copied);
     RP_PROF(13, 0);
     rp_update_acceleration(r, reset);
@@ -727,28 +817,16 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
      * cached gravity), and the last loop need not read them. */
     const int known = copy.state != NULL;
     RP_PROF(5, 0);
-    #pragma omp parallel num_threads(nt) if(nt > 1) reduction(&:sane) reduction(+:cross_z, cross_x)
-    {
-    RP_PROF(5, 1);
     const double* const record = fold.test ? fold.start : NULL;
-    /* libgomp's static split by hand: every thread keeps its first loop's particles */
-    size_t lo, hi;
-    rp_static_range(N, &lo, &hi);
-    struct rp_last_loop L = {&f, kick, copy.add, &wrap, handover, {quiet[0], quiet[1], quiet[2]},
-                             record, fold.mark, fold.half_Lx, fold.half_Lz};
-    if (known && record && !copy.add && pf){
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 1);
-    }else if (known && record && !copy.add){
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 0);
-    }else if (known && record && pf){
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1, 1);
-    }else if (known && record){
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 1, 1, 0);
+    const struct rp_last_region last = {ps, N, {&f, kick, copy.add, &wrap, handover,
+                                                {quiet[0], quiet[1], quiet[2]}, record,
+                                                fold.mark, fold.half_Lx, fold.half_Lz},
+                                        known, pf};
+    if (nt > 1){
+        #pragma omp parallel num_threads(nt) reduction(&:sane) reduction(+:cross_z, cross_x)
+        rp_ghill_last_region(&last, &sane, &cross_z, &cross_x);
     }else{
-        rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, known, copy.add != NULL,
-                          record != NULL, pf);
-    }
-    RP_PROF(5, 2);
+        rp_ghill_last_region(&last, &sane, &cross_z, &cross_x);
     }
     RP_PROF(5, 3);
     rp_streaming_fold_tested(&fold, cross_z, cross_x);

@@ -204,7 +204,7 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
         nz = s->tested_z;
         nx = s->tested_x;
     }else if (!unrecorded){
-        const int nt = rp_threads_for(rp_sim_threads(r), N);
+        const int nt = N < RP_OMP_MIN ? 1 : rp_threads_for(rp_sim_threads(r), N);
         RP_PROF(6, 0);
         #pragma omp parallel num_threads(nt) if(nt > 1) reduction(+:nz, nx)
         {
@@ -222,8 +222,10 @@ static void rp_streaming_end(struct reb_simulation* r, struct rebx_operator* op,
      * particles are the start state and nothing crossed (the sums add +0.0, as
      * blocks without crossings do).  Blocks on the threads, each summed in
      * order by one of them, then added in block order: the serial sums. */
-    const size_t nbs = unrecorded ? 0 : nb;
-    const int bt = rp_threads_for(rp_sim_threads(r), N);
+    /* No crossing (most steps at small N): no particle is marked (rp_streaming_mark
+     * counts every mark), and every block's sums would be +0.0. */
+    const size_t nbs = unrecorded || (nz == 0 && nx == 0) ? 0 : nb;
+    const int bt = nbs < 2 || N < RP_OMP_MIN ? 1 : rp_threads_for(rp_sim_threads(r), N);
     if (bt > 1 && nbs > 1 && s->cap_bsum < 2*nbs){
         double* a = realloc(s->bsum, 2*nbs*sizeof(*a));
         if (a){
