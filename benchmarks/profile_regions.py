@@ -17,7 +17,7 @@ Wall time: needs an otherwise idle machine (run it through the machine's quiet
 wrapper); the marks cost ~40 ns each, ~30 per step.
 
     python benchmarks/profile_regions.py [--sizes 14324 100000] [--steps 600] [--repeats 2]
-        [--no-contacts]
+        [--no-contacts] [--tau0 0.05] [--warmup 20]
 """
 
 from __future__ import annotations
@@ -58,7 +58,8 @@ def build(tmp: str) -> str:
     return pkg
 
 
-def child(n: int, threads: int, steps: int, out: str, contacts: bool = True) -> None:
+def child(n: int, threads: int, steps: int, out: str, contacts: bool = True,
+          tau0: float = 0.05, warmup: int = 20) -> None:
     import ctypes
 
     import ringplug
@@ -67,12 +68,12 @@ def child(n: int, threads: int, steps: int, out: str, contacts: bool = True) -> 
     lib = ctypes.CDLL(libs[0])
     if not hasattr(lib, "rp_prof_dump"):
         sys.exit("not a profiling build")
-    side = math.sqrt(n * math.pi / 0.05)
+    side = math.sqrt(n * math.pi / tau0)
     p = ringplug.Patch(box="T1", N=n, box_x=side, box_y=side, dt=2.5, seed=1, progress=False)
     if not contacts:   # the drift alone: ghill's two loops, nothing serial of ringplug's
         p.contacts._rebx.remove_force(p.contacts._force)
     ringplug.set_threads(p.sim, threads)
-    p.steps(20)
+    p.steps(warmup)
     lib.rp_prof_reset()
     p.steps(steps)
     lib.rp_prof_dump(out.encode())
@@ -136,9 +137,9 @@ def spans(path: str) -> dict[str, float]:
 
 
 def main() -> None:
-    if len(sys.argv) == 7 and sys.argv[1] == "--child":
+    if len(sys.argv) == 9 and sys.argv[1] == "--child":
         child(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5],
-              sys.argv[6] == "contacts")
+              sys.argv[6] == "contacts", float(sys.argv[7]), int(sys.argv[8]))
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[14324, 100000])
@@ -146,6 +147,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs per thread count")
     ap.add_argument("--no-contacts", action="store_true",
                     help="remove the contact force: ghill's drift and kick alone")
+    ap.add_argument("--tau0", type=float, default=0.05,
+                    help="optical depth of the square box (0.5 at N = 14324: "
+                         "bench_throughput's 300 x 300 m box)")
+    ap.add_argument("--warmup", type=int, default=20,
+                    help="steps before the timed ones (the dense box settles over "
+                         "thousands: its contacts and list grow)")
     args = ap.parse_args()
     what = "drift" if args.no_contacts else "contacts"
     with tempfile.TemporaryDirectory() as tmp:
@@ -160,13 +167,15 @@ def main() -> None:
                 for nt in (1, 2):
                     out = os.path.join(tmp, f"{n}_{nt}_{rep}.bin")
                     subprocess.run([sys.executable, os.path.abspath(__file__), "--child", str(n),
-                                    str(nt), str(steps), out, what], env=env, check=True,
+                                    str(nt), str(steps), out, what, str(args.tau0),
+                                    str(args.warmup)], env=env, check=True,
                                    cwd=tmp)
                     runs[nt].append(spans(out))
             # the repeat with the shortest median step of each thread count
             best = {nt: min(rs, key=lambda d: d["step (total)"]) for nt, rs in runs.items()}
-            print(f"\nN = {n}{' without contacts' if args.no_contacts else ''}, {steps} steps "
-                  f"after 20, best of {args.repeats} alternating runs (medians over steps, us "
+            print(f"\nN = {n}{' without contacts' if args.no_contacts else ''}, tau0 = "
+                  f"{args.tau0:g}, {steps} steps after {args.warmup}, best of {args.repeats} "
+                  "alternating runs (medians over steps, us "
                   "per step):\n")
             print("| span | 1 thread | 2 threads |\n|---|---|---|")
             keys = list(best[2].keys())
