@@ -569,18 +569,28 @@ static int rp_contacts_prepare(struct reb_simulation* r, struct rp_contacts* s,
         const struct rp_contacts_copy shared = rp_copy_make(r, s, box, N, window, kick);
         const int nt = rp_threads_for(s->threads, N);
         RP_PROF(3, 0);
-        #pragma omp parallel num_threads(nt) if(nt > 1) \
-            reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
-        {
-        RP_PROF(3, 1);
-        /* A private copy: the loop must not reload shared state through pointers. */
-        const struct rp_contacts_copy cp = shared;
-        struct reb_particle* const pp = ps;
-        #pragma omp for schedule(static) nowait
-        for (size_t i = 0; i < N; i++){
-            rp_contacts_copy_one(&cp, &pp[i], i, &rmax, &v2max, &u2max, &ok, &radius_changed);
-        }
-        RP_PROF(3, 2);
+        if (nt > 1){
+            #pragma omp parallel num_threads(nt) \
+                reduction(max:rmax, v2max, u2max) reduction(&:ok) reduction(|:radius_changed)
+            {
+            RP_PROF(3, 1);
+            /* A private copy: the loop must not reload shared state through pointers. */
+            const struct rp_contacts_copy cp = shared;
+            struct reb_particle* const pp = ps;
+            #pragma omp for schedule(static) nowait
+            for (size_t i = 0; i < N; i++){
+                rp_contacts_copy_one(&cp, &pp[i], i, &rmax, &v2max, &u2max, &ok,
+                                     &radius_changed);
+            }
+            RP_PROF(3, 2);
+            }
+        }else{   /* no region: libgomp would allocate and free a team of one for it */
+            RP_PROF(3, 1);
+            for (size_t i = 0; i < N; i++){
+                rp_contacts_copy_one(&shared, &ps[i], i, &rmax, &v2max, &u2max, &ok,
+                                     &radius_changed);
+            }
+            RP_PROF(3, 2);
         }
         RP_PROF(3, 3);
     }
@@ -917,6 +927,30 @@ static void rp_record_sample(const struct reb_simulation* r, struct rp_contacts*
     for (int a = 0; a < 9; a++) sums->virial[a] += W[a];
 }
 
+/* The force scheme's first pass for row i: which of its list entries overlap (ov,
+ * row_ov[i]), and the flags of the others (writes row i's entries only). */
+static inline void rp_overlap_row(const struct rp_box* box, const struct rp_body* body,
+                                  const uint32_t* row, const uint32_t* col, uint8_t* ov,
+                                  uint8_t* flag, uint8_t* row_ov, size_t i, int sample,
+                                  int ext){
+    const struct rp_body bi = body[i];
+    uint8_t any = 0;
+    for (uint32_t p = row[i]; p < row[i + 1]; p++){
+        const struct rp_body* bj = &body[col[p]];
+        double dx, dy, dz, dvy;
+        rp_box_separation(box, &bi, bj, &dx, &dy, &dz, &dvy);
+        const double R = bi.r + bj->r;
+        const uint8_t o = dx*dx + dy*dy + dz*dz < R*R;
+        ov[p] = o;
+        any |= o;
+        if (!o){
+            if (sample) flag[p] = 0;
+            else if (ext) flag[p] &= (uint8_t)~RP_FLAG_LAW;
+        }
+    }
+    row_ov[i] = any;
+}
+
 static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force* const force,
                                struct reb_particle* const ps, const int N_in){
     struct rp_contacts* s = rp_force_state(r, force);
@@ -962,24 +996,15 @@ static void rp_contacts_update(struct reb_simulation* const r, struct rebx_force
     uint8_t* const row_ov = s->pmark;
     const int ext = s->has_pst;
     const int nt = rp_threads_for(s->threads, n_list > N ? n_list : N);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
-    for (size_t i = 0; i < N; i++){
-        const struct rp_body bi = body[i];
-        uint8_t any = 0;
-        for (uint32_t p = row[i]; p < row[i + 1]; p++){
-            const struct rp_body* bj = &body[col[p]];
-            double dx, dy, dz, dvy;
-            rp_box_separation(&box, &bi, bj, &dx, &dy, &dz, &dvy);
-            const double R = bi.r + bj->r;
-            const uint8_t o = dx*dx + dy*dy + dz*dz < R*R;
-            ov[p] = o;
-            any |= o;
-            if (!o){
-                if (sample) flag[p] = 0;
-                else if (ext) flag[p] &= (uint8_t)~RP_FLAG_LAW;
-            }
+    if (nt > 1){
+        #pragma omp parallel for schedule(static) num_threads(nt)
+        for (size_t i = 0; i < N; i++){
+            rp_overlap_row(&box, body, row, col, ov, flag, row_ov, i, sample, ext);
         }
-        row_ov[i] = any;
+    }else{   /* no region: libgomp would allocate and free a team of one for it */
+        for (size_t i = 0; i < N; i++){
+            rp_overlap_row(&box, body, row, col, ov, flag, row_ov, i, sample, ext);
+        }
     }
     const int calibrated = prm->omega0 > 0.;
     const double w2 = prm->omega0*prm->omega0, zw2 = 2.*prm->zeta*prm->omega0;
