@@ -89,9 +89,16 @@ DEFAULT_EPS_T = 0.5
 #: how contacts enter a step (see add_contacts)
 SCHEMES = ("auto", "exact", "force")
 _SCHEME_CODE = {"force": 0, "exact": 1}
-#: default Verlet skin, as a fraction of the largest particle radius (fastest of
-#: 0, 0.25, 0.5, 1, 1.5, 2 in benchmarks/bench_contacts.py at tau = 0.05 and 0.5)
-SKIN_PER_RADIUS = 1.0
+#: default Verlet skin, as a fraction of the largest particle radius, in a dense ring
+#: (optical depth >= SKIN_DENSE_TAU) and in a sparse one (<= SKIN_SPARSE_TAU), linear in
+#: between; outside periodic and shear boxes the dense one.  Measured with ghill and the
+#: exact operator (benchmarks/BENCHMARKS.md, "a sixth session"): in a settled dense box
+#: (T1, N = 14324, tau0 = 0.5) 0.5 radius is 13 % faster than 1 (each step tests every
+#: list entry; a thicker skin adds more entries than builds it saves), at tau0 = 0.2 0.8 %,
+#: at tau0 = 0.05 1-2 % slower (0.75 to 1.25 radius within 0.5 % of each other there).
+SKIN_PER_RADIUS = 0.5
+SKIN_PER_RADIUS_SPARSE = 1.0
+SKIN_SPARSE_TAU, SKIN_DENSE_TAU = 0.1, 0.2
 _ADAPTIVE_INTEGRATORS = ("ias15", "bs")
 #: Hill frequencies of the probe impacts of measure_effective_law (no Hill terms to speak of)
 _TINY_FREQUENCY = 1e-9
@@ -981,6 +988,36 @@ def _min_steps(scheme: str) -> float:
     return EXACT_MIN_STEPS_PER_CONTACT if scheme == "exact" else HARD_MIN_STEPS_PER_CONTACT
 
 
+def default_skin_per_radius(sim: rebound.Simulation, r: np.ndarray) -> float:
+    """The Verlet skin `add_contacts` gives, per largest radius.
+
+    Parameters
+    ----------
+    sim : rebound.Simulation
+        The simulation (its boundary and box).
+    r : numpy.ndarray
+        The particles' radii (m).
+
+    Returns
+    -------
+    float
+        `SKIN_PER_RADIUS_SPARSE` where the particles cover at most `SKIN_SPARSE_TAU` of a
+        periodic or shear box's x-y area (the optical depth sum(pi r^2) / (Lx Ly)),
+        `SKIN_PER_RADIUS` from `SKIN_DENSE_TAU` on and outside such boxes, linear in
+        between.
+    """
+    if sim.boundary not in ("periodic", "shear") or not r.size:
+        return SKIN_PER_RADIUS
+    area = sim.root_size**2 * sim.N_root_x * sim.N_root_y
+    tau = float(np.sum(np.pi * np.asarray(r, dtype=float) ** 2)) / area if area > 0 else 0.0
+    if not tau > SKIN_SPARSE_TAU:
+        return SKIN_PER_RADIUS_SPARSE
+    if tau >= SKIN_DENSE_TAU:
+        return SKIN_PER_RADIUS
+    w = (tau - SKIN_SPARSE_TAU) / (SKIN_DENSE_TAU - SKIN_SPARSE_TAU)
+    return SKIN_PER_RADIUS_SPARSE + w * (SKIN_PER_RADIUS - SKIN_PER_RADIUS_SPARSE)
+
+
 def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
                  t_contact: float | None = None,
                  k: float | None = None, c: float | None = None,
@@ -1224,7 +1261,7 @@ def add_contacts(sim: rebound.Simulation, eps_n: float | str | None,
         params.mu, params.eps_t = mu, e_t
     params.min_impact_speed = vmin
     rmax = float(r.max()) if r.size else 0.0
-    params.skin = SKIN_PER_RADIUS * rmax
+    params.skin = default_skin_per_radius(sim, r) * rmax
 
     # The step: ias15 and bs step at most sim.dt once contacts_step below sets them up,
     # so sim.dt is checked against the contact as for the fixed-step integrators.

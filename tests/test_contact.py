@@ -1097,13 +1097,31 @@ def test_bad_types_are_refused():
 
 
 def test_box_too_small_for_the_grid_is_refused():
-    sim = plain_sim(0.5, "periodic", 9.0)        # range 2 R + skin = 3 m: 3 cells, ok
-    sim.add(m=1.0, r=1.0)
+    sim = plain_sim(0.5, "periodic", 9.0)        # one R = 1 m sphere: a sparse box,
+    sim.add(m=1.0, r=1.0)                        # range 2 R + skin R = 3 m: 3 cells, ok
+    assert ringplug.contact.default_skin_per_radius(sim, np.array([1.0])) == 1.0
     ringplug.add_contacts(sim, 0.5, t_contact=10.0)
     sim = plain_sim(0.5, "periodic", 8.5)
     sim.add(m=1.0, r=1.0)
     with pytest.raises(ValueError, match="too small for contacts of range 3 m"):
         ringplug.add_contacts(sim, 0.5, t_contact=10.0)
+
+
+def test_the_default_skin_follows_the_optical_depth():
+    """One radius in a sparse box, half of it in a dense one, linear in between."""
+    sim = plain_sim(0.5, "shear", 100.0)
+    skin = ringplug.contact.default_skin_per_radius
+    for tau, want in ((0.05, 1.0), (0.1, 1.0), (0.15, 0.75), (0.2, 0.5), (0.5, 0.5)):
+        n = round(tau * 100.0**2 / math.pi)          # unit radii covering tau of the box
+        assert skin(sim, np.ones(n)) == pytest.approx(want, rel=0.02, abs=0.01)
+    assert skin(sim, np.zeros(0)) == ringplug.contact.SKIN_PER_RADIUS
+    open_sim = rebound.Simulation()
+    assert skin(open_sim, np.ones(10)) == ringplug.contact.SKIN_PER_RADIUS
+    # what add_contacts then uses
+    dense = ringplug.Patch(box="T1", N=14324, dt=2.5, seed=1, progress=False)
+    sparse = ringplug.Patch(box="T1", N=1432, dt=2.5, seed=1, progress=False)
+    assert dense.contacts.skin == pytest.approx(0.5)     # tau0 = 0.5, R = 1 m
+    assert sparse.contacts.skin == pytest.approx(1.0)    # tau0 = 0.05
 
 
 # ------------------------------------------------------- set_state refusals ---

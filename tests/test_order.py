@@ -44,9 +44,11 @@ def test_sort_is_a_permutation_keeping_identity_and_contacts() -> None:
     assert np.array_equal(np.sort(p.ids), np.arange(p.sim.N))
     assert np.array_equal(_by_id(p), before)
     assert _contact_pairs_by_id(p) == contacts
-    # Sorted: x columns one contact range wide (2.x m) ascending through the array.
+    # Sorted: x columns one contact range wide (2 R + skin, 2.5 m here, the window
+    # margin may add to it: below 4 m) ascending through the array, so x never falls
+    # by more than one 4 m strip from one particle to the next (unsorted: by up to 75)
     x = particle_state(p.sim).x
-    assert np.all(np.diff(np.floor(x / 2.0)) >= -1)
+    assert np.all(np.diff(np.floor(x / 4.0)) >= -1)
 
 
 def test_sorted_and_unsorted_runs_agree_to_round_off() -> None:
