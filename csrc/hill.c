@@ -672,7 +672,7 @@ static void rp_ghill_first_region(const struct rp_first_region* in,
     RP_PROF(2, 1);
     struct reb_particle* const ps = in->ps;
     const size_t N = in->N;
-    const struct rp_flow f = *in->f;   /* private: no reloads through pointers */
+    const struct rp_flow* const fp = in->f;
     double* const record = in->record;
     const struct rp_contacts_copy cp = *in->copy;
     const int common = in->common, common_g = in->common_g, pf = in->pf, reset = in->reset;
@@ -693,19 +693,19 @@ static void rp_ghill_first_region(const struct rp_first_region* in,
     for (size_t b1 = hi; b1 > lo; b1 = b1 - lo > RP_COPY_BLOCK ? b1 - RP_COPY_BLOCK : lo){
         const size_t b0 = b1 - lo > RP_COPY_BLOCK ? b1 - RP_COPY_BLOCK : lo;
         if (common && pf){
-            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, fp, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 0, 1, 1, 1, 1, 1);
         }else if (common){
-            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, fp, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 0, 1, 1, 1, 1, 0);
         }else if (common_g && pf){
-            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, fp, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 1, 1, 1, 1, 1, 1);
         }else if (common_g){
-            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, fp, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, 1, 1, 1, 1, 1, 1, 1, 0);
         }else{
-            rp_ghill_first_run(ps, b0, b1, lo, &f, record, &cp, &rmax, &v2max, &u2max, &ok,
+            rp_ghill_first_run(ps, b0, b1, lo, fp, record, &cp, &rmax, &v2max, &u2max, &ok,
                                &radius_changed, record != NULL, reset, cp.add != NULL,
                                cp.state != NULL, cp.kick != 0., cp.with_window, cp.with_list,
                                pf);
