@@ -715,12 +715,7 @@ static void rp_ghill_first_region(const struct rp_first_region* in,
         }
     }
     RP_PROF(2, 2);
-    out->rmax = rmax;
-    out->v2max = v2max;
-    out->u2max = u2max;
-    out->ok = ok;
-    out->radius_changed = radius_changed;
-    out->pending = rows_pending;
+    *out = (struct rp_contacts_copy_sums){rmax, v2max, u2max, ok, radius_changed, rows_pending};
 }
 
 static void rp_ghill_step(struct reb_simulation* r, void* state){
