@@ -1001,10 +1001,10 @@ def default_skin_per_radius(sim: rebound.Simulation, r: np.ndarray) -> float:
     Returns
     -------
     float
-        `SKIN_PER_RADIUS_SPARSE` where the particles cover at most `SKIN_SPARSE_TAU` of a
-        periodic or shear box's x-y area (the optical depth sum(pi r^2) / (Lx Ly)),
-        `SKIN_PER_RADIUS` from `SKIN_DENSE_TAU` on and outside such boxes, linear in
-        between.
+        `SKIN_PER_RADIUS_SPARSE` (1.0) where the particles cover at most
+        `SKIN_SPARSE_TAU` (0.1) of a periodic or shear box's x-y area (the optical depth
+        sum(pi r^2) / (Lx Ly)), `SKIN_PER_RADIUS` (0.5) from `SKIN_DENSE_TAU` (0.2) on
+        and outside such boxes, linear in between.
     """
     if sim.boundary not in ("periodic", "shear") or not r.size:
         return SKIN_PER_RADIUS
