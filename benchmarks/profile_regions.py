@@ -1,17 +1,17 @@
 """Where a step's wall time goes, per threaded region and per thread (issue 15).
 
-Builds a profiling copy of the C library (``-DRP_PROFILE``: csrc/prof.h marks the
-start and end of every threaded region of a ghill step on the calling thread, the
-entry and end of the work inside it on each thread, and the serial spans between:
-REBOUND's acceleration update, the list check/build, the exact operator's serial
-sweeps, and what REBOUND and REBOUNDx run between two steps -- the boundary wrap, the
-post- and pre-step operators).  The copy goes into a temporary package next to the
-sources, so the library of the working tree is left as it is.  Then, for each N, the
-bench_threads patch (T1 density, tau0 = 0.05 square box, ghill with the exact contact
-operator, no gravity) is stepped with 1 and 2 threads in child processes, alternating,
-and the medians over steps of every span are printed (us per step) with each
-region's work on the calling thread ("main") and on the other one ("worker"), and the
-time the calling thread waits for the worker at the region's end.
+Builds a profiling copy of the C library (``-DRP_PROFILE``: csrc/prof.h marks the start
+and end of every threaded region of a ghill step on the calling thread, the entry and
+end of the work inside it on each thread, and the serial spans between: REBOUND's
+acceleration update, the list check/build, the exact operator's sweeps (threaded in
+blocks from N = 8192), and what REBOUND and REBOUNDx run between two steps -- the
+boundary wrap, the post- and pre-step operators).  The copy goes into a temporary
+package next to the sources, so the library of the working tree is left as it is.  Then,
+for each N, the bench_threads patch (T1 density, tau0 = 0.05 square box, ghill with the
+exact contact operator, no gravity) is stepped with 1 and 2 threads in child processes,
+alternating, and the medians over steps of every span are printed (us per step) with
+each region's work on the calling thread ("main") and on the other one ("worker"), and
+the time the calling thread waits for the worker at the region's end.
 
 Wall time: needs an otherwise idle machine (run it through the machine's quiet
 wrapper); the marks cost ~40 ns each, ~30 per step.
@@ -40,7 +40,8 @@ REGIONS = {1: "streaming start (copy x, z, vx, vz)", 2: "first drift (+ accelera
            3: "contact copy loop (+ half kick)", 4: "free-flight rejection",
            5: "final kick + drift", 6: "streaming end (crossing sums)"}
 SERIAL = {13: "acceleration update (REBOUNDx forces; REBOUND's reset if not own)",
-          12: "neighbour-list check and builds", 10: "exact operator's serial sweeps"}
+          12: "neighbour-list check and builds",
+          10: "exact operator's sweeps (blocks on the threads from N = 8192)"}
 EV = np.dtype([("t", "f8"), ("id", "i4"), ("ph", "i4")])
 
 

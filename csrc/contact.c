@@ -152,6 +152,17 @@ struct rp_contacts {
     size_t cap_trow, cap_tcol;
     uint32_t* erow;                  /* per entry: its row i (the rejection's flat loop) */
     size_t cap_erow;
+    /* Exact operator: the sweeps' blocks for the list of generation t_gen
+     * (rp_sweep_plan): sw_nb blocks of sw_B rows (1: one block, the list order);
+     * per row the end of its local entries (lend), and the other (far) entries
+     * in list order; from block_from particles on (Contacts.sweep_blocks_from). */
+    size_t sw_B, sw_nb;
+    uint32_t* lend;
+    size_t cap_lend;
+    uint32_t* far;
+    size_t cap_far, n_far;
+    uint64_t block_from;
+    uint64_t blocked_sweeps;         /* operator calls whose sweeps ran in blocks */
     uint64_t list_gen, t_gen;
     /* The copy loop of this step done by ghill's first loop (contact_copy.h). */
     int no_fold;                     /* 1: never (Python's Contacts.fold = False) */
@@ -194,6 +205,8 @@ static void rp_contacts_free(void* p){
     free(s->trow);
     free(s->tcol);
     free(s->erow);
+    free(s->lend);
+    free(s->far);
     free(s);
 }
 
@@ -1167,14 +1180,27 @@ struct rp_op_sums {
     double Fz, Fx, W[9];
 };
 
+/* An error of rp_op_pair, reported by the sweeps' caller (rp_op_err_report): on
+ * threads the pairs of several blocks run at once, and the report writes the
+ * simulation's status. */
+enum { RP_OP_SAME_POSITION = 1, RP_OP_PASS_THROUGH = 2 };
+struct rp_op_err {
+    int code;                        /* 0: none */
+    size_t i;
+    uint32_t j;
+    double delta, rmin;
+};
+
 /* One half of the operator on list pair p = (i, j): half 0 is P(h/2) F(-h/2),
- * half 1 is F(-h/2) P(h/2).  Returns 1 if it moved the pair, 0 if not, -1 on a
- * pass-through error.  When it moved them, inc[0] and inc[1] bound what it moved
- * bodies i and j by: |dx| + h/2 |dv| (m; rp_reject_entries). */
-static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const struct rp_box* box,
+ * half 1 is F(-h/2) P(h/2).  Returns 1 if it moved the pair, 0 if not, -1 on an
+ * error (two bodies at the same position, or passing through each other: *err
+ * says which, for the caller to report).  When it moved them, inc[0] and inc[1]
+ * bound what it moved bodies i and j by: |dx| + h/2 |dv| (m; rp_reject_entries). */
+static int rp_op_pair(struct rp_contacts* s, const struct rp_box* box,
                       struct reb_particle* ps, size_t i, uint32_t p, int half, double h,
                       const struct rp_osc* osc_cal, const struct rp_osc_step* st_cal,
-                      int count_impacts, struct rp_op_sums* acc, double inc[2]){
+                      int count_impacts, struct rp_op_sums* acc, double inc[2],
+                      struct rp_op_err* err){
     struct rp_contact_params* const prm = &s->pub.params;
     struct rp_body* const bi = &s->body[i];
     const uint32_t j = s->col[p];
@@ -1196,7 +1222,7 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
     }
     const double dist = gap + R;
     if (!(dist > 0.)){
-        rp_fail(r, "ringplug contacts: two particles at the same position.");
+        *err = (struct rp_op_err){RP_OP_SAME_POSITION, i, j, 0., 0.};
         return -1;
     }
     const double inv_d = 1./dist;
@@ -1289,7 +1315,7 @@ static int rp_op_pair(struct reb_simulation* r, struct rp_contacts* s, const str
     const double rel = (dmax > d ? dmax : d)/rmin;
     acc->max_rel = rel > acc->max_rel ? rel : acc->max_rel;
     if (!(dmax <= rmin && d <= rmin)){
-        rp_report_pass_through(r, s, i, j, dmax > d ? dmax : d, rmin, acc->max_rel);
+        *err = (struct rp_op_err){RP_OP_PASS_THROUGH, i, j, dmax > d ? dmax : d, rmin};
         return -1;
     }
     /* The step-averaged force on i of this half, for the pressure sums. */
@@ -1319,27 +1345,90 @@ static struct rp_contacts* rp_contacts_exact_state(struct reb_simulation* r){
     return NULL;
 }
 
-/* The transpose of the current list (see struct rp_contacts), if it is not made
- * for this list yet.  Returns 0, or -1 (no memory). */
+/* The exact operator's sweeps in blocks (rp_sweeps).  Each sweep applies its
+ * half of every pair's flow, one pair after the other; a pair's flow moves its two
+ * bodies only, so two pairs without a common body commute bit for bit, but the
+ * order of pairs sharing a body is the result.  From RP_SWEEP_BLOCKS_FROM
+ * particles on the rows are cut into RP_SWEEP_BLOCKS blocks of B rows (a multiple
+ * of 64, the sweeps' skips), and an entry (i, j) of a row of block k is local if
+ * j < (k + 2) B: a block's local pairs then move bodies in [k B, (k + 2) B) only,
+ * and the blocks k, k + 2, k + 4, ... touch disjoint bodies, entries and row
+ * states.  The forward sweep runs the local pairs of the even blocks, then of the
+ * odd ones (each block in list order, blocks of one parity at once on threads),
+ * then the far entries in list order; the backward sweep runs this sequence in
+ * reverse.  The order is fixed by N and the list alone, never by the threads, so
+ * any thread count gives the same bits.  In the cache order (order.c) a
+ * particle's partners lie within about two grid columns of it, a few hundred
+ * places on, and nearly every entry is local (far: the pairs across the box's x
+ * faces); a list with more than 1/RP_SWEEP_FAR_MAX far entries (an array not in
+ * that order) keeps one block, the list order, as below RP_SWEEP_BLOCKS_FROM. */
+#define RP_SWEEP_BLOCKS 32
+#define RP_SWEEP_BLOCKS_FROM 8192
+#define RP_SWEEP_FAR_MAX 16
+
+/* The blocks, lend and the far entries of the current list (see above). */
+static void rp_sweep_plan(struct rp_contacts* s, size_t N){
+    const uint32_t* const row = s->row;
+    const uint32_t* const col = s->col;
+    size_t B = N, nb = 1;
+    if (N >= s->block_from && N >= 2*64){
+        const size_t per = 64*RP_SWEEP_BLOCKS;
+        B = 64*((N + per - 1)/per);
+        nb = (N + B - 1)/B;
+    }
+    size_t n_far = 0;
+    if (nb > 1){
+        for (size_t i = 0; i < N; i++){
+            const size_t end = (i/B + 2)*B;
+            uint32_t p = row[i];
+            while (p < row[i + 1] && (size_t)col[p] < end) p++;
+            s->lend[i] = p;
+            n_far += row[i + 1] - p;
+        }
+        if (n_far*RP_SWEEP_FAR_MAX > (size_t)row[N]) nb = 1;
+    }
+    if (nb == 1){
+        B = N;
+        n_far = 0;
+        memcpy(s->lend, row + 1, N*sizeof(uint32_t));
+    }
+    size_t q = 0;
+    for (size_t i = 0; i < N && q < n_far; i++){
+        for (uint32_t p = s->lend[i]; p < row[i + 1]; p++) s->far[q++] = p;
+    }
+    s->sw_B = B;
+    s->sw_nb = nb;
+    s->n_far = n_far;
+}
+
+/* The sweeps' plan (rp_sweep_plan) and the list's transpose (see struct
+ * rp_contacts) over the local entries, if not made for this list yet.  Returns
+ * 0, or -1 (no memory). */
 static int rp_list_transpose(struct rp_contacts* s, size_t N){
     if (s->t_gen == s->list_gen && s->t_gen != 0) return 0;
     const size_t n_list = N ? s->row[N] : 0;
     if (rp_grow((void**)&s->trow, &s->cap_trow, N + 1, sizeof(uint32_t))
         || rp_grow((void**)&s->tcol, &s->cap_tcol, n_list ? n_list : 1, sizeof(uint32_t))
-        || rp_grow((void**)&s->erow, &s->cap_erow, n_list ? n_list : 1, sizeof(uint32_t))){
+        || rp_grow((void**)&s->erow, &s->cap_erow, n_list ? n_list : 1, sizeof(uint32_t))
+        || rp_grow((void**)&s->lend, &s->cap_lend, N ? N : 1, sizeof(uint32_t))
+        || rp_grow((void**)&s->far, &s->cap_far, n_list ? n_list : 1, sizeof(uint32_t))){
         return -1;
     }
+    rp_sweep_plan(s, N);
+    const uint32_t* const lend = s->lend;
     uint32_t* const trow = s->trow;
     const int nt = rp_threads_for(s->threads, N);
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t j = 0; j <= N; j++) trow[j] = 0;
-    for (size_t p = 0; p < n_list; p++) trow[s->col[p] + 1]++;
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t p = s->row[i]; p < lend[i]; p++) trow[s->col[p] + 1]++;
+    }
     rp_prefix_sum(trow + 1, N, nt);
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t j = 0; j < N; j++) s->cursor[j] = trow[j];
     for (size_t i = 0; i < N; i++){
         for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++){
-            s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
+            if (p < lend[i]) s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
             s->erow[p] = (uint32_t)i;
         }
     }
@@ -1348,8 +1437,10 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
 }
 
 /* Body b has been moved by a pair, by at most inc (rp_op_pair): every row holding
- * it (its own, and through the transpose the rows i < b) must be swept entry by
- * entry from now on. */
+ * it (its own, and through the transpose the rows i < b that hold it as a local
+ * entry) must be swept entry by entry from now on.  Far entries are swept one by
+ * one anyway (rp_sweep_far); their rows are not marked, so that a block's pairs
+ * mark rows of its own block and its two neighbours only. */
 static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* bound,
                                  uint32_t b, double inc){
     if (moved[b]){
@@ -1420,28 +1511,174 @@ static inline int rp_still_rejected(const uint8_t* rej, const float* slack,
     return (double)slack[p] > (moved[i] ? bound[i] : 0.) + (moved[j] ? bound[j] : 0.);
 }
 
+/* What every block of one operator call's sweeps shares (rp_sweeps). */
+struct rp_sweep {
+    struct rp_contacts* s;
+    const struct rp_box* box;
+    struct reb_particle* ps;
+    double h;
+    const struct rp_osc* osc;
+    const struct rp_osc_step* ost;
+    int count_impacts;
+    size_t N, B, nb;
+};
+
+/* A block's (or the far entries') sums and first error. */
+struct rp_sweep_out {
+    struct rp_op_sums acc;
+    struct rp_op_err err;
+};
+
 /* Entry p = (i, j) in a sweep of the given half: skipped while still rejected
  * (in the second half with its flag zeroed, as rp_op_pair's rejection does),
- * else the pair's flow, and the moved bodies marked.  Returns 0, or -1 after
- * rp_op_pair reported an error. */
-static inline int rp_sweep_entry(struct reb_simulation* r, struct rp_contacts* s,
-                                 const struct rp_box* box, struct reb_particle* ps, size_t i,
-                                 uint32_t p, int half, double h, const struct rp_osc* osc,
-                                 const struct rp_osc_step* ost, int count_impacts,
-                                 struct rp_op_sums* acc){
+ * else the pair's flow, and the moved bodies marked.  Returns 0, or -1 on
+ * rp_op_pair's error (in o->err). */
+static inline int rp_sweep_entry(const struct rp_sweep* w, size_t i, uint32_t p, int half,
+                                 struct rp_sweep_out* o){
+    struct rp_contacts* const s = w->s;
     const uint32_t j = s->col[p];
     if (rp_still_rejected(s->mark, s->slack, s->pmark, s->pbound, i, j, p)){
         if (half == 1) s->flag[p] = 0;
         return 0;
     }
     double inc[2];
-    const int m = rp_op_pair(r, s, box, ps, i, p, half, h, osc, ost, count_impacts, acc, inc);
+    const int m = rp_op_pair(s, w->box, w->ps, i, p, half, w->h, w->osc, w->ost,
+                             w->count_impacts, &o->acc, inc, &o->err);
     if (m < 0) return -1;
     if (m){
         rp_mark_moved(s, s->pmark, s->pbound, (uint32_t)i, inc[0]);
         rp_mark_moved(s, s->pmark, s->pbound, j, inc[1]);
     }
     return 0;
+}
+
+/* The forward sweep over the local entries of rows [lo, hi) (lo a multiple of 64,
+ * or 0).  Most rows need nothing: it goes from one row whose state has a bit of
+ * the mask to the next, eight row states at a time (rp_rows_next), and skips a
+ * whole block of 64 (aligned) with none (rp_rows_any64); marks only appear while
+ * a row is processed, a block's and a group's states are read when the sweep
+ * reaches them, and the group's again after each row.  Returns 0, or -1 on an
+ * error (in o->err). */
+static int rp_sweep_rows_fwd(const struct rp_sweep* w, size_t lo, size_t hi,
+                             struct rp_sweep_out* o){
+    const uint8_t* const rstate = w->s->rstate;
+    const uint32_t* const row = w->s->row;
+    const uint32_t* const lend = w->s->lend;
+    const uint8_t any0 = RP_ROW_LIVE | RP_ROW_DIRTY;
+    for (size_t g = lo; g < hi; g += 8){
+        if ((g & 63) == 0 && hi - g >= 64 && !rp_rows_any64(rstate + g, any0)){
+            g += 56;   /* the block's last group, done */
+            continue;
+        }
+        const size_t n = hi - g < 8 ? hi - g : 8;
+        for (size_t k = rp_rows_next(rstate + g, n, 0, any0); k < n;
+             k = rp_rows_next(rstate + g, n, k + 1, any0)){
+            const size_t i = g + k;
+            for (uint32_t p = row[i]; p < lend[i]; p++){
+                if (rp_sweep_entry(w, i, p, 0, o)) return -1;
+            }
+        }
+    }
+    return 0;
+}
+
+/* The backward sweep over the same entries: rows from hi - 1 down to lo, each
+ * row's entries in reverse.  A row with every entry rejected (not LIVE) none of
+ * whose local bodies has moved (not DIRTY) would skip each entry, zeroing its
+ * flag: done at once (memset) where the row has a flag (FLAGGED). */
+static int rp_sweep_rows_bwd(const struct rp_sweep* w, size_t lo, size_t hi,
+                             struct rp_sweep_out* o){
+    if (hi <= lo) return 0;
+    const uint8_t* const rstate = w->s->rstate;
+    const uint32_t* const row = w->s->row;
+    const uint32_t* const lend = w->s->lend;
+    uint8_t* const flag = w->s->flag;
+    const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
+    for (size_t g = lo + ((hi - 1 - lo) & ~(size_t)7);; g -= 8){
+        if ((g & 63) == 56 && g + 8 <= hi && !rp_rows_any64(rstate + g - 56, any1)){
+            g -= 56;   /* the block's first group, done */
+            if (g == lo) break;
+            continue;
+        }
+        const size_t n = hi - g < 8 ? hi - g : 8;
+        for (size_t k = rp_rows_prev(rstate + g, n, n, any1); k < n;
+             k = rp_rows_prev(rstate + g, n, k, any1)){
+            const size_t i = g + k;
+            const uint8_t st = rstate[i];
+            if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
+                if (st & RP_ROW_FLAGGED) memset(flag + row[i], 0, lend[i] - row[i]);
+                continue;
+            }
+            for (uint32_t p = lend[i]; p-- > row[i];){
+                if (rp_sweep_entry(w, i, p, 1, o)) return -1;
+            }
+        }
+        if (g == lo) break;
+    }
+    return 0;
+}
+
+/* The far entries, one by one: forward in list order, then backward. */
+static int rp_sweep_far(const struct rp_sweep* w, struct rp_sweep_out* o){
+    const struct rp_contacts* const s = w->s;
+    for (size_t q = 0; q < s->n_far; q++){
+        if (rp_sweep_entry(w, s->erow[s->far[q]], s->far[q], 0, o)) return -1;
+    }
+    for (size_t q = s->n_far; q-- > 0;){
+        if (rp_sweep_entry(w, s->erow[s->far[q]], s->far[q], 1, o)) return -1;
+    }
+    return 0;
+}
+
+static int rp_sweep_failed(const struct rp_sweep_out* out, size_t n){
+    for (size_t k = 0; k < n; k++) if (out[k].err.code) return 1;
+    return 0;
+}
+
+/* Both sweeps (see rp_sweep_plan): out[k] for block k, out[nb] for the far
+ * entries.  Called inside a parallel region of the operator (the blocks of one
+ * parity shared by the static schedule, the far entries on one thread, a barrier
+ * after each), or outside any (OpenMP's constructs then run on the calling
+ * thread): the same pairs in the same order.  Returns 0, or -1 after the phase
+ * in which a block failed (every thread returns). */
+static int rp_sweeps(const struct rp_sweep* w, struct rp_sweep_out* out){
+    const size_t N = w->N, B = w->B, nb = w->nb;
+    for (size_t ph = 0; ph < 2; ph++){
+        #pragma omp for schedule(static)
+        for (size_t k = ph; k < nb; k += 2){
+            rp_sweep_rows_fwd(w, k*B, (k + 1)*B < N ? (k + 1)*B : N, &out[k]);
+        }
+        if (rp_sweep_failed(out, nb)) return -1;
+    }
+    #pragma omp single
+    rp_sweep_far(w, &out[nb]);
+    if (out[nb].err.code) return -1;
+    for (size_t ph = 2; ph-- > 0;){
+        #pragma omp for schedule(static)
+        for (size_t k = ph; k < nb; k += 2){
+            rp_sweep_rows_bwd(w, k*B, (k + 1)*B < N ? (k + 1)*B : N, &out[k]);
+        }
+        if (rp_sweep_failed(out, nb)) return -1;
+    }
+    return 0;
+}
+
+/* Report the error of the first failed block (or of the far entries). */
+static void rp_sweep_report(struct reb_simulation* r, struct rp_contacts* s,
+                            const struct rp_sweep_out* out, size_t n){
+    double max_rel = 0.;
+    for (size_t k = 0; k < n; k++) max_rel = out[k].acc.max_rel > max_rel ? out[k].acc.max_rel : max_rel;
+    for (size_t k = 0; k < n; k++){
+        const struct rp_op_err* e = &out[k].err;
+        if (e->code == RP_OP_SAME_POSITION){
+            rp_fail(r, "ringplug contacts: two particles at the same position.");
+            return;
+        }
+        if (e->code == RP_OP_PASS_THROUGH){
+            rp_report_pass_through(r, s, e->i, e->j, e->delta, e->rmin, max_rel);
+            return;
+        }
+    }
 }
 
 int rp_contacts_operator_pending(struct reb_simulation* r){
@@ -1551,6 +1788,25 @@ uint64_t rp_contacts_folded_rejections(const void* state){
     return s ? s->folded_rejections : 0;
 }
 
+/* The sweeps in blocks from this many particles on (Contacts.sweep_blocks_from;
+ * from < 0: unchanged); returns the previous value (0 without a state).  A new
+ * value plans the blocks again at the next step. */
+uint64_t rp_contacts_set_block_from(void* state, int64_t from){
+    struct rp_contacts* s = state;
+    if (s == NULL) return 0;
+    const uint64_t was = s->block_from;
+    if (from >= 0 && (uint64_t)from != was){
+        s->block_from = (uint64_t)from;
+        s->t_gen = 0;
+    }
+    return was;
+}
+
+uint64_t rp_contacts_blocked_sweeps(const void* state){
+    const struct rp_contacts* s = state;
+    return s ? s->blocked_sweeps : 0;
+}
+
 int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     int kicked = 0;
     struct rp_contacts* s = rp_contacts_exact_state(r);
@@ -1580,8 +1836,6 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         ost = &st_cal;
     }
     const int count_impacts = cnt->memory_valid;
-    struct rp_op_sums acc = {0};
-    acc.max_rel = cnt->max_overlap;
     const uint32_t* const row = s->row;
     const uint32_t* const col = s->col;
     const size_t n_list = N ? row[N] : 0;
@@ -1648,51 +1902,46 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     RP_PROF(4, 3);
     }
     RP_PROF(10, 0);
-    /* Most rows need nothing: the sweeps go from one row whose state has a bit
-     * of the mask to the next, eight row states at a time (rp_rows_next), and
-     * skip a whole block of 64 (aligned) with none (rp_rows_any64); marks only
-     * appear while a row is processed, a block's and a group's states are read
-     * when the sweep reaches them, and the group's again after each row. */
-    const uint8_t any0 = RP_ROW_LIVE | RP_ROW_DIRTY;
-    const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
-    for (size_t g = 0; g < N; g += 8){
-        if ((g & 63) == 0 && N - g >= 64 && !rp_rows_any64(rstate + g, any0)){
-            g += 56;   /* the block's last group, done */
-            continue;
-        }
-        const size_t n = N - g < 8 ? N - g : 8;
-        for (size_t k = rp_rows_next(rstate + g, n, 0, any0); k < n;
-             k = rp_rows_next(rstate + g, n, k + 1, any0)){
-            const size_t i = g + k;
-            for (uint32_t p = row[i]; p < row[i + 1]; p++){
-                if (rp_sweep_entry(r, s, &box, ps, i, p, 0, h, osc, ost, count_impacts, &acc)){
-                    return kicked;
-                }
-            }
-        }
+    const size_t nb = s->sw_nb;
+    struct rp_sweep w = {s, &box, ps, h, osc, ost, count_impacts, N, s->sw_B, nb};
+    struct rp_sweep_out out[RP_SWEEP_BLOCKS + 1];
+    for (size_t k = 0; k <= nb; k++){
+        out[k] = (struct rp_sweep_out){0};
+        out[k].acc.max_rel = cnt->max_overlap;
     }
-    for (size_t g = N ? (N - 1) & ~(size_t)7 : 0; N > 0; g -= 8){
-        if ((g & 63) == 56 && g + 8 <= N && !rp_rows_any64(rstate + g - 56, any1)){
-            g -= 56;   /* the block's first group, done */
-            if (g == 0) break;
-            continue;
-        }
-        const size_t n = N - g < 8 ? N - g : 8;
-        for (size_t k = rp_rows_prev(rstate + g, n, n, any1); k < n;
-             k = rp_rows_prev(rstate + g, n, k, any1)){
-            const size_t i = g + k;
-            const uint8_t st = rstate[i];
-            if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
-                if (st & RP_ROW_FLAGGED) memset(s->flag + row[i], 0, row[i + 1] - row[i]);
-                continue;
+    int failed;
+    if (nb > 1){
+        s->blocked_sweeps++;
+        failed = 0;
+        if (nt > 1){
+            #pragma omp parallel num_threads(nt)
+            {
+            const int f = rp_sweeps(&w, out);
+            #pragma omp single nowait
+            failed = f;
             }
-            for (uint32_t p = row[i + 1]; p-- > row[i];){
-                if (rp_sweep_entry(r, s, &box, ps, i, p, 1, h, osc, ost, count_impacts, &acc)){
-                    return kicked;
-                }
-            }
+        }else{
+            failed = rp_sweeps(&w, out);
         }
-        if (g == 0) break;
+    }else{
+        /* one block, no far entries: the list order */
+        failed = rp_sweep_rows_fwd(&w, 0, N, &out[0]) || rp_sweep_rows_bwd(&w, 0, N, &out[0]);
+    }
+    if (failed){
+        rp_sweep_report(r, s, out, nb + 1);
+        return kicked;
+    }
+    struct rp_op_sums acc = out[0].acc;
+    for (size_t k = 1; k <= nb; k++){
+        const struct rp_op_sums* a = &out[k].acc;
+        if (k == nb && s->n_far == 0) break;
+        acc.impacts += a->impacts;
+        acc.in_contact += a->in_contact;
+        acc.contact_time += a->contact_time;
+        acc.max_rel = a->max_rel > acc.max_rel ? a->max_rel : acc.max_rel;
+        acc.Fz += a->Fz;
+        acc.Fx += a->Fx;
+        for (int c = 0; c < 9; c++) acc.W[c] += a->W[c];
     }
     RP_PROF(10, 3);
     cnt->max_overlap = acc.max_rel;
@@ -1731,6 +1980,7 @@ struct rp_contacts_public* rp_contacts_setup(struct rebx_extras* rebx, struct re
     s->need_build = 1;
     s->has_pst = ext;
     s->reject_from = RP_REJECT_FROM;
+    s->block_from = RP_SWEEP_BLOCKS_FROM;
     if (rp_force_setup(rebx, force, &s->pub.head, rp_contacts_update, 1) != 0){
         free(s);
         return NULL;

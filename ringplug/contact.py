@@ -147,6 +147,10 @@ lib.rp_contacts_set_reject_from.restype = ctypes.c_uint64
 lib.rp_contacts_set_reject_from.argtypes = [ctypes.c_void_p, ctypes.c_int64]
 lib.rp_contacts_folded_rejections.restype = ctypes.c_uint64
 lib.rp_contacts_folded_rejections.argtypes = [ctypes.c_void_p]
+lib.rp_contacts_set_block_from.restype = ctypes.c_uint64
+lib.rp_contacts_set_block_from.argtypes = [ctypes.c_void_p, ctypes.c_int64]
+lib.rp_contacts_blocked_sweeps.restype = ctypes.c_uint64
+lib.rp_contacts_blocked_sweeps.argtypes = [ctypes.c_void_p]
 lib.rp_zeta_for_eps.restype = ctypes.c_double
 lib.rp_zeta_for_eps.argtypes = [ctypes.c_double]
 
@@ -767,6 +771,36 @@ class Contacts:
     def folded_rejections(self) -> int:
         """Evaluations so far whose rejection test ghill's first loop ran."""
         return int(lib.rp_contacts_folded_rejections(self._address))
+
+    @property
+    def sweep_blocks_from(self) -> int:
+        """From how many particles on the exact operator sweeps its pairs in blocks.
+
+        The operator applies each pair's flow in turn, in list order and back
+        (csrc/contact.c); a flow moves its two particles only, so the order matters
+        only between pairs that share a particle.  From this N on the rows are cut
+        into 32 blocks: each block's pairs whose partner lies within the next block
+        move particles of these two blocks only, so the even blocks, then the odd
+        ones run on all threads, and the remaining pairs (across the box's x faces
+        in the cache order) after them on one; the backward sweep runs the same
+        sequence in reverse.  The order is fixed by N and the list, never by the
+        thread count: 1, 2 or more threads give the same bits.  It differs from the
+        list order, so the last bits differ from a run with a larger value.  A list
+        with more than 1/16 of its pairs outside the blocks (particles not in the
+        cache order, ``Patch.sort``) keeps the list order.  Default 8192.
+        """
+        return int(lib.rp_contacts_set_block_from(self._address, -1))
+
+    @sweep_blocks_from.setter
+    def sweep_blocks_from(self, n: int) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
+            raise ValueError(f"sweep_blocks_from must be an integer >= 0, got {n!r}")
+        lib.rp_contacts_set_block_from(self._address, int(n))
+
+    @property
+    def blocked_sweeps(self) -> int:
+        """Steps so far whose exact-operator sweeps ran in blocks (`sweep_blocks_from`)."""
+        return int(lib.rp_contacts_blocked_sweeps(self._address))
 
     def read_accumulators(self) -> ContactSums:
         """Return the sums since the last read and reset them to zero."""

@@ -159,6 +159,104 @@ def test_fold_rejection_from_refuses_bad_values():
             p.contacts.fold_rejection_from = bad
 
 
+def _stirred(threads: int, blocks_from: int, sigma: float, gravity: str = "none",
+             **kw) -> ringplug.Patch:
+    """A ring patch in the cache order, stirred by random velocities of ``sigma``
+    (m/s) per component, with the exact operator's sweeps in blocks from
+    ``blocks_from`` particles on (Contacts.sweep_blocks_from)."""
+    p = ringplug.Patch(N=N, tau0=0.3, seed=3, threads=threads, progress=False,
+                       gravity=gravity, **kw)
+    p.contacts.sweep_blocks_from = blocks_from
+    assert p.contacts.sweep_blocks_from == blocks_from
+    p.sort()
+    v = np.empty((p.sim.N, 3))
+    p.sim.serialize_particle_data(vxvyvz=v)
+    v += sigma * np.random.default_rng(7).normal(size=v.shape)
+    p.sim.set_serialized_particle_data(vxvyvz=v)
+    return p
+
+
+@pytest.mark.parametrize("gravity", ["none", "cutoff"])
+def test_blocked_sweeps_same_bits_for_any_thread_count(gravity):
+    """The exact operator's sweeps in blocks (csrc/contact.c, rp_sweep_plan): the even
+    blocks, then the odd ones on the threads, then the pairs across the blocks on one.
+    The order is fixed by N and the list only: 1, 2 and 3 threads give the same bits,
+    impacts, list builds and pressure sums.  Stirred at 3 cm/s, the patch has
+    particles with two contacts in one step, so the order matters here (the list
+    order gives other last bits: checked)."""
+    runs = []
+    for nt in (1, 2, 3):
+        p = _stirred(nt, 0, 0.03, gravity, gravity_every=10)
+        p.sim.steps(60)
+        runs.append((_state(p.sim), p.contacts.impacts, p.contacts.builds,
+                     p.contacts.blocked_sweeps, p.contacts.read_accumulators()))
+    for other in runs[1:]:
+        assert np.array_equal(runs[0][0], other[0])
+        assert runs[0][1:4] == other[1:4]
+        assert np.array_equal(runs[0][4].virial, other[4].virial)
+        assert runs[0][4].Fz_cross == other[4].Fz_cross
+    assert runs[0][3] > 0 and runs[0][1] > 100
+    p = _stirred(1, 10**9, 0.03, gravity, gravity_every=10)
+    p.sim.steps(60)
+    assert p.contacts.blocked_sweeps == 0
+    assert not np.array_equal(_state(p.sim), runs[0][0])
+
+
+def test_blocked_sweeps_give_the_list_orders_bits_for_isolated_contacts():
+    """Two pair flows without a common particle commute bit for bit, so where no
+    particle has two contacts within a step (stirred at 1 cm/s) the blocks' order and
+    the list order must give the same bits: a pair swept twice or left out, in a
+    block or among the pairs across blocks (the x faces: some of the 400 impacts),
+    would change them."""
+    runs = {}
+    for blocks_from in (0, 10**9):
+        p = _stirred(1, blocks_from, 0.01)
+        p.sim.steps(200)
+        runs[blocks_from] = (_state(p.sim), p.contacts.impacts, p.contacts.blocked_sweeps)
+    assert np.array_equal(runs[0][0], runs[10**9][0])
+    assert runs[0][1] == runs[10**9][1] > 300
+    assert runs[0][2] == 200 and runs[10**9][2] == 0
+
+
+def test_blocked_sweeps_keep_the_list_order_for_an_array_out_of_order():
+    """Particles not in the cache order have most partners far down the array, outside
+    the blocks: such a list keeps the list order (no blocks), the same bits as
+    without them."""
+    runs = []
+    for blocks_from in (0, 10**9):
+        p = ringplug.Patch(N=N, tau0=0.3, seed=3, progress=False, gravity="none")
+        p.contacts.sweep_blocks_from = blocks_from
+        p.sim.steps(30)   # no sort: the placement's random order
+        runs.append((_state(p.sim), p.contacts.blocked_sweeps))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert runs[0][1] == 0 == runs[1][1]
+
+
+def test_blocked_sweeps_report_a_pass_through():
+    """A pair passing through each other inside a block (contacts of 1e5 s, far too
+    soft for 1 cm/s) stops the step with the one-line error of the list order, the
+    same on 1 and 2 threads."""
+    messages = {}
+    for threads, blocks_from in ((1, 0), (2, 0), (1, 10**9)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)   # a long contact: intended
+            p = _stirred(threads, blocks_from, 0.01, t_contact=1e5)
+        with pytest.raises(RuntimeError, match="passing through each other") as e:
+            p.sim.steps(20)
+        messages[threads, blocks_from] = str(e.value)
+        assert (p.contacts.blocked_sweeps > 0) == (blocks_from == 0)
+    assert messages[1, 0] == messages[2, 0]
+    assert all(m.startswith("ringplug contacts: particles ") for m in messages.values())
+
+
+def test_sweep_blocks_from_refuses_bad_values():
+    p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
+    assert p.contacts.sweep_blocks_from == 8192   # the default (csrc/contact.c)
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises(ValueError, match="sweep_blocks_from"):
+            p.contacts.sweep_blocks_from = bad
+
+
 def _handovers(sim) -> int:
     import ctypes
 
