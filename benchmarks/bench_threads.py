@@ -4,10 +4,11 @@ Parts (each timed in this process; wall time for thread scaling, which CPU time
 cannot show, CPU time otherwise):
 
 * ``threads``: the T1-density patch (tau0 = 0.05 square box; N = 14324 and
-  1e5), ghill with contacts, no gravity: particle-steps per wall second with 1
-  and 2 threads, alternating repeats: best over best of --repeats, and the median
-  (quartiles) of each repeat's back-to-back pair, 2-thread rate over 1-thread rate
-  (robust where the machine's speed drifts between repeats).  Target: the paired
+  1e5) and a dense one (tau0 = 0.5, --tau0), ghill with contacts, no gravity:
+  particle-steps per wall second with 1 and 2 threads, alternating repeats: best
+  over best of --repeats, and the median (quartiles) of each repeat's back-to-back
+  pair, 2-thread rate over 1-thread rate (robust where the machine's speed drifts
+  between repeats).  Target: the paired
   median of 2 threads >= 1.8x one.  Needs an otherwise idle machine.
 * ``ceiling`` (with ``threads``): the same patch stepped on one thread by one
   process alone, then by two processes at once (started together).  Two independent
@@ -82,12 +83,13 @@ def thread_rates(p: ringplug.Patch, n: int, steps: int) -> dict[int, float]:
     return rate
 
 
-def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]:
-    rows = ["| N | 1 thread (particle-steps/s, wall) | 2 threads | speed-up, best over best | "
-            "paired speed-up, median (quartiles) | target >= 1.8 |",
-            "|---|---|---|---|---|---|"]
-    for n in sizes:
-        p = square(n)
+def part_threads(sizes: list[int], steps_work: float, repeats: int,
+                 tau0s: list[float]) -> list[str]:
+    rows = ["| N | tau0 | 1 thread (particle-steps/s, wall) | 2 threads | speed-up, best over "
+            "best | paired speed-up, median (quartiles) | target >= 1.8 |",
+            "|---|---|---|---|---|---|---|"]
+    for tau0, n in ((t, n) for t in tau0s for n in sizes):
+        p = square(n, tau0)
         steps = max(10, int(steps_work / n))
         p.steps(20)
         best = {1: 0.0, 2: 0.0}
@@ -99,10 +101,10 @@ def part_threads(sizes: list[int], steps_work: float, repeats: int) -> list[str]
             pairs.append(rate[2] / rate[1])   # the two timings of one repeat, back to back
         ratio = best[2] / best[1]
         q1, med, q3 = np.percentile(pairs, [25, 50, 75])
-        print(f"threads N={n}: 1 thread {best[1]:.3e}, 2 threads {best[2]:.3e} p-steps/s "
-              f"wall: x{ratio:.2f}; paired median x{med:.2f} (quartiles {q1:.2f}-{q3:.2f}, "
-              f"{len(pairs)} pairs)", flush=True)
-        rows.append(f"| {n} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | {med:.2f} "
+        print(f"threads N={n}, tau0={tau0}: 1 thread {best[1]:.3e}, 2 threads "
+              f"{best[2]:.3e} p-steps/s wall: x{ratio:.2f}; paired median x{med:.2f} "
+              f"(quartiles {q1:.2f}-{q3:.2f}, {len(pairs)} pairs)", flush=True)
+        rows.append(f"| {n} | {tau0} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | {med:.2f} "
                     f"({q1:.2f}-{q3:.2f}) | {'met' if med >= 1.8 else 'not met'} |")
     return rows
 
@@ -297,6 +299,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--large-steps", type=int, default=None)
     ap.add_argument("--threads", type=int, default=1, help="threads of the 'large' part")
+    ap.add_argument("--tau0", type=float, nargs="+", default=[TAU0, 0.5],
+                    help="optical depths of the 'threads' part's boxes (0.5: dense, the "
+                         "exact operator's sweeps in blocks on the threads)")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     repeats = args.repeats or (2 if args.quick else 3)
@@ -305,9 +310,10 @@ def main() -> None:
            + (" --quick" if args.quick else "") + "`.", ""]
     t0 = time.perf_counter()
     if "threads" in args.parts:
-        out += ["Thread scaling (ghill, contacts, no gravity, tau0 = 0.05 square boxes; wall "
-                "time, alternating repeats):", ""]
-        out += part_threads([14324, 100000], 5e5 if args.quick else 3e6, repeats) + [""]
+        out += ["Thread scaling (ghill, contacts, no gravity, square boxes; wall time, "
+                "alternating repeats, 20 steps after the set-up):", ""]
+        out += part_threads([14324, 100000], 5e5 if args.quick else 3e6, repeats,
+                            args.tau0) + [""]
     if "ceiling" in args.parts:
         out += ["What the machine allows two threads (one-thread processes, alone and two at "
                 "once; wall time, over the makespan and summed):", ""]

@@ -17,7 +17,7 @@ Wall time: needs an otherwise idle machine (run it through the machine's quiet
 wrapper); the marks cost ~40 ns each, ~30 per step.
 
     python benchmarks/profile_regions.py [--sizes 14324 100000] [--steps 600] [--repeats 2]
-        [--no-contacts] [--tau0 0.05] [--warmup 20]
+        [--no-contacts] [--tau0 0.05] [--warmup 20] [--sweep-blocks-from N]
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def build(tmp: str) -> str:
 
 
 def child(n: int, threads: int, steps: int, out: str, contacts: bool = True,
-          tau0: float = 0.05, warmup: int = 20) -> None:
+          tau0: float = 0.05, warmup: int = 20, blocks_from: int = -1) -> None:
     import ctypes
 
     import ringplug
@@ -74,6 +74,8 @@ def child(n: int, threads: int, steps: int, out: str, contacts: bool = True,
     if not contacts:   # the drift alone: ghill's two loops, nothing serial of ringplug's
         p.contacts._rebx.remove_force(p.contacts._force)
     ringplug.set_threads(p.sim, threads)
+    if contacts and blocks_from >= 0:
+        p.contacts.sweep_blocks_from = blocks_from
     p.steps(warmup)
     lib.rp_prof_reset()
     p.steps(steps)
@@ -138,9 +140,10 @@ def spans(path: str) -> dict[str, float]:
 
 
 def main() -> None:
-    if len(sys.argv) == 9 and sys.argv[1] == "--child":
+    if len(sys.argv) == 10 and sys.argv[1] == "--child":
         child(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5],
-              sys.argv[6] == "contacts", float(sys.argv[7]), int(sys.argv[8]))
+              sys.argv[6] == "contacts", float(sys.argv[7]), int(sys.argv[8]),
+              int(sys.argv[9]))
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[14324, 100000])
@@ -154,6 +157,8 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=20,
                     help="steps before the timed ones (the dense box settles over "
                          "thousands: its contacts and list grow)")
+    ap.add_argument("--sweep-blocks-from", type=int, default=-1,
+                    help="Contacts.sweep_blocks_from (default: the library's)")
     args = ap.parse_args()
     what = "drift" if args.no_contacts else "contacts"
     with tempfile.TemporaryDirectory() as tmp:
@@ -169,7 +174,8 @@ def main() -> None:
                     out = os.path.join(tmp, f"{n}_{nt}_{rep}.bin")
                     subprocess.run([sys.executable, os.path.abspath(__file__), "--child", str(n),
                                     str(nt), str(steps), out, what, str(args.tau0),
-                                    str(args.warmup)], env=env, check=True,
+                                    str(args.warmup), str(args.sweep_blocks_from)],
+                                   env=env, check=True,
                                    cwd=tmp)
                     runs[nt].append(spans(out))
             # the repeat with the shortest median step of each thread count
