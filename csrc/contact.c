@@ -153,14 +153,20 @@ struct rp_contacts {
     uint32_t* erow;                  /* per entry: its row i (the rejection's flat loop) */
     size_t cap_erow;
     /* Exact operator: the sweeps' blocks for the list of generation t_gen
-     * (rp_sweep_plan): sw_nb blocks of sw_B rows (1: one block, the list order);
-     * per row the end of its local entries (lend), and the other (far) entries
-     * in list order; from block_from particles on (Contacts.sweep_blocks_from). */
+     * (rp_sweep_plan): sw_nb blocks of sw_B rows (1: one block, the list order),
+     * per row the end of its local entries (lend), n_far entries not local; from
+     * block_from particles on (Contacts.sweep_blocks_from). */
     size_t sw_B, sw_nb;
     uint32_t* lend;
     size_t cap_lend;
-    uint32_t* far;
-    size_t cap_far, n_far;
+    size_t n_far;
+    /* ... the far entries' transpose (for each particle j, the rows i that hold j
+     * as a far entry), and per row a mark: a far partner has moved (rp_mark_moved) */
+    uint32_t* ftrow;
+    uint32_t* ftcol;
+    size_t cap_ftrow, cap_ftcol;
+    uint8_t* fdirty;
+    size_t cap_fdirty;
     uint64_t block_from;
     uint64_t blocked_sweeps;         /* operator calls whose sweeps ran in blocks */
     uint64_t list_gen, t_gen;
@@ -206,7 +212,9 @@ static void rp_contacts_free(void* p){
     free(s->tcol);
     free(s->erow);
     free(s->lend);
-    free(s->far);
+    free(s->ftrow);
+    free(s->ftcol);
+    free(s->fdirty);
     free(s);
 }
 
@@ -1355,28 +1363,27 @@ static struct rp_contacts* rp_contacts_exact_state(struct reb_simulation* r){
  * and the blocks k, k + 2, k + 4, ... touch disjoint bodies, entries and row
  * states.  The forward sweep runs the local pairs of the even blocks, then of the
  * odd ones (each block in list order, blocks of one parity at once on threads),
- * then the far entries in list order; the backward sweep runs this sequence in
- * reverse.  The order is fixed by N and the list alone, never by the threads, so
- * any thread count gives the same bits.  In the cache order (order.c) a
- * particle's partners lie within about two grid columns of it, a few hundred
- * places on, and nearly every entry is local (far: the pairs across the box's x
- * faces); a list with more than 1/RP_SWEEP_FAR_MAX far entries (an array not in
- * that order) keeps one block, the list order, as below RP_SWEEP_BLOCKS_FROM. */
+ * then the far entries in list order, on one thread; the backward sweep runs this
+ * sequence in reverse.  The order is fixed by N and the pairs alone, never by the
+ * threads nor by the list's other entries (which move nothing), so any thread
+ * count, and a list built at another time (a resumed run), give the same bits.
+ * In the cache order (order.c) a particle's partners lie within about two grid
+ * columns of it, a few hundred places on, and nearly every entry is local (far:
+ * the pairs across the box's x faces); in an array out of that order most are
+ * far, and the sweeps are as serial as the list order's. */
 #define RP_SWEEP_BLOCKS 32
 #define RP_SWEEP_BLOCKS_FROM 8192
-#define RP_SWEEP_FAR_MAX 16
 
-/* The blocks, lend and the far entries of the current list (see above). */
+/* The blocks and lend of the current list (see above). */
 static void rp_sweep_plan(struct rp_contacts* s, size_t N){
     const uint32_t* const row = s->row;
     const uint32_t* const col = s->col;
-    size_t B = N, nb = 1;
+    size_t B = N, nb = 1, n_far = 0;
     if (N >= s->block_from && N >= 2*64){
         const size_t per = 64*RP_SWEEP_BLOCKS;
         B = 64*((N + per - 1)/per);
         nb = (N + B - 1)/B;
     }
-    size_t n_far = 0;
     if (nb > 1){
         for (size_t i = 0; i < N; i++){
             const size_t end = (i/B + 2)*B;
@@ -1385,62 +1392,69 @@ static void rp_sweep_plan(struct rp_contacts* s, size_t N){
             s->lend[i] = p;
             n_far += row[i + 1] - p;
         }
-        if (n_far*RP_SWEEP_FAR_MAX > (size_t)row[N]) nb = 1;
-    }
-    if (nb == 1){
+    }else{
         B = N;
-        n_far = 0;
         memcpy(s->lend, row + 1, N*sizeof(uint32_t));
-    }
-    size_t q = 0;
-    for (size_t i = 0; i < N && q < n_far; i++){
-        for (uint32_t p = s->lend[i]; p < row[i + 1]; p++) s->far[q++] = p;
     }
     s->sw_B = B;
     s->sw_nb = nb;
     s->n_far = n_far;
 }
 
-/* The sweeps' plan (rp_sweep_plan) and the list's transpose (see struct
- * rp_contacts) over the local entries, if not made for this list yet.  Returns
- * 0, or -1 (no memory). */
+/* The transpose of entries [row[i], end[i]) of every row i into (tr, tc), by
+ * partner (cursor: N scratch).  tr has N + 1 places, tc one per entry. */
+static void rp_transpose_part(const uint32_t* row, const uint32_t* col, const uint32_t* start,
+                              const uint32_t* end, size_t N, uint32_t* tr, uint32_t* tc,
+                              uint32_t* cursor, int nt){
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+    for (size_t j = 0; j <= N; j++) tr[j] = 0;
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t p = start ? start[i] : row[i]; p < end[i]; p++) tr[col[p] + 1]++;
+    }
+    rp_prefix_sum(tr + 1, N, nt);
+    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
+    for (size_t j = 0; j < N; j++) cursor[j] = tr[j];
+    for (size_t i = 0; i < N; i++){
+        for (uint32_t p = start ? start[i] : row[i]; p < end[i]; p++) tc[cursor[col[p]]++] = (uint32_t)i;
+    }
+}
+
+/* The sweeps' plan (rp_sweep_plan), each entry's row (erow), and the list's
+ * transposes (see struct rp_contacts) over the local and over the far entries,
+ * if not made for this list yet.  Returns 0, or -1 (no memory). */
 static int rp_list_transpose(struct rp_contacts* s, size_t N){
     if (s->t_gen == s->list_gen && s->t_gen != 0) return 0;
     const size_t n_list = N ? s->row[N] : 0;
     if (rp_grow((void**)&s->trow, &s->cap_trow, N + 1, sizeof(uint32_t))
         || rp_grow((void**)&s->tcol, &s->cap_tcol, n_list ? n_list : 1, sizeof(uint32_t))
         || rp_grow((void**)&s->erow, &s->cap_erow, n_list ? n_list : 1, sizeof(uint32_t))
-        || rp_grow((void**)&s->lend, &s->cap_lend, N ? N : 1, sizeof(uint32_t))
-        || rp_grow((void**)&s->far, &s->cap_far, n_list ? n_list : 1, sizeof(uint32_t))){
+        || rp_grow((void**)&s->lend, &s->cap_lend, N ? N : 1, sizeof(uint32_t))){
         return -1;
     }
     rp_sweep_plan(s, N);
-    const uint32_t* const lend = s->lend;
-    uint32_t* const trow = s->trow;
-    const int nt = rp_threads_for(s->threads, N);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
-    for (size_t j = 0; j <= N; j++) trow[j] = 0;
-    for (size_t i = 0; i < N; i++){
-        for (uint32_t p = s->row[i]; p < lend[i]; p++) trow[s->col[p] + 1]++;
+    if (s->n_far > 0 && (rp_grow((void**)&s->ftrow, &s->cap_ftrow, N + 1, sizeof(uint32_t))
+                         || rp_grow((void**)&s->ftcol, &s->cap_ftcol, s->n_far, sizeof(uint32_t))
+                         || rp_grow((void**)&s->fdirty, &s->cap_fdirty, N, 1))){
+        return -1;
     }
-    rp_prefix_sum(trow + 1, N, nt);
-    #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
-    for (size_t j = 0; j < N; j++) s->cursor[j] = trow[j];
+    const int nt = rp_threads_for(s->threads, N);
+    rp_transpose_part(s->row, s->col, NULL, s->lend, N, s->trow, s->tcol, s->cursor, nt);
+    if (s->n_far > 0){
+        rp_transpose_part(s->row, s->col, s->lend, s->row + 1, N, s->ftrow, s->ftcol, s->cursor,
+                          nt);
+    }
     for (size_t i = 0; i < N; i++){
-        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++){
-            if (p < lend[i]) s->tcol[s->cursor[s->col[p]]++] = (uint32_t)i;
-            s->erow[p] = (uint32_t)i;
-        }
+        for (uint32_t p = s->row[i]; p < s->row[i + 1]; p++) s->erow[p] = (uint32_t)i;
     }
     s->t_gen = s->list_gen;
     return 0;
 }
 
 /* Body b has been moved by a pair, by at most inc (rp_op_pair): every row holding
- * it (its own, and through the transpose the rows i < b that hold it as a local
- * entry) must be swept entry by entry from now on.  Far entries are swept one by
- * one anyway (rp_sweep_far); their rows are not marked, so that a block's pairs
- * mark rows of its own block and its two neighbours only. */
+ * it must be swept entry by entry from now on: its own and, through the
+ * transpose, the rows i < b that hold it as a local entry (DIRTY; a block's pairs
+ * mark rows of its own block and its two neighbours only), and those that hold it
+ * as a far entry (fdirty, for the far entries' sweep). */
 static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* bound,
                                  uint32_t b, double inc){
     if (moved[b]){
@@ -1451,6 +1465,13 @@ static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* 
     bound[b] = inc;
     s->rstate[b] |= RP_ROW_DIRTY;
     for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++) s->rstate[s->tcol[q]] |= RP_ROW_DIRTY;
+    if (s->n_far == 0) return;
+    /* rows of any block may hold b as a far entry: their marks are one byte each,
+     * written (never read) by the blocks, read by the far entries' sweep */
+    for (uint32_t q = s->ftrow[b]; q < s->ftrow[b + 1]; q++){
+        #pragma omp atomic write
+        s->fdirty[s->ftcol[q]] = 1;
+    }
 }
 
 /* Of the n <= 8 row states st[0..n), the first from the k-th on with a bit of
@@ -1618,14 +1639,100 @@ static int rp_sweep_rows_bwd(const struct rp_sweep* w, size_t lo, size_t hi,
     return 0;
 }
 
-/* The far entries, one by one: forward in list order, then backward. */
+/* Whether one of the 64 rows from st (and fd) has a bit of `mask` in its state or
+ * a far mark; rp_far_next / rp_far_prev: rp_rows_next / rp_rows_prev over the
+ * same union (the marks are 0 or 1). */
+static inline int rp_far_any64(const uint8_t* st, const uint8_t* fd, uint8_t mask){
+    uint64_t w = 0, v = 0;
+    for (int q = 0; q < 8; q++){
+        uint64_t x, y;
+        memcpy(&x, st + 8*q, sizeof x);
+        memcpy(&y, fd + 8*q, sizeof y);
+        w |= x;
+        v |= y;
+    }
+    return ((w & 0x0101010101010101ull*mask) | v) != 0;
+}
+
+static inline size_t rp_far_next(const uint8_t* st, const uint8_t* fd, size_t n, size_t k,
+                                 uint8_t mask){
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    if (n == 8){
+        if (k >= 8) return 8;
+        uint64_t w, v;
+        memcpy(&w, st, sizeof w);
+        memcpy(&v, fd, sizeof v);
+        w = ((w & 0x0101010101010101ull*mask) | v) & (~0ull << (8*k));
+        return w ? (size_t)__builtin_ctzll(w) >> 3 : 8;
+    }
+#endif
+    for (; k < n; k++) if ((st[k] & mask) || fd[k]) return k;
+    return n;
+}
+
+static inline size_t rp_far_prev(const uint8_t* st, const uint8_t* fd, size_t n, size_t k,
+                                 uint8_t mask){
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    if (n == 8){
+        if (k == 0) return 8;
+        uint64_t w, v;
+        memcpy(&w, st, sizeof w);
+        memcpy(&v, fd, sizeof v);
+        w = ((w & 0x0101010101010101ull*mask) | v) & (~0ull >> (8*(8 - k)));
+        return w ? (size_t)(63 - __builtin_clzll(w)) >> 3 : 8;
+    }
+#endif
+    while (k-- > 0) if ((st[k] & mask) || fd[k]) return k;
+    return n;
+}
+
+/* The far entries, forward in list order, then backward: the rows' sweeps of
+ * rp_sweep_rows_fwd / _bwd over the entries [lend[i], row[i + 1]), a row skipped
+ * unless its state (LIVE, DIRTY: its own body moved) or its far mark (a far
+ * partner moved) says otherwise.  On one thread. */
 static int rp_sweep_far(const struct rp_sweep* w, struct rp_sweep_out* o){
     const struct rp_contacts* const s = w->s;
-    for (size_t q = 0; q < s->n_far; q++){
-        if (rp_sweep_entry(w, s->erow[s->far[q]], s->far[q], 0, o)) return -1;
+    const uint8_t* const rstate = s->rstate;
+    const uint8_t* const fd = s->fdirty;
+    const uint32_t* const row = s->row;
+    const uint32_t* const lend = s->lend;
+    const size_t N = w->N;
+    const uint8_t any0 = RP_ROW_LIVE | RP_ROW_DIRTY;
+    const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
+    for (size_t g = 0; g < N; g += 8){
+        if ((g & 63) == 0 && N - g >= 64 && !rp_far_any64(rstate + g, fd + g, any0)){
+            g += 56;
+            continue;
+        }
+        const size_t n = N - g < 8 ? N - g : 8;
+        for (size_t k = rp_far_next(rstate + g, fd + g, n, 0, any0); k < n;
+             k = rp_far_next(rstate + g, fd + g, n, k + 1, any0)){
+            const size_t i = g + k;
+            for (uint32_t p = lend[i]; p < row[i + 1]; p++){
+                if (rp_sweep_entry(w, i, p, 0, o)) return -1;
+            }
+        }
     }
-    for (size_t q = s->n_far; q-- > 0;){
-        if (rp_sweep_entry(w, s->erow[s->far[q]], s->far[q], 1, o)) return -1;
+    for (size_t g = N ? (N - 1) & ~(size_t)7 : 0; N > 0; g -= 8){
+        if ((g & 63) == 56 && g + 8 <= N && !rp_far_any64(rstate + g - 56, fd + g - 56, any1)){
+            g -= 56;
+            if (g == 0) break;
+            continue;
+        }
+        const size_t n = N - g < 8 ? N - g : 8;
+        for (size_t k = rp_far_prev(rstate + g, fd + g, n, n, any1); k < n;
+             k = rp_far_prev(rstate + g, fd + g, n, k, any1)){
+            const size_t i = g + k;
+            const uint8_t st = rstate[i];
+            if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY)) && !fd[i]){
+                if (st & RP_ROW_FLAGGED) memset(s->flag + lend[i], 0, row[i + 1] - lend[i]);
+                continue;
+            }
+            for (uint32_t p = row[i + 1]; p-- > lend[i];){
+                if (rp_sweep_entry(w, i, p, 1, o)) return -1;
+            }
+        }
+        if (g == 0) break;
     }
     return 0;
 }
@@ -1651,7 +1758,7 @@ static int rp_sweeps(const struct rp_sweep* w, struct rp_sweep_out* out){
         if (rp_sweep_failed(out, nb)) return -1;
     }
     #pragma omp single
-    rp_sweep_far(w, &out[nb]);
+    if (w->s->n_far > 0) rp_sweep_far(w, &out[nb]);
     if (out[nb].err.code) return -1;
     for (size_t ph = 2; ph-- > 0;){
         #pragma omp for schedule(static)
@@ -1912,6 +2019,7 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     int failed;
     if (nb > 1){
         s->blocked_sweeps++;
+        if (s->n_far > 0) memset(s->fdirty, 0, N);
         failed = 0;
         if (nt > 1){
             #pragma omp parallel num_threads(nt)

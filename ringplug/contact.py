@@ -783,11 +783,13 @@ class Contacts:
         move particles of these two blocks only, so the even blocks, then the odd
         ones run on all threads, and the remaining pairs (across the box's x faces
         in the cache order) after them on one; the backward sweep runs the same
-        sequence in reverse.  The order is fixed by N and the list, never by the
-        thread count: 1, 2 or more threads give the same bits.  It differs from the
-        list order, so the last bits differ from a run with a larger value.  A list
-        with more than 1/16 of its pairs outside the blocks (particles not in the
-        cache order, ``Patch.sort``) keeps the list order.  Default 8192.
+        sequence in reverse.  The order is fixed by N and the touching pairs, never
+        by the thread count or the rest of the neighbour list: 1, 2 or more threads,
+        and a resumed run, give the same bits.  It differs from the list order, so
+        the last bits differ from a run with a larger value wherever a particle has
+        two contacts in a step.  Particles out of the cache order (``Patch.sort``)
+        have most pairs outside the blocks: the sweeps are then about as serial as
+        in the list order.  Default 8192.
         """
         return int(lib.rp_contacts_set_block_from(self._address, -1))
 

@@ -122,3 +122,18 @@ def test_sort_same_order_for_any_thread_count_and_idempotent() -> None:
     ids = ps[1].ids.copy()
     ps[1].sort()
     assert np.array_equal(ps[1].ids, ids)
+
+
+def test_resumed_run_with_blocked_sweeps_is_bit_identical(tmp_path) -> None:
+    """From N = 8192 on the exact operator sweeps its pairs in blocks (csrc/contact.c):
+    the order is fixed by N and the pairs, not by the rest of the neighbour list, so
+    the resumed run, whose list is built at the resume, has the uninterrupted run's
+    bits.  N = 10186 (tau0 = 0.2 in 400 x 400 m), re-sorted every 20 steps."""
+    cfg = {**SMALL, "box_x": 400.0, "box_y": 400.0, "orbits": 0.04,
+           "output_every": 322.7, "snapshot_every": 322.7, "checkpoint_every": 322.7}
+    a, b = full_and_resumed(tmp_path, cfg)
+    assert a.snapshots["x"].shape[1] >= 8192
+    for q in ("x", "y", "vz"):
+        assert np.array_equal(a.snapshots[q][-1], b.snapshots[q][-1]), q
+    for k in ("impacts", "p_z_coll"):
+        assert np.array_equal(a.timeseries[k], b.timeseries[k], equal_nan=True), k

@@ -160,15 +160,16 @@ def test_fold_rejection_from_refuses_bad_values():
 
 
 def _stirred(threads: int, blocks_from: int, sigma: float, gravity: str = "none",
-             **kw) -> ringplug.Patch:
-    """A ring patch in the cache order, stirred by random velocities of ``sigma``
-    (m/s) per component, with the exact operator's sweeps in blocks from
-    ``blocks_from`` particles on (Contacts.sweep_blocks_from)."""
+             sort: bool = True, **kw) -> ringplug.Patch:
+    """A ring patch in the cache order (unless not ``sort``), stirred by random
+    velocities of ``sigma`` (m/s) per component, with the exact operator's sweeps in
+    blocks from ``blocks_from`` particles on (Contacts.sweep_blocks_from)."""
     p = ringplug.Patch(N=N, tau0=0.3, seed=3, threads=threads, progress=False,
                        gravity=gravity, **kw)
     p.contacts.sweep_blocks_from = blocks_from
     assert p.contacts.sweep_blocks_from == blocks_from
-    p.sort()
+    if sort:
+        p.sort()
     v = np.empty((p.sim.N, 3))
     p.sim.serialize_particle_data(vxvyvz=v)
     v += sigma * np.random.default_rng(7).normal(size=v.shape)
@@ -218,18 +219,29 @@ def test_blocked_sweeps_give_the_list_orders_bits_for_isolated_contacts():
     assert runs[0][2] == 200 and runs[10**9][2] == 0
 
 
-def test_blocked_sweeps_keep_the_list_order_for_an_array_out_of_order():
-    """Particles not in the cache order have most partners far down the array, outside
-    the blocks: such a list keeps the list order (no blocks), the same bits as
-    without them."""
-    runs = []
-    for blocks_from in (0, 10**9):
-        p = ringplug.Patch(N=N, tau0=0.3, seed=3, progress=False, gravity="none")
-        p.contacts.sweep_blocks_from = blocks_from
-        p.sim.steps(30)   # no sort: the placement's random order
-        runs.append((_state(p.sim), p.contacts.blocked_sweeps))
-    assert np.array_equal(runs[0][0], runs[1][0])
-    assert runs[0][1] == 0 == runs[1][1]
+def test_blocked_sweeps_of_an_array_out_of_order():
+    """Particles not in the cache order (no sort: the placement's random order) have
+    most partners far down the array, outside the blocks: those pairs run after the
+    blocks, one row after the other, skipping rows none of whose far pairs can act
+    (their own body or a far partner not moved, every pair rejected at the start).
+    Stirred at 1 cm/s the run has the list order's impacts and largest overlap, and
+    its particles lie within 1 mm of the list order's after 100 steps (a three-body
+    contact at step 32, whose two pairs the orders take the other way round, moves
+    three particles by 2 um, grown to 0.1 mm by chaos; a pair left out or swept twice
+    moves its particles by centimetres in a step at these speeds).  1 and 2 threads
+    give the same bits at 3 cm/s."""
+    def run(threads: int, blocks_from: int, sigma: float) -> tuple:
+        p = _stirred(threads, blocks_from, sigma, sort=False)
+        p.sim.steps(100)
+        c = p.contacts
+        return _state(p.sim), c.impacts, c.max_overlap, c.blocked_sweeps
+
+    blocks, order = run(1, 0, 0.01), run(1, 10**9, 0.01)
+    assert blocks[1:3] == order[1:3] and blocks[1] > 200
+    assert np.abs(blocks[0][:, :3] - order[0][:, :3]).max() < 1e-3
+    assert blocks[3] == 100 and order[3] == 0
+    one, two = run(1, 0, 0.03), run(2, 0, 0.03)
+    assert np.array_equal(one[0], two[0]) and one[1:] == two[1:]
 
 
 def test_blocked_sweeps_report_a_pass_through():
