@@ -169,6 +169,8 @@ struct rp_contacts {
     size_t cap_fdirty;
     uint64_t block_from;
     uint64_t blocked_sweeps;         /* operator calls whose sweeps ran in blocks */
+    uint64_t swept_entries;          /* entries the last call's sweeps went through */
+    uint64_t threaded_sweeps;        /* ... whose blocks ran on more than one thread */
     uint64_t list_gen, t_gen;
     /* The copy loop of this step done by ghill's first loop (contact_copy.h). */
     int no_fold;                     /* 1: never (Python's Contacts.fold = False) */
@@ -1374,6 +1376,13 @@ static struct rp_contacts* rp_contacts_exact_state(struct reb_simulation* r){
 #define RP_SWEEP_BLOCKS 32
 #define RP_SWEEP_BLOCKS_FROM 8192
 
+/* The blocks run on the threads when the last step's sweeps went through this
+ * many entries or more, else on the calling thread (the same pairs in the same
+ * order either way): a sparse ring sweeps a dozen entries per step, and the
+ * threads' four barriers and hand-offs cost more than they share out (N = 14324,
+ * tau0 = 0.05, 2 threads: 4.8 -> 10.8 us per step). */
+#define RP_SWEEP_PARALLEL_MIN 256
+
 /* The blocks and lend of the current list (see above). */
 static void rp_sweep_plan(struct rp_contacts* s, size_t N){
     const uint32_t* const row = s->row;
@@ -1409,13 +1418,15 @@ static void rp_transpose_part(const uint32_t* row, const uint32_t* col, const ui
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t j = 0; j <= N; j++) tr[j] = 0;
     for (size_t i = 0; i < N; i++){
-        for (uint32_t p = start ? start[i] : row[i]; p < end[i]; p++) tr[col[p] + 1]++;
+        const uint32_t p0 = start ? start[i] : row[i];
+        for (uint32_t p = p0; p < end[i]; p++) tr[col[p] + 1]++;
     }
     rp_prefix_sum(tr + 1, N, nt);
     #pragma omp parallel for schedule(static) num_threads(nt) if(nt > 1)
     for (size_t j = 0; j < N; j++) cursor[j] = tr[j];
     for (size_t i = 0; i < N; i++){
-        for (uint32_t p = start ? start[i] : row[i]; p < end[i]; p++) tc[cursor[col[p]]++] = (uint32_t)i;
+        const uint32_t p0 = start ? start[i] : row[i];
+        for (uint32_t p = p0; p < end[i]; p++) tc[cursor[col[p]]++] = (uint32_t)i;
     }
 }
 
@@ -1452,19 +1463,32 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
 
 /* Body b has been moved by a pair, by at most inc (rp_op_pair): every row holding
  * it must be swept entry by entry from now on: its own and, through the
- * transpose, the rows i < b that hold it as a local entry (DIRTY; a block's pairs
- * mark rows of its own block and its two neighbours only), and those that hold it
- * as a far entry (fdirty, for the far entries' sweep). */
+ * transpose, the rows i < b that hold it as a local entry (DIRTY), and those that
+ * hold it as a far entry (fdirty, for the far entries' sweep).  A block's pairs
+ * mark DIRTY rows of its own block [lo, hi) and of its two neighbours, which the
+ * blocks on their other sides may mark at the same time: those with an atomic OR
+ * (the neighbours do not run then: only the bit DIRTY is set in their states). */
+static inline void rp_mark_dirty(uint8_t* rstate, size_t x, size_t lo, size_t hi){
+    if (x - lo < hi - lo){
+        rstate[x] |= RP_ROW_DIRTY;
+    }else{
+        #pragma omp atomic update
+        rstate[x] |= RP_ROW_DIRTY;
+    }
+}
+
 static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* bound,
-                                 uint32_t b, double inc){
+                                 uint32_t b, double inc, size_t lo, size_t hi){
     if (moved[b]){
         bound[b] += inc;
         return;
     }
     moved[b] = 1;
     bound[b] = inc;
-    s->rstate[b] |= RP_ROW_DIRTY;
-    for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++) s->rstate[s->tcol[q]] |= RP_ROW_DIRTY;
+    rp_mark_dirty(s->rstate, b, lo, hi);
+    for (uint32_t q = s->trow[b]; q < s->trow[b + 1]; q++){
+        rp_mark_dirty(s->rstate, s->tcol[q], lo, hi);
+    }
     if (s->n_far == 0) return;
     /* rows of any block may hold b as a far entry: their marks are one byte each,
      * written (never read) by the blocks, read by the far entries' sweep */
@@ -1548,6 +1572,8 @@ struct rp_sweep {
 struct rp_sweep_out {
     struct rp_op_sums acc;
     struct rp_op_err err;
+    size_t lo, hi;                   /* the block's rows (the far entries: all) */
+    uint64_t entries;                /* entries swept (not skipped with their row) */
 };
 
 /* Entry p = (i, j) in a sweep of the given half: skipped while still rejected
@@ -1558,6 +1584,7 @@ static inline int rp_sweep_entry(const struct rp_sweep* w, size_t i, uint32_t p,
                                  struct rp_sweep_out* o){
     struct rp_contacts* const s = w->s;
     const uint32_t j = s->col[p];
+    o->entries++;
     if (rp_still_rejected(s->mark, s->slack, s->pmark, s->pbound, i, j, p)){
         if (half == 1) s->flag[p] = 0;
         return 0;
@@ -1567,8 +1594,8 @@ static inline int rp_sweep_entry(const struct rp_sweep* w, size_t i, uint32_t p,
                              w->count_impacts, &o->acc, inc, &o->err);
     if (m < 0) return -1;
     if (m){
-        rp_mark_moved(s, s->pmark, s->pbound, (uint32_t)i, inc[0]);
-        rp_mark_moved(s, s->pmark, s->pbound, j, inc[1]);
+        rp_mark_moved(s, s->pmark, s->pbound, (uint32_t)i, inc[0], o->lo, o->hi);
+        rp_mark_moved(s, s->pmark, s->pbound, j, inc[1], o->lo, o->hi);
     }
     return 0;
 }
@@ -1774,7 +1801,9 @@ static int rp_sweeps(const struct rp_sweep* w, struct rp_sweep_out* out){
 static void rp_sweep_report(struct reb_simulation* r, struct rp_contacts* s,
                             const struct rp_sweep_out* out, size_t n){
     double max_rel = 0.;
-    for (size_t k = 0; k < n; k++) max_rel = out[k].acc.max_rel > max_rel ? out[k].acc.max_rel : max_rel;
+    for (size_t k = 0; k < n; k++){
+        if (out[k].acc.max_rel > max_rel) max_rel = out[k].acc.max_rel;
+    }
     for (size_t k = 0; k < n; k++){
         const struct rp_op_err* e = &out[k].err;
         if (e->code == RP_OP_SAME_POSITION){
@@ -1914,6 +1943,11 @@ uint64_t rp_contacts_blocked_sweeps(const void* state){
     return s ? s->blocked_sweeps : 0;
 }
 
+uint64_t rp_contacts_threaded_sweeps(const void* state){
+    const struct rp_contacts* s = state;
+    return s ? s->threaded_sweeps : 0;
+}
+
 int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     int kicked = 0;
     struct rp_contacts* s = rp_contacts_exact_state(r);
@@ -2015,13 +2049,16 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     for (size_t k = 0; k <= nb; k++){
         out[k] = (struct rp_sweep_out){0};
         out[k].acc.max_rel = cnt->max_overlap;
+        out[k].lo = k < nb ? k*w.B : 0;
+        out[k].hi = k < nb && (k + 1)*w.B < N ? (k + 1)*w.B : N;
     }
     int failed;
     if (nb > 1){
         s->blocked_sweeps++;
         if (s->n_far > 0) memset(s->fdirty, 0, N);
         failed = 0;
-        if (nt > 1){
+        if (nt > 1 && s->swept_entries >= RP_SWEEP_PARALLEL_MIN){
+            s->threaded_sweeps++;
             #pragma omp parallel num_threads(nt)
             {
             const int f = rp_sweeps(&w, out);
@@ -2040,6 +2077,8 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
         return kicked;
     }
     struct rp_op_sums acc = out[0].acc;
+    s->swept_entries = out[0].entries;
+    for (size_t k = 1; k <= nb; k++) s->swept_entries += out[k].entries;
     for (size_t k = 1; k <= nb; k++){
         const struct rp_op_sums* a = &out[k].acc;
         if (k == nb && s->n_far == 0) break;

@@ -151,6 +151,8 @@ lib.rp_contacts_set_block_from.restype = ctypes.c_uint64
 lib.rp_contacts_set_block_from.argtypes = [ctypes.c_void_p, ctypes.c_int64]
 lib.rp_contacts_blocked_sweeps.restype = ctypes.c_uint64
 lib.rp_contacts_blocked_sweeps.argtypes = [ctypes.c_void_p]
+lib.rp_contacts_threaded_sweeps.restype = ctypes.c_uint64
+lib.rp_contacts_threaded_sweeps.argtypes = [ctypes.c_void_p]
 lib.rp_zeta_for_eps.restype = ctypes.c_double
 lib.rp_zeta_for_eps.argtypes = [ctypes.c_double]
 
@@ -803,6 +805,17 @@ class Contacts:
     def blocked_sweeps(self) -> int:
         """Steps so far whose exact-operator sweeps ran in blocks (`sweep_blocks_from`)."""
         return int(lib.rp_contacts_blocked_sweeps(self._address))
+
+    @property
+    def threaded_sweeps(self) -> int:
+        """Of `blocked_sweeps`, the steps whose blocks ran on more than one thread.
+
+        The blocks run on the threads when the previous step's sweeps went through
+        256 list entries or more (a dense ring: ~1,500 per step at N = 14324,
+        tau0 = 0.5), else on the calling thread, where a sparse ring's dozen entries
+        cost less than the threads' barriers; the same bits either way.
+        """
+        return int(lib.rp_contacts_threaded_sweeps(self._address))
 
     def read_accumulators(self) -> ContactSums:
         """Return the sums since the last read and reset them to zero."""

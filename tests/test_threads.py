@@ -191,6 +191,7 @@ def test_blocked_sweeps_same_bits_for_any_thread_count(gravity):
         p.sim.steps(60)
         runs.append((_state(p.sim), p.contacts.impacts, p.contacts.builds,
                      p.contacts.blocked_sweeps, p.contacts.read_accumulators()))
+        assert (p.contacts.threaded_sweeps > 0) == (nt > 1)   # the blocks on the threads
     for other in runs[1:]:
         assert np.array_equal(runs[0][0], other[0])
         assert runs[0][1:4] == other[1:4]
@@ -234,14 +235,15 @@ def test_blocked_sweeps_of_an_array_out_of_order():
         p = _stirred(threads, blocks_from, sigma, sort=False)
         p.sim.steps(100)
         c = p.contacts
-        return _state(p.sim), c.impacts, c.max_overlap, c.blocked_sweeps
+        return _state(p.sim), c.impacts, c.max_overlap, c.blocked_sweeps, c.threaded_sweeps
 
     blocks, order = run(1, 0, 0.01), run(1, 10**9, 0.01)
     assert blocks[1:3] == order[1:3] and blocks[1] > 200
     assert np.abs(blocks[0][:, :3] - order[0][:, :3]).max() < 1e-3
     assert blocks[3] == 100 and order[3] == 0
     one, two = run(1, 0, 0.03), run(2, 0, 0.03)
-    assert np.array_equal(one[0], two[0]) and one[1:] == two[1:]
+    assert np.array_equal(one[0], two[0]) and one[1:4] == two[1:4]
+    assert two[4] > 0 and one[4] == 0
 
 
 def test_blocked_sweeps_report_a_pass_through():
