@@ -167,6 +167,11 @@ struct rp_contacts {
     size_t cap_ftrow, cap_ftcol;
     uint8_t* fdirty;
     size_t cap_fdirty;
+    /* ... the rows with far entries: their list, and per row 0xff (has) or 0 */
+    uint32_t* frows;
+    size_t cap_frows, n_frows;
+    uint8_t* hasfar;
+    size_t cap_hasfar;
     uint64_t block_from;
     uint64_t blocked_sweeps;         /* operator calls whose sweeps ran in blocks */
     uint64_t swept_entries;          /* entries the last call's sweeps went through */
@@ -217,6 +222,8 @@ static void rp_contacts_free(void* p){
     free(s->ftrow);
     free(s->ftcol);
     free(s->fdirty);
+    free(s->frows);
+    free(s->hasfar);
     free(s);
 }
 
@@ -1445,8 +1452,18 @@ static int rp_list_transpose(struct rp_contacts* s, size_t N){
     rp_sweep_plan(s, N);
     if (s->n_far > 0 && (rp_grow((void**)&s->ftrow, &s->cap_ftrow, N + 1, sizeof(uint32_t))
                          || rp_grow((void**)&s->ftcol, &s->cap_ftcol, s->n_far, sizeof(uint32_t))
-                         || rp_grow((void**)&s->fdirty, &s->cap_fdirty, N, 1))){
+                         || rp_grow((void**)&s->fdirty, &s->cap_fdirty, N, 1)
+                         || rp_grow((void**)&s->frows, &s->cap_frows, N, sizeof(uint32_t))
+                         || rp_grow((void**)&s->hasfar, &s->cap_hasfar, N, 1))){
         return -1;
+    }
+    s->n_frows = 0;
+    if (s->n_far > 0){
+        for (size_t i = 0; i < N; i++){
+            const int has = s->lend[i] < s->row[i + 1];
+            s->hasfar[i] = has ? 0xffu : 0u;
+            if (has) s->frows[s->n_frows++] = (uint32_t)i;
+        }
     }
     const int nt = rp_threads_for(s->threads, N);
     rp_transpose_part(s->row, s->col, NULL, s->lend, N, s->trow, s->tcol, s->cursor, nt);
@@ -1572,7 +1589,7 @@ struct rp_sweep {
 struct rp_sweep_out {
     struct rp_op_sums acc;
     struct rp_op_err err;
-    size_t lo, hi;                   /* the block's rows (the far entries: all) */
+    size_t lo, hi;                   /* rows marked without an atomic (rp_mark_dirty) */
     uint64_t entries;                /* entries swept (not skipped with their row) */
 };
 
@@ -1669,95 +1686,127 @@ static int rp_sweep_rows_bwd(const struct rp_sweep* w, size_t lo, size_t hi,
 /* Whether one of the 64 rows from st (and fd) has a bit of `mask` in its state or
  * a far mark; rp_far_next / rp_far_prev: rp_rows_next / rp_rows_prev over the
  * same union (the marks are 0 or 1). */
-static inline int rp_far_any64(const uint8_t* st, const uint8_t* fd, uint8_t mask){
-    uint64_t w = 0, v = 0;
-    for (int q = 0; q < 8; q++){
-        uint64_t x, y;
-        memcpy(&x, st + 8*q, sizeof x);
-        memcpy(&y, fd + 8*q, sizeof y);
-        w |= x;
-        v |= y;
-    }
-    return ((w & 0x0101010101010101ull*mask) | v) != 0;
+static inline uint64_t rp_far_word(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
+                                   uint8_t mask){
+    uint64_t x, h, y;
+    memcpy(&x, st, sizeof x);
+    memcpy(&h, hf, sizeof h);
+    memcpy(&y, fd, sizeof y);
+    return (x & h & 0x0101010101010101ull*mask) | y;
 }
 
-static inline size_t rp_far_next(const uint8_t* st, const uint8_t* fd, size_t n, size_t k,
-                                 uint8_t mask){
+static inline int rp_far_any64(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
+                               uint8_t mask){
+    uint64_t w = 0;
+    for (int q = 0; q < 8; q++) w |= rp_far_word(st + 8*q, hf + 8*q, fd + 8*q, mask);
+    return w != 0;
+}
+
+static inline int rp_far_row(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
+                             size_t k, uint8_t mask){
+    return (st[k] & hf[k] & mask) || fd[k];
+}
+
+static inline size_t rp_far_next(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
+                                 size_t n, size_t k, uint8_t mask){
 #if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
     if (n == 8){
         if (k >= 8) return 8;
-        uint64_t w, v;
-        memcpy(&w, st, sizeof w);
-        memcpy(&v, fd, sizeof v);
-        w = ((w & 0x0101010101010101ull*mask) | v) & (~0ull << (8*k));
+        const uint64_t w = rp_far_word(st, hf, fd, mask) & (~0ull << (8*k));
         return w ? (size_t)__builtin_ctzll(w) >> 3 : 8;
     }
 #endif
-    for (; k < n; k++) if ((st[k] & mask) || fd[k]) return k;
+    for (; k < n; k++) if (rp_far_row(st, hf, fd, k, mask)) return k;
     return n;
 }
 
-static inline size_t rp_far_prev(const uint8_t* st, const uint8_t* fd, size_t n, size_t k,
-                                 uint8_t mask){
+static inline size_t rp_far_prev(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
+                                 size_t n, size_t k, uint8_t mask){
 #if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
     if (n == 8){
         if (k == 0) return 8;
-        uint64_t w, v;
-        memcpy(&w, st, sizeof w);
-        memcpy(&v, fd, sizeof v);
-        w = ((w & 0x0101010101010101ull*mask) | v) & (~0ull >> (8*(8 - k)));
+        const uint64_t w = rp_far_word(st, hf, fd, mask) & (~0ull >> (8*(8 - k)));
         return w ? (size_t)(63 - __builtin_clzll(w)) >> 3 : 8;
     }
 #endif
-    while (k-- > 0) if ((st[k] & mask) || fd[k]) return k;
+    while (k-- > 0) if (rp_far_row(st, hf, fd, k, mask)) return k;
     return n;
 }
 
-/* The far entries, forward in list order, then backward: the rows' sweeps of
- * rp_sweep_rows_fwd / _bwd over the entries [lend[i], row[i + 1]), a row skipped
- * unless its state (LIVE, DIRTY: its own body moved) or its far mark (a far
- * partner moved) says otherwise.  On one thread. */
+/* One row's far entries [lend[i], row[i + 1]) in a sweep of the given half,
+ * unless the row can be skipped: in the backward half a row whose state is
+ * neither LIVE nor DIRTY and whose far mark is clear would skip each entry,
+ * zeroing its flag (done at once where it has one). */
+static inline int rp_sweep_far_row(const struct rp_sweep* w, size_t i, int half,
+                                   struct rp_sweep_out* o){
+    const struct rp_contacts* const s = w->s;
+    const uint32_t* const row = s->row;
+    const uint32_t* const lend = s->lend;
+    if (half == 0){
+        for (uint32_t p = lend[i]; p < row[i + 1]; p++){
+            if (rp_sweep_entry(w, i, p, 0, o)) return -1;
+        }
+        return 0;
+    }
+    const uint8_t st = s->rstate[i];
+    if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY)) && !s->fdirty[i]){
+        if (st & RP_ROW_FLAGGED) memset(s->flag + lend[i], 0, row[i + 1] - lend[i]);
+        return 0;
+    }
+    for (uint32_t p = row[i + 1]; p-- > lend[i];){
+        if (rp_sweep_entry(w, i, p, 1, o)) return -1;
+    }
+    return 0;
+}
+
+/* The far entries, forward in list order, then backward: the rows with far
+ * entries whose state (LIVE, DIRTY: its own body moved; FLAGGED backwards) or far
+ * mark (a far partner moved) is set, one after the other.  In the cache order
+ * they are a few dozen rows, gone through from their list; in an array out of
+ * that order most rows, found from the row states 64 at a time (rp_far_any64, the
+ * rows without far entries masked out): the same rows in the same order either
+ * way.  On one thread. */
 static int rp_sweep_far(const struct rp_sweep* w, struct rp_sweep_out* o){
     const struct rp_contacts* const s = w->s;
     const uint8_t* const rstate = s->rstate;
+    const uint8_t* const hf = s->hasfar;
     const uint8_t* const fd = s->fdirty;
-    const uint32_t* const row = s->row;
-    const uint32_t* const lend = s->lend;
     const size_t N = w->N;
     const uint8_t any0 = RP_ROW_LIVE | RP_ROW_DIRTY;
     const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
+    if (s->n_frows*16 < N){
+        for (size_t q = 0; q < s->n_frows; q++){
+            const size_t i = s->frows[q];
+            if (rp_far_row(rstate, hf, fd, i, any0) && rp_sweep_far_row(w, i, 0, o)) return -1;
+        }
+        for (size_t q = s->n_frows; q-- > 0;){
+            const size_t i = s->frows[q];
+            if (rp_far_row(rstate, hf, fd, i, any1) && rp_sweep_far_row(w, i, 1, o)) return -1;
+        }
+        return 0;
+    }
     for (size_t g = 0; g < N; g += 8){
-        if ((g & 63) == 0 && N - g >= 64 && !rp_far_any64(rstate + g, fd + g, any0)){
+        if ((g & 63) == 0 && N - g >= 64 && !rp_far_any64(rstate + g, hf + g, fd + g, any0)){
             g += 56;
             continue;
         }
         const size_t n = N - g < 8 ? N - g : 8;
-        for (size_t k = rp_far_next(rstate + g, fd + g, n, 0, any0); k < n;
-             k = rp_far_next(rstate + g, fd + g, n, k + 1, any0)){
-            const size_t i = g + k;
-            for (uint32_t p = lend[i]; p < row[i + 1]; p++){
-                if (rp_sweep_entry(w, i, p, 0, o)) return -1;
-            }
+        for (size_t k = rp_far_next(rstate + g, hf + g, fd + g, n, 0, any0); k < n;
+             k = rp_far_next(rstate + g, hf + g, fd + g, n, k + 1, any0)){
+            if (rp_sweep_far_row(w, g + k, 0, o)) return -1;
         }
     }
     for (size_t g = N ? (N - 1) & ~(size_t)7 : 0; N > 0; g -= 8){
-        if ((g & 63) == 56 && g + 8 <= N && !rp_far_any64(rstate + g - 56, fd + g - 56, any1)){
+        if ((g & 63) == 56 && g + 8 <= N
+            && !rp_far_any64(rstate + g - 56, hf + g - 56, fd + g - 56, any1)){
             g -= 56;
             if (g == 0) break;
             continue;
         }
         const size_t n = N - g < 8 ? N - g : 8;
-        for (size_t k = rp_far_prev(rstate + g, fd + g, n, n, any1); k < n;
-             k = rp_far_prev(rstate + g, fd + g, n, k, any1)){
-            const size_t i = g + k;
-            const uint8_t st = rstate[i];
-            if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY)) && !fd[i]){
-                if (st & RP_ROW_FLAGGED) memset(s->flag + lend[i], 0, row[i + 1] - lend[i]);
-                continue;
-            }
-            for (uint32_t p = row[i + 1]; p-- > lend[i];){
-                if (rp_sweep_entry(w, i, p, 1, o)) return -1;
-            }
+        for (size_t k = rp_far_prev(rstate + g, hf + g, fd + g, n, n, any1); k < n;
+             k = rp_far_prev(rstate + g, hf + g, fd + g, n, k, any1)){
+            if (rp_sweep_far_row(w, g + k, 1, o)) return -1;
         }
         if (g == 0) break;
     }
@@ -2046,18 +2095,20 @@ int rp_contacts_operator(struct reb_simulation* r, double dt, double kick){
     const size_t nb = s->sw_nb;
     struct rp_sweep w = {s, &box, ps, h, osc, ost, count_impacts, N, s->sw_B, nb};
     struct rp_sweep_out out[RP_SWEEP_BLOCKS + 1];
+    const int threaded = nb > 1 && nt > 1 && s->swept_entries >= RP_SWEEP_PARALLEL_MIN;
     for (size_t k = 0; k <= nb; k++){
         out[k] = (struct rp_sweep_out){0};
         out[k].acc.max_rel = cnt->max_overlap;
-        out[k].lo = k < nb ? k*w.B : 0;
-        out[k].hi = k < nb && (k + 1)*w.B < N ? (k + 1)*w.B : N;
+        /* a block's own rows (on one thread: all, no atomic marks) */
+        out[k].lo = threaded && k < nb ? k*w.B : 0;
+        out[k].hi = threaded && k < nb && (k + 1)*w.B < N ? (k + 1)*w.B : N;
     }
     int failed;
     if (nb > 1){
         s->blocked_sweeps++;
         if (s->n_far > 0) memset(s->fdirty, 0, N);
         failed = 0;
-        if (nt > 1 && s->swept_entries >= RP_SWEEP_PARALLEL_MIN){
+        if (threaded){
             s->threaded_sweeps++;
             #pragma omp parallel num_threads(nt)
             {
