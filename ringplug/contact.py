@@ -449,6 +449,13 @@ def measure_effective_law(integrator: str, dt: float, eps_n: float | None,
 
 
 # ---------------------------------------------------------------- Contacts ---
+
+def _particle_count(name: str, n: object) -> int:
+    """A particle count setting (an integer in [0, 2**63)), or ValueError naming it."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
+        raise ValueError(f"{name} must be an integer >= 0, got {n!r}")
+    return int(n)
+
 class Contacts:
     """Handle on the spring-dashpot contact force of a simulation.
 
@@ -765,9 +772,7 @@ class Contacts:
 
     @fold_rejection_from.setter
     def fold_rejection_from(self, n: int) -> None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
-            raise ValueError(f"fold_rejection_from must be an integer >= 0, got {n!r}")
-        lib.rp_contacts_set_reject_from(self._address, int(n))
+        lib.rp_contacts_set_reject_from(self._address, _particle_count("fold_rejection_from", n))
 
     @property
     def folded_rejections(self) -> int:
@@ -797,9 +802,7 @@ class Contacts:
 
     @sweep_blocks_from.setter
     def sweep_blocks_from(self, n: int) -> None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
-            raise ValueError(f"sweep_blocks_from must be an integer >= 0, got {n!r}")
-        lib.rp_contacts_set_block_from(self._address, int(n))
+        lib.rp_contacts_set_block_from(self._address, _particle_count("sweep_blocks_from", n))
 
     @property
     def blocked_sweeps(self) -> int:
