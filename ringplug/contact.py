@@ -448,13 +448,14 @@ def measure_effective_law(integrator: str, dt: float, eps_n: float | None,
                         float(eps_nom), float(tc_nom))
 
 
-# ---------------------------------------------------------------- Contacts ---
-
 def _particle_count(name: str, n: object) -> int:
     """A particle count setting (an integer in [0, 2**63)), or ValueError naming it."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
         raise ValueError(f"{name} must be an integer >= 0, got {n!r}")
     return int(n)
+
+
+# ---------------------------------------------------------------- Contacts ---
 
 class Contacts:
     """Handle on the spring-dashpot contact force of a simulation.
