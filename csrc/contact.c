@@ -1410,7 +1410,7 @@ static void rp_sweep_plan(struct rp_contacts* s, size_t N){
         }
     }else{
         B = N;
-        memcpy(s->lend, row + 1, N*sizeof(uint32_t));
+        if (N > 0) memcpy(s->lend, row + 1, N*sizeof(uint32_t));
     }
     s->sw_B = B;
     s->sw_nb = nb;
