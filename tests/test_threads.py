@@ -181,7 +181,7 @@ def _stirred(threads: int, blocks_from: int, sigma: float, gravity: str = "none"
 def test_blocked_sweeps_same_bits_for_any_thread_count(gravity):
     """The exact operator's sweeps in blocks (csrc/contact.c, rp_sweep_plan): the even
     blocks, then the odd ones on the threads, then the pairs across the blocks on one.
-    The order is fixed by N and the list only: 1, 2 and 3 threads give the same bits,
+    The order is fixed by N and the touching pairs: 1, 2 and 3 threads give the same bits,
     impacts, list builds and pressure sums.  Stirred at 3 cm/s, the patch has
     particles with two contacts in one step, so the order matters here (the list
     order gives other last bits: checked)."""
