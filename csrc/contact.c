@@ -1515,18 +1515,32 @@ static inline void rp_mark_moved(struct rp_contacts* s, uint8_t* moved, double* 
     }
 }
 
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+#define RP_ROW_WORDS 1
+/* Of the eight bytes of w, the first non-zero one from the k-th on (k < 8), or 8;
+ * rp_byte_prev: the last one below the k-th (0 < k <= 8), or 8. */
+static inline size_t rp_byte_next(uint64_t w, size_t k){
+    w &= ~0ull << (8*k);
+    return w ? (size_t)__builtin_ctzll(w) >> 3 : 8;
+}
+
+static inline size_t rp_byte_prev(uint64_t w, size_t k){
+    w &= ~0ull >> (8*(8 - k));
+    return w ? (size_t)(63 - __builtin_clzll(w)) >> 3 : 8;
+}
+#endif
+
 /* Of the n <= 8 row states st[0..n), the first from the k-th on with a bit of
  * `mask` (its offset), or n: with n = 8 all eight bytes as one word on
  * little-endian GCC-like compilers (the lowest set byte by its trailing
  * zeros), else byte by byte. */
 static inline size_t rp_rows_next(const uint8_t* st, size_t n, size_t k, uint8_t mask){
-#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+#ifdef RP_ROW_WORDS
     if (n == 8){
         if (k >= 8) return 8;
         uint64_t w;
         memcpy(&w, st, sizeof w);
-        w &= (0x0101010101010101ull*mask) << (8*k);
-        return w ? (size_t)__builtin_ctzll(w) >> 3 : 8;
+        return rp_byte_next(w & 0x0101010101010101ull*mask, k);
     }
 #endif
     for (; k < n; k++) if (st[k] & mask) return k;
@@ -1535,13 +1549,12 @@ static inline size_t rp_rows_next(const uint8_t* st, size_t n, size_t k, uint8_t
 
 /* The same downwards: the last below the k-th (k <= n), or n. */
 static inline size_t rp_rows_prev(const uint8_t* st, size_t n, size_t k, uint8_t mask){
-#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+#ifdef RP_ROW_WORDS
     if (n == 8){
         if (k == 0) return 8;
         uint64_t w;
         memcpy(&w, st, sizeof w);
-        w &= (0x0101010101010101ull*mask) >> (8*(8 - k));
-        return w ? (size_t)(63 - __builtin_clzll(w)) >> 3 : 8;
+        return rp_byte_prev(w & 0x0101010101010101ull*mask, k);
     }
 #endif
     while (k-- > 0) if (st[k] & mask) return k;
@@ -1617,6 +1630,30 @@ static inline int rp_sweep_entry(const struct rp_sweep* w, size_t i, uint32_t p,
     return 0;
 }
 
+/* Entries [p0, p1) of row i in the forward sweep; rp_sweep_row_bwd: in the
+ * backward one, from p1 - 1 down, unless none of the row's pairs can act (`act`
+ * 0: every entry rejected at the start, no body moved since): each entry would
+ * then be skipped, its flag zeroed, done at once where the row has a flag. */
+static inline int rp_sweep_row_fwd(const struct rp_sweep* w, size_t i, uint32_t p0, uint32_t p1,
+                                   struct rp_sweep_out* o){
+    for (uint32_t p = p0; p < p1; p++){
+        if (rp_sweep_entry(w, i, p, 0, o)) return -1;
+    }
+    return 0;
+}
+
+static inline int rp_sweep_row_bwd(const struct rp_sweep* w, size_t i, uint32_t p0, uint32_t p1,
+                                   int act, struct rp_sweep_out* o){
+    if (!act){
+        if (w->s->rstate[i] & RP_ROW_FLAGGED) memset(w->s->flag + p0, 0, p1 - p0);
+        return 0;
+    }
+    for (uint32_t p = p1; p-- > p0;){
+        if (rp_sweep_entry(w, i, p, 1, o)) return -1;
+    }
+    return 0;
+}
+
 /* The forward sweep over the local entries of rows [lo, hi) (lo a multiple of 64,
  * or 0).  Most rows need nothing: it goes from one row whose state has a bit of
  * the mask to the next, eight row states at a time (rp_rows_next), and skips a
@@ -1639,25 +1676,21 @@ static int rp_sweep_rows_fwd(const struct rp_sweep* w, size_t lo, size_t hi,
         for (size_t k = rp_rows_next(rstate + g, n, 0, any0); k < n;
              k = rp_rows_next(rstate + g, n, k + 1, any0)){
             const size_t i = g + k;
-            for (uint32_t p = row[i]; p < lend[i]; p++){
-                if (rp_sweep_entry(w, i, p, 0, o)) return -1;
-            }
+            if (rp_sweep_row_fwd(w, i, row[i], lend[i], o)) return -1;
         }
     }
     return 0;
 }
 
 /* The backward sweep over the same entries: rows from hi - 1 down to lo, each
- * row's entries in reverse.  A row with every entry rejected (not LIVE) none of
- * whose local bodies has moved (not DIRTY) would skip each entry, zeroing its
- * flag: done at once (memset) where the row has a flag (FLAGGED). */
+ * row's entries in reverse; a row with every entry rejected (not LIVE) none of
+ * whose local bodies has moved (not DIRTY) cannot act (rp_sweep_row_bwd). */
 static int rp_sweep_rows_bwd(const struct rp_sweep* w, size_t lo, size_t hi,
                              struct rp_sweep_out* o){
     if (hi <= lo) return 0;
     const uint8_t* const rstate = w->s->rstate;
     const uint32_t* const row = w->s->row;
     const uint32_t* const lend = w->s->lend;
-    uint8_t* const flag = w->s->flag;
     const uint8_t any1 = RP_ROW_LIVE | RP_ROW_DIRTY | RP_ROW_FLAGGED;
     for (size_t g = lo + ((hi - 1 - lo) & ~(size_t)7);; g -= 8){
         if ((g & 63) == 56 && g + 8 <= hi && !rp_rows_any64(rstate + g - 56, any1)){
@@ -1669,14 +1702,8 @@ static int rp_sweep_rows_bwd(const struct rp_sweep* w, size_t lo, size_t hi,
         for (size_t k = rp_rows_prev(rstate + g, n, n, any1); k < n;
              k = rp_rows_prev(rstate + g, n, k, any1)){
             const size_t i = g + k;
-            const uint8_t st = rstate[i];
-            if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY))){
-                if (st & RP_ROW_FLAGGED) memset(flag + row[i], 0, lend[i] - row[i]);
-                continue;
-            }
-            for (uint32_t p = lend[i]; p-- > row[i];){
-                if (rp_sweep_entry(w, i, p, 1, o)) return -1;
-            }
+            const int act = (rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY)) != 0;
+            if (rp_sweep_row_bwd(w, i, row[i], lend[i], act, o)) return -1;
         }
         if (g == lo) break;
     }
@@ -1709,12 +1736,8 @@ static inline int rp_far_row(const uint8_t* st, const uint8_t* hf, const uint8_t
 
 static inline size_t rp_far_next(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
                                  size_t n, size_t k, uint8_t mask){
-#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
-    if (n == 8){
-        if (k >= 8) return 8;
-        const uint64_t w = rp_far_word(st, hf, fd, mask) & (~0ull << (8*k));
-        return w ? (size_t)__builtin_ctzll(w) >> 3 : 8;
-    }
+#ifdef RP_ROW_WORDS
+    if (n == 8) return k >= 8 ? 8 : rp_byte_next(rp_far_word(st, hf, fd, mask), k);
 #endif
     for (; k < n; k++) if (rp_far_row(st, hf, fd, k, mask)) return k;
     return n;
@@ -1722,41 +1745,23 @@ static inline size_t rp_far_next(const uint8_t* st, const uint8_t* hf, const uin
 
 static inline size_t rp_far_prev(const uint8_t* st, const uint8_t* hf, const uint8_t* fd,
                                  size_t n, size_t k, uint8_t mask){
-#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
-    if (n == 8){
-        if (k == 0) return 8;
-        const uint64_t w = rp_far_word(st, hf, fd, mask) & (~0ull >> (8*(8 - k)));
-        return w ? (size_t)(63 - __builtin_clzll(w)) >> 3 : 8;
-    }
+#ifdef RP_ROW_WORDS
+    if (n == 8) return k == 0 ? 8 : rp_byte_prev(rp_far_word(st, hf, fd, mask), k);
 #endif
     while (k-- > 0) if (rp_far_row(st, hf, fd, k, mask)) return k;
     return n;
 }
 
-/* One row's far entries [lend[i], row[i + 1]) in a sweep of the given half,
- * unless the row can be skipped: in the backward half a row whose state is
- * neither LIVE nor DIRTY and whose far mark is clear would skip each entry,
- * zeroing its flag (done at once where it has one). */
+/* One row's far entries [lend[i], row[i + 1]) in a sweep of the given half; in
+ * the backward one the row's pairs can act if its state is LIVE or DIRTY or its
+ * far mark is set. */
 static inline int rp_sweep_far_row(const struct rp_sweep* w, size_t i, int half,
                                    struct rp_sweep_out* o){
     const struct rp_contacts* const s = w->s;
-    const uint32_t* const row = s->row;
-    const uint32_t* const lend = s->lend;
-    if (half == 0){
-        for (uint32_t p = lend[i]; p < row[i + 1]; p++){
-            if (rp_sweep_entry(w, i, p, 0, o)) return -1;
-        }
-        return 0;
-    }
-    const uint8_t st = s->rstate[i];
-    if (!(st & (RP_ROW_LIVE | RP_ROW_DIRTY)) && !s->fdirty[i]){
-        if (st & RP_ROW_FLAGGED) memset(s->flag + lend[i], 0, row[i + 1] - lend[i]);
-        return 0;
-    }
-    for (uint32_t p = row[i + 1]; p-- > lend[i];){
-        if (rp_sweep_entry(w, i, p, 1, o)) return -1;
-    }
-    return 0;
+    const uint32_t p0 = s->lend[i], p1 = s->row[i + 1];
+    if (half == 0) return rp_sweep_row_fwd(w, i, p0, p1, o);
+    const int act = (s->rstate[i] & (RP_ROW_LIVE | RP_ROW_DIRTY)) || s->fdirty[i];
+    return rp_sweep_row_bwd(w, i, p0, p1, act, o);
 }
 
 /* The far entries, forward in list order, then backward: the rows with far
