@@ -15,6 +15,7 @@ import os
 import platform
 import re
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 
@@ -100,6 +101,67 @@ def start_together(cmd: list[str], k: int, env: dict[str, str] | None = None) ->
         lines.append(q.stdout.readline())
         q.wait()
     return lines
+
+
+# The child of CpuProbe: pinned to one CPU, idle on its stdin; on each line it runs a
+# pure-Python loop for the given seconds and prints its iterations per second.
+_PROBE = """
+import os, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+T = float(sys.argv[2])
+print("ready", flush=True)
+for _ in sys.stdin:
+    n, t0 = 0, time.perf_counter()
+    while True:
+        for _ in range(200):
+            pass
+        n += 200
+        t = time.perf_counter()
+        if t - t0 >= T:
+            break
+    print(n / (t - t0), flush=True)
+"""
+
+
+class CpuProbe:
+    """How fast each CPU of this machine runs right now.
+
+    On a virtual machine the host can give a virtual CPU a fraction of a core for
+    seconds at a time (on the 2-vCPU AMD VM of 2026-12-18 one or the other ran a
+    compute loop at ~27 % of the other's speed for seconds, then both at full speed):
+    a two-thread timing taken then measures the host, not the code.  One process per
+    CPU, pinned to it, waits on a pipe; `rates` has all of them run a pure-Python loop
+    for ``seconds`` at the same time and returns each one's iterations per second, in
+    CPU order.  Idle between calls (a blocking read): it costs the timings nothing.
+    """
+
+    def __init__(self, seconds: float = 0.02) -> None:
+        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
+        self.cpus = cpus
+        self._procs = [subprocess.Popen([sys.executable, "-c", _PROBE, str(c), str(seconds)],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        text=True) for c in cpus]
+        for q in self._procs:
+            if q.stdout.readline().strip() != "ready":
+                raise RuntimeError("CpuProbe: a probe process did not start")
+
+    def rates(self) -> list[float]:
+        """Each CPU's loop iterations per second, all CPUs busy at once."""
+        for q in self._procs:
+            q.stdin.write("go\n")
+            q.stdin.flush()
+        return [float(q.stdout.readline()) for q in self._procs]
+
+    def close(self) -> None:
+        for q in self._procs:
+            q.stdin.close()
+            q.wait()
+
+    def __enter__(self) -> CpuProbe:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def median_quartiles(values: list[float]) -> str:

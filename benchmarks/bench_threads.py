@@ -9,7 +9,15 @@ cannot show, CPU time otherwise):
   over best of --repeats, and the median (quartiles) of each repeat's back-to-back
   pair, 2-thread rate over 1-thread rate (robust where the machine's speed drifts
   between repeats).  Target: the paired
-  median of 2 threads >= 1.8x one.  Needs an otherwise idle machine.
+  median of 2 threads >= 1.8x one.  Needs an otherwise idle machine.  Each window is
+  bracketed by a probe of every CPU's speed (``_report.CpuProbe``: a pinned
+  pure-Python loop on each CPU at once, 20 ms); a pair counts as "both CPUs at full
+  speed" when its three probes (before the 1-thread window, between, after the
+  2-thread window) read within 15 % of one another on every CPU (the slowest reading
+  >= 0.85 of the fastest: the CPUs equally fast and steady over the pair), and the
+  median of those pairs is given beside the median of all (a host that slows one
+  virtual CPU for seconds makes a 2-thread window time the host: on the AMD VM of
+  2026-12-18 one CPU often ran at ~62 % of the other).
 * ``ceiling`` (with ``threads``): the same patch stepped on one thread by one
   process alone, then by two processes at once (started together).  Two independent
   processes share nothing but the machine (its memory bandwidth, caches, a host's SMT
@@ -59,7 +67,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _report import Timer, machine, median_quartiles, start_together, write_section  # noqa: E402
+from _report import CpuProbe, Timer, machine, median_quartiles, start_together, write_section  # noqa: E402
 
 import ringplug  # noqa: E402
 
@@ -83,29 +91,55 @@ def thread_rates(p: ringplug.Patch, n: int, steps: int) -> dict[int, float]:
     return rate
 
 
+EVEN = 0.85   # a pair's probes: the slowest reading >= this share of its fastest
+
+
 def part_threads(sizes: list[int], steps_work: float, repeats: int,
                  tau0s: list[float]) -> list[str]:
     rows = ["| N | tau0 | 1 thread (particle-steps/s, wall) | 2 threads | speed-up, best over "
-            "best | paired speed-up, median (quartiles) | target >= 1.8 |",
-            "|---|---|---|---|---|---|---|"]
-    for tau0, n in ((t, n) for t in tau0s for n in sizes):
-        p = square(n, tau0)
-        steps = max(10, int(steps_work / n))
-        p.steps(20)
-        best = {1: 0.0, 2: 0.0}
-        pairs = []
-        for _ in range(repeats):
-            rate = thread_rates(p, n, steps)
-            for nt in (1, 2):
-                best[nt] = max(best[nt], rate[nt])
-            pairs.append(rate[2] / rate[1])   # the two timings of one repeat, back to back
-        ratio = best[2] / best[1]
-        q1, med, q3 = np.percentile(pairs, [25, 50, 75])
-        print(f"threads N={n}, tau0={tau0}: 1 thread {best[1]:.3e}, 2 threads "
-              f"{best[2]:.3e} p-steps/s wall: x{ratio:.2f}; paired median x{med:.2f} "
-              f"(quartiles {q1:.2f}-{q3:.2f}, {len(pairs)} pairs)", flush=True)
-        rows.append(f"| {n} | {tau0} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | {med:.2f} "
-                    f"({q1:.2f}-{q3:.2f}) | {'met' if med >= 1.8 else 'not met'} |")
+            "best | paired speed-up, median (quartiles) | pairs with both CPUs at full speed: "
+            "median (quartiles) | a pair's slowest probe reading over its fastest "
+            "| target >= 1.8 |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    with CpuProbe() as probe:
+        for tau0, n in ((t, n) for t in tau0s for n in sizes):
+            p = square(n, tau0)
+            steps = max(10, int(steps_work / n))
+            p.steps(20)
+            best = {1: 0.0, 2: 0.0}
+            pairs, probes = [], []
+            for _ in range(repeats):
+                before = probe.rates()
+                ringplug.set_threads(p.sim, 1)
+                with Timer() as t1:
+                    p.steps(steps)
+                between = probe.rates()
+                ringplug.set_threads(p.sim, 2)
+                with Timer() as t2:
+                    p.steps(steps)
+                after = probe.rates()
+                rate = {1: n * steps / t1.wall, 2: n * steps / t2.wall}
+                for nt in (1, 2):
+                    best[nt] = max(best[nt], rate[nt])
+                pairs.append(rate[2] / rate[1])   # the two timings of one repeat, back to back
+                probes.append(before + between + after)
+            ratio = best[2] / best[1]
+            share = [min(r) / max(r) for r in probes]
+            clean = [x for x, f in zip(pairs, share, strict=True) if f >= EVEN]
+            q1, med, q3 = np.percentile(pairs, [25, 50, 75])
+            full = (f"{median_quartiles(clean)}, {len(clean)} of {len(pairs)}" if clean
+                    else f"none of {len(pairs)}")
+            print(f"threads N={n}, tau0={tau0}: 1 thread {best[1]:.3e}, 2 threads "
+                  f"{best[2]:.3e} p-steps/s wall: x{ratio:.2f}; paired median x{med:.2f} "
+                  f"(quartiles {q1:.2f}-{q3:.2f}, {len(pairs)} pairs); both CPUs at full "
+                  f"speed: {full}; a pair's slowest probe over its fastest "
+                  f"{min(share):.2f}-{max(share):.2f}", flush=True)
+            verdict = "met" if med >= 1.8 else "not met"
+            if clean:
+                verdict += "; at full speed " + ("met" if np.median(clean) >= 1.8 else "not met")
+            rows.append(f"| {n} | {tau0} | {best[1]:.3e} | {best[2]:.3e} | {ratio:.2f} | "
+                        f"{med:.2f} ({q1:.2f}-{q3:.2f}) | {full} | {min(share):.2f}-"
+                        f"{max(share):.2f} (median {np.median(share):.2f}) | {verdict} |")
     return rows
 
 
