@@ -112,8 +112,8 @@ def child(case: str, n: int, steps: int, warmup: int, sort: int) -> None:
         p.sim.steps(warmup)
         p.sim.steps(steps)
         return
-    tau0 = 0.05 if n == 1432 else n * math.pi / 300.0**2
-    p = ringplug.Patch(box="T1", N=n, tau0=tau0, dt=2.5, seed=1, progress=False)
+    # the default 300 x 300 m T1 box: tau0 = N pi / 300^2 (0.05 at N = 1432)
+    p = ringplug.Patch(box="T1", N=n, dt=2.5, seed=1, progress=False)
     if case == "ringplug":
         sim = p.sim
     else:

@@ -48,7 +48,7 @@ CASES = {
               "cfg": {"box": "T1", "tau0": 0.5, "box_x": 300.0, "box_y": 300.0,
                       "eps_n": 0.1}},
     "t1": {"label": "Table 2 T1, tau0 = 0.05",
-           "cfg": {"box": "T1", "N": 1432, "tau0": 0.05}},
+           "cfg": {"box": "T1", "N": 1432}},
 }
 GRAVITY = {"dt": 2.5, "seed": 1, "gravity": "cutoff", "gravity_every": 50}
 

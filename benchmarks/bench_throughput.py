@@ -35,7 +35,6 @@ benchmarks/BENCHMARKS.md and to benchmarks/throughput.png.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 
@@ -55,10 +54,10 @@ GHOSTS = 2      # ghost boxes per side for tree gravity
 
 
 def ringplug_patch(n: int, gravity: str, every: int, seed: int) -> ringplug.Patch:
-    tau0 = 0.05 if n == 1432 else n * math.pi / 300.0**2
+    # the default 300 x 300 m T1 box: tau0 = N pi / 300^2 (0.05 at N = 1432, 0.5 at 14324)
     kw = {} if gravity == "none" else {"gravity_every": every, "ghost_boxes": GHOSTS,
                                         "opening_angle": OPENING}
-    return ringplug.Patch(box="T1", N=n, tau0=tau0, gravity=gravity, dt=DT, seed=seed, **kw)
+    return ringplug.Patch(box="T1", N=n, gravity=gravity, dt=DT, seed=seed, **kw)
 
 
 def stock_sim(patch: ringplug.Patch, collision: str, gravity: bool) -> tuple[rebound.Simulation,

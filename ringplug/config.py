@@ -77,7 +77,10 @@ class PatchConfig:
         cross-section, N = τ0 · area / (π ⟨r²⟩).  docs/particles.md.
     N, tau0 : int or None, float
         Number of particles, or the initial optical depth of the filled region
-        (used when ``N`` is None): N = τ0 · area / (π r²).
+        (used when ``N`` is None): N = τ0 · area / (π r²).  Give one of them: a
+        file, a dict or `ringplug.Patch`'s keywords with both are refused (so are
+        ``t_end`` and ``orbits`` together); a keyword replaces the other of the
+        config it overrides (``Patch({"N": 100}, tau0=0.2)`` fills to τ0 = 0.2).
     box : {"T1", "T2"}
         T1: a 300 × 300 r box filled with particles; T2: a 3000 × 300 r box whose
         particles start in the central 300 r strip.
@@ -376,6 +379,24 @@ def refuse_alternatives(keys: Any, where: str) -> None:
             raise ValueError(f"{where} gives both {a} and {b}: give {what} one way "
                              f"({a} replaces {b})")
     refuse_body_clash(keys, where)
+
+
+def merge_overrides(base: dict[str, Any], overrides: dict[str, Any],
+                    where: str) -> dict[str, Any]:
+    """The keys of ``base`` (possibly sectioned) with ``overrides`` on top.
+
+    ``overrides`` giving both keys of an `ALTERNATIVES` pair is refused (one would be
+    ignored); one key of a pair in ``overrides`` replaces the other of ``base``
+    (``Patch(config, tau0=0.3)`` sets the particle number by tau0 even where the
+    config gives N).
+    """
+    refuse_alternatives(overrides, where)
+    merged = {**_flatten(base), **overrides}
+    for a, b, _ in ALTERNATIVES:
+        for given, other in ((a, b), (b, a)):
+            if given in overrides and other not in overrides:
+                merged.pop(other, None)
+    return merged
 
 
 def refuse_body_clash(keys: Any, where: str) -> None:

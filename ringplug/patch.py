@@ -44,6 +44,8 @@ from .config import (
     config_from_mapping,
     given_keys,
     load_config,
+    merge_overrides,
+    refuse_alternatives,
     refuse_body_clash,
     warn_if_far,
 )
@@ -125,20 +127,23 @@ _RESUME_MAY_CHANGE = {"orbits", "t_end", "threads"}
 
 
 def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
-    refuse_body_clash(set(overrides) | (given_keys(config) if isinstance(config, dict)
-                                        else set()), "Patch(...)")
-    if config is None:
-        return config_from_mapping(overrides)
+    where = "Patch(...)"
     if isinstance(config, dict):
-        return config_from_mapping({**config, **overrides})
+        # as a configuration file: both keys of a pair, or a body clash, refused
+        refuse_alternatives(given_keys(config), "Patch's config")
+    refuse_body_clash(set(overrides) | (given_keys(config) if isinstance(config, dict)
+                                        else set()), where)
+    if config is None:
+        return config_from_mapping(merge_overrides({}, overrides, where))
+    if isinstance(config, dict):
+        return config_from_mapping(merge_overrides(config, overrides, where))
     if not isinstance(config, PatchConfig):
         raise TypeError(f"config must be a PatchConfig or a dict, got "
                         f"{checks.describe(config)}")
     if overrides:
-        return config_from_mapping({**config.to_dict(), **overrides})
+        return config_from_mapping(merge_overrides(config.to_dict(), overrides, where))
     config.validate()
     return config
-
 
 
 class Patch:

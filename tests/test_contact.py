@@ -1023,7 +1023,7 @@ def test_bad_particle_stops_ghills_folded_copy_loop(field, value, message):
     bits for 0 < r, m < 1e300.  A particle spoilt between two folded steps of a ring
     patch (list built, window on) must still stop the next step with the error that
     names it."""
-    p = ringplug.Patch(N=3000, tau0=0.3, seed=5, progress=False)
+    p = ringplug.Patch(N=3000, seed=5, progress=False)
     p.sim.steps(5)
     folded = p.contacts.folded_copies
     assert folded == 5   # every step so far went through the folded loop

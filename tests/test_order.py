@@ -34,7 +34,7 @@ def _contact_pairs_by_id(p: Patch) -> set[tuple[int, int]]:
 
 
 def test_sort_is_a_permutation_keeping_identity_and_contacts() -> None:
-    p = Patch(N=3000, tau0=0.6, seed=5, sort_every=0, progress=False)
+    p = Patch(N=3000, seed=5, sort_every=0, progress=False)
     while len(_contact_pairs_by_id(p)) < 3 and p.sim.steps_done < 2000:
         p.steps(10)
     before, contacts = _by_id(p), _contact_pairs_by_id(p)
@@ -54,8 +54,8 @@ def test_sort_is_a_permutation_keeping_identity_and_contacts() -> None:
 def test_sorted_and_unsorted_runs_agree_to_round_off() -> None:
     """One step after a sort the states differ by round-off only (sums reordered):
     1e-9 m is ~1e6 ulp of a 100 m coordinate, far below any contact's 1e-3 m scale."""
-    a = Patch(N=3000, tau0=0.3, seed=5, sort_every=0, progress=False)
-    b = Patch(N=3000, tau0=0.3, seed=5, sort_every=10, progress=False)
+    a = Patch(N=3000, seed=5, sort_every=0, progress=False)
+    b = Patch(N=3000, seed=5, sort_every=10, progress=False)
     a.steps(11)
     b.steps(11)   # sorted at step 0 and 10
     assert np.abs(_by_id(a) - _by_id(b)).max() < 1e-9
@@ -82,7 +82,7 @@ def test_sort_moves_spins_with_their_particles() -> None:
     from ringplug import add_contacts, attach
     from ringplug._lib import lib
 
-    base = Patch(N=3000, tau0=0.6, seed=5, sort_every=0, progress=False)
+    base = Patch(N=3000, seed=5, sort_every=0, progress=False)
     sim = base.sim
     # A second simulation with the same particles, friction on.
     s2 = rebound.Simulation()
@@ -112,7 +112,7 @@ def test_sort_same_order_for_any_thread_count_and_idempotent() -> None:
     (csrc/threads.h).  Sorting a sorted patch moves nothing."""
     ps = []
     for threads in (1, 2):
-        p = Patch(N=4000, tau0=0.3, seed=8, sort_every=0, threads=threads, progress=False)
+        p = Patch(N=4000, seed=8, sort_every=0, threads=threads, progress=False)
         p.steps(100)
         p.sort()
         ps.append(p)

@@ -471,6 +471,28 @@ def test_a_file_gives_one_of_each_pair_of_alternatives(tmp_path) -> None:
     assert "N = 50 (given; tau0 not used)" in report.scene_text(c.to_dict(), 50, 1.0)
 
 
+def test_patch_refuses_both_keys_of_a_pair_and_a_keyword_replaces_its_partner() -> None:
+    """Patch(N=..., tau0=...) once used N and dropped tau0 without a word (tests of
+    ours ran at a tenth of the optical depth they named).  Both keys of a pair as
+    keywords, or in one dict, are refused as in a file; one of them as a keyword
+    replaces the other of the config it overrides."""
+    for kw, words in (({"N": 100, "tau0": 0.3}, "both N and tau0"),
+                      ({"t_end": 1e4, "orbits": 2.0}, "both t_end and orbits")):
+        with pytest.raises(ValueError, match=words):
+            Patch(progress=False, **kw)
+        with pytest.raises(ValueError, match=words):
+            Patch(kw, progress=False)
+    by_tau0 = Patch(tau0=0.2, progress=False).sim.N
+    assert by_tau0 == round(0.2 * 300.0**2 / math.pi)
+    assert Patch({"N": 100}, tau0=0.2, progress=False).sim.N == by_tau0
+    assert Patch(PatchConfig(N=100), tau0=0.2, progress=False).sim.N == by_tau0
+    assert Patch({"tau0": 0.2}, N=50, progress=False).sim.N == 50
+    p = Patch({"t_end": 1e4}, orbits=2.0, progress=False)
+    assert p.t_end == pytest.approx(2.0 * p.period)
+    q = Patch(PatchConfig(orbits=3.0), t_end=1e4, progress=False)
+    assert q.t_end == 1e4
+
+
 def test_a_mistyped_configuration_key_is_refused_with_the_closest_known_key(tmp_path) -> None:
     cfg = tmp_path / "typo.toml"
     cfg.write_text("[particles]\ntua0 = 0.1\nbox_xx = 30.0\nzzzz = 1\n")

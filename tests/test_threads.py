@@ -32,7 +32,7 @@ def _state(sim) -> np.ndarray:
 
 
 def _run(threads: int, steps: int = 60, **kw) -> tuple[np.ndarray, ringplug.Patch]:
-    p = ringplug.Patch(N=N, tau0=0.3, seed=3, threads=threads, progress=False, **kw)
+    p = ringplug.Patch(N=N, seed=3, threads=threads, progress=False, **kw)
     p.sim.steps(steps)
     return _state(p.sim), p
 
@@ -63,7 +63,7 @@ def test_same_bits_for_any_thread_count_above_the_prefetch_size(gravity):
     one (the contact counts, list builds and streaming sums agree too)."""
     runs = []
     for nt in (1, 2):
-        p = ringplug.Patch(N=40000, tau0=0.3, seed=8, threads=nt, progress=False,
+        p = ringplug.Patch(N=40000, seed=8, threads=nt, progress=False,
                            gravity=gravity, gravity_every=5)
         p.sim.steps(12)
         runs.append((_state(p.sim), p.contacts.impacts, p.contacts.builds,
@@ -88,7 +88,7 @@ def test_own_acceleration_reset_same_bits_as_rebound(kw):
     module with G = 0 sets every acceleration to +0.0 (0 - 0*dx*m is +0.0 for finite
     separations), exactly what the own reset writes, so the two paths must give the
     same bits: contacts (exact operator or force) then act on the same zeros."""
-    kw = {**kw, "gravity": "none", "N": N, "tau0": 0.3, "seed": 4, "threads": 2,
+    kw = {**kw, "gravity": "none", "N": N, "seed": 4, "threads": 2,
           "progress": False}
     own = ringplug.Patch(**kw)
     ref = ringplug.Patch(**kw)
@@ -112,7 +112,7 @@ def test_folded_copy_loop_same_bits_as_the_operators(threads, gravity):
     drifted position before the update and are not folded."""
     runs = {}
     for fold in (True, False):
-        p = ringplug.Patch(N=N, tau0=0.3, seed=5, threads=threads, progress=False,
+        p = ringplug.Patch(N=N, seed=5, threads=threads, progress=False,
                            gravity=gravity, gravity_every=50)
         p.contacts.fold = fold
         assert p.contacts.fold is fold
@@ -136,7 +136,7 @@ def test_folded_rejection_same_bits_as_the_operators_pass(threads, gravity):
     at the top of the first chunk are pending."""
     runs = {}
     for from_n in (0, 10**9):
-        p = ringplug.Patch(N=6000, tau0=0.3, seed=6, threads=threads, progress=False,
+        p = ringplug.Patch(N=6000, seed=6, threads=threads, progress=False,
                            gravity=gravity, gravity_every=50)
         p.contacts.fold_rejection_from = from_n
         assert p.contacts.fold_rejection_from == from_n
@@ -152,7 +152,7 @@ def test_folded_rejection_same_bits_as_the_operators_pass(threads, gravity):
 
 
 def test_fold_rejection_from_refuses_bad_values():
-    p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
+    p = ringplug.Patch(N=200, seed=1, progress=False)
     assert p.contacts.fold_rejection_from == 0   # the default (contact_copy.h)
     for bad in (-1, 1.5, True, "3"):
         with pytest.raises(ValueError, match="fold_rejection_from"):
@@ -164,7 +164,7 @@ def _stirred(threads: int, blocks_from: int, sigma: float, gravity: str = "none"
     """A ring patch in the cache order (unless not ``sort``), stirred by random
     velocities of ``sigma`` (m/s) per component, with the exact operator's sweeps in
     blocks from ``blocks_from`` particles on (Contacts.sweep_blocks_from)."""
-    p = ringplug.Patch(N=N, tau0=0.3, seed=3, threads=threads, progress=False,
+    p = ringplug.Patch(N=N, seed=3, threads=threads, progress=False,
                        gravity=gravity, **kw)
     p.contacts.sweep_blocks_from = blocks_from
     assert p.contacts.sweep_blocks_from == blocks_from
@@ -264,7 +264,7 @@ def test_blocked_sweeps_report_a_pass_through():
 
 
 def test_sweep_blocks_from_refuses_bad_values():
-    p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
+    p = ringplug.Patch(N=200, seed=1, progress=False)
     assert p.contacts.sweep_blocks_from == 8192   # the default (csrc/contact.c)
     for bad in (-1, 1.5, True, "3"):
         with pytest.raises(ValueError, match="sweep_blocks_from"):
@@ -305,7 +305,7 @@ def test_boundary_handover_same_bits_as_rebound_wrap():
     contacts (exact operator) and streaming sums on 2 threads must give the same bits
     both ways, with azimuthal wraps in the run, and the boundary must read "shear"
     after steps() and integrate()."""
-    kw = {"N": N, "tau0": 0.3, "seed": 6, "threads": 2, "progress": False}
+    kw = {"N": N, "seed": 6, "threads": 2, "progress": False}
     own, ref = ringplug.Patch(**kw), ringplug.Patch(**kw)
     steps = 60
     own.sim.steps(steps)
@@ -361,7 +361,7 @@ def test_boundary_handover_radial_wrap_same_bits():
 
 def test_threads_setting_and_default(monkeypatch):
     """The setting reaches the simulation; 0 is OMP_NUM_THREADS if set, else 1."""
-    p = ringplug.Patch(N=200, tau0=0.1, seed=1, progress=False)
+    p = ringplug.Patch(N=200, seed=1, progress=False)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     assert set_threads(p.sim, 0) == 1
     enabled = "without OpenMP" not in openmp_info()
@@ -399,7 +399,7 @@ def test_diagnostics_kernels_same_bits(monkeypatch):
 
 
 def _child_steps(q) -> None:
-    p = ringplug.Patch(N=N, tau0=0.3, seed=2, threads=2, progress=False)
+    p = ringplug.Patch(N=N, seed=2, threads=2, progress=False)
     p.sim.steps(5)
     q.put(p.sim.steps_done)
 
