@@ -823,7 +823,9 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
             "differ), their ratio and agreement, the CPU times and speed-up, and a "
             "figure of the time series overlaid.  Scenes stock REBOUND cannot "
             "represent (kappa != Omega, nu^2 <= 0) are refused.  Without CONFIG, the "
-            "built-in default scene of 'ringplug run'."
+            "built-in default scene of 'ringplug run'.  Exit status: 0 when every "
+            "quantity agrees, 1 when one or more do not (named on stderr; the table's "
+            "'agree' column), 2 for a refused input."
         ),
     )
     p.add_argument("config", nargs="?", help="TOML configuration file")
@@ -875,6 +877,12 @@ def _add_crosscheck(sub: argparse._SubParsersAction) -> None:
         print(result.table)
         for path in result.files.values():
             print(f"# wrote {path}", file=sys.stderr)
+        off = [r["quantity"] for r in result.rows if not r["within_allowance"]]
+        if off:   # a script or CI job must see a disagreement, as with diff's status 1
+            print(f"ringplug crosscheck: {', '.join(off)} "
+                  f"disagree{'s' if len(off) == 1 else ''} beyond max(3 sigma, the "
+                  "allowance): exit status 1", file=sys.stderr)
+            return 1
         return 0
 
     p.set_defaults(func=run)

@@ -103,14 +103,40 @@ def test_cli_with_a_given_scheduler_runs_and_prints_the_table(tmp_path, capsys) 
                       dashboard_address=":0") as cluster:
         code = cli.main(["crosscheck", str(cfg), "--scheduler", cluster.scheduler_address,
                          "--impact-threshold", "0.2"])
-    assert code == 0
     cap = capsys.readouterr()
     out = cap.out
     assert "omega_c_both" in out and "0.2 Omega rp" in out
+    # the exit status says whether every quantity agreed (a scripted check needs it):
+    # 1 exactly when the table's agree column has a NO, the quantities named on stderr
+    rows = [line.split() for line in out.splitlines() if line and not line.startswith("#")]
+    off = [r[0] for r in rows[1:] if r[13] == "NO"]   # the agree column
+    assert code == (1 if off else 0)
+    assert all(q in cap.err for q in off)
     # before it starts, the cost of both codes (a bare crosscheck once ran ~25 CPU-min
     # without saying so)
     assert "of CPU in ringplug and" in cap.err and "in stock REBOUND" in cap.err
     assert (tmp_path / "tiny-crosscheck" / "crosscheck.png").exists()
+
+
+def test_cli_exit_status_is_1_when_a_quantity_disagrees(tmp_path, capsys, monkeypatch) -> None:
+    """The status follows the rows: one row off its allowance gives 1 and its name on
+    stderr (the comparison itself replaced by rows as crosscheck returns them)."""
+    import importlib
+
+    cc = importlib.import_module("ringplug.crosscheck")   # the module, not the function
+
+    def rows(off: set[str]) -> cc.CrosscheckResult:
+        return cc.CrosscheckResult(
+            rows=[{"quantity": q, "within_allowance": q not in off} for q in ("c_z", "T_g")],
+            cpu={}, notes=[], runs=[], table="the table", files={})
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("box_x = 40.0\nbox_y = 40.0\ntau0 = 0.1\norbits = 0.5\noutput_every = 1000.0\n")
+    for off, status in ((set(), 0), ({"T_g"}, 1)):
+        monkeypatch.setattr(cc, "crosscheck", lambda *a, off=off, **k: rows(off))
+        assert cli.main(["crosscheck", str(cfg), "-o", str(tmp_path / "o")]) == status
+        err = capsys.readouterr().err
+        assert ("T_g disagrees" in err) == bool(off) and "c_z" not in err
 
 
 # ------------------------------------------------------------ the stock equivalent
