@@ -818,7 +818,8 @@ def crosscheck(config: PatchConfig | Mapping[str, Any], output_dir: str | os.Pat
     cpu["speedup"] = cpu["rebound_s"] / cpu["ringplug_s"] if cpu["ringplug_s"] > 0 else math.nan
     r0 = runs[0]
     header = (f"ringplug crosscheck: N = {r0['N']}, box {probe.lx:g} x {probe.ly:g} m, "
-              f"tau0 = {cfg.tau0:g}, eps_n = {_eps_text(cfg)}, gravity = {cfg.gravity}, "
+              + (f"tau0 = {cfg.tau0:g}, " if cfg.N is None else "N given (tau0 not used), ")
+              + f"eps_n = {_eps_text(cfg)}, gravity = {cfg.gravity}, "
               f"{r0['steps']} steps of {cfg.dt:g} s ({r0['steps'] * cfg.dt / r0['period']:.3g} "
               f"orbits), seeds {cfg.seed}..{cfg.seed + seeds - 1}")
     result = CrosscheckResult(rows=rows, cpu=cpu, notes=notes, runs=list(runs), window=window)

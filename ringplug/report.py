@@ -264,7 +264,9 @@ def scene_text(config: Mapping[str, Any], n_particles: int | None = None,
         theta = f"theta = {c['theta']:g}, " if c.get("frequencies") is None and not \
             c.get("preset") and c.get("GM") is None else ""
         eps = eps_text(c.get("eps_n"), short=True)
-        return (f"{theta}tau0 = {c.get('tau0', math.nan):g}, eps = {eps}, "
+        fill = (f"tau0 = {c.get('tau0', math.nan):g}, " if c.get("N") is None
+                else "")   # N given: tau0 was not used (N follows)
+        return (f"{theta}{fill}eps = {eps}, "
                 f"{grav_text}" + (f", N = {n}" if n is not None else ""))
     lx, ly = box_size(c)
     length = orbits if orbits is not None else c.get("orbits")
