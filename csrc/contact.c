@@ -1825,14 +1825,17 @@ static int rp_sweep_failed(const struct rp_sweep_out* out, size_t n){
 
 /* Both sweeps (see rp_sweep_plan): out[k] for block k, out[nb] for the far
  * entries.  Called inside a parallel region of the operator (the blocks of one
- * parity shared by the static schedule, the far entries on one thread, a barrier
+ * parity handed out to the threads one by one, the far entries on one thread, a barrier
  * after each), or outside any (OpenMP's constructs then run on the calling
  * thread): the same pairs in the same order.  Returns 0, or -1 after the phase
  * in which a block failed (every thread returns). */
 static int rp_sweeps(const struct rp_sweep* w, struct rp_sweep_out* out){
     const size_t N = w->N, B = w->B, nb = w->nb;
+    /* the blocks of a phase handed out one at a time: their pairs differ in number,
+     * and a thread may run slower than the other (threads.h, rp_split); which thread
+     * sweeps a block does not change its operations */
     for (size_t ph = 0; ph < 2; ph++){
-        #pragma omp for schedule(static)
+        #pragma omp for schedule(dynamic, 1)
         for (size_t k = ph; k < nb; k += 2){
             rp_sweep_rows_fwd(w, k*B, (k + 1)*B < N ? (k + 1)*B : N, &out[k]);
         }
@@ -1842,7 +1845,7 @@ static int rp_sweeps(const struct rp_sweep* w, struct rp_sweep_out* out){
     if (w->s->n_far > 0) rp_sweep_far(w, &out[nb]);
     if (out[nb].err.code) return -1;
     for (size_t ph = 2; ph-- > 0;){
-        #pragma omp for schedule(static)
+        #pragma omp for schedule(dynamic, 1)
         for (size_t k = ph; k < nb; k += 2){
             rp_sweep_rows_bwd(w, k*B, (k + 1)*B < N ? (k + 1)*B : N, &out[k]);
         }

@@ -475,6 +475,7 @@ static void rp_handover_restore(struct reb_simulation* r, struct rp_own_head* h,
 
 struct rp_ghill_state {
     struct rp_own_head own;   /* first: rp_own_fields */
+    struct rp_split split;    /* the two loops' chunks per thread (threads.h) */
 };
 typedef char rp_ghill_own_first[offsetof(struct rp_ghill_state, own) == 0 ? 1 : -1];
 
@@ -486,6 +487,40 @@ static void rp_ghill_free(void* p){
     struct rp_ghill_state* g = p;
     if (g) free(g->own.record);
     free(g);
+}
+
+/* ghill's particle chunks per thread (rp_split, threads.h): the team size they are
+ * for, up to cap + 1 bounds in bounds[] (0 .. N); 0 when the loops do not use one
+ * (one thread, or not stepped with more yet); -1 if r's integrator is not ghill. */
+int rp_ghill_chunks(struct reb_simulation* r, size_t* bounds, int cap){
+    if (r == NULL || r->integrator.state == NULL
+        || r->integrator.callbacks.step != rp_ghill_step) return -1;
+    const struct rp_split* s = &((struct rp_ghill_state*)r->integrator.state)->split;
+    if (s->n == 0 || s->team < 2 || s->n != (size_t)r->N) return 0;
+    for (int t = 0; t <= s->team && t <= cap; t++) bounds[t] = s->bound[t];
+    return s->team;
+}
+
+/* For tests: hold ghill's chunks at bounds[0 .. team] (0 = bounds[0] <= ... <=
+ * bounds[team] = N) while the team size and N stay; team 0 lets them follow the
+ * threads' speeds again.  Returns 0, or -1 (not ghill, or bounds not valid). */
+int rp_ghill_hold_chunks(struct reb_simulation* r, const size_t* bounds, int team){
+    if (r == NULL || r->integrator.state == NULL
+        || r->integrator.callbacks.step != rp_ghill_step) return -1;
+    struct rp_split* s = &((struct rp_ghill_state*)r->integrator.state)->split;
+    if (team == 0){
+        s->held = 0;
+        return 0;
+    }
+    const size_t N = (size_t)r->N;
+    if (team < 2 || team > RP_SPLIT_MAX || bounds[0] != 0 || bounds[team] != N) return -1;
+    for (int t = 0; t < team; t++) if (bounds[t] > bounds[t + 1]) return -1;
+    s->n = N;
+    s->team = team;
+    for (int t = 0; t <= team; t++) s->bound[t] = bounds[t];
+    for (int t = 0; t < team; t++) s->rate[t] = 0.;
+    s->held = 1;
+    return 0;
 }
 
 static void rp_ghill_synchronize(struct reb_simulation* r, void* state){
@@ -619,11 +654,13 @@ struct rp_last_region {
     size_t N;
     struct rp_last_loop L;
     int known, pf;
+    struct rp_split* split;   /* the threads' chunks (threads.h) */
 };
 
 static void rp_ghill_last_region(const struct rp_last_region* in, int* sane_out,
                                  uint64_t* cross_z_out, uint64_t* cross_x_out){
     RP_PROF(5, 1);
+    const double t0 = rp_split_clock();
     struct reb_particle* const ps = in->ps;
     /* private copies: the stores to the particles cannot alias them */
     const struct rp_flow f = *in->L.f;
@@ -633,9 +670,9 @@ static void rp_ghill_last_region(const struct rp_last_region* in, int* sane_out,
     const double* const record = L.record;
     int sane = 1;
     uint64_t cross_z = 0, cross_x = 0;
-    /* libgomp's static split by hand: every thread keeps its first loop's particles */
+    /* the first loop's split (rp_split): every thread keeps its particles */
     size_t lo, hi;
-    rp_static_range(in->N, &lo, &hi);
+    rp_split_range(in->split, in->N, &lo, &hi);
     if (known && record && !L.add && pf){
         rp_ghill_last_run(ps, lo, hi, &L, &sane, &cross_z, &cross_x, 1, 0, 1, 1);
     }else if (known && record && !L.add){
@@ -649,6 +686,7 @@ static void rp_ghill_last_region(const struct rp_last_region* in, int* sane_out,
                           record != NULL, pf);
     }
     RP_PROF(5, 2);
+    rp_split_work(in->split, t0);
     *sane_out &= sane;
     *cross_z_out += cross_z;
     *cross_x_out += cross_x;
@@ -663,6 +701,7 @@ struct rp_first_region {
     const struct rp_contacts_copy* copy;
     int common, common_g, pf;          /* the usual steps' loops (rp_ghill_step) */
     int reset;                         /* the loop zeroes the accelerations (rp_own_reset) */
+    struct rp_split* split;            /* the threads' chunks (threads.h) */
 };
 
 /* ghill's first loop on the calling thread's static chunk (all particles outside a
@@ -670,6 +709,7 @@ struct rp_first_region {
 static void rp_ghill_first_region(const struct rp_first_region* in,
                                   struct rp_contacts_copy_sums* out){
     RP_PROF(2, 1);
+    const double t0 = rp_split_clock();
     struct reb_particle* const ps = in->ps;
     const size_t N = in->N;
     const struct rp_flow* const fp = in->f;
@@ -679,8 +719,8 @@ static void rp_ghill_first_region(const struct rp_first_region* in,
     double rmax = 0., v2max = 0., u2max = 0.;
     int ok = 1, radius_changed = 0;
     uint64_t rows_pending = 0;
-    /* By hand, in blocks from the top down, the static schedule's chunk [lo, hi)
-     * of this thread: after each block its rows get the operator's free-flight
+    /* By hand, in blocks from the top down, this thread's chunk [lo, hi) of the split
+     * (rp_split, threads.h): after each block its rows get the operator's free-flight
      * rejection (contact_copy.h), in a loop of their own (the drift loop stays
      * lean), rows with a partner in a later chunk left pending.  Downwards: the
      * partners j > i of a row are copied by then, and the last loop, which runs
@@ -689,7 +729,7 @@ static void rp_ghill_first_region(const struct rp_first_region* in,
      * its data still in L2; any order gives the same bits: each iteration
      * touches its own particle, the reductions are max, &, | and integer +). */
     size_t lo, hi;
-    rp_static_range(N, &lo, &hi);
+    rp_split_range(in->split, N, &lo, &hi);
     for (size_t b1 = hi; b1 > lo; b1 = b1 - lo > RP_COPY_BLOCK ? b1 - RP_COPY_BLOCK : lo){
         const size_t b0 = b1 - lo > RP_COPY_BLOCK ? b1 - RP_COPY_BLOCK : lo;
         if (common && pf){
@@ -715,6 +755,7 @@ static void rp_ghill_first_region(const struct rp_first_region* in,
         }
     }
     RP_PROF(2, 2);
+    rp_split_work(in->split, t0);
     *out = (struct rp_contacts_copy_sums){rmax, v2max, u2max, ok, radius_changed, rows_pending};
 }
 
@@ -755,8 +796,9 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     const int pf = N >= RP_PREFETCH_FROM;
     RP_PROF(8, 0);
     RP_PROF(2, 0);
+    rp_split_begin(&g->split, N, nt);
     const struct rp_first_region first = {ps, N, &f, fold.start, &copy, common, common_g, pf,
-                                          reset};
+                                          reset, &g->split};
     /* With one thread the region's body is called directly: libgomp allocates and
      * frees a team for every parallel region, its if clause false or not. */
     struct rp_contacts_copy_sums copied;
@@ -816,7 +858,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
     const struct rp_last_region last = {ps, N, {&f, kick, copy.add, &wrap, handover,
                                                 {quiet[0], quiet[1], quiet[2]}, record,
                                                 fold.mark, fold.half_Lx, fold.half_Lz},
-                                        known, pf};
+                                        known, pf, &g->split};
     if (nt > 1){
         #pragma omp parallel num_threads(nt) reduction(&:sane) reduction(+:cross_z, cross_x)
         rp_ghill_last_region(&last, &sane, &cross_z, &cross_x);
@@ -824,6 +866,7 @@ static void rp_ghill_step(struct reb_simulation* r, void* state){
         rp_ghill_last_region(&last, &sane, &cross_z, &cross_x);
     }
     RP_PROF(5, 3);
+    rp_split_update(&g->split);
     rp_streaming_fold_tested(&fold, cross_z, cross_x);
     RP_PROF(8, 3);
     r->t += 0.5*dt;

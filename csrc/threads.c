@@ -100,3 +100,68 @@ int rp_sim_set_threads(struct reb_simulation* r, int threads){
     }
     return n;
 }
+
+/* ------------------------------------------------------------ rp_split --- */
+
+static void rp_split_static(struct rp_split* s, size_t n, int team){
+    s->n = n;
+    s->team = team;
+    const size_t q = n/(size_t)team, rem = n%(size_t)team;
+    for (int t = 0; t <= team; t++){
+        const size_t u = (size_t)t;
+        s->bound[t] = u*q + (u < rem ? u : rem);
+        if (t < team) s->rate[t] = 0.;
+    }
+}
+
+void rp_split_begin(struct rp_split* s, size_t n, int nt){
+    if (s == NULL) return;
+    if (nt < 2 || nt > RP_SPLIT_MAX){
+        s->n = 0;   /* the loops split statically */
+        s->team = 0;
+        return;
+    }
+    if (s->n != n || s->team != nt){
+        rp_split_static(s, n, nt);
+        s->held = 0;
+    }
+    for (int t = 0; t < nt; t++) s->work[t] = 0.;
+}
+
+void rp_split_update(struct rp_split* s){
+    if (s == NULL || s->n == 0 || s->team < 2 || s->held) return;
+    const int team = s->team;
+    const size_t n = s->n;
+    double sum = 0.;
+    for (int t = 0; t < team; t++){
+        const double items = (double)(s->bound[t + 1] - s->bound[t]);
+        const double w = s->work[t];
+        /* a thread without work or time measured keeps its rate */
+        if (items > 0. && w > 0.){
+            const double r = items/w;
+            s->rate[t] = s->rate[t] > 0. ? s->rate[t] + 0.125*(r - s->rate[t]) : r;
+        }
+        if (!(s->rate[t] > 0.)) return;   /* not every thread measured yet */
+        sum += s->rate[t];
+    }
+    /* chunks proportional to the rates, bounds on multiples of RP_SPLIT_ALIGN,
+     * each chunk at least one of them (when n allows) */
+    const size_t a = RP_SPLIT_ALIGN, min_chunk = n >= (size_t)team*a ? a : 0;
+    double acc = 0.;
+    size_t prev = 0;
+    for (int t = 1; t < team; t++){
+        acc += s->rate[t - 1];
+        size_t b = (size_t)(acc/sum*(double)n/(double)a + 0.5)*a;
+        const size_t lo = prev + min_chunk, hi = n - (size_t)(team - t)*min_chunk;
+        b = b < lo ? lo : (b > hi ? hi : b);
+        /* the rates are averages of noisy timings: a bound moves by two steps of
+         * the alignment or more (or off the first, unaligned, static split) */
+        const size_t old = s->bound[t];
+        const size_t d = b > old ? b - old : old - b;
+        if (d >= 2*a || old % a != 0){
+            s->bound[t] = b;
+            s->moves++;
+        }
+        prev = s->bound[t];
+    }
+}

@@ -65,4 +65,81 @@ static inline void rp_static_range(size_t n, size_t* lo, size_t* hi){
     *hi = *lo + q + (t < rem ? 1u : 0u);
 }
 
+
+/* A split of a loop's n items into one contiguous chunk per thread that follows
+ * the threads' measured speeds.  On a virtual machine the host may give one
+ * virtual CPU a fraction of a core for seconds (on the 2-vCPU AMD VM of
+ * 2026-12-18 one often ran at ~62 % of the other), and on a laptop with
+ * performance and efficiency cores the threads differ for good: with the
+ * static split every step waits for the slowest thread.  ghill's two particle
+ * loops (hill.c) take their chunks from the integrator's rp_split: each thread
+ * adds the seconds of its own work to work[t] (rp_split_work), and after the
+ * step rp_split_update moves the bounds towards chunks proportional to the
+ * threads' rates (an average over ~8 steps, bounds on multiples of 64 items),
+ * so both loops keep giving every thread the same particles (its cache).  The
+ * results do not depend on the bounds: each iteration of those loops touches
+ * its own particle and their reductions are exact in any grouping (the same
+ * bits as one thread, tested).  No state is shared between simulations. */
+#define RP_SPLIT_MAX 64
+#define RP_SPLIT_ALIGN 64
+
+struct rp_split {
+    size_t n;                        /* items the bounds are for (0: not set) */
+    int team;                        /* threads they are for */
+    size_t bound[RP_SPLIT_MAX + 1];  /* thread t's chunk: [bound[t], bound[t + 1]) */
+    double rate[RP_SPLIT_MAX];       /* items per second of each thread, averaged */
+    double work[RP_SPLIT_MAX];       /* this step's seconds of work of each thread */
+    long moves;                      /* bound changes made (diagnostics) */
+    int held;                        /* 1: the bounds stay as set (rp_ghill_hold_chunks) */
+};
+
+/* Before a step's loops over n items on nt threads (serial): bounds for them
+ * (the static split when n or nt changed, or for nt > RP_SPLIT_MAX: the
+ * loops then split statically), this step's work cleared. */
+void rp_split_begin(struct rp_split* s, size_t n, int nt);
+
+/* After the step's loops (serial): the rates updated from the work measured,
+ * the bounds moved. */
+void rp_split_update(struct rp_split* s);
+
+/* The calling thread's chunk [*lo, *hi) of the split's n items inside a
+ * parallel region of the split's team; otherwise (another n or team size, or
+ * s NULL) rp_static_range. */
+static inline void rp_split_range(const struct rp_split* s, size_t n, size_t* lo, size_t* hi){
+#ifdef RP_OPENMP
+    const int team = omp_get_num_threads();
+    if (s != NULL && s->n == n && s->team == team && team > 1){
+        const int t = omp_get_thread_num();
+        *lo = s->bound[t];
+        *hi = s->bound[t + 1];
+        return;
+    }
+#else
+    (void)s;
+#endif
+    rp_static_range(n, lo, hi);
+}
+
+/* Wall-clock seconds (for rp_split_work; 0 without OpenMP). */
+static inline double rp_split_clock(void){
+#ifdef RP_OPENMP
+    return omp_get_wtime();
+#else
+    return 0.;
+#endif
+}
+
+/* Add the calling thread's seconds of work since t0 (from rp_split_clock) to
+ * the split's work of this step, inside a parallel region of its team. */
+static inline void rp_split_work(struct rp_split* s, double t0){
+#ifdef RP_OPENMP
+    if (s != NULL && s->team == omp_get_num_threads()){
+        s->work[omp_get_thread_num()] += omp_get_wtime() - t0;
+    }
+#else
+    (void)s;
+    (void)t0;
+#endif
+}
+
 #endif

@@ -35,7 +35,7 @@ import rebound
 from . import checks
 from ._lib import lib
 
-__all__ = ["MAX_THREADS", "openmp_info", "set_threads", "threads_of"]
+__all__ = ["MAX_THREADS", "openmp_info", "set_threads", "thread_chunks", "threads_of"]
 
 MAX_THREADS = 1024
 """Largest accepted thread setting."""
@@ -48,6 +48,11 @@ lib.rp_openmp_enabled.restype = ctypes.c_int
 lib.rp_openmp_enabled.argtypes = []
 lib.rp_threads_resolve.restype = ctypes.c_int
 lib.rp_threads_resolve.argtypes = [ctypes.c_int]
+lib.rp_ghill_chunks.restype = ctypes.c_int
+lib.rp_ghill_chunks.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t), ctypes.c_int]
+lib.rp_ghill_hold_chunks.restype = ctypes.c_int
+lib.rp_ghill_hold_chunks.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t),
+                                     ctypes.c_int]
 
 
 def set_threads(sim: rebound.Simulation, threads: int | None) -> int:
@@ -80,6 +85,45 @@ def threads_of(sim: rebound.Simulation) -> int:
     """The number of threads ringplug's loops use for ``sim`` (1 without OpenMP)."""
     checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
     return int(lib.rp_sim_threads(ctypes.addressof(sim)))
+
+
+def thread_chunks(sim: rebound.Simulation) -> list[tuple[int, int]]:
+    """The particles each thread takes in ``ghill``'s two loops, as ``[lo, hi)`` index
+    ranges of ``sim.particles``, one per thread (empty on one thread or before a step).
+
+    ghill's loops give each thread one contiguous chunk, the same in both loops (its
+    particles stay in its core's cache), sized by the threads' measured speeds: after
+    every step the bounds move towards chunks proportional to each thread's particles
+    per second (averaged over ~8 steps, on multiples of 64 particles).  A thread on a
+    slower core (a host that gives a virtual CPU part of a core, a laptop's efficiency
+    cores) then gets fewer particles instead of holding the other up at every step.
+    The results do not depend on the chunks (tests/test_threads.py).
+
+    Parameters
+    ----------
+    sim : rebound.Simulation
+        A simulation integrated with ``ghill``.
+
+    Returns
+    -------
+    list of (int, int)
+    """
+    checks.instance("sim", sim, rebound.Simulation, "a rebound.Simulation")
+    bounds = (ctypes.c_size_t * (MAX_THREADS + 1))()
+    team = int(lib.rp_ghill_chunks(ctypes.addressof(sim), bounds, MAX_THREADS))
+    if team < 0:
+        raise ValueError(f"thread_chunks needs the 'ghill' integrator, not "
+                         f"{str(sim.integrator)!r}")
+    return [(int(bounds[t]), int(bounds[t + 1])) for t in range(team)]
+
+
+def _hold_chunks(sim: rebound.Simulation, bounds: list[int] | None) -> None:
+    """For tests: hold ghill's chunks at ``bounds`` (0, ..., N; one more than the
+    threads), or let them follow the threads' speeds again (None)."""
+    arr = (ctypes.c_size_t * (len(bounds) if bounds else 1))(*(bounds or [0]))
+    team = len(bounds) - 1 if bounds else 0
+    if lib.rp_ghill_hold_chunks(ctypes.addressof(sim), arr, team) != 0:
+        raise ValueError(f"bounds {bounds} are not 0 <= ... <= N = {sim.N} for ghill")
 
 
 def openmp_info() -> str:

@@ -19,7 +19,7 @@ from conftest import shear_box_sim
 import ringplug
 from ringplug import diagnostics
 from ringplug.gravity import cutoff_accelerations
-from ringplug.threads import openmp_info, set_threads, threads_of
+from ringplug.threads import _hold_chunks, openmp_info, set_threads, thread_chunks, threads_of
 
 N = 3000
 
@@ -53,6 +53,54 @@ def test_same_bits_for_any_thread_count(kw):
         assert p.contacts.builds == p1.contacts.builds
         for k, v in p1.streaming.get_state().items():   # the per-step crossing sums
             assert np.array_equal(v, p.streaming.get_state()[k]), k
+
+
+@pytest.mark.parametrize("gravity", ["none", "cutoff"])
+def test_same_bits_whatever_the_threads_chunks(gravity):
+    """ghill's two loops give each thread a chunk sized by the threads' speeds
+    (threads.thread_chunks): chunks held lopsided on 2 and 3 threads (one thread with
+    64 particles, the other nearly all) and chunks left to follow the timings give the
+    bits of one thread."""
+    if not ringplug.threads.lib.rp_openmp_enabled():
+        pytest.skip("built without OpenMP")
+    one, p1 = _run(1, gravity=gravity)
+    for bounds in ([0, 64, N], [0, N - 64, N], [0, 64, 128, N], None):
+        nt = len(bounds) - 1 if bounds else 2
+        p = ringplug.Patch(N=N, seed=3, threads=nt, progress=False, gravity=gravity)
+        p.sim.steps(1)
+        if bounds:
+            _hold_chunks(p.sim, bounds)
+        p.sim.steps(59)
+        if bounds:
+            assert thread_chunks(p.sim) == list(zip(bounds[:-1], bounds[1:], strict=True))
+        assert np.array_equal(one, _state(p.sim)), f"chunks {bounds} differ from 1 thread"
+        assert p.contacts.impacts == p1.contacts.impacts
+
+
+def test_thread_chunks_cover_the_particles_on_whole_blocks():
+    """The chunks ghill's loops use: none on one thread; on 2 and 3 threads contiguous
+    ranges covering 0 .. N, inner bounds on multiples of 64 once they have moved, no
+    chunk empty; refused for another integrator and for bounds out of order."""
+    p = ringplug.Patch(N=N, seed=3, threads=1, progress=False)
+    p.sim.steps(3)
+    assert thread_chunks(p.sim) == []
+    for nt in (2, 3):
+        set_threads(p.sim, nt)
+        p.sim.steps(40)
+        chunks = thread_chunks(p.sim)
+        if not ringplug.threads.lib.rp_openmp_enabled():
+            assert chunks == []
+            continue
+        assert len(chunks) == nt and chunks[0][0] == 0 and chunks[-1][1] == N
+        assert all(a[1] == b[0] for a, b in zip(chunks[:-1], chunks[1:], strict=True))
+        assert all(hi - lo >= 64 for lo, hi in chunks)
+        static = [round(N * t / nt) for t in range(1, nt)]   # before the first move
+        assert all(hi % 64 == 0 or hi in static for _, hi in chunks[:-1])
+    with pytest.raises(ValueError, match="not 0 <= ... <= N"):
+        _hold_chunks(p.sim, [0, 2000, 1000, N])
+    sim = shear_box_sim()
+    with pytest.raises(ValueError, match="'ghill' integrator"):
+        thread_chunks(sim)
 
 
 @pytest.mark.parametrize("gravity", ["none", "cutoff"])
