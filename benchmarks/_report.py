@@ -145,8 +145,11 @@ class CpuProbe:
             if q.stdout.readline().strip() != "ready":
                 raise RuntimeError("CpuProbe: a probe process did not start")
 
-    def rates(self) -> list[float]:
-        """Each CPU's loop iterations per second, all CPUs busy at once."""
+    def rates(self, settle: float = 0.05) -> list[float]:
+        """Each CPU's loop iterations per second, all CPUs busy at once, after
+        ``settle`` seconds of sleep (a libgomp thread of the caller's last parallel
+        region spins ~10-15 ms before it sleeps, and would take a probe's CPU)."""
+        time.sleep(settle)
         for q in self._procs:
             q.stdin.write("go\n")
             q.stdin.flush()

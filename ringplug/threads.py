@@ -12,6 +12,12 @@ Results do not depend on the thread count: every loop either writes only its own
 particle's data or sums in an order fixed by the particles alone, so a run with
 4 threads gives the same bits as a run with 1 (tests/test_threads.py).
 
+ghill's two particle loops give each thread one contiguous chunk of the particle
+array, the same in both loops, sized by the threads' measured speeds
+(`thread_chunks`): a thread on a slower core (a virtual CPU the host shares, a
+laptop's efficiency core) gets fewer particles rather than holding the other up at
+every step.  The chunks do not change the results either.
+
 Threads need cores of their own.  With GNU libgomp's default wait policy a thread
 that finishes a loop first spins for the other; on a machine whose cores are busy with
 other processes (load above the core count) 2 threads were measured 15-30x slower in
