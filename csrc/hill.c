@@ -660,7 +660,7 @@ struct rp_last_region {
 static void rp_ghill_last_region(const struct rp_last_region* in, int* sane_out,
                                  uint64_t* cross_z_out, uint64_t* cross_x_out){
     RP_PROF(5, 1);
-    const double t0 = rp_split_clock();
+    const double t0 = rp_split_clock(in->split);
     struct reb_particle* const ps = in->ps;
     /* private copies: the stores to the particles cannot alias them */
     const struct rp_flow f = *in->L.f;
@@ -709,7 +709,7 @@ struct rp_first_region {
 static void rp_ghill_first_region(const struct rp_first_region* in,
                                   struct rp_contacts_copy_sums* out){
     RP_PROF(2, 1);
-    const double t0 = rp_split_clock();
+    const double t0 = rp_split_clock(in->split);
     struct reb_particle* const ps = in->ps;
     const size_t N = in->N;
     const struct rp_flow* const fp = in->f;

@@ -120,11 +120,13 @@ static inline void rp_split_range(const struct rp_split* s, size_t n, size_t* lo
     rp_static_range(n, lo, hi);
 }
 
-/* Wall-clock seconds (for rp_split_work; 0 without OpenMP). */
-static inline double rp_split_clock(void){
+/* Wall-clock seconds for rp_split_work, when the split is in use (else 0: a
+ * one-thread step reads no clock). */
+static inline double rp_split_clock(const struct rp_split* s){
 #ifdef RP_OPENMP
-    return omp_get_wtime();
+    return s != NULL && s->team > 1 ? omp_get_wtime() : 0.;
 #else
+    (void)s;
     return 0.;
 #endif
 }
@@ -133,7 +135,7 @@ static inline double rp_split_clock(void){
  * the split's work of this step, inside a parallel region of its team. */
 static inline void rp_split_work(struct rp_split* s, double t0){
 #ifdef RP_OPENMP
-    if (s != NULL && s->team == omp_get_num_threads()){
+    if (s != NULL && s->team > 1 && s->team == omp_get_num_threads()){
         s->work[omp_get_thread_num()] += omp_get_wtime() - t0;
     }
 #else
