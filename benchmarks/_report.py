@@ -127,8 +127,8 @@ class CpuProbe:
     """How fast each CPU of this machine runs right now.
 
     On a virtual machine the host can give a virtual CPU a fraction of a core for
-    seconds at a time (on the 2-vCPU AMD VM of 2026-12-18 one or the other ran a
-    compute loop at ~27 % of the other's speed for seconds, then both at full speed):
+    seconds at a time (on the 2-vCPU AMD VM of 2026-12-18 a pinned C loop ran at
+    25-80 % of the other CPU's speed on one of them for seconds, then the other way):
     a two-thread timing taken then measures the host, not the code.  One process per
     CPU, pinned to it, waits on a pipe; `rates` has all of them run a pure-Python loop
     for ``seconds`` at the same time and returns each one's iterations per second, in

@@ -16,8 +16,7 @@ cannot show, CPU time otherwise):
   2-thread window) read within 15 % of one another on every CPU (the slowest reading
   >= 0.85 of the fastest: the CPUs equally fast and steady over the pair), and the
   median of those pairs is given beside the median of all (a host that slows one
-  virtual CPU for seconds makes a 2-thread window time the host: on the AMD VM of
-  2026-12-18 one CPU often ran at ~62 % of the other).
+  virtual CPU for seconds makes a 2-thread window time the host).
 * ``ceiling`` (with ``threads``): the same patch stepped on one thread by one
   process alone, then by two processes at once (started together).  Two independent
   processes share nothing but the machine (its memory bandwidth, caches, a host's SMT

@@ -646,7 +646,7 @@ RP_ALWAYS_INLINE void rp_ghill_last_run(struct reb_particle* ps, size_t lo, size
     }
 }
 
-/* ghill's last loop and what it needs, on the calling thread's static chunk (all
+/* ghill's last loop and what it needs, on the calling thread's chunk (rp_split; all
  * particles outside a parallel region); its reductions go into *sane (&), *cross_z
  * and *cross_x (+). */
 struct rp_last_region {
@@ -704,8 +704,8 @@ struct rp_first_region {
     struct rp_split* split;            /* the threads' chunks (threads.h) */
 };
 
-/* ghill's first loop on the calling thread's static chunk (all particles outside a
- * parallel region); its reductions in *out. */
+/* ghill's first loop on the calling thread's chunk (rp_split; all particles outside
+ * a parallel region); its reductions in *out. */
 static void rp_ghill_first_region(const struct rp_first_region* in,
                                   struct rp_contacts_copy_sums* out){
     RP_PROF(2, 1);

@@ -158,10 +158,7 @@ void rp_split_update(struct rp_split* s){
          * the alignment or more (or off the first, unaligned, static split) */
         const size_t old = s->bound[t];
         const size_t d = b > old ? b - old : old - b;
-        if (d >= 2*a || old % a != 0){
-            s->bound[t] = b;
-            s->moves++;
-        }
+        if (d >= 2*a || old % a != 0) s->bound[t] = b;
         prev = s->bound[t];
     }
 }

@@ -68,10 +68,10 @@ static inline void rp_static_range(size_t n, size_t* lo, size_t* hi){
 
 /* A split of a loop's n items into one contiguous chunk per thread that follows
  * the threads' measured speeds.  On a virtual machine the host may give one
- * virtual CPU a fraction of a core for seconds (on the 2-vCPU AMD VM of
- * 2026-12-18 one often ran at ~62 % of the other), and on a laptop with
- * performance and efficiency cores the threads differ for good: with the
- * static split every step waits for the slowest thread.  ghill's two particle
+ * virtual CPU a fraction of a core (on the 2-vCPU AMD VM of 2026-12-18 one
+ * thread of two ran at ~58 % speed for whole runs in 3 of 7 runs), and on a
+ * laptop with performance and efficiency cores the threads differ for good:
+ * with the static split every step waits for the slowest thread.  ghill's two particle
  * loops (hill.c) take their chunks from the integrator's rp_split: each thread
  * adds the seconds of its own work to work[t] (rp_split_work), and after the
  * step rp_split_update moves the bounds towards chunks proportional to the
@@ -89,7 +89,6 @@ struct rp_split {
     size_t bound[RP_SPLIT_MAX + 1];  /* thread t's chunk: [bound[t], bound[t + 1]) */
     double rate[RP_SPLIT_MAX];       /* items per second of each thread, averaged */
     double work[RP_SPLIT_MAX];       /* this step's seconds of work of each thread */
-    long moves;                      /* bound changes made (diagnostics) */
     int held;                        /* 1: the bounds stay as set (rp_ghill_hold_chunks) */
 };
 

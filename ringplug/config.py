@@ -390,11 +390,12 @@ def merge_overrides(base: dict[str, Any], overrides: dict[str, Any],
     (``Patch(config, tau0=0.3)`` sets the particle number by tau0 even where the
     config gives N).
     """
-    refuse_alternatives(overrides, where)
+    given = given_keys(overrides, set_only=True)   # None: not given
+    refuse_alternatives(given, where)
     merged = {**_flatten(base), **overrides}
     for a, b, _ in ALTERNATIVES:
-        for given, other in ((a, b), (b, a)):
-            if given in overrides and other not in overrides:
+        for key, other in ((a, b), (b, a)):
+            if key in given and other not in overrides:
                 merged.pop(other, None)
     return merged
 
@@ -433,9 +434,10 @@ def _written_whole(keys: set[str]) -> bool:
             and bool(keys & {"N", "tau0"}))
 
 
-def given_keys(data: dict[str, Any]) -> set[str]:
-    """The configuration keys a (possibly sectioned) mapping gives."""
-    return set(_flatten(data))
+def given_keys(data: dict[str, Any], *, set_only: bool = False) -> set[str]:
+    """The configuration keys a (possibly sectioned) mapping gives (``set_only``: those
+    whose value is not None, as in ``PatchConfig.to_dict()``, which holds every key)."""
+    return {k for k, v in _flatten(data).items() if not (set_only and v is None)}
 
 
 def load_config(path: str | os.PathLike) -> PatchConfig:

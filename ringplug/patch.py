@@ -129,8 +129,8 @@ _RESUME_MAY_CHANGE = {"orbits", "t_end", "threads"}
 def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
     where = "Patch(...)"
     if isinstance(config, dict):
-        # as a configuration file: both keys of a pair, or a body clash, refused
-        refuse_alternatives(given_keys(config), "Patch's config")
+        # as a configuration file: both keys of a pair set (not None), refused
+        refuse_alternatives(given_keys(config, set_only=True), "Patch's config")
     refuse_body_clash(set(overrides) | (given_keys(config) if isinstance(config, dict)
                                         else set()), where)
     if config is None:
