@@ -81,6 +81,8 @@ class PatchConfig:
         file, a dict or `ringplug.Patch`'s keywords with both are refused (so are
         ``t_end`` and ``orbits`` together); a keyword replaces the other of the
         config it overrides (``Patch({"N": 100}, tau0=0.2)`` fills to τ0 = 0.2).
+        A `PatchConfig` always holds a tau0 (default 0.05), so in one built with
+        N, and in its whole ``to_dict()``, N replaces it.
     box : {"T1", "T2"}
         T1: a 300 × 300 r box filled with particles; T2: a 3000 × 300 r box whose
         particles start in the central 300 r strip.
@@ -432,6 +434,13 @@ def _written_whole(keys: set[str]) -> bool:
               and f.default is not dataclasses.MISSING}
     return (always <= keys and bool(keys & {"t_end", "orbits"})
             and bool(keys & {"N", "tau0"}))
+
+
+def whole_config(data: dict[str, Any]) -> bool:
+    """Whether ``data`` holds every field of `PatchConfig` (``PatchConfig.to_dict()``):
+    there N and tau0, t_end and orbits are all present, the first of each pair, if set,
+    replacing the second, as in `PatchConfig` itself."""
+    return set(PatchConfig.__dataclass_fields__) - {"extra"} <= given_keys(data)
 
 
 def given_keys(data: dict[str, Any], *, set_only: bool = False) -> set[str]:

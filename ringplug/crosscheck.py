@@ -152,6 +152,8 @@ def unsupported(config: PatchConfig | Mapping[str, Any]) -> list[str]:
       has no stock equivalent.  (Psi > 0 needs kappa > 2 Omega, so it is refused
       with it.)
     * nu^2 <= 0: ``sei``'s vertical frequency OMEGAZ is a real, positive number.
+    * ``friction`` > 0: REBOUND's ``hardsphere`` resolution is frictionless (a normal
+      restitution only, no spins), so the two codes would not run the same physics.
     * ``integrator`` other than ringplug's: nothing to refuse; the REBOUND side is
       always ``sei``.
 
@@ -172,6 +174,10 @@ def unsupported(config: PatchConfig | Mapping[str, Any]) -> list[str]:
     if not f.nu2 > 0:
         reasons.append(f"nu^2 = {f.nu2:.6g} rad^2/s^2 <= 0: REBOUND's sei needs a real "
                        "vertical frequency OMEGAZ > 0")
+    if cfg.friction > 0:
+        reasons.append(f"friction = {cfg.friction:g}: REBOUND's hardsphere collisions are "
+                       "frictionless (a normal restitution only, no spins), so the two codes "
+                       "would not run the same physics; cross-check with friction = 0")
     return reasons
 
 

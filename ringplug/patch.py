@@ -48,6 +48,7 @@ from .config import (
     refuse_alternatives,
     refuse_body_clash,
     warn_if_far,
+    whole_config,
 )
 from .diagnostics import Box, impact_frequency, particle_state, snapshot
 from .gravity import CUTOFF_RP, check_cutoff
@@ -128,8 +129,9 @@ _RESUME_MAY_CHANGE = {"orbits", "t_end", "threads"}
 
 def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
     where = "Patch(...)"
-    if isinstance(config, dict):
-        # as a configuration file: both keys of a pair set (not None), refused
+    if isinstance(config, dict) and not whole_config(config):
+        # as a configuration file: both keys of a pair set (not None), refused; a whole
+        # PatchConfig.to_dict() holds both (its N, if set, replaces its tau0)
         refuse_alternatives(given_keys(config, set_only=True), "Patch's config")
     refuse_body_clash(set(overrides) | (given_keys(config) if isinstance(config, dict)
                                         else set()), where)

@@ -259,6 +259,7 @@ def test_self_gravity_maps_to_rebound_gravity_with_ghost_boxes(gravity, stock) -
     (dict(frequencies=[OMEGA, 0.9 * OMEGA, OMEGA]), "kappa = .* differs from Omega"),
     (dict(theta=0.7), "kappa = .* differs from Omega"),  # an oblate Saturn: kappa != Omega
     (dict(frequencies=[OMEGA, OMEGA, 0.0]), "OMEGAZ > 0"),
+    (dict(friction=0.5), "hardsphere collisions are frictionless"),
 ])
 def test_scenes_stock_rebound_cannot_represent_are_refused_with_the_reason(config, match,
                                                                            tmp_path) -> None:

@@ -491,9 +491,11 @@ def test_patch_refuses_both_keys_of_a_pair_and_a_keyword_replaces_its_partner() 
     assert p.t_end == pytest.approx(2.0 * p.period)
     q = Patch(PatchConfig(orbits=3.0), t_end=1e4, progress=False)
     assert q.t_end == 1e4
-    # None is not given: a whole to_dict() (every key, N = None) is no clash
+    # None is not given, and a whole to_dict() (every key) is the config it came from:
+    # N, if set, replaces its tau0, as in PatchConfig itself
     whole = PatchConfig(tau0=0.2).to_dict()
     assert whole["N"] is None and Patch(whole, progress=False).sim.N == by_tau0
+    assert Patch(PatchConfig(N=100, t_end=1e4).to_dict(), progress=False).sim.N == 100
     assert Patch(N=None, tau0=0.2, progress=False).sim.N == by_tau0
 
 
