@@ -11,7 +11,8 @@ cannot show, CPU time otherwise):
   between repeats).  Target: the paired
   median of 2 threads >= 1.8x one.  Needs an otherwise idle machine.  Each window is
   bracketed by a probe of every CPU's speed (``_report.CpuProbe``: a pinned
-  pure-Python loop on each CPU at once, 20 ms); a pair counts as "both CPUs at full
+  pure-Python loop on each CPU at once, 20 ms, after 50 ms asleep so that this
+  process's spinning libgomp thread has gone to sleep); a pair counts as "both CPUs at full
   speed" when its three probes (before the 1-thread window, between, after the
   2-thread window) read within 15 % of one another on every CPU (the slowest reading
   >= 0.85 of the fastest: the CPUs equally fast and steady over the pair), and the
