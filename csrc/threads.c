@@ -162,3 +162,24 @@ void rp_split_update(struct rp_split* s){
         prev = s->bound[t];
     }
 }
+
+/* For tests: the split's bounds after `steps` steps of n items on team threads whose
+ * speeds (items per second) are speed[t], each step's work being its chunk over its
+ * speed, from the static split; bounds_out gets team + 1 bounds.  Returns 0, or -1
+ * for a team outside 2 .. RP_SPLIT_MAX or a speed not > 0. */
+int rp_split_simulate(size_t n, int team, const double* speed, int steps, size_t* bounds_out){
+    if (team < 2 || team > RP_SPLIT_MAX) return -1;
+    for (int t = 0; t < team; t++) if (!(speed[t] > 0.)) return -1;
+    struct rp_split s;
+    memset(&s, 0, sizeof s);
+    for (int k = 0; k < steps; k++){
+        rp_split_begin(&s, n, team);
+        for (int t = 0; t < team; t++){
+            s.work[t] = (double)(s.bound[t + 1] - s.bound[t])/speed[t];
+        }
+        rp_split_update(&s);
+    }
+    if (steps <= 0) rp_split_begin(&s, n, team);
+    for (int t = 0; t <= team; t++) bounds_out[t] = s.bound[t];
+    return 0;
+}

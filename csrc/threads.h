@@ -101,6 +101,9 @@ void rp_split_begin(struct rp_split* s, size_t n, int nt);
  * the bounds moved. */
 void rp_split_update(struct rp_split* s);
 
+/* For tests: the bounds after `steps` steps on threads of the given speeds (threads.c). */
+int rp_split_simulate(size_t n, int team, const double* speed, int steps, size_t* bounds_out);
+
 /* The calling thread's chunk [*lo, *hi) of the split's n items inside a
  * parallel region of the split's team; otherwise (another n or team size, or
  * s NULL) rp_static_range. */

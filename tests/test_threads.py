@@ -77,6 +77,38 @@ def test_same_bits_whatever_the_threads_chunks(gravity):
         assert p.contacts.impacts == p1.contacts.impacts
 
 
+def _split_after(n: int, speeds: list[float], steps: int) -> list[int]:
+    import ctypes
+
+    lib = ringplug.threads.lib
+    lib.rp_split_simulate.restype = ctypes.c_int
+    lib.rp_split_simulate.argtypes = [ctypes.c_size_t, ctypes.c_int,
+                                      ctypes.POINTER(ctypes.c_double), ctypes.c_int,
+                                      ctypes.POINTER(ctypes.c_size_t)]
+    sp = (ctypes.c_double * len(speeds))(*speeds)
+    out = (ctypes.c_size_t * (len(speeds) + 1))()
+    assert lib.rp_split_simulate(n, len(speeds), sp, steps, out) == 0
+    return list(out)
+
+
+def test_the_chunks_converge_to_the_threads_speeds():
+    """The split's rule alone (csrc/threads.c, each step's work = chunk / speed): equal
+    speeds keep the halves; a thread at 0.6 of the other's speed ends with 0.6 / 1.6 of
+    the particles, three threads at 1 : 1 : 0.5 with 2 : 2 : 1, within two 64-blocks."""
+    n = 14324
+    assert _split_after(n, [1e8, 1e8], 0) == [0, 7162, n]          # libgomp's static split
+    b = _split_after(n, [1e8, 1e8], 200)
+    assert abs(b[1] - n / 2) <= 128 and b[1] % 64 == 0
+    b = _split_after(n, [1e8, 0.6e8], 200)
+    assert abs(b[1] - n / 1.6) <= 128
+    b = _split_after(n, [0.6e8, 1e8], 200)
+    assert abs(b[1] - 0.6 * n / 1.6) <= 128
+    b = _split_after(n, [1e8, 1e8, 0.5e8], 300)
+    assert abs(b[1] - 0.4 * n) <= 128 and abs(b[2] - 0.8 * n) <= 128
+    # settled bounds stay put (no moves on one-block noise)
+    assert _split_after(n, [1e8, 0.6e8], 400) == _split_after(n, [1e8, 0.6e8], 200)
+
+
 def test_thread_chunks_cover_the_particles_on_whole_blocks():
     """The chunks ghill's loops use: none on one thread; on 2 and 3 threads contiguous
     ranges covering 0 .. N, inner bounds on multiples of 64 once they have moved, no
