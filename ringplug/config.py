@@ -376,11 +376,17 @@ def refuse_alternatives(keys: Any, where: str) -> None:
     """Refuse a set of explicitly given keys holding both of an `ALTERNATIVES` pair
     (in a file one would silently win), or a body clash (`refuse_body_clash`)."""
     keys = set(keys)
+    refuse_pairs(keys, where)
+    refuse_body_clash(keys, where)
+
+
+def refuse_pairs(keys: Any, where: str) -> None:
+    """Refuse a set of explicitly given keys holding both of an `ALTERNATIVES` pair."""
+    keys = set(keys)
     for a, b, what in ALTERNATIVES:
         if a in keys and b in keys:
             raise ValueError(f"{where} gives both {a} and {b}: give {what} one way "
                              f"({a} replaces {b})")
-    refuse_body_clash(keys, where)
 
 
 def merge_overrides(base: dict[str, Any], overrides: dict[str, Any],
@@ -393,7 +399,7 @@ def merge_overrides(base: dict[str, Any], overrides: dict[str, Any],
     config gives N).
     """
     given = given_keys(overrides, set_only=True)   # None: not given
-    refuse_alternatives(given, where)
+    refuse_pairs(given, where)   # the caller refuses body clashes
     merged = {**_flatten(base), **overrides}
     for a, b, _ in ALTERNATIVES:
         for key, other in ((a, b), (b, a)):

@@ -45,8 +45,8 @@ from .config import (
     given_keys,
     load_config,
     merge_overrides,
-    refuse_alternatives,
     refuse_body_clash,
+    refuse_pairs,
     warn_if_far,
     whole_config,
 )
@@ -132,7 +132,7 @@ def _as_config(config: Any, overrides: dict[str, Any]) -> PatchConfig:
     if isinstance(config, dict) and not whole_config(config):
         # as a configuration file: both keys of a pair set (not None), refused; a whole
         # PatchConfig.to_dict() holds both (its N, if set, replaces its tau0)
-        refuse_alternatives(given_keys(config, set_only=True), "Patch's config")
+        refuse_pairs(given_keys(config, set_only=True), "Patch's config")
     refuse_body_clash(set(overrides) | (given_keys(config) if isinstance(config, dict)
                                         else set()), where)
     if config is None:
