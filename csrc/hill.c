@@ -492,10 +492,15 @@ static void rp_ghill_free(void* p){
 /* ghill's particle chunks per thread (rp_split, threads.h): the team size they are
  * for, up to cap + 1 bounds in bounds[] (0 .. N); 0 when the loops do not use one
  * (one thread, or not stepped with more yet); -1 if r's integrator is not ghill. */
-int rp_ghill_chunks(struct reb_simulation* r, size_t* bounds, int cap){
+static struct rp_split* rp_ghill_split(struct reb_simulation* r){
     if (r == NULL || r->integrator.state == NULL
-        || r->integrator.callbacks.step != rp_ghill_step) return -1;
-    const struct rp_split* s = &((struct rp_ghill_state*)r->integrator.state)->split;
+        || r->integrator.callbacks.step != rp_ghill_step) return NULL;
+    return &((struct rp_ghill_state*)r->integrator.state)->split;
+}
+
+int rp_ghill_chunks(struct reb_simulation* r, size_t* bounds, int cap){
+    const struct rp_split* s = rp_ghill_split(r);
+    if (s == NULL) return -1;
     if (s->n == 0 || s->team < 2 || s->n != (size_t)r->N) return 0;
     for (int t = 0; t <= s->team && t <= cap; t++) bounds[t] = s->bound[t];
     return s->team;
@@ -505,9 +510,8 @@ int rp_ghill_chunks(struct reb_simulation* r, size_t* bounds, int cap){
  * bounds[team] = N) while the team size and N stay; team 0 lets them follow the
  * threads' speeds again.  Returns 0, or -1 (not ghill, or bounds not valid). */
 int rp_ghill_hold_chunks(struct reb_simulation* r, const size_t* bounds, int team){
-    if (r == NULL || r->integrator.state == NULL
-        || r->integrator.callbacks.step != rp_ghill_step) return -1;
-    struct rp_split* s = &((struct rp_ghill_state*)r->integrator.state)->split;
+    struct rp_split* s = rp_ghill_split(r);
+    if (s == NULL) return -1;
     if (team == 0){
         s->held = 0;
         return 0;

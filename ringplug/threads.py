@@ -59,6 +59,9 @@ lib.rp_ghill_chunks.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t)
 lib.rp_ghill_hold_chunks.restype = ctypes.c_int
 lib.rp_ghill_hold_chunks.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t),
                                      ctypes.c_int]
+lib.rp_split_simulate.restype = ctypes.c_int
+lib.rp_split_simulate.argtypes = [ctypes.c_size_t, ctypes.c_int, ctypes.POINTER(ctypes.c_double),
+                                  ctypes.c_int, ctypes.POINTER(ctypes.c_size_t)]
 
 
 def set_threads(sim: rebound.Simulation, threads: int | None) -> int:
@@ -130,6 +133,16 @@ def _hold_chunks(sim: rebound.Simulation, bounds: list[int] | None) -> None:
     team = len(bounds) - 1 if bounds else 0
     if lib.rp_ghill_hold_chunks(ctypes.addressof(sim), arr, team) != 0:
         raise ValueError(f"bounds {bounds} are not 0 <= ... <= N = {sim.N} for ghill")
+
+
+def _split_after(n: int, speeds: list[float], steps: int) -> list[int]:
+    """For tests: the chunk bounds (0, ..., n) the split's rule reaches after ``steps``
+    steps of threads with these speeds (items per second), from the static split."""
+    sp = (ctypes.c_double * len(speeds))(*speeds)
+    out = (ctypes.c_size_t * (len(speeds) + 1))()
+    if lib.rp_split_simulate(n, len(speeds), sp, steps, out) != 0:
+        raise ValueError(f"speeds {speeds} must be > 0, for 2 to 64 threads")
+    return [int(b) for b in out]
 
 
 def openmp_info() -> str:

@@ -19,7 +19,14 @@ from conftest import shear_box_sim
 import ringplug
 from ringplug import diagnostics
 from ringplug.gravity import cutoff_accelerations
-from ringplug.threads import _hold_chunks, openmp_info, set_threads, thread_chunks, threads_of
+from ringplug.threads import (
+    _hold_chunks,
+    _split_after,
+    openmp_info,
+    set_threads,
+    thread_chunks,
+    threads_of,
+)
 
 N = 3000
 
@@ -75,20 +82,6 @@ def test_same_bits_whatever_the_threads_chunks(gravity):
             assert thread_chunks(p.sim) == list(zip(bounds[:-1], bounds[1:], strict=True))
         assert np.array_equal(one, _state(p.sim)), f"chunks {bounds} differ from 1 thread"
         assert p.contacts.impacts == p1.contacts.impacts
-
-
-def _split_after(n: int, speeds: list[float], steps: int) -> list[int]:
-    import ctypes
-
-    lib = ringplug.threads.lib
-    lib.rp_split_simulate.restype = ctypes.c_int
-    lib.rp_split_simulate.argtypes = [ctypes.c_size_t, ctypes.c_int,
-                                      ctypes.POINTER(ctypes.c_double), ctypes.c_int,
-                                      ctypes.POINTER(ctypes.c_size_t)]
-    sp = (ctypes.c_double * len(speeds))(*speeds)
-    out = (ctypes.c_size_t * (len(speeds) + 1))()
-    assert lib.rp_split_simulate(n, len(speeds), sp, steps, out) == 0
-    return list(out)
 
 
 def test_the_chunks_converge_to_the_threads_speeds():
